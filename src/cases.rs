@@ -1,0 +1,60 @@
+//! Reference cases with known answers, shared by the tests, the benchmark and
+//! the bundled scenarios' documentation.
+
+use crate::math::Real;
+use crate::model::{Bobbin, BobbinLaw, Boundary, Model, Spacecraft, Thread, VelocityTurn};
+
+/// The default `ε` of MODEL.md §5: `1e−9·l0` [m].
+pub fn default_epsilon(length: Real, nodes: usize) -> Real {
+    1e-9 * length / (nodes as Real - 1.0)
+}
+
+/// The paper's heliogyro (Table IV.1) with `nodes`, stiffness `c` [N/m] and damping `d` [N·s/m].
+pub fn paper_heliogyro(nodes: usize, stiffness: Real, damping: Real) -> Model {
+    Model::new(
+        Thread {
+            length: 5.0,
+            linear_density: 0.000735,
+            tip_mass: 0.0005,
+            nodes,
+            stiffness,
+            damping,
+            boundary: Boundary::Tangent,
+            velocity_turn: VelocityTurn::Follow,
+            epsilon: default_epsilon(5.0, nodes),
+        },
+        Bobbin {
+            radius: 0.01,
+            law: BobbinLaw::Constant { rate: 3.5 },
+        },
+        Some(Spacecraft {
+            inertia: 0.004,
+            spin_rate: 6.0,
+            hub_offset: 0.05,
+            blades: 2,
+        }),
+    )
+}
+
+/// The exact solution of free unwinding with the tangent boundary (MODEL.md
+/// §10) at time `t` [s]: node `i` off the bobbin at `(r·(φ − (i−1)·Δφ), 0, r)`
+/// moving at `(r·φ̇, 0, 0)`, the others on the bobbin per (2); with a
+/// spacecraft, the body at its initial spin.
+pub fn free_unwind_state(model: &Model, t: Real) -> crate::dynamics::State {
+    let mut state = crate::dynamics::State::initial(model);
+    let k = model.bobbin.law.kinematics(t);
+    let r = model.bobbin.radius;
+    for i in 0..model.nodes() {
+        let (p, v) = if i < model.descended_at(k.phi) {
+            (
+                crate::math::Vec3::new(r * (k.phi - model.descent_angle(i)), 0.0, r),
+                crate::math::Vec3::new(r * k.phi_dot, 0.0, 0.0),
+            )
+        } else {
+            model.on_bobbin(i, t)
+        };
+        state.pos[i] = p;
+        state.vel[i] = v;
+    }
+    state
+}

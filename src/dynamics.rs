@@ -1,0 +1,292 @@
+//! The right-hand side of the equations of motion (MODEL.md §5, §8): a pure
+//! function of `(t, state, groups, model)` writing into a caller's buffer.
+//! No allocation, no I/O, no logging.
+
+use crate::math::{Real, Vec3, cross_z};
+use crate::model::{Boundary, Model, Spacecraft, Thread};
+
+/// The integrated state: every node all the time (MODEL.md §1), plus the body's
+/// spin when there is a spacecraft.
+#[derive(Debug, Clone, PartialEq)]
+pub struct State {
+    /// Node positions [m] in the bobbin (body) frame, node 1 (the tip) first.
+    pub pos: Vec<Vec3>,
+    /// Node velocities [m/s] relative to that frame.
+    pub vel: Vec<Vec3>,
+    /// Body spin angle `ψ` [rad] (0 without a spacecraft).
+    pub spin_angle: Real,
+    /// Body spin rate `Ω` [rad/s] (0 without a spacecraft).
+    pub spin_rate: Real,
+}
+
+impl State {
+    /// The initial conditions (17): every node on the bobbin per (2) at `t = 0`,
+    /// node 1 at `Q` with velocity `(r·φ̇(0), 0, 0)`; `Ω(0) = Ω0`, `ψ(0) = 0`.
+    pub fn initial(model: &Model) -> State {
+        let (pos, vel) = (0..model.nodes()).map(|i| model.on_bobbin(i, 0.0)).unzip();
+        State {
+            pos,
+            vel,
+            spin_angle: 0.0,
+            spin_rate: model.spacecraft.as_ref().map_or(0.0, |s| s.spin_rate),
+        }
+    }
+
+    /// A zeroed state of the same shape (for workspaces).
+    pub fn zeros_like(&self) -> State {
+        State {
+            pos: vec![Vec3::zeros(); self.pos.len()],
+            vel: vec![Vec3::zeros(); self.vel.len()],
+            spin_angle: 0.0,
+            spin_rate: 0.0,
+        }
+    }
+
+    /// Index of the first node (0-based) whose position or velocity is not
+    /// finite, or `usize::MAX` for a non-finite body state; `None` when all is
+    /// finite. A single sum answers the common case: any NaN or infinity in it
+    /// makes it non-finite (as does an overflow, which is divergence anyway).
+    pub fn first_non_finite(&self) -> Option<usize> {
+        let total: Real = self
+            .pos
+            .iter()
+            .zip(&self.vel)
+            .map(|(p, v)| p.x + p.y + p.z + v.x + v.y + v.z)
+            .sum::<Real>()
+            + self.spin_angle
+            + self.spin_rate;
+        if total.is_finite() {
+            return None;
+        }
+        let bad = |v: &Vec3| !(v.x.is_finite() && v.y.is_finite() && v.z.is_finite());
+        (0..self.pos.len())
+            .find(|&i| bad(&self.pos[i]) || bad(&self.vel[i]))
+            .or_else(|| {
+                (!(self.spin_angle.is_finite() && self.spin_rate.is_finite())).then_some(usize::MAX)
+            })
+    }
+}
+
+/// Second derivatives of the generalised coordinates.
+#[derive(Debug, Clone)]
+pub struct Rates {
+    /// Node accelerations [m/s²] relative to the bobbin (body) frame.
+    pub acc: Vec<Vec3>,
+    /// Body angular acceleration `Ω̇` [rad/s²].
+    pub spin_accel: Real,
+}
+
+impl Rates {
+    /// Zeroed rates for `nodes` nodes.
+    pub fn new(nodes: usize) -> Rates {
+        Rates {
+            acc: vec![Vec3::zeros(); nodes],
+            spin_accel: 0.0,
+        }
+    }
+}
+
+/// The force on node `a` [N] of the spring-damper link `a → b` (3), (4), and its
+/// axial tension [N] (positive when the link pulls `a` towards `b`).
+/// Where a link's direction is undefined: below `length` [m] the unit vector
+/// `direction` is used instead.
+#[derive(Debug, Clone, Copy)]
+struct Degenerate {
+    length: Real,
+    direction: Vec3,
+}
+
+/// An inner link is degenerate only at zero length; it then carries no force
+/// along an undefined direction.
+const INNER_DEGENERATE: Degenerate = Degenerate {
+    length: Real::MIN_POSITIVE,
+    direction: Vec3::new(0.0, 0.0, 0.0),
+};
+
+/// The force on end `a` [N] of the spring-damper link `a → b` (3), (4), and its
+/// axial tension [N] (positive when the link pulls `a` towards `b`). Each end is
+/// `(position, velocity)`.
+#[inline(always)]
+fn link(
+    thread: &Thread,
+    rest_length: Real,
+    (ra, va): (&Vec3, &Vec3),
+    (rb, vb): (&Vec3, &Vec3),
+    degenerate: Degenerate,
+) -> (Vec3, Real) {
+    let (stiffness, damping) = (thread.stiffness, thread.damping);
+    let dr = rb - ra;
+    let length = dr.norm();
+    let direction = if length < degenerate.length {
+        degenerate.direction
+    } else {
+        dr / length
+    };
+    let tension = stiffness * (length - rest_length) + damping * (vb - va).dot(&direction);
+    (direction * tension, tension)
+}
+
+/// The boundary node's link to the thread on the bobbin (MODEL.md §5).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoundaryLink {
+    /// Force on the boundary node [N].
+    pub force: Vec3,
+    /// Axial tension [N], positive when the link pulls.
+    pub tension: Real,
+    /// Where the reaction `−force` acts on the bobbin [m]: `Q` for the tangent
+    /// link, node `D+1` for the chord link.
+    pub anchor: Vec3,
+    /// Rest length [m]: `l0(t) = r·(φ − (φ_D)_desc)` (10), or `l0` for the chord.
+    pub rest_length: Real,
+}
+
+/// The boundary node's link at time `t` with `descended` nodes (D ≥ 1) and bobbin
+/// angle / rate `phi`, `phi_dot`.
+#[inline(always)]
+pub fn boundary_link(
+    model: &Model,
+    descended: usize,
+    phi: Real,
+    phi_dot: Real,
+    pos: &[Vec3],
+    vel: &[Vec3],
+) -> BoundaryLink {
+    let b = descended - 1;
+    let th = &model.thread;
+    match th.boundary {
+        Boundary::Tangent => {
+            let r = model.bobbin.radius;
+            let anchor = Vec3::new(0.0, 0.0, r);
+            let anchor_velocity = Vec3::new(r * phi_dot, 0.0, 0.0);
+            let rest_length = r * (phi - model.descent_angle(b));
+            let (force, tension) = link(
+                th,
+                rest_length,
+                (&pos[b], &vel[b]),
+                (&anchor, &anchor_velocity),
+                Degenerate {
+                    length: th.epsilon,
+                    direction: Vec3::new(-1.0, 0.0, 0.0),
+                },
+            );
+            BoundaryLink {
+                force,
+                tension,
+                anchor,
+                rest_length,
+            }
+        }
+        Boundary::Chord => {
+            let (force, tension) = link(
+                th,
+                model.l0,
+                (&pos[b], &vel[b]),
+                (&pos[b + 1], &vel[b + 1]),
+                INNER_DEGENERATE,
+            );
+            BoundaryLink {
+                force,
+                tension,
+                anchor: pos[b + 1],
+                rest_length: model.l0,
+            }
+        }
+    }
+}
+
+/// Position [m] of a point relative to the spin axis, `ρ = (x + L0, y, z)`.
+#[inline(always)]
+pub fn from_spin_axis(sc: &Spacecraft, p: &Vec3) -> Vec3 {
+    Vec3::new(p.x + sc.hub_offset, p.y, p.z)
+}
+
+/// Body angular acceleration `Ω̇ = M/J_KA` (15), (16) from the boundary link.
+#[inline(always)]
+pub fn spin_acceleration(sc: &Spacecraft, link: &BoundaryLink) -> Real {
+    let torque = sc.blades as Real * cross_z(&from_spin_axis(sc, &link.anchor), &(-link.force));
+    torque / sc.inertia
+}
+
+/// Writes the accelerations of every node and of the body at time `t`, with the
+/// groups frozen at `descended` nodes off the bobbin (MODEL.md §4).
+///
+/// `SPINNING` selects the rotating body frame of §8 (inertial forces (14) and the
+/// body equation (16)); it must be `model.spacecraft.is_some()`. As a const
+/// parameter it removes the spacecraft terms from the fixed-frame loop entirely.
+#[inline(always)]
+pub fn accelerations<const SPINNING: bool>(
+    model: &Model,
+    t: Real,
+    descended: usize,
+    pos: &[Vec3],
+    vel: &[Vec3],
+    spin_rate: Real,
+    out: &mut Rates,
+) {
+    let n = model.nodes();
+    let k = model.bobbin.law.kinematics(t);
+    let r = model.bobbin.radius;
+    let acc = &mut out.acc[..n];
+    let (pos, vel) = (&pos[..n], &vel[..n]);
+
+    // On the bobbin (2): θ_i = φ − (i−1)·Δφ, by the angle-difference identity so
+    // that only one sin/cos is evaluated per call.
+    let (s_phi, c_phi) = k.phi.sin_cos();
+    let centripetal = k.phi_dot * k.phi_dot;
+    for i in descended..n {
+        let (cd, sd) = (model.descent_cos[i], model.descent_sin[i]);
+        let cos_theta = c_phi * cd + s_phi * sd;
+        let sin_theta = s_phi * cd - c_phi * sd;
+        acc[i] = Vec3::new(
+            r * (k.phi_ddot * cos_theta - centripetal * sin_theta),
+            0.0,
+            r * (-k.phi_ddot * sin_theta - centripetal * cos_theta),
+        );
+    }
+
+    // Links between descended nodes (3), (4): each computed once, applied to both ends.
+    let th = &model.thread;
+    let b = descended - 1;
+    for a in &mut acc[..=b] {
+        *a = Vec3::zeros();
+    }
+    for i in 0..b {
+        let (f, _) = link(
+            th,
+            model.l0,
+            (&pos[i], &vel[i]),
+            (&pos[i + 1], &vel[i + 1]),
+            INNER_DEGENERATE,
+        );
+        acc[i] += f;
+        acc[i + 1] -= f;
+    }
+    let boundary = boundary_link(model, descended, k.phi, k.phi_dot, pos, vel);
+    acc[b] += boundary.force;
+
+    if SPINNING {
+        let sc = model
+            .spacecraft
+            .as_ref()
+            .expect("SPINNING requires a spacecraft");
+        let spin_accel = spin_acceleration(sc, &boundary);
+        out.spin_accel = spin_accel;
+        let omega2 = spin_rate * spin_rate;
+        // Inertial forces (14) per unit mass on every descended node.
+        for i in 0..=b {
+            let rho = from_spin_axis(sc, &pos[i]);
+            let v = &vel[i];
+            let inertial = Vec3::new(
+                omega2 * rho.x + spin_accel * rho.y + 2.0 * spin_rate * v.y,
+                omega2 * rho.y - spin_accel * rho.x - 2.0 * spin_rate * v.x,
+                0.0,
+            );
+            acc[i] = acc[i] * model.inv_mass[i] + inertial;
+        }
+    } else {
+        out.spin_accel = 0.0;
+        for i in 0..=b {
+            acc[i] *= model.inv_mass[i];
+        }
+    }
+}

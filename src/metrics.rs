@@ -1,0 +1,153 @@
+//! What a run reports (MODEL.md §9): instantaneous diagnostics of a state, and
+//! the summary statistics of a run's samples.
+
+use crate::dynamics::{State, from_spin_axis};
+use crate::math::{Real, Vec3, cross_z};
+use crate::model::{Model, Spacecraft};
+
+/// The angle `Δυ` (19) [rad] at `Q` between the `X1` axis and the line from `Q`
+/// to `p`, in `[0, π]`, and the signed in-plane lag `atan2(−y, x)` [rad]
+/// (positive when the blade trails the spin). At `Q` itself (closer than `ε`)
+/// both are 0: the thread leaves along `+X`.
+pub fn descent_angle_of(model: &Model, p: &Vec3) -> (Real, Real) {
+    let from_q = p - model.tangent_point();
+    let distance = from_q.norm();
+    if distance < model.thread.epsilon {
+        return (0.0, 0.0);
+    }
+    let dv = (p.x / distance).clamp(-1.0, 1.0).acos();
+    (dv, (-p.y).atan2(p.x))
+}
+
+/// The model's angular momentum about the spin axis, inertial (MODEL.md §9)
+/// [kg·m²/s]: `J_KA·Ω + N·Σ_{descended} m_i·[ρ_i × (v_i + Ω ẑ × ρ_i)]_z`.
+pub fn angular_momentum(model: &Model, sc: &Spacecraft, state: &State, descended: usize) -> Real {
+    let omega = state.spin_rate;
+    let thread: Real = (0..descended)
+        .map(|i| {
+            let rho = from_spin_axis(sc, &state.pos[i]);
+            let v = state.vel[i];
+            let inertial_velocity = Vec3::new(v.x - omega * rho.y, v.y + omega * rho.x, v.z);
+            model.mass[i] * cross_z(&rho, &inertial_velocity)
+        })
+        .sum();
+    sc.inertia * omega + sc.blades as Real * thread
+}
+
+/// The paper's check (18) [rad/s]: the spin rate with the blades out to
+/// `deployed` [m], rigid and straight, for the initial angular momentum `h0`.
+pub fn spin_rate_eq18(model: &Model, sc: &Spacecraft, h0: Real, deployed: Real) -> Real {
+    let outer = sc.hub_offset + deployed;
+    let blade = model.thread.linear_density * (outer.powi(3) - sc.hub_offset.powi(3)) / 3.0
+        + model.thread.tip_mass * outer * outer;
+    h0 / (sc.inertia + sc.blades as Real * blade)
+}
+
+/// The largest distance [m] of a descended node from the line `y = 0, z = r`.
+pub fn max_offline(model: &Model, state: &State, descended: usize) -> Real {
+    let r = model.bobbin.radius;
+    state.pos[..descended]
+        .iter()
+        .map(|p| p.y.hypot(p.z - r))
+        .fold(0.0, Real::max)
+}
+
+/// Statistics of the angle `Δυ` over a run's samples (MODEL.md §9).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct AngleStats {
+    /// `Δυ` at the last sample [rad].
+    pub last: Option<Real>,
+    /// Mean of `Δυ` over the samples after the transient [rad].
+    pub mean: Option<Real>,
+    /// Largest `Δυ` after the transient [rad].
+    pub max: Option<Real>,
+    /// Largest `|Δυ − Δῡ|` [rad] after the transient, where a full centred window fits.
+    pub amplitude_max: Option<Real>,
+    /// That amplitude as a fraction of the moving average `Δῡ` at the same sample.
+    pub amplitude_rel: Option<Real>,
+}
+
+/// Computes [`AngleStats`] from samples `(t [s], Δυ [rad])` in time order.
+///
+/// `Δῡ(t)` is the mean of the samples in `[t − W/2, t + W/2]` (`W` =
+/// `window` [s]); it is used only where that window lies inside the run, and
+/// only for `t ≥ transient` [s]. Mean and maximum are taken over `t ≥ transient`.
+pub fn angle_stats(samples: &[(Real, Real)], window: Real, transient: Real) -> AngleStats {
+    let Some(&(t_last, last)) = samples.last() else {
+        return AngleStats::default();
+    };
+    let settled: Vec<Real> = samples
+        .iter()
+        .filter(|(t, _)| *t >= transient)
+        .map(|&(_, a)| a)
+        .collect();
+    let (mean, max) = if settled.is_empty() {
+        (None, None)
+    } else {
+        (
+            Some(settled.iter().sum::<Real>() / settled.len() as Real),
+            Some(settled.iter().copied().fold(Real::NEG_INFINITY, Real::max)),
+        )
+    };
+
+    // Centred moving average by a sliding window over the samples.
+    let t_first = samples[0].0;
+    let half = 0.5 * window;
+    let (mut lo, mut hi, mut sum) = (0usize, 0usize, 0.0);
+    let mut best: Option<(Real, Real)> = None;
+    for &(t, a) in samples {
+        if t < transient || t - half < t_first || t + half > t_last {
+            continue;
+        }
+        while hi < samples.len() && samples[hi].0 <= t + half {
+            sum += samples[hi].1;
+            hi += 1;
+        }
+        while samples[lo].0 < t - half {
+            sum -= samples[lo].1;
+            lo += 1;
+        }
+        let average = sum / (hi - lo) as Real;
+        let amplitude = (a - average).abs();
+        if best.is_none_or(|(b, _)| amplitude > b) {
+            best = Some((amplitude, average));
+        }
+    }
+    AngleStats {
+        last: Some(last),
+        mean,
+        max,
+        amplitude_max: best.map(|(a, _)| a),
+        amplitude_rel: best.and_then(|(a, avg)| (avg != 0.0).then_some(a / avg)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn amplitude_of_a_sine_about_a_constant_is_its_amplitude() {
+        // Δυ = 0.3 + 0.01·sin(2π t / 0.5): the window (1 s) holds whole periods,
+        // so the moving average is 0.3 and the amplitude 0.01.
+        let samples: Vec<(Real, Real)> = (0..=4000)
+            .map(|k| {
+                let t = k as Real * 0.005;
+                (t, 0.3 + 0.01 * (2.0 * std::f64::consts::PI * t / 0.5).sin())
+            })
+            .collect();
+        let s = angle_stats(&samples, 1.0, 1.0);
+        assert!((s.mean.unwrap() - 0.3).abs() < 1e-4);
+        assert!((s.amplitude_max.unwrap() - 0.01).abs() < 1e-4);
+        assert!((s.amplitude_rel.unwrap() - 0.01 / 0.3).abs() < 1e-3);
+        assert!((s.max.unwrap() - 0.31).abs() < 1e-6);
+    }
+
+    #[test]
+    fn no_window_fits_gives_no_amplitude() {
+        let samples = [(0.0, 0.1), (0.5, 0.2)];
+        let s = angle_stats(&samples, 10.0, 0.0);
+        assert_eq!(s.amplitude_max, None);
+        assert_eq!(s.last, Some(0.2));
+    }
+}

@@ -1,0 +1,644 @@
+//! The Parquet tables: `summary.parquet` (one row per run) and
+//! `timeseries.parquet` (one row per sample). Each column is declared once,
+//! with its type, unit and meaning, next to the code that fills it; the
+//! documentation under `schemas/` is generated from these declarations.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use arrow::array::{ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray};
+use arrow::datatypes::{DataType, Field, Schema};
+use parquet::arrow::ArrowWriter;
+use parquet::basic::{Compression, ZstdLevel};
+use parquet::file::metadata::KeyValue;
+use parquet::file::properties::WriterProperties;
+
+use super::{AtomicFile, OutputError};
+use crate::model::{BobbinLaw, Boundary, VelocityTurn};
+use crate::record::{Row, Summary};
+use crate::scenario::{MODEL_VERSION, Scenario};
+
+/// A column's Parquet/Arrow type.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// `double`, nullable.
+    Float64,
+    /// `int64`, nullable.
+    Int64,
+    /// UTF-8 string.
+    Utf8,
+    /// boolean.
+    Boolean,
+}
+
+impl Kind {
+    fn data_type(self) -> DataType {
+        match self {
+            Kind::Float64 => DataType::Float64,
+            Kind::Int64 => DataType::Int64,
+            Kind::Utf8 => DataType::Utf8,
+            Kind::Boolean => DataType::Boolean,
+        }
+    }
+
+    /// The name used in the documentation.
+    pub fn name(self) -> &'static str {
+        match self {
+            Kind::Float64 => "float64",
+            Kind::Int64 => "int64",
+            Kind::Utf8 => "string",
+            Kind::Boolean => "bool",
+        }
+    }
+}
+
+/// One value of a column.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Cell {
+    F64(Option<f64>),
+    I64(Option<i64>),
+    Str(String),
+    Bool(bool),
+}
+
+/// A column of a table of `R`s.
+pub struct Column<R> {
+    pub name: &'static str,
+    pub kind: Kind,
+    pub unit: &'static str,
+    pub doc: &'static str,
+    pub get: fn(&R) -> Cell,
+}
+
+fn float<R>(
+    name: &'static str,
+    unit: &'static str,
+    doc: &'static str,
+    get: fn(&R) -> Cell,
+) -> Column<R> {
+    Column {
+        name,
+        kind: Kind::Float64,
+        unit,
+        doc,
+        get,
+    }
+}
+
+/// A run in `summary.parquet`: its id, its resolved scenario and its results.
+#[derive(Debug, Clone)]
+pub struct SummaryRecord {
+    pub run_id: String,
+    pub scenario: Scenario,
+    pub summary: Summary,
+}
+
+fn f(x: f64) -> Cell {
+    Cell::F64(Some(x))
+}
+
+fn opt(x: Option<f64>) -> Cell {
+    Cell::F64(x)
+}
+
+fn int(x: u64) -> Cell {
+    Cell::I64(Some(x as i64))
+}
+
+fn spacecraft<T>(r: &SummaryRecord, get: impl Fn(&crate::model::Spacecraft) -> T) -> Option<T> {
+    r.scenario.model.spacecraft.as_ref().map(get)
+}
+
+/// The columns of `summary.parquet`.
+pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
+    type R = SummaryRecord;
+    vec![
+        Column {
+            name: "run_id",
+            kind: Kind::Utf8,
+            unit: "-",
+            doc: "stable hash of the resolved parameters and the model version",
+            get: |r: &R| Cell::Str(r.run_id.to_string()),
+        },
+        Column {
+            name: "scenario",
+            kind: Kind::Utf8,
+            unit: "-",
+            doc: "scenario name",
+            get: |r: &R| Cell::Str(r.scenario.name.clone()),
+        },
+        Column {
+            name: "status",
+            kind: Kind::Utf8,
+            unit: "-",
+            doc: "completed | diverged | interrupted | error",
+            get: |r: &R| Cell::Str(r.summary.status.clone()),
+        },
+        Column {
+            name: "message",
+            kind: Kind::Utf8,
+            unit: "-",
+            doc: "how the run ended (time and node for a divergence)",
+            get: |r: &R| Cell::Str(r.summary.message.clone()),
+        },
+        // resolved parameters, under their key path's last name
+        float("length", "m", "thread.length", |r: &R| {
+            f(r.scenario.model.thread.length)
+        }),
+        float(
+            "linear_density",
+            "kg/m",
+            "thread.linear_density",
+            |r: &R| f(r.scenario.model.thread.linear_density),
+        ),
+        float("tip_mass", "kg", "thread.tip_mass", |r: &R| {
+            f(r.scenario.model.thread.tip_mass)
+        }),
+        Column {
+            name: "nodes",
+            kind: Kind::Int64,
+            unit: "-",
+            doc: "thread.nodes",
+            get: |r: &R| int(r.scenario.model.nodes() as u64),
+        },
+        float("stiffness", "N/m", "thread.stiffness", |r: &R| {
+            f(r.scenario.model.thread.stiffness)
+        }),
+        float("damping", "N*s/m", "thread.damping", |r: &R| {
+            f(r.scenario.model.thread.damping)
+        }),
+        Column {
+            name: "boundary",
+            kind: Kind::Utf8,
+            unit: "-",
+            doc: "thread.boundary",
+            get: |r: &R| {
+                Cell::Str(
+                    match r.scenario.model.thread.boundary {
+                        Boundary::Tangent => "tangent",
+                        Boundary::Chord => "chord",
+                    }
+                    .into(),
+                )
+            },
+        },
+        Column {
+            name: "velocity_turn",
+            kind: Kind::Utf8,
+            unit: "-",
+            doc: "thread.velocity_turn",
+            get: |r: &R| {
+                Cell::Str(
+                    match r.scenario.model.thread.velocity_turn {
+                        VelocityTurn::Follow => "follow",
+                        VelocityTurn::None => "none",
+                    }
+                    .into(),
+                )
+            },
+        },
+        float("epsilon", "m", "thread.epsilon", |r: &R| {
+            f(r.scenario.model.thread.epsilon)
+        }),
+        float("radius", "m", "bobbin.radius", |r: &R| {
+            f(r.scenario.model.bobbin.radius)
+        }),
+        float("rate", "rad/s", "bobbin.rate", |r: &R| {
+            let BobbinLaw::Constant { rate } = r.scenario.model.bobbin.law;
+            f(rate)
+        }),
+        float(
+            "inertia",
+            "kg*m^2",
+            "spacecraft.inertia (null without a spacecraft)",
+            |r: &R| opt(spacecraft(r, |s| s.inertia)),
+        ),
+        float(
+            "spin_rate",
+            "rad/s",
+            "spacecraft.spin_rate, the initial spin rate (null without a spacecraft)",
+            |r: &R| opt(spacecraft(r, |s| s.spin_rate)),
+        ),
+        float(
+            "hub_offset",
+            "m",
+            "spacecraft.hub_offset (null without a spacecraft)",
+            |r: &R| opt(spacecraft(r, |s| s.hub_offset)),
+        ),
+        Column {
+            name: "blades",
+            kind: Kind::Int64,
+            unit: "-",
+            doc: "spacecraft.blades (null without a spacecraft)",
+            get: |r: &R| Cell::I64(spacecraft(r, |s| s.blades as i64)),
+        },
+        Column {
+            name: "method",
+            kind: Kind::Utf8,
+            unit: "-",
+            doc: "integrator.method",
+            get: |_: &R| Cell::Str("rk4".into()),
+        },
+        float("step", "s", "integrator.step as used", |r: &R| {
+            f(r.scenario.step)
+        }),
+        Column {
+            name: "step_auto",
+            kind: Kind::Boolean,
+            unit: "-",
+            doc: "whether the step was picked by step = \"auto\"",
+            get: |r: &R| {
+                Cell::Bool(matches!(
+                    r.scenario.step_choice,
+                    crate::scenario::StepChoice::Auto
+                ))
+            },
+        },
+        Column {
+            name: "allow_unstable",
+            kind: Kind::Boolean,
+            unit: "-",
+            doc: "integrator.allow_unstable",
+            get: |r: &R| Cell::Bool(r.scenario.allow_unstable),
+        },
+        float(
+            "step_bound",
+            "s",
+            "largest stable RK4 step of the linearised chain",
+            |r: &R| f(r.scenario.bounds.rk4_step),
+        ),
+        float(
+            "end_time",
+            "s",
+            "run.end_time as given (null: full deployment)",
+            |r: &R| opt(r.scenario.end_time),
+        ),
+        float("sample_interval", "s", "output.sample_interval", |r: &R| {
+            f(r.scenario.sample_interval)
+        }),
+        Column {
+            name: "node",
+            kind: Kind::Int64,
+            unit: "-",
+            doc: "metrics.node (1 = the tip)",
+            get: |r: &R| int(r.scenario.metrics_node as u64),
+        },
+        float(
+            "amplitude_window",
+            "s",
+            "metrics.amplitude_window",
+            |r: &R| f(r.scenario.amplitude_window),
+        ),
+        float("transient", "s", "metrics.transient", |r: &R| {
+            f(r.scenario.transient)
+        }),
+        float(
+            "l0",
+            "m",
+            "nominal link length L/(n-1) (derived)",
+            |r: &R| f(r.scenario.model.l0),
+        ),
+        float(
+            "delta_phi",
+            "rad",
+            "node spacing on the bobbin L/(r(n-1)) (derived)",
+            |r: &R| f(r.scenario.model.delta_phi),
+        ),
+        // results
+        float("t_end", "s", "time reached", |r: &R| f(r.summary.t_end)),
+        Column {
+            name: "steps",
+            kind: Kind::Int64,
+            unit: "-",
+            doc: "RK4 steps taken",
+            get: |r: &R| int(r.summary.steps),
+        },
+        Column {
+            name: "descents",
+            kind: Kind::Int64,
+            unit: "-",
+            doc: "nodes that left the bobbin during the run",
+            get: |r: &R| int(r.summary.descents as u64),
+        },
+        float(
+            "spin_rate_final",
+            "rad/s",
+            "spin rate Omega at the end",
+            |r: &R| opt(r.summary.spin_rate_final),
+        ),
+        float(
+            "spin_rate_final_eq18",
+            "rad/s",
+            "Omega_18 of MODEL.md (18) at the end's deployed length",
+            |r: &R| opt(r.summary.spin_rate_final_eq18),
+        ),
+        float(
+            "spin_rate_rel_err",
+            "1",
+            "|Omega - Omega_18| / Omega_18 at the end",
+            |r: &R| opt(r.summary.spin_rate_rel_err),
+        ),
+        float(
+            "angmom_drift_max",
+            "1",
+            "max over samples of |H - H(0) - sum of event jumps| / |H(0)| (absolute, kg*m^2/s, if H(0) = 0)",
+            |r: &R| opt(r.summary.angmom_drift_max),
+        ),
+        float(
+            "angmom_event_jumps",
+            "1",
+            "sum of the angular-momentum jumps at descent events / |H(0)|",
+            |r: &R| opt(r.summary.angmom_event_jumps),
+        ),
+        float(
+            "dv_final_deg",
+            "deg",
+            "angle dv (19) of the chosen node at the end",
+            |r: &R| opt(r.summary.dv_final_deg),
+        ),
+        float(
+            "dv_mean_deg",
+            "deg",
+            "mean dv over the samples with t >= transient",
+            |r: &R| opt(r.summary.dv_mean_deg),
+        ),
+        float(
+            "dv_max_deg",
+            "deg",
+            "largest dv over the samples with t >= transient",
+            |r: &R| opt(r.summary.dv_max_deg),
+        ),
+        float(
+            "dv_amp_max_deg",
+            "deg",
+            "largest |dv - centred moving average over amplitude_window| with t >= transient, where the whole window fits in the run",
+            |r: &R| opt(r.summary.dv_amp_max_deg),
+        ),
+        float(
+            "dv_amp_rel",
+            "1",
+            "dv_amp_max_deg / the moving average at the same sample",
+            |r: &R| opt(r.summary.dv_amp_rel),
+        ),
+        float(
+            "max_offline_max",
+            "m",
+            "largest distance of a descended node from the line y = 0, z = r over the samples",
+            |r: &R| f(r.summary.max_offline_max),
+        ),
+        float("wall_s", "s", "wall time of the run", |r: &R| {
+            f(r.summary.wall_s)
+        }),
+        float(
+            "ns_per_node_step",
+            "ns",
+            "wall time per node per step",
+            |r: &R| f(r.summary.ns_per_node_step),
+        ),
+    ]
+}
+
+/// The columns of `timeseries.parquet`.
+pub fn timeseries_columns() -> Vec<Column<Row>> {
+    vec![
+        float("t", "s", "simulated time", |r: &Row| f(r.t)),
+        Column {
+            name: "step",
+            kind: Kind::Int64,
+            unit: "-",
+            doc: "RK4 steps taken",
+            get: |r: &Row| int(r.step),
+        },
+        float("phi", "rad", "bobbin angle phi", |r: &Row| f(r.phi)),
+        float("deployed_length", "m", "r*phi", |r: &Row| {
+            f(r.deployed_length)
+        }),
+        Column {
+            name: "descended",
+            kind: Kind::Int64,
+            unit: "-",
+            doc: "number of nodes off the bobbin D (free + boundary)",
+            get: |r: &Row| int(r.descended as u64),
+        },
+        float(
+            "spin_rate",
+            "rad/s",
+            "body spin rate Omega (null without a spacecraft)",
+            |r: &Row| opt(r.spin_rate),
+        ),
+        float(
+            "spin_rate_eq18",
+            "rad/s",
+            "Omega_18(r*phi) of MODEL.md (18) (null without a spacecraft)",
+            |r: &Row| opt(r.spin_rate_eq18),
+        ),
+        float(
+            "spin_angle",
+            "rad",
+            "body spin angle psi (null without a spacecraft)",
+            |r: &Row| opt(r.spin_angle),
+        ),
+        float(
+            "torque",
+            "N*m",
+            "torque of the blades on the body (15) (null without a spacecraft)",
+            |r: &Row| opt(r.torque),
+        ),
+        float(
+            "dv_deg",
+            "deg",
+            "angle dv (19) of the chosen node at Q from +X1 (null while that node is on the bobbin)",
+            |r: &Row| opt(r.dv_deg),
+        ),
+        float(
+            "lag_deg",
+            "deg",
+            "signed in-plane lag atan2(-y, x) of the chosen node (null while it is on the bobbin)",
+            |r: &Row| opt(r.lag_deg),
+        ),
+        float(
+            "angmom",
+            "kg*m^2/s",
+            "angular momentum H about the spin axis, inertial (null without a spacecraft)",
+            |r: &Row| opt(r.angmom),
+        ),
+        float(
+            "angmom_drift",
+            "1",
+            "(H - H(0) - sum of event jumps so far) / |H(0)| (null without a spacecraft)",
+            |r: &Row| opt(r.angmom_drift),
+        ),
+        float(
+            "tip_x",
+            "m",
+            "x of node 1 (the tip) in the bobbin frame",
+            |r: &Row| f(r.tip[0]),
+        ),
+        float("tip_y", "m", "y of node 1", |r: &Row| f(r.tip[1])),
+        float("tip_z", "m", "z of node 1", |r: &Row| f(r.tip[2])),
+        float(
+            "boundary_tension",
+            "N",
+            "axial force of the boundary node's link, positive in tension",
+            |r: &Row| f(r.boundary_tension),
+        ),
+        float(
+            "max_offline",
+            "m",
+            "largest distance of a descended node from the line y = 0, z = r",
+            |r: &Row| f(r.max_offline),
+        ),
+    ]
+}
+
+fn schema_of<R>(columns: &[Column<R>]) -> Arc<Schema> {
+    Arc::new(Schema::new(
+        columns
+            .iter()
+            .map(|c| {
+                Field::new(
+                    c.name,
+                    c.kind.data_type(),
+                    !matches!(c.kind, Kind::Utf8 | Kind::Boolean),
+                )
+            })
+            .collect::<Vec<_>>(),
+    ))
+}
+
+fn array_of<R>(column: &Column<R>, rows: &[R]) -> ArrayRef {
+    let cells = rows.iter().map(|r| (column.get)(r));
+    let mismatch = |c: Cell| -> ! {
+        panic!(
+            "column {} declared {:?} but filled with {c:?}",
+            column.name, column.kind
+        )
+    };
+    match column.kind {
+        Kind::Float64 => Arc::new(
+            cells
+                .map(|c| match c {
+                    Cell::F64(v) => v,
+                    other => mismatch(other),
+                })
+                .collect::<Float64Array>(),
+        ),
+        Kind::Int64 => Arc::new(
+            cells
+                .map(|c| match c {
+                    Cell::I64(v) => v,
+                    other => mismatch(other),
+                })
+                .collect::<Int64Array>(),
+        ),
+        Kind::Utf8 => Arc::new(
+            cells
+                .map(|c| match c {
+                    Cell::Str(v) => Some(v),
+                    other => mismatch(other),
+                })
+                .collect::<StringArray>(),
+        ),
+        Kind::Boolean => Arc::new(
+            cells
+                .map(|c| match c {
+                    Cell::Bool(v) => Some(v),
+                    other => mismatch(other),
+                })
+                .collect::<BooleanArray>(),
+        ),
+    }
+}
+
+/// Writes `rows` as one Parquet file at `path` (atomically), zstd-compressed,
+/// with `metadata` key-value pairs plus the tool and model versions.
+pub fn write_table<R>(
+    path: &Path,
+    columns: &[Column<R>],
+    rows: &[R],
+    metadata: Vec<(String, String)>,
+) -> Result<(), OutputError> {
+    let schema = schema_of(columns);
+    let arrays: Vec<ArrayRef> = columns.iter().map(|c| array_of(c, rows)).collect();
+    let batch =
+        RecordBatch::try_new(schema.clone(), arrays).map_err(|source| OutputError::Arrow {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    let mut kv = vec![
+        KeyValue::new(
+            "unspool.version".into(),
+            env!("CARGO_PKG_VERSION").to_string(),
+        ),
+        KeyValue::new("unspool.model_version".into(), MODEL_VERSION.to_string()),
+    ];
+    kv.extend(metadata.into_iter().map(|(k, v)| KeyValue::new(k, v)));
+    let props = WriterProperties::builder()
+        .set_compression(Compression::ZSTD(
+            ZstdLevel::try_new(3).expect("3 is a valid zstd level"),
+        ))
+        .set_key_value_metadata(Some(kv))
+        .build();
+    let pq = |source| OutputError::Parquet {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut file = AtomicFile::create(path)?;
+    let mut writer = ArrowWriter::try_new(file.writer(), schema, Some(props)).map_err(pq)?;
+    writer.write(&batch).map_err(pq)?;
+    writer.close().map_err(pq)?;
+    file.commit()?;
+    Ok(())
+}
+
+/// Writes a run's samples to `path` with its resolved scenario in the metadata.
+pub fn write_timeseries(
+    path: &Path,
+    scenario: &Scenario,
+    run_id: &str,
+    rows: &[Row],
+) -> Result<(), OutputError> {
+    write_table(
+        path,
+        &timeseries_columns(),
+        rows,
+        vec![
+            ("unspool.run_id".into(), run_id.to_string()),
+            ("unspool.scenario".into(), scenario.resolved_toml()),
+        ],
+    )
+}
+
+/// Writes `summary.parquet`; `source` is the scenario file's text and the
+/// overrides that were applied.
+pub fn write_summary(
+    path: &Path,
+    records: &[SummaryRecord],
+    source: &str,
+    overrides: &[String],
+) -> Result<(), OutputError> {
+    write_table(
+        path,
+        &summary_columns(),
+        records,
+        vec![
+            ("unspool.scenario".into(), source.to_string()),
+            ("unspool.overrides".into(), overrides.join("\n")),
+        ],
+    )
+}
+
+/// The documentation of a table's columns as a Markdown table.
+pub fn columns_markdown<R>(columns: &[Column<R>]) -> String {
+    let mut out = String::from("| column | type | unit | meaning |\n|---|---|---|---|\n");
+    for c in columns {
+        out.push_str(&format!(
+            "| `{}` | {} | {} | {} |\n",
+            c.name,
+            c.kind.name(),
+            c.unit,
+            c.doc
+        ));
+    }
+    out
+}

@@ -1,0 +1,562 @@
+//! Scenario files: TOML text → raw form (with `--set` overrides and the
+//! `[sweep]` grid applied) → validated, typed [`Scenario`]s, one per grid point.
+//!
+//! Every failure is a [`ScenarioError`] naming the file, the key and the rule.
+
+pub mod keys;
+pub mod raw;
+
+use std::path::{Path, PathBuf};
+
+use sha2::{Digest, Sha256};
+use toml::{Table, Value};
+
+use crate::cases::default_epsilon;
+use crate::math::Real;
+use crate::model::{Bobbin, BobbinLaw, Boundary, Model, Spacecraft, Thread, VelocityTurn};
+use crate::runner::RunPlan;
+use crate::stability::StabilityBounds;
+use raw::*;
+
+/// The version of the model equations; part of every `run_id`.
+pub const MODEL_VERSION: &str = "unspool-model-1";
+
+/// Why a scenario was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    #[error("{file}: cannot read the scenario: {source}")]
+    Read {
+        file: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{file}: TOML syntax error at line {line}, column {column}: {message}")]
+    Syntax {
+        file: PathBuf,
+        line: usize,
+        column: usize,
+        message: String,
+    },
+    #[error("{file}: {key}: {reason}")]
+    Invalid {
+        file: PathBuf,
+        key: String,
+        reason: String,
+    },
+    #[error("--set {argument}: {reason}")]
+    Override { argument: String, reason: String },
+}
+
+/// How `integrator.step` was given.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StepChoice {
+    /// Picked from the stability bound.
+    Auto,
+    /// Given [s].
+    Seconds(Real),
+}
+
+/// One validated run: the model, the step, the sampling and the metrics settings.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    pub name: String,
+    pub description: String,
+    pub model: Model,
+    pub step_choice: StepChoice,
+    /// The step used [s].
+    pub step: Real,
+    pub allow_unstable: bool,
+    /// Given end time [s], if any.
+    pub end_time: Option<Real>,
+    /// Simulated time between samples [s].
+    pub sample_interval: Real,
+    /// Node whose `Δυ` is reported, 1-based.
+    pub metrics_node: usize,
+    /// Window `W` of the moving average of `Δυ` [s].
+    pub amplitude_window: Real,
+    /// Initial time left out of the `Δυ` statistics [s].
+    pub transient: Real,
+    pub bounds: StabilityBounds,
+    pub plan: RunPlan,
+    /// The swept keys and their values at this grid point.
+    pub sweep_point: Vec<(String, Value)>,
+}
+
+/// A scenario file parsed, with its overrides applied, ready to expand.
+#[derive(Debug, Clone)]
+pub struct ScenarioFile {
+    pub path: PathBuf,
+    base: Table,
+    sweep: Vec<(String, Vec<Value>)>,
+}
+
+fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, column)
+}
+
+/// Sets `path` (dotted) in `table`, creating tables on the way.
+fn set_path(table: &mut Table, path: &str, value: Value) -> Result<(), String> {
+    let mut parts = path.split('.').peekable();
+    let mut current = table;
+    while let Some(part) = parts.next() {
+        if part.is_empty() {
+            return Err(format!("`{path}` is not a key path"));
+        }
+        if parts.peek().is_none() {
+            current.insert(part.to_string(), value);
+            return Ok(());
+        }
+        let entry = current
+            .entry(part.to_string())
+            .or_insert_with(|| Value::Table(Table::new()));
+        current = match entry {
+            Value::Table(t) => t,
+            _ => return Err(format!("`{part}` in `{path}` is a value, not a table")),
+        };
+    }
+    Err(format!("`{path}` is not a key path"))
+}
+
+/// Parses a `--set` value as a TOML value; a bare word is taken as a string.
+fn parse_value(text: &str) -> Value {
+    toml::from_str::<Table>(&format!("v = {text}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| Value::String(text.to_string()))
+}
+
+impl ScenarioFile {
+    /// Reads and parses `path`, then applies `overrides` (`KEY=VALUE`; a key
+    /// `sweep.K` sets the sweep list of `K`).
+    pub fn load(path: &Path, overrides: &[String]) -> Result<ScenarioFile, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
+            file: path.to_path_buf(),
+            source,
+        })?;
+        ScenarioFile::parse(path, &text, overrides)
+    }
+
+    /// Parses scenario `text` (read from `path`) and applies `overrides`.
+    pub fn parse(
+        path: &Path,
+        text: &str,
+        overrides: &[String],
+    ) -> Result<ScenarioFile, ScenarioError> {
+        let mut base: Table = toml::from_str(text).map_err(|e: toml::de::Error| {
+            let (line, column) = e.span().map_or((0, 0), |s| line_column(text, s.start));
+            ScenarioError::Syntax {
+                file: path.to_path_buf(),
+                line,
+                column,
+                message: e.message().trim().to_string(),
+            }
+        })?;
+        let invalid = |key: &str, reason: String| ScenarioError::Invalid {
+            file: path.to_path_buf(),
+            key: key.to_string(),
+            reason,
+        };
+        let mut sweep_table = match base.remove("sweep") {
+            None => Table::new(),
+            Some(Value::Table(t)) => t,
+            Some(_) => return Err(invalid("sweep", "must be a table of key = [values]".into())),
+        };
+        for argument in overrides {
+            let override_error = |reason: String| ScenarioError::Override {
+                argument: argument.clone(),
+                reason,
+            };
+            let (key, value) = argument
+                .split_once('=')
+                .ok_or_else(|| override_error("expected KEY=VALUE".into()))?;
+            let (key, value) = (key.trim(), parse_value(value.trim()));
+            if let Some(swept) = key.strip_prefix("sweep.") {
+                sweep_table.insert(swept.trim_matches('"').to_string(), value);
+            } else {
+                // a key set on the command line is no longer swept
+                sweep_table.remove(key);
+                set_path(&mut base, key, value).map_err(override_error)?;
+            }
+        }
+        let mut sweep = Vec::new();
+        for (key, values) in sweep_table {
+            let sweep_key = format!("sweep.\"{key}\"");
+            if !keys::find(&key).is_some_and(|k| k.sweepable) {
+                return Err(invalid(
+                    &sweep_key,
+                    format!("`{key}` is not a scenario parameter (see `unspool check --keys`)"),
+                ));
+            }
+            let values = match values {
+                Value::Array(v) if !v.is_empty() => v,
+                _ => {
+                    return Err(invalid(
+                        &sweep_key,
+                        "must be a non-empty array of values".into(),
+                    ));
+                }
+            };
+            sweep.push((key, values));
+        }
+        Ok(ScenarioFile {
+            path: path.to_path_buf(),
+            base,
+            sweep,
+        })
+    }
+
+    /// Number of grid points.
+    pub fn grid_size(&self) -> usize {
+        self.sweep.iter().map(|(_, v)| v.len()).product()
+    }
+
+    /// The swept keys, in expansion order (the last varies fastest).
+    pub fn swept_keys(&self) -> impl Iterator<Item = &str> {
+        self.sweep.iter().map(|(k, _)| k.as_str())
+    }
+
+    /// Every grid point, validated, in a deterministic order: the cartesian
+    /// product of the sweep keys in sorted order, the last key varying fastest.
+    /// Fails on the first invalid point.
+    pub fn expand(&self) -> Result<Vec<Scenario>, ScenarioError> {
+        (0..self.grid_size()).map(|i| self.point(i)).collect()
+    }
+
+    fn point(&self, mut index: usize) -> Result<Scenario, ScenarioError> {
+        let mut table = self.base.clone();
+        let mut point = vec![(String::new(), Value::Boolean(false)); self.sweep.len()];
+        for (slot, (key, values)) in self.sweep.iter().enumerate().rev() {
+            let value = values[index % values.len()].clone();
+            index /= values.len();
+            set_path(&mut table, key, value.clone()).map_err(|reason| ScenarioError::Invalid {
+                file: self.path.clone(),
+                key: key.clone(),
+                reason,
+            })?;
+            point[slot] = (key.clone(), value);
+        }
+        let raw: RawScenario = serde_path_to_error::deserialize(table).map_err(
+            |e: serde_path_to_error::Error<toml::de::Error>| {
+                let path = e.path().to_string();
+                let inner = e.into_inner();
+                ScenarioError::Invalid {
+                    file: self.path.clone(),
+                    key: if path == "." {
+                        "(top level)".into()
+                    } else {
+                        path
+                    },
+                    reason: inner.message().trim().to_string(),
+                }
+            },
+        )?;
+        validate(&self.path, raw, point)
+    }
+}
+
+/// Checks of one value: finite and within a range.
+struct Checker<'a> {
+    file: &'a Path,
+}
+
+impl Checker<'_> {
+    fn fail(&self, key: &str, reason: impl Into<String>) -> ScenarioError {
+        ScenarioError::Invalid {
+            file: self.file.to_path_buf(),
+            key: key.to_string(),
+            reason: reason.into(),
+        }
+    }
+
+    fn required<T>(&self, key: &str, v: Option<T>) -> Result<T, ScenarioError> {
+        v.ok_or_else(|| self.fail(key, "is required"))
+    }
+
+    fn finite(&self, key: &str, v: f64) -> Result<f64, ScenarioError> {
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(self.fail(key, format!("must be a finite number, got {v}")))
+        }
+    }
+
+    fn positive(&self, key: &str, v: f64) -> Result<f64, ScenarioError> {
+        let v = self.finite(key, v)?;
+        if v > 0.0 {
+            Ok(v)
+        } else {
+            Err(self.fail(key, format!("must be > 0, got {v}")))
+        }
+    }
+
+    fn non_negative(&self, key: &str, v: f64) -> Result<f64, ScenarioError> {
+        let v = self.finite(key, v)?;
+        if v >= 0.0 {
+            Ok(v)
+        } else {
+            Err(self.fail(key, format!("must be >= 0, got {v}")))
+        }
+    }
+}
+
+fn validate(
+    file: &Path,
+    raw: RawScenario,
+    sweep_point: Vec<(String, Value)>,
+) -> Result<Scenario, ScenarioError> {
+    let ck = Checker { file };
+    let name = raw.name.unwrap_or_else(|| {
+        file.file_stem()
+            .map_or("scenario".into(), |s| s.to_string_lossy().into_owned())
+    });
+    if name.is_empty() || name.contains(['/', '\\']) || name == "." || name == ".." {
+        return Err(ck.fail("name", format!("`{name}` cannot name an output directory")));
+    }
+    let th = ck.required("thread", raw.thread)?;
+    let length = ck.positive("thread.length", ck.required("thread.length", th.length)?)?;
+    let linear_density = ck.positive(
+        "thread.linear_density",
+        ck.required("thread.linear_density", th.linear_density)?,
+    )?;
+    let tip_mass = ck.non_negative("thread.tip_mass", th.tip_mass.unwrap_or(0.0))?;
+    let nodes = ck.required("thread.nodes", th.nodes)?;
+    if !(2..=1_000_000).contains(&nodes) {
+        return Err(ck.fail(
+            "thread.nodes",
+            format!("must be from 2 to 1000000, got {nodes}"),
+        ));
+    }
+    let nodes = nodes as usize;
+    let stiffness = ck.positive(
+        "thread.stiffness",
+        ck.required("thread.stiffness", th.stiffness)?,
+    )?;
+    let damping = ck.non_negative("thread.damping", th.damping.unwrap_or(0.0))?;
+    let epsilon = match th.epsilon {
+        Some(e) => ck.positive("thread.epsilon", e)?,
+        None => default_epsilon(length, nodes),
+    };
+    let bb = ck.required("bobbin", raw.bobbin)?;
+    let radius = ck.positive("bobbin.radius", ck.required("bobbin.radius", bb.radius)?)?;
+    let rate = ck.non_negative("bobbin.rate", ck.required("bobbin.rate", bb.rate)?)?;
+    let spacecraft = match raw.spacecraft {
+        None => None,
+        Some(sc) => {
+            let blades = sc.blades.unwrap_or(2);
+            if !(1..=64).contains(&blades) {
+                return Err(ck.fail(
+                    "spacecraft.blades",
+                    format!("must be from 1 to 64, got {blades}"),
+                ));
+            }
+            Some(Spacecraft {
+                inertia: ck.positive(
+                    "spacecraft.inertia",
+                    ck.required("spacecraft.inertia", sc.inertia)?,
+                )?,
+                spin_rate: ck.finite(
+                    "spacecraft.spin_rate",
+                    ck.required("spacecraft.spin_rate", sc.spin_rate)?,
+                )?,
+                hub_offset: ck.non_negative(
+                    "spacecraft.hub_offset",
+                    ck.required("spacecraft.hub_offset", sc.hub_offset)?,
+                )?,
+                blades: blades as u32,
+            })
+        }
+    };
+    let model = Model::new(
+        Thread {
+            length,
+            linear_density,
+            tip_mass,
+            nodes,
+            stiffness,
+            damping,
+            boundary: match th.boundary.unwrap_or(RawBoundary::Tangent) {
+                RawBoundary::Tangent => Boundary::Tangent,
+                RawBoundary::Chord => Boundary::Chord,
+            },
+            velocity_turn: match th.velocity_turn.unwrap_or(RawVelocityTurn::Follow) {
+                RawVelocityTurn::Follow => VelocityTurn::Follow,
+                RawVelocityTurn::None => VelocityTurn::None,
+            },
+            epsilon,
+        },
+        Bobbin {
+            radius,
+            law: BobbinLaw::Constant { rate },
+        },
+        spacecraft,
+    );
+
+    let run = raw.run.unwrap_or_default();
+    let end_time = run
+        .end_time
+        .map(|t| ck.positive("run.end_time", t))
+        .transpose()?;
+    let full = model.full_deployment_time();
+    let (end, ends_fully_deployed) = match (full, end_time) {
+        (Some(f), Some(e)) if f <= e => (f, true),
+        (_, Some(e)) => (e, false),
+        (Some(f), None) => (f, true),
+        (None, None) => {
+            return Err(ck.fail(
+                "run.end_time",
+                "is required when the bobbin never pays the thread out (bobbin.rate = 0)",
+            ));
+        }
+    };
+
+    let output = raw.output.unwrap_or_default();
+    let sample_interval = ck.positive(
+        "output.sample_interval",
+        output.sample_interval.unwrap_or(0.01),
+    )?;
+    let metrics = raw.metrics.unwrap_or_default();
+    let metrics_node = metrics.node.unwrap_or(1);
+    if metrics_node < 1 || metrics_node as usize > nodes {
+        return Err(ck.fail(
+            "metrics.node",
+            format!("must be a node from 1 to thread.nodes = {nodes}, got {metrics_node}"),
+        ));
+    }
+    let amplitude_window = ck.positive(
+        "metrics.amplitude_window",
+        metrics.amplitude_window.unwrap_or(10.0),
+    )?;
+    let transient = ck.non_negative(
+        "metrics.transient",
+        metrics.transient.unwrap_or(amplitude_window),
+    )?;
+
+    let integrator = raw.integrator.unwrap_or_default();
+    let RawMethod::Rk4 = integrator.method.unwrap_or(RawMethod::Rk4);
+    let allow_unstable = integrator.allow_unstable.unwrap_or(false);
+    let bounds = StabilityBounds::of(&model);
+    let step_choice = match integrator.step.unwrap_or(RawStep::Auto) {
+        RawStep::Auto => StepChoice::Auto,
+        RawStep::Seconds(h) => StepChoice::Seconds(ck.positive("integrator.step", h)?),
+    };
+    let step = match step_choice {
+        StepChoice::Auto => bounds.auto_step(sample_interval),
+        StepChoice::Seconds(h) => {
+            if h > bounds.rk4_step && !allow_unstable {
+                return Err(ck.fail(
+                    "integrator.step",
+                    format!(
+                        "{h:e} s exceeds the RK4 stability bound {:e} s (c = {stiffness:e} N/m, \
+                         d = {damping:e} N*s/m, m_min = {:e} kg); use step = \"auto\", a smaller step, \
+                         or integrator.allow_unstable = true",
+                        bounds.rk4_step, bounds.m_min
+                    ),
+                ));
+            }
+            h
+        }
+    };
+    let sample_every = ((sample_interval / step).round() as u64).max(1);
+    let plan = RunPlan {
+        step,
+        end_time: end,
+        ends_fully_deployed,
+        sample_every,
+    };
+    Ok(Scenario {
+        name,
+        description: raw.description.unwrap_or_default(),
+        model,
+        step_choice,
+        step,
+        allow_unstable,
+        end_time,
+        sample_interval,
+        metrics_node: metrics_node as usize,
+        amplitude_window,
+        transient,
+        bounds,
+        plan,
+        sweep_point,
+    })
+}
+
+impl Scenario {
+    /// The scenario with every value resolved (defaults filled in, the step
+    /// as used), in raw form.
+    pub fn resolved(&self) -> RawScenario {
+        let m = &self.model;
+        let th = &m.thread;
+        let BobbinLaw::Constant { rate } = m.bobbin.law;
+        RawScenario {
+            name: Some(self.name.clone()),
+            description: Some(self.description.clone()),
+            thread: Some(RawThread {
+                length: Some(th.length),
+                linear_density: Some(th.linear_density),
+                tip_mass: Some(th.tip_mass),
+                nodes: Some(th.nodes as i64),
+                stiffness: Some(th.stiffness),
+                damping: Some(th.damping),
+                boundary: Some(match th.boundary {
+                    Boundary::Tangent => RawBoundary::Tangent,
+                    Boundary::Chord => RawBoundary::Chord,
+                }),
+                velocity_turn: Some(match th.velocity_turn {
+                    VelocityTurn::Follow => RawVelocityTurn::Follow,
+                    VelocityTurn::None => RawVelocityTurn::None,
+                }),
+                epsilon: Some(th.epsilon),
+            }),
+            bobbin: Some(RawBobbin {
+                radius: Some(m.bobbin.radius),
+                rate: Some(rate),
+            }),
+            spacecraft: m.spacecraft.as_ref().map(|sc| RawSpacecraft {
+                inertia: Some(sc.inertia),
+                spin_rate: Some(sc.spin_rate),
+                hub_offset: Some(sc.hub_offset),
+                blades: Some(sc.blades as i64),
+            }),
+            integrator: Some(RawIntegrator {
+                method: Some(RawMethod::Rk4),
+                step: Some(RawStep::Seconds(self.step)),
+                allow_unstable: Some(self.allow_unstable),
+            }),
+            run: Some(RawRun {
+                end_time: self.end_time,
+            }),
+            output: Some(RawOutput {
+                sample_interval: Some(self.sample_interval),
+            }),
+            metrics: Some(RawMetrics {
+                node: Some(self.metrics_node as i64),
+                amplitude_window: Some(self.amplitude_window),
+                transient: Some(self.transient),
+            }),
+        }
+    }
+
+    /// The resolved scenario as TOML text (written into every output's metadata).
+    pub fn resolved_toml(&self) -> String {
+        toml::to_string(&self.resolved()).expect("a resolved scenario always serialises")
+    }
+
+    /// A stable id: a hash of the resolved parameters (not the name or
+    /// description) and [`MODEL_VERSION`].
+    pub fn run_id(&self) -> String {
+        let mut params = self.resolved();
+        params.name = None;
+        params.description = None;
+        let text = toml::to_string(&params).expect("a resolved scenario always serialises");
+        let digest = Sha256::new()
+            .chain_update(MODEL_VERSION.as_bytes())
+            .chain_update([0u8])
+            .chain_update(text.as_bytes())
+            .finalize();
+        digest[..6].iter().map(|b| format!("{b:02x}")).collect()
+    }
+}
