@@ -58,3 +58,26 @@ pub fn free_unwind_state(model: &Model, t: Real) -> crate::dynamics::State {
     }
     state
 }
+
+/// A free unwinding with no forces and no spacecraft: `r` = 1 cm, 3.5 rad/s,
+/// thread of `length` [m] in `nodes` nodes, `c` = 1e4 N/m, `d` = 1e−4 N·s/m.
+pub fn free_unwind(length: Real, nodes: usize, boundary: Boundary) -> Model {
+    Model::new(
+        Thread {
+            length,
+            linear_density: 0.000735,
+            tip_mass: 0.0,
+            nodes,
+            stiffness: 1e4,
+            damping: 1e-4,
+            boundary,
+            velocity_turn: VelocityTurn::Follow,
+            epsilon: default_epsilon(length, nodes),
+        },
+        Bobbin {
+            radius: 0.01,
+            law: BobbinLaw::Constant { rate: 3.5 },
+        },
+        None,
+    )
+}

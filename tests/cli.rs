@@ -1,0 +1,395 @@
+//! The binary: bad input is refused with the file, the key and the rule, exit
+//! code 2 and no output; good input writes the documented tables.
+
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use parquet::file::reader::{FileReader, SerializedFileReader};
+
+const SMALL: &str = r#"
+name = "small"
+[thread]
+length = 0.5
+linear_density = 0.000735
+tip_mass = 0.0005
+nodes = 6
+stiffness = 1e3
+damping = 1e-3
+[bobbin]
+radius = 0.01
+rate = 3.5
+[spacecraft]
+inertia = 0.004
+spin_rate = 6.0
+hub_offset = 0.05
+[metrics]
+amplitude_window = 2.0
+"#;
+
+fn unspool(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_unspool"))
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+struct Case {
+    dir: tempfile::TempDir,
+}
+
+impl Case {
+    fn new(scenario: &str) -> Case {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("s.toml"), scenario).unwrap();
+        Case { dir }
+    }
+    fn scenario(&self) -> String {
+        self.dir.path().join("s.toml").display().to_string()
+    }
+    fn out(&self) -> PathBuf {
+        self.dir.path().join("out")
+    }
+    fn run(&self, extra: &[&str]) -> Output {
+        let (s, o) = (self.scenario(), self.out().display().to_string());
+        let mut args = vec![
+            "run",
+            s.as_str(),
+            "--out",
+            o.as_str(),
+            "--progress",
+            "never",
+        ];
+        args.extend_from_slice(extra);
+        unspool(&args)
+    }
+}
+
+/// Runs `scenario` (with `extra` arguments) and checks that it is refused:
+/// exit code 2, no panic, every `needles` in the message, no output written.
+fn refused(scenario: &str, extra: &[&str], needles: &[&str]) {
+    let case = Case::new(scenario);
+    let out = case.run(extra);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "stderr: {stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    if extra.is_empty() {
+        assert!(stderr.contains("s.toml"), "no file named: {stderr}");
+    }
+    for needle in needles {
+        assert!(stderr.contains(needle), "expected `{needle}` in: {stderr}");
+    }
+    assert!(
+        !case.out().exists(),
+        "output was created for a refused scenario"
+    );
+}
+
+fn with(line_from: &str, line_to: &str) -> String {
+    assert!(SMALL.contains(line_from));
+    SMALL.replacen(line_from, line_to, 1)
+}
+
+#[test]
+fn syntax_error_names_line_and_column() {
+    refused(
+        &with("nodes = 6", "nodes = = 6"),
+        &[],
+        &["line 7, column 9"],
+    );
+}
+
+#[test]
+fn unknown_key_is_refused() {
+    refused(
+        &with("stiffness = 1e3", "stifness = 1e3"),
+        &[],
+        &["thread", "unknown field `stifness`"],
+    );
+}
+
+#[test]
+fn unknown_table_is_refused() {
+    refused(
+        &format!("{SMALL}\n[bobin]\nradius = 1.0\n"),
+        &[],
+        &["unknown field `bobin`"],
+    );
+}
+
+#[test]
+fn wrong_type_is_refused() {
+    refused(
+        &with("stiffness = 1e3", "stiffness = \"stiff\""),
+        &[],
+        &["thread.stiffness", "invalid type"],
+    );
+}
+
+#[test]
+fn fractional_node_count_is_refused() {
+    refused(
+        &with("nodes = 6", "nodes = 6.5"),
+        &[],
+        &["thread.nodes", "invalid type"],
+    );
+}
+
+#[test]
+fn non_finite_value_is_refused() {
+    refused(
+        &with("stiffness = 1e3", "stiffness = nan"),
+        &[],
+        &["thread.stiffness", "finite"],
+    );
+    refused(
+        &with("rate = 3.5", "rate = inf"),
+        &[],
+        &["bobbin.rate", "finite"],
+    );
+}
+
+#[test]
+fn fewer_than_two_nodes_is_refused() {
+    refused(
+        &with("nodes = 6", "nodes = 1"),
+        &[],
+        &["thread.nodes", "from 2"],
+    );
+}
+
+#[test]
+fn non_positive_radius_is_refused() {
+    refused(
+        &with("radius = 0.01", "radius = 0.0"),
+        &[],
+        &["bobbin.radius", "> 0"],
+    );
+    refused(
+        &with("radius = 0.01", "radius = -0.01"),
+        &[],
+        &["bobbin.radius", "> 0"],
+    );
+}
+
+#[test]
+fn negative_mass_and_damping_are_refused() {
+    refused(
+        &with("tip_mass = 0.0005", "tip_mass = -0.1"),
+        &[],
+        &["thread.tip_mass", ">= 0"],
+    );
+    refused(
+        &with("linear_density = 0.000735", "linear_density = -1.0"),
+        &[],
+        &["thread.linear_density", "> 0"],
+    );
+    refused(
+        &with("damping = 1e-3", "damping = -1e-3"),
+        &[],
+        &["thread.damping", ">= 0"],
+    );
+    refused(
+        &with("inertia = 0.004", "inertia = 0.0"),
+        &[],
+        &["spacecraft.inertia", "> 0"],
+    );
+}
+
+#[test]
+fn missing_required_key_is_refused() {
+    refused(
+        &with("length = 0.5", ""),
+        &[],
+        &["thread.length", "required"],
+    );
+}
+
+#[test]
+fn sweep_key_that_is_not_a_parameter_is_refused() {
+    refused(
+        &format!("{SMALL}\n[sweep]\n\"thread.dampin\" = [1e-3, 1e-2]\n"),
+        &[],
+        &["thread.dampin", "not a scenario parameter"],
+    );
+    refused(
+        &format!("{SMALL}\n[sweep]\n\"name\" = [\"a\", \"b\"]\n"),
+        &[],
+        &["not a scenario parameter"],
+    );
+    refused(
+        &format!("{SMALL}\n[sweep]\n\"thread.damping\" = []\n"),
+        &[],
+        &["non-empty array"],
+    );
+}
+
+#[test]
+fn invalid_value_in_a_sweep_is_refused_before_anything_runs() {
+    refused(
+        &format!("{SMALL}\n[sweep]\n\"thread.damping\" = [1e-3, -1.0]\n"),
+        &[],
+        &["thread.damping", ">= 0"],
+    );
+}
+
+#[test]
+fn step_above_the_stability_bound_is_refused_with_the_bound() {
+    refused(
+        &format!("{SMALL}\n[integrator]\nstep = 0.01\n"),
+        &[],
+        &["integrator.step", "stability bound", "allow_unstable"],
+    );
+}
+
+#[test]
+fn bad_override_is_refused() {
+    refused(
+        SMALL,
+        &["--set", "thread.nodes"],
+        &["--set thread.nodes", "KEY=VALUE"],
+    );
+    refused(
+        SMALL,
+        &["--set", "thread.nodes=1"],
+        &["thread.nodes", "from 2"],
+    );
+    refused(
+        SMALL,
+        &["--set", "thread.colour=red"],
+        &["unknown field `colour`"],
+    );
+}
+
+#[test]
+fn missing_file_is_refused() {
+    let out = unspool(&["run", "/nonexistent/s.toml", "--out", "/nonexistent/out"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/s.toml"));
+}
+
+fn reader(path: &Path) -> SerializedFileReader<File> {
+    SerializedFileReader::new(File::open(path).unwrap()).unwrap()
+}
+
+fn metadata(reader: &SerializedFileReader<File>, key: &str) -> Option<String> {
+    reader
+        .metadata()
+        .file_metadata()
+        .key_value_metadata()?
+        .iter()
+        .find(|kv| kv.key == key)
+        .and_then(|kv| kv.value.clone())
+}
+
+fn column_names(reader: &SerializedFileReader<File>) -> Vec<String> {
+    reader
+        .metadata()
+        .file_metadata()
+        .schema_descr()
+        .columns()
+        .iter()
+        .map(|c| c.name().to_string())
+        .collect()
+}
+
+#[test]
+fn a_run_writes_the_documented_tables_with_metadata() {
+    let case = Case::new(&format!(
+        "{SMALL}\n[sweep]\n\"thread.damping\" = [1e-3, 1e-2]\n"
+    ));
+    let out = case.run(&[]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary = reader(&case.out().join("summary.parquet"));
+    assert_eq!(summary.metadata().file_metadata().num_rows(), 2);
+    let documented: Vec<String> = unspool::output::tables::summary_columns()
+        .iter()
+        .map(|c| c.name.to_string())
+        .collect();
+    assert_eq!(column_names(&summary), documented);
+    assert!(
+        metadata(&summary, "unspool.scenario")
+            .unwrap()
+            .contains("[sweep]")
+    );
+    let runs: Vec<PathBuf> = std::fs::read_dir(case.out().join("runs"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert_eq!(runs.len(), 2);
+    for run in runs {
+        let ts = reader(&run.join("timeseries.parquet"));
+        let documented: Vec<String> = unspool::output::tables::timeseries_columns()
+            .iter()
+            .map(|c| c.name.to_string())
+            .collect();
+        assert_eq!(column_names(&ts), documented);
+        // full deployment at 0.5/(0.01·3.5) = 14.29 s: t = 0, every 0.01 s, and the end
+        let rows = ts.metadata().file_metadata().num_rows();
+        assert_eq!(
+            rows,
+            1 + (0.5f64 / (0.01 * 3.5) / 0.01).floor() as i64 + 1,
+            "samples"
+        );
+        let resolved = metadata(&ts, "unspool.scenario").unwrap();
+        assert!(resolved.contains("stiffness = 1000.0"), "{resolved}");
+        assert_eq!(
+            metadata(&ts, "unspool.version").as_deref(),
+            Some(env!("CARGO_PKG_VERSION"))
+        );
+        let run_id = run.file_name().unwrap().to_string_lossy().to_string();
+        assert_eq!(metadata(&ts, "unspool.run_id"), Some(run_id));
+    }
+    // nothing left under a temporary name
+    assert_eq!(unspool::output::remove_partials(&case.out()).unwrap(), 0);
+}
+
+#[test]
+fn a_forced_divergence_is_recorded_and_exits_3() {
+    let case = Case::new(&format!(
+        "{SMALL}\n[integrator]\nstep = 0.002\nallow_unstable = true\n"
+    ));
+    let out = case.run(&[]);
+    assert_eq!(
+        out.status.code(),
+        Some(3),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("diverged"), "{stdout}");
+    let summary = reader(&case.out().join("summary.parquet"));
+    let row = summary.get_row_iter(None).unwrap().next().unwrap().unwrap();
+    let text = row.to_string();
+    assert!(text.contains("status: \"diverged\""), "{text}");
+    assert!(
+        text.contains("non-finite") && text.contains("node"),
+        "{text}"
+    );
+}
+
+#[test]
+fn run_ids_are_stable_and_depend_on_parameters_only() {
+    let a = Case::new(SMALL);
+    let b = Case::new(&SMALL.replace("name = \"small\"", "name = \"renamed\""));
+    let c = Case::new(&with("damping = 1e-3", "damping = 2e-3"));
+    let id = |case: &Case| {
+        let out = unspool(&["check", &case.scenario()]);
+        assert!(out.status.success());
+        let text = String::from_utf8_lossy(&out.stdout).to_string();
+        let mut lines = text.lines().skip_while(|l| !l.starts_with("run_id"));
+        lines
+            .nth(1)
+            .unwrap()
+            .split_whitespace()
+            .next()
+            .unwrap()
+            .to_string()
+    };
+    assert_eq!(id(&a), id(&b));
+    assert_ne!(id(&a), id(&c));
+}

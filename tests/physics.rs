@@ -1,0 +1,410 @@
+//! Physics checks: exact solutions, invariants, convergence order and the
+//! paper's results, each with its tolerance derived (not copied from output).
+
+use std::sync::atomic::AtomicBool;
+
+use unspool::cases;
+use unspool::dynamics::State;
+use unspool::math::{Real, Vec3};
+use unspool::model::{Bobbin, BobbinLaw, Boundary, Model, Spacecraft, Thread, VelocityTurn};
+use unspool::runner::{Observer, ObserverError, Outcome, RunPlan, Sample, Simulation, Termination};
+use unspool::stability::StabilityBounds;
+
+const EPS: Real = Real::EPSILON;
+
+/// Runs `model` from t = 0 to full deployment at the auto step, calling
+/// `observe` at every `sample_every`-th step.
+fn run_full(model: &Model, sample_every: u64, observer: &mut dyn Observer) -> (Outcome, Real) {
+    let h = StabilityBounds::of(model).auto_step(0.01);
+    let plan = RunPlan {
+        step: h,
+        end_time: model.full_deployment_time().unwrap(),
+        ends_fully_deployed: true,
+        sample_every,
+    };
+    let outcome = Simulation::new(model, 0).run(&plan, &mut [observer], &AtomicBool::new(false));
+    (outcome, h)
+}
+
+struct FnObserver<F: FnMut(&Sample<'_>)>(F);
+impl<F: FnMut(&Sample<'_>)> Observer for FnObserver<F> {
+    fn on_sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
+        (self.0)(s);
+        Ok(())
+    }
+}
+
+/// Largest deviations (x, y, z) of the descended nodes from the exact free
+/// unwinding `x = r·(φ − (i−1)·Δφ), y = 0, z = r` over every step.
+fn free_unwind_deviation(model: &Model) -> (Outcome, Real, [Real; 3]) {
+    let r = model.bobbin.radius;
+    let mut worst = [0.0 as Real; 3];
+    let (outcome, h) = run_full(
+        model,
+        1,
+        &mut FnObserver(|s: &Sample<'_>| {
+            for i in 0..s.descended {
+                let p = s.state.pos[i];
+                let exact_x = r * (s.phi - model.descent_angle(i));
+                worst[0] = worst[0].max((p.x - exact_x).abs());
+                worst[1] = worst[1].max(p.y.abs());
+                worst[2] = worst[2].max((p.z - r).abs());
+            }
+        }),
+    );
+    (outcome, h, worst)
+}
+
+#[test]
+fn free_unwinding_with_the_tangent_boundary_is_the_exact_solution() {
+    // 30 nodes, Δφ = 0.69 rad: 29 descents, none on a step boundary.
+    let model = cases::free_unwind(0.2, 30, Boundary::Tangent);
+    let (outcome, h, [dx, dy, dz]) = free_unwind_deviation(&model);
+    assert_eq!(outcome.termination, Termination::FullyDeployed);
+    assert_eq!(outcome.descents, 28);
+    let r = model.bobbin.radius;
+    let overshoot = model.bobbin.law.max_rate() * h; // angle a node can pass Q by within one step
+    // Groups are frozen during a step, so a node leaves up to `overshoot` past
+    // Q on the circle: z is then r·cos δ (off by r(1 − cos δ) ≤ r·δ²/2) and x is
+    // r·sin δ instead of r·δ (off by ≤ r·δ³/6). Its velocity is turned to the
+    // exact (r·φ̇, 0, 0), its link to Q is at rest to O(δ³), so nothing grows
+    // from there. On top: round-off of positions of size L over the run.
+    let round_off = 64.0 * EPS * (model.thread.length + r);
+    assert!(
+        dz <= r * (1.0 - overshoot.cos()) + round_off,
+        "z off the line by {dz:e} m"
+    );
+    assert!(
+        dx <= r * overshoot.powi(3) / 6.0 + round_off,
+        "x off the exact position by {dx:e} m"
+    );
+    // no term of this scene has a y component
+    assert_eq!(dy, 0.0);
+}
+
+#[test]
+fn free_unwinding_with_the_chord_boundary_leaves_the_line() {
+    let model = cases::free_unwind(0.2, 30, Boundary::Chord);
+    let (outcome, _, [dx, _, dz]) = free_unwind_deviation(&model);
+    assert_eq!(outcome.termination, Termination::FullyDeployed);
+    let r = model.bobbin.radius;
+    // Fig. III.3: the chord link is compressed (chord < arc) and kicks the
+    // nodes along Z by a visible fraction of r.
+    assert!(
+        dz > 0.5 * r,
+        "chord boundary stayed within {dz:e} m of the line"
+    );
+    assert!(dx > 0.5 * r);
+}
+
+#[test]
+fn nodes_on_the_bobbin_stay_on_the_circle_at_their_angle() {
+    // Δφ = 333 rad: nodes 2 and 3 ride the bobbin for 53 turns, ~4e6 steps.
+    let model = Model::new(
+        Thread {
+            length: 10.0,
+            linear_density: 0.000735,
+            tip_mass: 0.0,
+            nodes: 3,
+            stiffness: 1e6,
+            damping: 0.0,
+            boundary: Boundary::Tangent,
+            velocity_turn: VelocityTurn::Follow,
+            epsilon: 1e-9,
+        },
+        Bobbin {
+            radius: 0.01,
+            law: BobbinLaw::Constant { rate: 3.5 },
+        },
+        None,
+    );
+    let h = StabilityBounds::of(&model).auto_step(0.01);
+    let end = 0.999 * model.full_deployment_time().unwrap();
+    let steps = (end / h) as u64;
+    let mut sim = Simulation::new(&model, 0);
+    let (mut worst_position, mut worst_radius, mut worst_angle) =
+        (0.0 as Real, 0.0 as Real, 0.0 as Real);
+    for k in 1..=steps {
+        sim.step_to(k as Real * h);
+        if k % 1000 == 0 || k == steps {
+            for i in sim.descended()..model.nodes() {
+                let (exact, _) = model.on_bobbin(i, sim.time());
+                let p = sim.state().pos[i];
+                worst_position = worst_position.max((p - exact).norm());
+                worst_radius = worst_radius.max((p.x.hypot(p.z) - 0.01).abs());
+                let angle = p.x.atan2(p.z);
+                let exact_angle = exact.x.atan2(exact.z);
+                worst_angle = worst_angle.max((angle - exact_angle).abs());
+            }
+        }
+    }
+    assert_eq!(sim.descended(), 2, "node 2 must still be on the bobbin");
+    // RK4 on ẍ = a(t) (the on-bobbin equations depend on t only) has a local
+    // error of O(r·(ωh)⁵); with ωh = 2.4e-4 that is 1e-20 m a step, 1e-14 m
+    // over the run. What is left is one rounding of |x| ≈ r per step and
+    // component at most: N·ε·r.
+    let bound = steps as Real * EPS * 0.01;
+    assert!(worst_position <= bound, "{worst_position:e} > {bound:e}");
+    assert!(worst_radius <= bound);
+    assert!(worst_angle <= bound / 0.01);
+}
+
+/// A reduced spinning case with soft links (c = 10 N/m) so that the slow
+/// motion, not round-off, sets the error at stable steps; d damps the axial
+/// modes excited by the descents.
+fn soft_heliogyro() -> Model {
+    Model::new(
+        Thread {
+            length: 1.0,
+            linear_density: 0.000735,
+            tip_mass: 0.0005,
+            nodes: 6,
+            stiffness: 10.0,
+            damping: 1e-3,
+            boundary: Boundary::Tangent,
+            velocity_turn: VelocityTurn::Follow,
+            epsilon: 1e-10,
+        },
+        Bobbin {
+            radius: 0.01,
+            law: BobbinLaw::Constant { rate: 3.5 },
+        },
+        Some(Spacecraft {
+            inertia: 0.004,
+            spin_rate: 6.0,
+            hub_offset: 0.05,
+            blades: 2,
+        }),
+    )
+}
+
+fn advance(model: &Model, t0: Real, state: &State, t1: Real, steps: u64) -> State {
+    let mut sim = Simulation::from_state(model, t0, state.clone(), 0);
+    let descended = sim.descended();
+    for k in 1..=steps {
+        sim.step_to(if k == steps {
+            t1
+        } else {
+            t0 + (t1 - t0) * k as Real / steps as Real
+        });
+    }
+    assert_eq!(
+        sim.descended(),
+        descended,
+        "the stretch must hold no descent event"
+    );
+    sim.state().clone()
+}
+
+fn distance(a: &State, b: &State) -> Real {
+    let nodes = a
+        .pos
+        .iter()
+        .zip(&b.pos)
+        .chain(a.vel.iter().zip(&b.vel))
+        .map(|(p, q)| (p - q).norm());
+    let body = [
+        (a.spin_rate - b.spin_rate).abs(),
+        (a.spin_angle - b.spin_angle).abs(),
+    ];
+    // NaN-aware maximum: a NaN anywhere makes the distance NaN
+    nodes.chain(body).fold(0.0, |m: Real, e| {
+        if m.is_nan() || e.is_nan() {
+            Real::NAN
+        } else {
+            m.max(e)
+        }
+    })
+}
+
+#[test]
+fn rk4_error_falls_sixteen_fold_per_halving_on_a_smooth_stretch() {
+    let model = soft_heliogyro();
+    // From 1.3 node spacings (two nodes off, one free) over 1 s: the next
+    // descent is at 2 spacings = 11.4 s.
+    let t0 = 1.3 * model.delta_phi / 3.5;
+    let t1 = t0 + 1.0;
+    let bound = StabilityBounds::of(&model).rk4_step;
+    let warm_steps = (t0 / (0.2 * bound)).ceil() as u64;
+    let mut sim = Simulation::new(&model, 0);
+    for k in 1..=warm_steps {
+        sim.step_to(t0 * k as Real / warm_steps as Real);
+    }
+    let start = sim.state().clone();
+    let reference = advance(&model, t0, &start, t1, 1 << 18);
+    // h from 0.09 to 0.022 of the stability bound (ω_max·h from 0.25 to 0.06:
+    // the asymptotic range for the axial modes too); errors 2e-8 … 7e-11, far
+    // above the round-off floor (~1e-13) and the reference's own error.
+    let errors: Vec<Real> = (11..=13)
+        .map(|k| distance(&advance(&model, t0, &start, t1, 1 << k), &reference))
+        .collect();
+    assert!(1.0 / (1u64 << 11) as Real <= 0.1 * bound);
+    for pair in errors.windows(2) {
+        let order = (pair[0] / pair[1]).log2();
+        assert!(
+            (order - 4.0).abs() <= 0.15,
+            "observed order {order}; errors {errors:?}"
+        );
+    }
+}
+
+#[test]
+fn angular_momentum_is_conserved_between_events_and_omega_follows_eq18() {
+    // The paper's case with c lowered to 1e5 N/m (Fig. IV.4 legitimises it).
+    let model = cases::paper_heliogyro(20, 1e5, 1e-3);
+    let (mut drift, mut rel18) = (0.0 as Real, 0.0 as Real);
+    let (outcome, _) = run_full(
+        &model,
+        100,
+        &mut FnObserver(|s: &Sample<'_>| {
+            let spin = s.diagnostics.spin.unwrap();
+            let am = spin.angular_momentum;
+            drift = drift.max((am.drift() / am.initial).abs());
+            rel18 = rel18.max((spin.spin_rate / spin.spin_rate_eq18 - 1.0).abs());
+        }),
+    );
+    assert_eq!(outcome.termination, Termination::FullyDeployed);
+    let steps = outcome.steps as Real;
+    // Between events H changes only by RK4's truncation (the step is 0.8 of
+    // the bound of the axial modes, which hold almost no energy) and by
+    // rounding, which walks like √N·ε. Allow 100× that walk.
+    let bound = 100.0 * steps.sqrt() * EPS;
+    assert!(drift <= bound, "H drift {drift:e} > {bound:e}");
+    // The events themselves add H: a node joins at ρ = (L0, 0, r) with Ω·L0²
+    // per unit mass, and the velocity turn adds the rest.
+    let am = outcome.angular_momentum.unwrap();
+    let jumps = am.event_jumps / am.initial;
+    assert!(jumps > 0.0 && jumps < 3e-3, "event jumps {jumps:e}");
+    // (18) takes H(0) for a rigid, straight, continuous blade. The run's H
+    // grows by the jumps (0.14 %), its lumped masses carry ~0.1 % more inertia
+    // than the continuous blade (trapezoidal rule over 19 links), and the
+    // blade trails by ~13°: together a few 0.1 %; 0.5 % bounds them.
+    assert!(rel18 <= 5e-3, "Omega deviates from (18) by {rel18:e}");
+    let final_rel = (am.current - am.initial - am.event_jumps).abs() / am.initial;
+    assert!(final_rel <= bound);
+}
+
+fn mean_tip_angle(model: &Model) -> (Real, Real) {
+    let mut angles = Vec::new();
+    let (outcome, _) = run_full(
+        model,
+        2_000,
+        &mut FnObserver(|s: &Sample<'_>| {
+            angles.push((s.t, s.diagnostics.dv.unwrap().to_degrees()))
+        }),
+    );
+    assert_eq!(outcome.termination, Termination::FullyDeployed);
+    let stats = unspool::metrics::angle_stats(&angles, 10.0, 10.0);
+    (stats.mean.unwrap(), stats.amplitude_rel.unwrap())
+}
+
+#[test]
+fn tip_angle_barely_depends_on_damping_and_node_count() {
+    // Figs. IV.3 / IV.4 on the reduced case (c = 1e5 N/m): the mean Δυ after
+    // the transient moves by less than 2 % for d over six decades and for n 20 → 40.
+    let base = mean_tip_angle(&cases::paper_heliogyro(20, 1e5, 1e-3));
+    let soft = mean_tip_angle(&cases::paper_heliogyro(20, 1e5, 1e-6));
+    let hard = mean_tip_angle(&cases::paper_heliogyro(20, 1e5, 1.0));
+    let finer = mean_tip_angle(&cases::paper_heliogyro(40, 1e5, 1e-3));
+    for (label, (mean, _)) in [("d = 1e-6", soft), ("d = 1", hard), ("n = 40", finer)] {
+        let change = (mean / base.0 - 1.0).abs();
+        assert!(
+            change < 0.02,
+            "{label}: mean dv {mean} vs {} ({change:e})",
+            base.0
+        );
+    }
+    // a steady angle with small oscillations (under 5 % of the mean), smaller with more nodes
+    assert!(base.0 > 1.0, "the blade must trail");
+    assert!(
+        base.1 < 0.05 && finer.1 < base.1,
+        "amplitudes {} (n = 20), {} (n = 40)",
+        base.1,
+        finer.1
+    );
+}
+
+#[test]
+fn a_step_above_the_bound_diverges_and_is_reported_with_time_and_node() {
+    let model = cases::paper_heliogyro(20, 1e5, 1e-3);
+    let bound = StabilityBounds::of(&model).rk4_step;
+    let plan = RunPlan {
+        step: 1.5 * bound,
+        end_time: 20.0,
+        ends_fully_deployed: false,
+        sample_every: 100,
+    };
+    let mut finite = true;
+    let outcome = Simulation::new(&model, 0).run(
+        &plan,
+        &mut [&mut FnObserver(|s: &Sample<'_>| {
+            finite &= s.state.first_non_finite().is_none();
+        })],
+        &AtomicBool::new(false),
+    );
+    match outcome.termination {
+        Termination::Diverged {
+            t,
+            node: Some(node),
+        } => {
+            assert!(t > 0.0 && t < 20.0);
+            assert!((1..=20).contains(&node));
+        }
+        other => panic!("expected a divergence, got {other:?}"),
+    }
+    assert!(finite, "a non-finite state reached an observer");
+}
+
+#[test]
+fn auto_step_runs_stay_finite_at_the_corners() {
+    // Stiff, soft, heavily damped, a heavy tip, a light body, many nodes per
+    // turn and few: each run for 2 s at the auto step must complete finite.
+    let corners: Vec<(&str, Model)> = vec![
+        ("stiff c = 1e9", cases::paper_heliogyro(5, 1e9, 0.0)),
+        ("soft c = 1e2", cases::paper_heliogyro(20, 1e2, 0.0)),
+        ("damped d = 10", cases::paper_heliogyro(20, 1e5, 10.0)),
+        ("n = 2", cases::paper_heliogyro(2, 1e6, 1e-3)),
+        (
+            "many nodes per turn",
+            cases::free_unwind(0.05, 400, Boundary::Tangent),
+        ),
+        ("chord", cases::free_unwind(0.2, 30, Boundary::Chord)),
+        ("light body", {
+            let mut m = cases::paper_heliogyro(20, 1e5, 1e-3);
+            m.spacecraft.as_mut().unwrap().inertia = 1e-7;
+            m
+        }),
+        ("fast spin", {
+            let mut m = cases::paper_heliogyro(20, 1e5, 1e-3);
+            m.spacecraft.as_mut().unwrap().spin_rate = 600.0;
+            m
+        }),
+    ];
+    for (label, model) in corners {
+        let h = StabilityBounds::of(&model).auto_step(0.01);
+        let end = model.full_deployment_time().unwrap().min(2.0);
+        let plan = RunPlan {
+            step: h,
+            end_time: end,
+            ends_fully_deployed: false,
+            sample_every: 1000,
+        };
+        let mut largest = 0.0 as Real;
+        let outcome = Simulation::new(&model, 0).run(
+            &plan,
+            &mut [&mut FnObserver(|s: &Sample<'_>| {
+                largest = largest.max(s.state.vel.iter().map(Vec3::norm).fold(0.0, Real::max));
+            })],
+            &AtomicBool::new(false),
+        );
+        assert!(
+            matches!(
+                outcome.termination,
+                Termination::EndTime | Termination::FullyDeployed
+            ),
+            "{label}: {:?}",
+            outcome.termination
+        );
+        assert!(largest.is_finite(), "{label}");
+    }
+}
