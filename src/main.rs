@@ -129,7 +129,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             print!(
                 "{}",
                 match what {
-                    KeysArg::Scenario => keys_markdown(),
+                    KeysArg::Scenario => keys::markdown(),
                     KeysArg::Summary => columns_markdown(&summary_columns()),
                     KeysArg::Timeseries => columns_markdown(&timeseries_columns()),
                 }
@@ -166,17 +166,6 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::Success)
         }
     }
-}
-
-fn keys_markdown() -> String {
-    let mut out = String::from("| key | unit | default | meaning |\n|---|---|---|---|\n");
-    for k in keys::KEYS {
-        out.push_str(&format!(
-            "| `{}` | {} | {} | {} |\n",
-            k.path, k.unit, k.default, k.doc
-        ));
-    }
-    out
 }
 
 fn load(path: &Path, set: &[String]) -> anyhow::Result<(ScenarioFile, Vec<Scenario>)> {

@@ -180,10 +180,12 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<Vec<SummaryRecord
     let total = sweep.scenarios.len();
     let done = std::sync::atomic::AtomicUsize::new(0);
     let mut results: Vec<(usize, Summary)> = pool.install(|| {
+        // par_bridge hands the runs out one at a time in `order`, so the
+        // longest start first (a split range would start one worker mid-list).
         order
-            .par_iter()
-            .with_max_len(1)
-            .map(|&i| {
+            .into_iter()
+            .par_bridge()
+            .map(|i| {
                 let scenario = &sweep.scenarios[i];
                 let summary = run_one(scenario, &run_ids[i], sweep.out_dir, &bar, stop);
                 let finished = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;

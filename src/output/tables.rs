@@ -632,13 +632,9 @@ pub fn write_summary(
 pub fn columns_markdown<R>(columns: &[Column<R>]) -> String {
     let mut out = String::from("| column | type | unit | meaning |\n|---|---|---|---|\n");
     for c in columns {
-        out.push_str(&format!(
-            "| `{}` | {} | {} | {} |\n",
-            c.name,
-            c.kind.name(),
-            c.unit,
-            c.doc
-        ));
+        let (name, kind, unit) = (c.name, c.kind.name(), c.unit);
+        let doc = c.doc.replace('|', "\\|");
+        out.push_str(&format!("| `{name}` | {kind} | {unit} | {doc} |\n"));
     }
     out
 }

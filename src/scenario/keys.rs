@@ -167,6 +167,19 @@ pub fn find(path: &str) -> Option<&'static Key> {
     KEYS.iter().find(|k| k.path == path)
 }
 
+/// The keys as a Markdown table.
+pub fn markdown() -> String {
+    let mut out = String::from("| key | unit | default | meaning |\n|---|---|---|---|\n");
+    for k in KEYS {
+        let swept = if k.sweepable { "" } else { " (not sweepable)" };
+        out.push_str(&format!(
+            "| `{}` | {} | {} | {}{swept} |\n",
+            k.path, k.unit, k.default, k.doc
+        ));
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,0 +1,59 @@
+//! The documentation under `schemas/` is the code's own declaration of the
+//! scenario keys and the Parquet columns; this test fails when they drift.
+//! `UNSPOOL_UPDATE_SCHEMAS=1 cargo test --release --test schemas` rewrites them.
+
+use unspool::output::tables::{columns_markdown, summary_columns, timeseries_columns};
+use unspool::scenario::keys;
+
+fn check(file: &str, heading: &str, table: String) {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("schemas")
+        .join(file);
+    let expected = format!("{heading}\n\n{table}");
+    if std::env::var_os("UNSPOOL_UPDATE_SCHEMAS").is_some() {
+        std::fs::write(&path, &expected).unwrap();
+    }
+    let committed = std::fs::read_to_string(&path).unwrap_or_default();
+    assert_eq!(
+        committed,
+        expected,
+        "{} is out of date: rerun with UNSPOOL_UPDATE_SCHEMAS=1",
+        path.display()
+    );
+}
+
+#[test]
+fn scenario_keys_are_documented() {
+    check(
+        "scenario.md",
+        "# Scenario file keys\n\nA scenario is a TOML file with these keys (`unspool keys scenario` prints this table).\n\
+         A `[sweep]` table maps quoted key paths to lists, e.g. `\"thread.damping\" = [1e-6, 1.0]`: the runs are\n\
+         the cartesian product, keys in sorted order, the last varying fastest. `--set KEY=VALUE` overrides a key\n\
+         (a value that is not TOML is taken as a string); `--set 'sweep.KEY=[...]'` sets a sweep list.",
+        keys::markdown(),
+    );
+}
+
+#[test]
+fn summary_columns_are_documented() {
+    check(
+        "summary.md",
+        "# `summary.parquet`\n\nOne row per run, in grid order (`unspool keys summary` prints this table). Float columns are\n\
+         nullable: null where a quantity does not apply (no spacecraft) or the run did not complete.\n\
+         Key-value metadata: `unspool.version`, `unspool.model_version`, `unspool.scenario` (the scenario file's\n\
+         text), `unspool.overrides` (the `--set` arguments, one per line).",
+        columns_markdown(&summary_columns()),
+    );
+}
+
+#[test]
+fn timeseries_columns_are_documented() {
+    check(
+        "timeseries.md",
+        "# `runs/<run_id>/timeseries.parquet`\n\nOne row per sample: t = 0, every `output.sample_interval`, and the last state\n\
+         (`unspool keys timeseries` prints this table). Positions are in the bobbin (body) frame of MODEL.md §2.\n\
+         Key-value metadata: `unspool.version`, `unspool.model_version`, `unspool.run_id`, `unspool.scenario`\n\
+         (the resolved scenario as TOML: running it reproduces the run).",
+        columns_markdown(&timeseries_columns()),
+    );
+}
