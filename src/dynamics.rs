@@ -117,10 +117,11 @@ fn link(
     let (stiffness, damping) = (thread.stiffness, thread.damping);
     let dr = rb - ra;
     let length = dr.norm();
+    // one division per link: the reciprocal, then three products
     let direction = if length < degenerate.length {
         degenerate.direction
     } else {
-        dr / length
+        dr * length.recip()
     };
     let tension = stiffness * (length - rest_length) + damping * (vb - va).dot(&direction);
     (direction * tension, tension)
