@@ -399,94 +399,113 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
 }
 
 /// The columns of `timeseries.parquet`.
-pub fn timeseries_columns() -> Vec<Column<Row>> {
+/// A sample of a run as written to `timeseries.parquet`.
+pub struct Sampled<'a> {
+    pub run_id: &'a str,
+    pub row: &'a Row,
+}
+
+pub fn timeseries_columns<'a>() -> Vec<Column<Sampled<'a>>> {
     vec![
-        float("t", "s", "simulated time", |r: &Row| f(r.t)),
+        Column {
+            name: "run_id",
+            kind: Kind::Utf8,
+            unit: "-",
+            doc: "the run (as in summary.parquet), for joins over a directory of runs",
+            get: |s: &Sampled<'_>| Cell::Str(s.run_id.to_string()),
+        },
+        float("t", "s", "simulated time", |s: &Sampled<'_>| f(s.row.t)),
         Column {
             name: "step",
             kind: Kind::Int64,
             unit: "-",
             doc: "RK4 steps taken",
-            get: |r: &Row| int(r.step),
+            get: |s: &Sampled<'_>| int(s.row.step),
         },
-        float("phi", "rad", "bobbin angle phi", |r: &Row| f(r.phi)),
-        float("deployed_length", "m", "r*phi", |r: &Row| {
-            f(r.deployed_length)
+        float("phi", "rad", "bobbin angle phi", |s: &Sampled<'_>| {
+            f(s.row.phi)
+        }),
+        float("deployed_length", "m", "r*phi", |s: &Sampled<'_>| {
+            f(s.row.deployed_length)
         }),
         Column {
             name: "descended",
             kind: Kind::Int64,
             unit: "-",
             doc: "number of nodes off the bobbin D (free + boundary)",
-            get: |r: &Row| int(r.descended as u64),
+            get: |s: &Sampled<'_>| int(s.row.descended as u64),
         },
         float(
             "spin_rate",
             "rad/s",
             "body spin rate Omega (null without a spacecraft)",
-            |r: &Row| opt(r.spin_rate),
+            |s: &Sampled<'_>| opt(s.row.spin_rate),
         ),
         float(
             "spin_rate_eq18",
             "rad/s",
             "Omega_18(r*phi) of MODEL.md (18) (null without a spacecraft)",
-            |r: &Row| opt(r.spin_rate_eq18),
+            |s: &Sampled<'_>| opt(s.row.spin_rate_eq18),
         ),
         float(
             "spin_angle",
             "rad",
             "body spin angle psi (null without a spacecraft)",
-            |r: &Row| opt(r.spin_angle),
+            |s: &Sampled<'_>| opt(s.row.spin_angle),
         ),
         float(
             "torque",
             "N*m",
             "torque of the blades on the body (15) (null without a spacecraft)",
-            |r: &Row| opt(r.torque),
+            |s: &Sampled<'_>| opt(s.row.torque),
         ),
         float(
             "dv_deg",
             "deg",
             "angle dv (19) of the chosen node at Q from +X1 (null while that node is on the bobbin)",
-            |r: &Row| opt(r.dv_deg),
+            |s: &Sampled<'_>| opt(s.row.dv_deg),
         ),
         float(
             "lag_deg",
             "deg",
             "signed in-plane lag atan2(-y, x) of the chosen node (null while it is on the bobbin)",
-            |r: &Row| opt(r.lag_deg),
+            |s: &Sampled<'_>| opt(s.row.lag_deg),
         ),
         float(
             "angmom",
             "kg*m^2/s",
             "angular momentum H about the spin axis, inertial (null without a spacecraft)",
-            |r: &Row| opt(r.angmom),
+            |s: &Sampled<'_>| opt(s.row.angmom),
         ),
         float(
             "angmom_drift",
             "1",
             "(H - H(0) - sum of event jumps so far) / |H(0)| (null without a spacecraft)",
-            |r: &Row| opt(r.angmom_drift),
+            |s: &Sampled<'_>| opt(s.row.angmom_drift),
         ),
         float(
             "tip_x",
             "m",
             "x of node 1 (the tip) in the bobbin frame",
-            |r: &Row| f(r.tip[0]),
+            |s: &Sampled<'_>| f(s.row.tip[0]),
         ),
-        float("tip_y", "m", "y of node 1", |r: &Row| f(r.tip[1])),
-        float("tip_z", "m", "z of node 1", |r: &Row| f(r.tip[2])),
+        float("tip_y", "m", "y of node 1", |s: &Sampled<'_>| {
+            f(s.row.tip[1])
+        }),
+        float("tip_z", "m", "z of node 1", |s: &Sampled<'_>| {
+            f(s.row.tip[2])
+        }),
         float(
             "boundary_tension",
             "N",
             "axial force of the boundary node's link, positive in tension",
-            |r: &Row| f(r.boundary_tension),
+            |s: &Sampled<'_>| f(s.row.boundary_tension),
         ),
         float(
             "max_offline",
             "m",
             "largest distance of a descended node from the line y = 0, z = r",
-            |r: &Row| f(r.max_offline),
+            |s: &Sampled<'_>| f(s.row.max_offline),
         ),
     ]
 }
@@ -598,10 +617,11 @@ pub fn write_timeseries(
     run_id: &str,
     rows: &[Row],
 ) -> Result<(), OutputError> {
+    let sampled: Vec<Sampled<'_>> = rows.iter().map(|row| Sampled { run_id, row }).collect();
     write_table(
         path,
         &timeseries_columns(),
-        rows,
+        &sampled,
         vec![
             ("unspool.run_id".into(), run_id.to_string()),
             ("unspool.scenario".into(), scenario.resolved_toml()),
