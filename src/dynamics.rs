@@ -42,11 +42,10 @@ impl State {
         }
     }
 
-    /// Index of the first node (0-based) whose position or velocity is not
-    /// finite, or `usize::MAX` for a non-finite body state; `None` when all is
-    /// finite. A single sum answers the common case: any NaN or infinity in it
+    /// The first node (0-based) whose position or velocity is not finite, or
+    /// the body; `None` when all is finite. A single sum answers the common case: any NaN or infinity in it
     /// makes it non-finite (as does an overflow, which is divergence anyway).
-    pub fn first_non_finite(&self) -> Option<usize> {
+    pub fn first_non_finite(&self) -> Option<NonFinite> {
         let total: Real = self
             .pos
             .iter()
@@ -61,10 +60,21 @@ impl State {
         let bad = |v: &Vec3| !(v.x.is_finite() && v.y.is_finite() && v.z.is_finite());
         (0..self.pos.len())
             .find(|&i| bad(&self.pos[i]) || bad(&self.vel[i]))
+            .map(NonFinite::Node)
             .or_else(|| {
-                (!(self.spin_angle.is_finite() && self.spin_rate.is_finite())).then_some(usize::MAX)
+                (!(self.spin_angle.is_finite() && self.spin_rate.is_finite()))
+                    .then_some(NonFinite::Body)
             })
     }
+}
+
+/// Where a state went non-finite.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NonFinite {
+    /// Node, 0-based.
+    Node(usize),
+    /// The body's spin angle or rate.
+    Body,
 }
 
 /// Second derivatives of the generalised coordinates.

@@ -9,7 +9,7 @@ use crate::model::{Model, Spacecraft};
 /// to `p`, in `[0, π]`, and the signed in-plane lag `atan2(−y, x)` [rad]
 /// (positive when the blade trails the spin). At `Q` itself (closer than `ε`)
 /// both are 0: the thread leaves along `+X`.
-pub fn descent_angle_of(model: &Model, p: &Vec3) -> (Real, Real) {
+pub fn delta_upsilon(model: &Model, p: &Vec3) -> (Real, Real) {
     let from_q = p - model.tangent_point();
     let distance = from_q.norm();
     if distance < model.thread.epsilon {

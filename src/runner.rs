@@ -7,7 +7,7 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use crate::dynamics::{State, boundary_link};
+use crate::dynamics::{NonFinite, State, boundary_link};
 use crate::integrator::Rk4;
 use crate::math::Real;
 use crate::metrics;
@@ -55,6 +55,8 @@ pub enum Termination {
     Interrupted { t: Real },
     /// An observer failed (e.g. a write error).
     ObserverFailed { t: Real, message: String },
+    /// The run panicked (a defect of the simulator, isolated to this run).
+    Panicked { message: String },
 }
 
 impl Termination {
@@ -64,7 +66,7 @@ impl Termination {
             Termination::FullyDeployed | Termination::EndTime => "completed",
             Termination::Diverged { .. } => "diverged",
             Termination::Interrupted { .. } => "interrupted",
-            Termination::ObserverFailed { .. } => "error",
+            Termination::ObserverFailed { .. } | Termination::Panicked { .. } => "error",
         }
     }
 
@@ -86,6 +88,7 @@ impl Termination {
             Termination::ObserverFailed { t, message } => {
                 format!("output failed at t = {t:.6} s: {message}")
             }
+            Termination::Panicked { message } => format!("internal error (panic): {message}"),
         }
     }
 }
@@ -320,7 +323,7 @@ impl<'m> Simulation<'m> {
         let model = self.model;
         let k = model.bobbin.law.kinematics(self.t);
         let (dv, lag) = if self.metrics_node < self.descended {
-            let (dv, lag) = metrics::descent_angle_of(model, &self.state.pos[self.metrics_node]);
+            let (dv, lag) = metrics::delta_upsilon(model, &self.state.pos[self.metrics_node]);
             (Some(dv), Some(lag))
         } else {
             (None, None)
@@ -406,7 +409,10 @@ impl<'m> Simulation<'m> {
             if let Some(bad) = self.state.first_non_finite() {
                 termination = Some(Termination::Diverged {
                     t: self.t,
-                    node: (bad != usize::MAX).then_some(bad + 1),
+                    node: match bad {
+                        NonFinite::Node(i) => Some(i + 1),
+                        NonFinite::Body => None,
+                    },
                 });
                 break;
             }

@@ -107,10 +107,7 @@ fn run_one(
                 .or_else(|| panic.downcast_ref::<String>().cloned())
                 .unwrap_or_else(|| "unknown panic".into());
             Outcome {
-                termination: Termination::ObserverFailed {
-                    t: log.rows.last().map_or(0.0, |r| r.t),
-                    message: format!("internal error (panic): {message}"),
-                },
+                termination: Termination::Panicked { message },
                 t_end: log.rows.last().map_or(0.0, |r| r.t),
                 steps: log.rows.last().map_or(0, |r| r.step),
                 descents: 0,
