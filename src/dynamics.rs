@@ -225,6 +225,7 @@ pub fn spin_acceleration(sc: &Spacecraft, link: &BoundaryLink) -> Real {
 /// body equation (16)); it must be `model.spacecraft.is_some()`. As a const
 /// parameter it removes the spacecraft terms from the fixed-frame loop entirely.
 #[inline(always)]
+#[allow(clippy::needless_range_loop)] // each loop reads several per-node arrays by index
 pub fn accelerations<const SPINNING: bool>(
     model: &Model,
     t: Real,

@@ -416,7 +416,7 @@ impl<'m> Simulation<'m> {
                 });
                 break;
             }
-            if (step % plan.sample_every == 0 || step == total)
+            if (step.is_multiple_of(plan.sample_every) || step == total)
                 && let Err(e) = self.notify(step, observers)
             {
                 termination = Some(Termination::ObserverFailed {
