@@ -14,6 +14,7 @@ pub mod math;
 pub mod metrics;
 pub mod model;
 pub mod output;
+pub mod plan;
 pub mod record;
 pub mod runner;
 pub mod scenario;

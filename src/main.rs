@@ -8,11 +8,12 @@ use std::sync::atomic::AtomicBool;
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 
-use unspool::output::tables::{
-    SummaryRecord, columns_markdown, summary_columns, timeseries_columns,
-};
+use std::time::Duration;
+
+use unspool::output::tables::{columns_markdown, summary_columns, timeseries_columns};
+use unspool::record::Summary;
 use unspool::scenario::{Scenario, ScenarioError, ScenarioFile, StepChoice, keys};
-use unspool::sweep::{self, Progress, Sweep};
+use unspool::sweep::{self, Marker, Progress, RunFate, Sweep};
 
 /// Exit codes of `unspool`.
 #[repr(u8)]
@@ -26,6 +27,8 @@ enum ExitCode {
     InvalidInput = 2,
     /// The command ran, but some runs diverged or failed.
     RunsFailed = 3,
+    /// `merge`: runs of the grid are missing (or a run directory is not its run's).
+    Incomplete = 4,
 }
 
 #[derive(Parser)]
@@ -64,6 +67,37 @@ enum Command {
         /// Progress display: a bar on a terminal (auto), always a bar, or plain lines.
         #[arg(long, value_enum, default_value = "auto")]
         progress: ProgressArg,
+        /// Seconds between heartbeat lines when progress is plain lines.
+        #[arg(long, default_value_t = 60.0)]
+        heartbeat: f64,
+        /// Rerun runs that are already complete in the output directory.
+        #[arg(long)]
+        force: bool,
+        /// Rerun runs that diverged or failed (completed runs are still skipped).
+        #[arg(long)]
+        retry_failed: bool,
+        /// Run only the runs with hash(run_id) mod COUNT == INDEX [default: from
+        /// SLURM_ARRAY_TASK_ID or JOB_COMPLETION_INDEX, see the README].
+        #[arg(long, requires = "shard_count")]
+        shard_index: Option<u64>,
+        /// Number of shards the grid is split into.
+        #[arg(long, requires = "shard_index")]
+        shard_count: Option<u64>,
+    },
+    /// Print what a grid will cost: runs, steps, CPU time (calibrated here), output, wall time.
+    Plan {
+        /// The scenario file (TOML).
+        scenario: PathBuf,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Worker threads the estimate is for [default: all cores].
+        #[arg(long)]
+        jobs: Option<usize>,
+    },
+    /// (Re)build DIR/summary.parquet from DIR/runs/* and check that no run is missing.
+    Merge {
+        /// An output directory of `unspool run`.
+        dir: PathBuf,
     },
     /// Validate a scenario and print its resolved parameters and derived quantities.
     Check {
@@ -123,7 +157,45 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             set,
             jobs,
             progress,
-        } => run(&scenario, out, &set, jobs, progress),
+            heartbeat,
+            force,
+            retry_failed,
+            shard_index,
+            shard_count,
+        } => {
+            let shard = match (shard_index, shard_count) {
+                (Some(index), Some(count)) => Some((index, count)),
+                _ => shard_from_env()?,
+            };
+            let shard = shard
+                .map(|(index, count)| {
+                    anyhow::ensure!(
+                        count >= 1 && index < count,
+                        "shard index {index} is not below the shard count {count}"
+                    );
+                    Ok(sweep::Shard { index, count })
+                })
+                .transpose()?;
+            anyhow::ensure!(heartbeat > 0.0, "--heartbeat must be positive");
+            let options = RunOptions {
+                jobs,
+                progress,
+                heartbeat: Duration::from_secs_f64(heartbeat),
+                force,
+                retry_failed,
+                shard,
+            };
+            run(&scenario, out, &set, &options)
+        }
+        Command::Plan {
+            scenario,
+            set,
+            jobs,
+        } => plan(&scenario, &set, jobs),
+        Command::Merge { dir } => {
+            let report = sweep::merge(&dir)?;
+            Ok(report_merge(&dir, &report))
+        }
         Command::Check { scenario, set } => check(&scenario, &set),
         Command::Keys { what } => {
             print!(
@@ -153,9 +225,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                     n >= 2,
                     "--nodes: every node count must be at least 2, got {n}"
                 );
-                let cost = |f| {
-                    unspool::bench::heliogyro_step_cost(n, f, node_steps, repeats).ns_per_node_step
-                };
+                let cost = |f| unspool::bench::heliogyro_step_cost(n, f, node_steps, repeats);
                 println!(
                     "{n:>6} {:>14.1} {:>14.1} {:>14.1}",
                     cost(0.0),
@@ -174,53 +244,232 @@ fn load(path: &Path, set: &[String]) -> anyhow::Result<(ScenarioFile, Vec<Scenar
     Ok((file, scenarios))
 }
 
+struct RunOptions {
+    jobs: Option<usize>,
+    progress: ProgressArg,
+    heartbeat: Duration,
+    force: bool,
+    retry_failed: bool,
+    shard: Option<sweep::Shard>,
+}
+
+/// The shard from a Slurm job array (`SLURM_ARRAY_TASK_ID`, `_MIN`, `_STEP`,
+/// `_COUNT`) or a Kubernetes Indexed Job (`JOB_COMPLETION_INDEX`, with the
+/// count in `UNSPOOL_SHARD_COUNT`).
+fn shard_from_env() -> anyhow::Result<Option<(u64, u64)>> {
+    let var = |name: &str| -> anyhow::Result<Option<u64>> {
+        match std::env::var(name) {
+            Ok(v) => v
+                .trim()
+                .parse()
+                .map(Some)
+                .with_context(|| format!("{name}={v} is not a whole number")),
+            Err(_) => Ok(None),
+        }
+    };
+    if let Some(id) = var("SLURM_ARRAY_TASK_ID")? {
+        let min = var("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
+        let step = var("SLURM_ARRAY_TASK_STEP")?.unwrap_or(1).max(1);
+        let count = var("SLURM_ARRAY_TASK_COUNT")?
+            .context("SLURM_ARRAY_TASK_ID is set but SLURM_ARRAY_TASK_COUNT is not")?;
+        anyhow::ensure!(
+            id >= min,
+            "SLURM_ARRAY_TASK_ID {id} is below SLURM_ARRAY_TASK_MIN {min}"
+        );
+        return Ok(Some(((id - min) / step, count)));
+    }
+    if let Some(index) = var("JOB_COMPLETION_INDEX")? {
+        let count = var("UNSPOOL_SHARD_COUNT")?.context(
+            "JOB_COMPLETION_INDEX is set: set UNSPOOL_SHARD_COUNT to the Job's completions",
+        )?;
+        return Ok(Some((index, count)));
+    }
+    Ok(None)
+}
+
 fn run(
     path: &Path,
     out: Option<PathBuf>,
     set: &[String],
-    jobs: Option<usize>,
-    progress: ProgressArg,
+    options: &RunOptions,
 ) -> anyhow::Result<ExitCode> {
     let (_, scenarios) = load(path, set)?;
-    if jobs == Some(0) {
+    if options.jobs == Some(0) {
         anyhow::bail!("--jobs must be at least 1");
     }
     let out_dir = out.unwrap_or_else(|| PathBuf::from("out").join(&scenarios[0].name));
     let source =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let progress = match progress {
+    let progress = match options.progress {
         ProgressArg::Always => Progress::Bar,
-        ProgressArg::Never => Progress::Lines,
+        ProgressArg::Never => Progress::Lines(options.heartbeat),
         ProgressArg::Auto if std::io::stderr().is_terminal() => Progress::Bar,
-        ProgressArg::Auto => Progress::Lines,
+        ProgressArg::Auto => Progress::Lines(options.heartbeat),
     };
-    eprintln!("{} run(s) into {}", scenarios.len(), out_dir.display());
+    let shard_text = options.shard.map_or(String::new(), |s| {
+        format!(", shard {} of {}", s.index, s.count)
+    });
+    eprintln!(
+        "{} run(s) in the grid into {}{shard_text}",
+        scenarios.len(),
+        out_dir.display()
+    );
     let stop = AtomicBool::new(false);
-    let records = sweep::execute(
+    let report = sweep::execute(
         &Sweep {
             scenarios: &scenarios,
             out_dir: &out_dir,
-            jobs,
+            jobs: options.jobs,
             progress,
             source: &source,
             overrides: set,
+            shard: options.shard,
+            force: options.force,
+            retry_failed: options.retry_failed,
         },
         &stop,
     )?;
-    print_summary(&records);
-    println!("results: {}", out_dir.join("summary.parquet").display());
-    Ok(if records.iter().all(|r| r.summary.status == "completed") {
-        ExitCode::Success
+    let ran: Vec<(&Scenario, &str, &Summary)> = scenarios
+        .iter()
+        .zip(&report.runs)
+        .filter_map(|(s, (id, fate))| match fate {
+            RunFate::Ran(summary) => Some((s, id.as_str(), summary)),
+            _ => None,
+        })
+        .collect();
+    let skipped: Vec<&Marker> = report
+        .runs
+        .iter()
+        .filter_map(|(_, fate)| match fate {
+            RunFate::Skipped(m) => Some(m),
+            _ => None,
+        })
+        .collect();
+    print_summary(&ran);
+    if !skipped.is_empty() {
+        println!(
+            "skipped {} run(s) already done in {} (--force reruns them{})",
+            skipped.len(),
+            out_dir.display(),
+            if skipped.iter().any(|m| m.status != "completed") {
+                ", --retry-failed the failed ones"
+            } else {
+                ""
+            }
+        );
+    }
+    let merge = &report.merge;
+    if merge.written {
+        println!("results: {}", out_dir.join("summary.parquet").display());
     } else {
+        println!(
+            "{} of {} runs of the grid are done; `unspool merge {}` builds summary.parquet once all shards have run",
+            merge.complete,
+            merge.complete + merge.missing.len(),
+            out_dir.display()
+        );
+    }
+    let failed = ran.iter().any(|(_, _, s)| s.status != "completed")
+        || skipped.iter().any(|m| m.status != "completed");
+    Ok(if failed {
         ExitCode::RunsFailed
+    } else {
+        ExitCode::Success
     })
+}
+
+fn report_merge(dir: &Path, report: &sweep::MergeReport) -> ExitCode {
+    for id in &report.missing {
+        println!("missing: run {id} has no completion marker");
+    }
+    for id in &report.mismatched {
+        println!("mismatched: runs/{id}/complete.toml names another run");
+    }
+    for id in &report.extra {
+        println!("not in the grid (ignored): runs/{id}");
+    }
+    for id in &report.failed {
+        println!("failed: run {id} did not complete (see its status)");
+    }
+    if report.written {
+        println!(
+            "{}: {} runs",
+            dir.join("summary.parquet").display(),
+            report.complete
+        );
+    }
+    if !report.missing.is_empty() || !report.mismatched.is_empty() {
+        ExitCode::Incomplete
+    } else if !report.failed.is_empty() {
+        ExitCode::RunsFailed
+    } else {
+        ExitCode::Success
+    }
+}
+
+fn plan(path: &Path, set: &[String], jobs: Option<usize>) -> anyhow::Result<ExitCode> {
+    let (_, scenarios) = load(path, set)?;
+    let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    anyhow::ensure!(jobs >= 1, "--jobs must be at least 1");
+    eprintln!("calibrating on this machine...");
+    let estimate = unspool::plan::estimate(&scenarios, jobs);
+    println!(
+        "{} run(s), in grid order (they start longest first):",
+        scenarios.len()
+    );
+    println!(
+        "{:<12} {:<34} {:>12} {:>14} {:>9} {:>10} {:>10}",
+        "run_id", "point", "steps", "node-steps", "ns/n-s", "CPU s", "output MB"
+    );
+    for (s, r) in scenarios.iter().zip(&estimate.runs) {
+        println!(
+            "{:<12} {:<34} {:>12} {:>14} {:>9.1} {:>10.1} {:>10.1}",
+            r.run_id,
+            point_text(s),
+            r.steps,
+            r.node_steps,
+            r.ns_per_node_step,
+            r.cpu_s,
+            r.output_bytes / 1e6
+        );
+    }
+    println!(
+        "total: {:.3e} node-steps, {:.0} s CPU, {:.1} MB; wall on {} worker(s): {:.0} s ({:.2} h)",
+        estimate
+            .runs
+            .iter()
+            .map(|r| r.node_steps as f64)
+            .sum::<f64>(),
+        estimate.cpu_s,
+        estimate.output_bytes / 1e6,
+        estimate.jobs,
+        estimate.wall_s,
+        estimate.wall_s / 3600.0
+    );
+    for w in &estimate.warnings {
+        println!("warning: {w}");
+    }
+    Ok(ExitCode::Success)
+}
+
+fn point_text(s: &Scenario) -> String {
+    let point = s
+        .sweep_point
+        .iter()
+        .map(|(k, v)| format!("{}={v}", k.rsplit('.').next().unwrap_or(k)))
+        .collect::<Vec<_>>()
+        .join(" ");
+    if point.is_empty() { "-".into() } else { point }
 }
 
 fn cell(x: Option<f64>, precision: usize) -> String {
     x.map_or("-".into(), |v| format!("{v:.precision$}"))
 }
 
-fn print_summary(records: &[SummaryRecord]) {
+fn print_summary(runs: &[(&Scenario, &str, &Summary)]) {
+    if runs.is_empty() {
+        return;
+    }
     println!(
         "{:<12} {:<28} {:<10} {:>9} {:>10} {:>10} {:>9} {:>9} {:>9} {:>8}",
         "run_id",
@@ -234,19 +483,11 @@ fn print_summary(records: &[SummaryRecord]) {
         "H drift",
         "wall s"
     );
-    for r in records {
-        let s = &r.summary;
-        let point = r
-            .scenario
-            .sweep_point
-            .iter()
-            .map(|(k, v)| format!("{}={v}", k.rsplit('.').next().unwrap_or(k)))
-            .collect::<Vec<_>>()
-            .join(" ");
+    for (scenario, run_id, s) in runs {
         println!(
             "{:<12} {:<28} {:<10} {:>9.3} {:>10} {:>10} {:>9} {:>9} {:>9} {:>8.1}",
-            r.run_id,
-            if point.is_empty() { "-".into() } else { point },
+            run_id,
+            point_text(scenario),
             s.status,
             s.t_end,
             cell(s.spin_rate_final, 6),
@@ -288,18 +529,12 @@ fn check(path: &Path, set: &[String]) -> anyhow::Result<ExitCode> {
     let mut node_steps = 0u128;
     for s in &scenarios {
         let m = &s.model;
-        let point = s
-            .sweep_point
-            .iter()
-            .map(|(k, v)| format!("{}={v}", k.rsplit('.').next().unwrap_or(k)))
-            .collect::<Vec<_>>()
-            .join(" ");
         let steps = s.plan.steps();
         node_steps += steps as u128 * m.nodes() as u128;
         println!(
             "{:<12} {:<28} {:>11.4e} {:>11.4e} {:>11.4e} {:>12.4e} {:>12.4e}{} {:>10.4} {:>14}",
             s.run_id(),
-            if point.is_empty() { "-".into() } else { point },
+            point_text(s),
             m.l0,
             m.delta_phi,
             s.bounds.m_min,

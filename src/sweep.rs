@@ -1,28 +1,58 @@
-//! Runs the points of a scenario grid in parallel (rayon, one run per core),
-//! each with its observers, and writes their results.
+//! Runs the points of a scenario grid in parallel (rayon, one run per core,
+//! longest first), each with its observers, into one directory layout that
+//! shards share; skips runs already complete; merges the summaries.
+//!
+//! ```text
+//! DIR/grid.toml                     the grid: scenario, source, run_ids in grid order
+//! DIR/runs/<run_id>/timeseries.parquet
+//! DIR/runs/<run_id>/summary.parquet  the run's row of the summary
+//! DIR/runs/<run_id>/complete.toml    written last: the run is done (status inside)
+//! DIR/summary.parquet               every run's row in grid order, once all are done
+//! ```
 
 use std::panic::AssertUnwindSafe;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
 
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 
-use crate::output::tables::{SummaryRecord, write_summary, write_timeseries};
-use crate::output::{OutputError, remove_partials};
+use crate::output::tables::{
+    SummaryRecord, read_batches, write_batches, write_summary, write_timeseries,
+};
+use crate::output::{AtomicFile, OutputError, remove_partials};
 use crate::record::{SampleLog, Summary};
 use crate::runner::{Observer, ObserverError, Outcome, Sample, Simulation, Termination};
-use crate::scenario::Scenario;
+use crate::scenario::{MODEL_VERSION, Scenario};
 
 /// How progress is shown.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Progress {
-    /// A bar on the terminal (standard error).
+    /// An overall bar and a line per active run on the terminal (standard error).
     Bar,
-    /// One plain line per finished run on standard error.
-    Lines,
+    /// One plain line per finished run and a heartbeat every `Duration`, on standard error.
+    Lines(Duration),
     /// Nothing.
     Quiet,
+}
+
+/// Which runs of the grid this process does: those with
+/// `hash(run_id) mod count == index`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    pub index: u64,
+    pub count: u64,
+}
+
+impl Shard {
+    /// Whether this shard runs `run_id` (a hex hash; its first 16 digits are the hash).
+    pub fn owns(&self, run_id: &str) -> bool {
+        let digits = &run_id[..run_id.len().min(16)];
+        u64::from_str_radix(digits, 16).unwrap_or(0) % self.count == self.index
+    }
 }
 
 /// Why a sweep could not be carried out at all (a single run's failure is
@@ -39,17 +69,13 @@ pub enum SweepError {
     Threads { jobs: usize, message: String },
     #[error(transparent)]
     Output(#[from] OutputError),
-    #[error("cannot clean {path}: {source}")]
-    Clean {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error("{path}: {message}")]
+    Layout { path: PathBuf, message: String },
 }
 
 /// The inputs of a sweep.
 pub struct Sweep<'a> {
-    /// The grid points, in grid order.
+    /// The whole grid, in grid order.
     pub scenarios: &'a [Scenario],
     /// Output directory.
     pub out_dir: &'a Path,
@@ -59,19 +85,163 @@ pub struct Sweep<'a> {
     /// The scenario file's text and the overrides, for the summary's metadata.
     pub source: &'a str,
     pub overrides: &'a [String],
+    /// Run only this shard's runs.
+    pub shard: Option<Shard>,
+    /// Rerun runs that are already complete.
+    pub force: bool,
+    /// Rerun runs that diverged or failed.
+    pub retry_failed: bool,
 }
 
-/// Advances a progress bar by node-steps at every sample.
+/// `DIR/grid.toml`: what the directory is meant to hold.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GridFile {
+    pub scenario: String,
+    pub model_version: String,
+    pub source: String,
+    pub overrides: Vec<String>,
+    /// Every run of the grid, in grid order.
+    pub runs: Vec<String>,
+}
+
+/// `runs/<run_id>/complete.toml`, written after the run's other files.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Marker {
+    pub run_id: String,
+    pub status: String,
+    pub message: String,
+}
+
+/// What became of each run of a sweep.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RunFate {
+    /// Run now.
+    Ran(Summary),
+    /// Already done in the directory (its marker); not run again.
+    Skipped(Marker),
+    /// Another shard's.
+    OtherShard,
+}
+
+/// The result of a sweep.
+#[derive(Debug)]
+pub struct SweepReport {
+    /// Per grid point, in grid order: its run_id and fate.
+    pub runs: Vec<(String, RunFate)>,
+    /// The merge of the directory after the sweep.
+    pub merge: MergeReport,
+}
+
+/// The result of merging a directory's runs into `summary.parquet`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct MergeReport {
+    /// Runs of the grid with a completion marker.
+    pub complete: usize,
+    /// Runs of the grid without one.
+    pub missing: Vec<String>,
+    /// Run directories with a marker that are not in the grid (another scenario's).
+    pub extra: Vec<String>,
+    /// Run directories whose marker names another run_id (a copied directory).
+    pub mismatched: Vec<String>,
+    /// Runs whose status is not `completed`.
+    pub failed: Vec<String>,
+    /// Whether `summary.parquet` was written.
+    pub written: bool,
+}
+
+fn layout_error(path: &Path, message: impl Into<String>) -> SweepError {
+    SweepError::Layout {
+        path: path.to_path_buf(),
+        message: message.into(),
+    }
+}
+
+fn write_toml<T: Serialize>(path: &Path, value: &T) -> Result<(), SweepError> {
+    let text = toml::to_string(value).map_err(|e| layout_error(path, e.to_string()))?;
+    let mut file = AtomicFile::create(path)?;
+    std::io::Write::write_all(file.writer(), text.as_bytes()).map_err(|source| {
+        OutputError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    })?;
+    file.commit()?;
+    Ok(())
+}
+
+fn read_toml<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<Option<T>, SweepError> {
+    match std::fs::read_to_string(path) {
+        Ok(text) => toml::from_str(&text)
+            .map(Some)
+            .map_err(|e| layout_error(path, format!("unreadable: {}", e.message()))),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(source) => Err(OutputError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+        .into()),
+    }
+}
+
+fn run_dir(out_dir: &Path, run_id: &str) -> PathBuf {
+    out_dir.join("runs").join(run_id)
+}
+
+fn marker_path(out_dir: &Path, run_id: &str) -> PathBuf {
+    run_dir(out_dir, run_id).join("complete.toml")
+}
+
+/// Advances the progress display at every sample.
 struct ProgressObserver<'a> {
-    bar: &'a ProgressBar,
+    overall: &'a ProgressBar,
+    run: &'a ProgressBar,
     nodes: u64,
+    end_time: f64,
     last_step: u64,
+    started: Instant,
+    heartbeat: &'a Heartbeat,
+}
+
+/// The periodic progress line off a terminal.
+struct Heartbeat {
+    every: Option<Duration>,
+    last: Mutex<Instant>,
+    started: Instant,
+    runs_done: AtomicUsize,
+    runs_total: usize,
+}
+
+impl Heartbeat {
+    fn beat(&self, overall: &ProgressBar) {
+        let Some(every) = self.every else { return };
+        let Ok(mut last) = self.last.try_lock() else {
+            return;
+        };
+        if last.elapsed() < every {
+            return;
+        }
+        *last = Instant::now();
+        let fraction = overall.position() as f64 / overall.length().unwrap_or(1).max(1) as f64;
+        eprintln!(
+            "heartbeat: {}/{} runs done, {:.1} % of node-steps, {:.0} s elapsed",
+            self.runs_done.load(Ordering::Relaxed),
+            self.runs_total,
+            100.0 * fraction,
+            self.started.elapsed().as_secs_f64()
+        );
+    }
 }
 
 impl Observer for ProgressObserver<'_> {
     fn on_sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
-        self.bar.inc((s.step - self.last_step) * self.nodes);
+        self.overall.inc((s.step - self.last_step) * self.nodes);
         self.last_step = s.step;
+        let rate = s.step as f64 / self.started.elapsed().as_secs_f64().max(1e-9);
+        self.run.set_message(format!(
+            "t = {:.2}/{:.2} s, {:.2e} steps/s",
+            s.t, self.end_time, rate
+        ));
+        self.heartbeat.beat(self.overall);
         Ok(())
     }
 }
@@ -81,15 +251,20 @@ fn run_one(
     scenario: &Scenario,
     run_id: &str,
     out_dir: &Path,
-    bar: &ProgressBar,
+    bars: (&ProgressBar, &ProgressBar),
+    heartbeat: &Heartbeat,
     stop: &AtomicBool,
 ) -> Summary {
     let model = &scenario.model;
     let mut log = SampleLog::default();
     let mut progress = ProgressObserver {
-        bar,
+        overall: bars.0,
+        run: bars.1,
         nodes: model.nodes() as u64,
+        end_time: scenario.plan.end_time,
         last_step: 0,
+        started: Instant::now(),
+        heartbeat,
     };
     let simulated = std::panic::catch_unwind(AssertUnwindSafe(|| {
         Simulation::new(model, scenario.metrics_node - 1).run(
@@ -98,54 +273,81 @@ fn run_one(
             stop,
         )
     }));
-    let outcome = match simulated {
-        Ok(outcome) => outcome,
-        Err(panic) => {
-            let message = panic
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| panic.downcast_ref::<String>().cloned())
-                .unwrap_or_else(|| "unknown panic".into());
-            Outcome {
-                termination: Termination::Panicked { message },
-                t_end: log.rows.last().map_or(0.0, |r| r.t),
-                steps: log.rows.last().map_or(0, |r| r.step),
-                descents: 0,
-                wall: Default::default(),
-                angular_momentum: None,
-            }
+    let outcome = simulated.unwrap_or_else(|panic| {
+        let message = panic
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| panic.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "unknown panic".into());
+        Outcome {
+            termination: Termination::Panicked { message },
+            t_end: log.rows.last().map_or(0.0, |r| r.t),
+            steps: log.rows.last().map_or(0, |r| r.step),
+            descents: 0,
+            wall: Duration::ZERO,
+            angular_momentum: None,
         }
-    };
+    });
     let mut summary = Summary::of(scenario, &log, &outcome);
-    let path = out_dir.join("runs").join(run_id).join("timeseries.parquet");
-    if let Err(e) = write_timeseries(&path, scenario, run_id, &log.rows) {
+    let dir = run_dir(out_dir, run_id);
+    if let Err(e) = write_timeseries(&dir.join("timeseries.parquet"), scenario, run_id, &log.rows) {
         summary.status = "error".into();
         summary.message = format!("{e}; the run itself: {}", summary.message);
     }
     summary
 }
 
-fn progress_bar(progress: Progress, total_node_steps: u64) -> ProgressBar {
-    match progress {
-        Progress::Bar => {
-            let bar =
-                ProgressBar::with_draw_target(Some(total_node_steps), ProgressDrawTarget::stderr());
-            bar.set_style(
-                ProgressStyle::with_template(
-                    "{elapsed_precise} [{bar:40}] {percent:>3}% node-steps, ETA {eta} {msg}",
-                )
-                .expect("a valid template")
-                .progress_chars("=> "),
-            );
-            bar
-        }
-        Progress::Lines | Progress::Quiet => ProgressBar::hidden(),
+/// Writes the run's summary row and then its completion marker (an
+/// interrupted run gets neither: it is not done).
+fn finish_run(
+    sweep: &Sweep<'_>,
+    scenario: &Scenario,
+    run_id: &str,
+    summary: &Summary,
+) -> Result<(), SweepError> {
+    if summary.status == "interrupted" {
+        return Ok(());
     }
+    let record = SummaryRecord {
+        run_id: run_id.to_string(),
+        scenario: scenario.clone(),
+        summary: summary.clone(),
+    };
+    write_summary(
+        &run_dir(sweep.out_dir, run_id).join("summary.parquet"),
+        std::slice::from_ref(&record),
+        sweep.source,
+        sweep.overrides,
+    )?;
+    write_toml(
+        &marker_path(sweep.out_dir, run_id),
+        &Marker {
+            run_id: run_id.to_string(),
+            status: summary.status.clone(),
+            message: summary.message.clone(),
+        },
+    )
 }
 
-/// Runs every grid point and writes `summary.parquet`; returns the records in
-/// grid order. The longest runs start first.
-pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<Vec<SummaryRecord>, SweepError> {
+fn bars(progress: Progress, total_node_steps: u64) -> (MultiProgress, ProgressBar) {
+    let multi = MultiProgress::with_draw_target(match progress {
+        Progress::Bar => ProgressDrawTarget::stderr(),
+        _ => ProgressDrawTarget::hidden(),
+    });
+    let overall = multi.add(ProgressBar::new(total_node_steps));
+    overall.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40}] {percent:>3}% of node-steps, ETA {eta} {msg}",
+        )
+        .expect("a valid template")
+        .progress_chars("=> "),
+    );
+    (multi, overall)
+}
+
+/// Runs the grid points this process owns that are not done yet, then merges
+/// the directory. The longest runs start first.
+pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, SweepError> {
     let run_ids: Vec<String> = sweep.scenarios.iter().map(Scenario::run_id).collect();
     for (i, id) in run_ids.iter().enumerate() {
         if let Some(j) = run_ids[..i].iter().position(|other| other == id) {
@@ -156,14 +358,64 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<Vec<SummaryRecord
             });
         }
     }
-    remove_partials(sweep.out_dir).map_err(|source| SweepError::Clean {
+    remove_partials(sweep.out_dir).map_err(|source| OutputError::Io {
         path: sweep.out_dir.to_path_buf(),
         source,
     })?;
-    let cost = |s: &Scenario| s.plan.steps() * s.model.nodes() as u64;
-    let mut order: Vec<usize> = (0..sweep.scenarios.len()).collect();
-    order.sort_by_key(|&i| std::cmp::Reverse(cost(&sweep.scenarios[i])));
-    let bar = progress_bar(sweep.progress, sweep.scenarios.iter().map(cost).sum());
+    write_toml(
+        &sweep.out_dir.join("grid.toml"),
+        &GridFile {
+            scenario: sweep.scenarios[0].name.clone(),
+            model_version: MODEL_VERSION.to_string(),
+            source: sweep.source.to_string(),
+            overrides: sweep.overrides.to_vec(),
+            runs: run_ids.clone(),
+        },
+    )?;
+
+    // What to run: this shard's runs, less those already done.
+    let mut fates: Vec<Option<RunFate>> = vec![None; run_ids.len()];
+    let mut todo = Vec::new();
+    for (i, id) in run_ids.iter().enumerate() {
+        if sweep.shard.is_some_and(|s| !s.owns(id)) {
+            fates[i] = Some(RunFate::OtherShard);
+            continue;
+        }
+        let marker: Option<Marker> = read_toml(&marker_path(sweep.out_dir, id))?;
+        match marker {
+            Some(m)
+                if m.run_id == *id
+                    && !sweep.force
+                    && (m.status == "completed" || !sweep.retry_failed) =>
+            {
+                fates[i] = Some(RunFate::Skipped(m));
+            }
+            Some(_) => {
+                // rerun: the old marker goes first, so a crash leaves the run undone
+                let path = marker_path(sweep.out_dir, id);
+                std::fs::remove_file(&path).map_err(|source| OutputError::Io { path, source })?;
+                todo.push(i);
+            }
+            None => todo.push(i),
+        }
+    }
+    let cost = |i: &usize| {
+        let s = &sweep.scenarios[*i];
+        s.plan.steps() * s.model.nodes() as u64
+    };
+    todo.sort_by_key(|i| std::cmp::Reverse(cost(i)));
+
+    let (multi, overall) = bars(sweep.progress, todo.iter().map(cost).sum());
+    let heartbeat = Heartbeat {
+        every: match sweep.progress {
+            Progress::Lines(every) => Some(every),
+            _ => None,
+        },
+        last: Mutex::new(Instant::now()),
+        started: Instant::now(),
+        runs_done: AtomicUsize::new(0),
+        runs_total: todo.len(),
+    };
     let jobs = sweep
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
@@ -174,51 +426,123 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<Vec<SummaryRecord
             jobs,
             message: e.to_string(),
         })?;
-    let total = sweep.scenarios.len();
-    let done = std::sync::atomic::AtomicUsize::new(0);
-    let mut results: Vec<(usize, Summary)> = pool.install(|| {
-        // par_bridge hands the runs out one at a time in `order`, so the
+    let total = todo.len();
+    let results: Vec<Result<(usize, Summary), SweepError>> = pool.install(|| {
+        // par_bridge hands the runs out one at a time in cost order, so the
         // longest start first (a split range would start one worker mid-list).
-        order
-            .into_iter()
+        todo.into_iter()
             .par_bridge()
             .map(|i| {
-                let scenario = &sweep.scenarios[i];
-                let summary = run_one(scenario, &run_ids[i], sweep.out_dir, &bar, stop);
-                let finished = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                let (scenario, id) = (&sweep.scenarios[i], &run_ids[i]);
+                let bar = multi.add(ProgressBar::new_spinner());
+                bar.set_prefix(id.clone());
+                bar.set_style(
+                    ProgressStyle::with_template("  run {prefix} {msg}").expect("a valid template"),
+                );
+                let summary = run_one(
+                    scenario,
+                    id,
+                    sweep.out_dir,
+                    (&overall, &bar),
+                    &heartbeat,
+                    stop,
+                );
+                bar.finish_and_clear();
+                multi.remove(&bar);
+                finish_run(sweep, scenario, id, &summary)?;
+                let done = heartbeat.runs_done.fetch_add(1, Ordering::Relaxed) + 1;
                 let line = format!(
-                    "[{finished}/{total}] run {} {}: {} (t = {:.3} s, {} steps, {:.1} s wall)",
-                    run_ids[i],
-                    summary.status,
-                    summary.message,
-                    summary.t_end,
-                    summary.steps,
-                    summary.wall_s
+                    "[{done}/{total}] run {id} {}: {} (t = {:.3} s, {} steps, {:.1} s wall)",
+                    summary.status, summary.message, summary.t_end, summary.steps, summary.wall_s
                 );
                 match sweep.progress {
-                    Progress::Bar => bar.println(line),
-                    Progress::Lines => eprintln!("{line}"),
+                    Progress::Bar => overall.println(line),
+                    Progress::Lines(_) => eprintln!("{line}"),
                     Progress::Quiet => {}
                 }
-                (i, summary)
+                Ok((i, summary))
             })
             .collect()
     });
-    bar.finish_and_clear();
-    results.sort_by_key(|(i, _)| *i);
-    let records: Vec<SummaryRecord> = results
-        .into_iter()
-        .map(|(i, summary)| SummaryRecord {
-            run_id: run_ids[i].clone(),
-            scenario: sweep.scenarios[i].clone(),
-            summary,
-        })
-        .collect();
-    write_summary(
-        &sweep.out_dir.join("summary.parquet"),
-        &records,
-        sweep.source,
-        sweep.overrides,
-    )?;
-    Ok(records)
+    overall.finish_and_clear();
+    for result in results {
+        let (i, summary) = result?;
+        fates[i] = Some(RunFate::Ran(summary));
+    }
+    let merge = merge(sweep.out_dir)?;
+    Ok(SweepReport {
+        runs: run_ids
+            .into_iter()
+            .zip(fates.into_iter().map(|f| f.expect("every run has a fate")))
+            .collect(),
+        merge,
+    })
+}
+
+/// (Re)builds `DIR/summary.parquet` from `DIR/runs/*` in the order of
+/// `DIR/grid.toml`, when every run of the grid is done; says which are missing,
+/// which do not belong, and which failed.
+pub fn merge(dir: &Path) -> Result<MergeReport, SweepError> {
+    let grid_path = dir.join("grid.toml");
+    let grid: GridFile = read_toml(&grid_path)?.ok_or_else(|| {
+        layout_error(
+            &grid_path,
+            "not found: is this an `unspool run` output directory?",
+        )
+    })?;
+    let mut report = MergeReport::default();
+    let mut present = Vec::new();
+    for id in &grid.runs {
+        match read_toml::<Marker>(&marker_path(dir, id))? {
+            Some(m) if m.run_id == *id => {
+                if m.status != "completed" {
+                    report.failed.push(id.clone());
+                }
+                present.push(id.clone());
+            }
+            Some(_) => report.mismatched.push(id.clone()),
+            None => report.missing.push(id.clone()),
+        }
+    }
+    report.complete = present.len();
+    if let Ok(entries) = std::fs::read_dir(dir.join("runs")) {
+        let mut extra: Vec<String> = entries
+            .filter_map(|e| e.ok())
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|name| !grid.runs.contains(name) && marker_path(dir, name).exists())
+            .collect();
+        extra.sort();
+        report.extra = extra;
+    }
+    if report.missing.is_empty() && report.mismatched.is_empty() {
+        let mut schema = None;
+        let mut batches = Vec::new();
+        for id in &present {
+            let (s, b) = read_batches(&run_dir(dir, id).join("summary.parquet"))?;
+            schema.get_or_insert(s);
+            batches.extend(b);
+        }
+        if let Some(schema) = schema {
+            write_batches(
+                &dir.join("summary.parquet"),
+                schema,
+                &batches,
+                vec![
+                    ("unspool.scenario".into(), grid.source.clone()),
+                    ("unspool.overrides".into(), grid.overrides.join("\n")),
+                ],
+            )?;
+            report.written = true;
+        }
+    } else {
+        // an old summary would describe another grid or a partial one
+        let stale = dir.join("summary.parquet");
+        if stale.exists() {
+            std::fs::remove_file(&stale).map_err(|source| OutputError::Io {
+                path: stale,
+                source,
+            })?;
+        }
+    }
+    Ok(report)
 }

@@ -6,7 +6,9 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use arrow::array::{ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray};
+use arrow::array::{
+    ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch, RecordBatchReader, StringArray,
+};
 use arrow::datatypes::{DataType, Field, Schema};
 use parquet::arrow::ArrowWriter;
 use parquet::basic::{Compression, ZstdLevel};
@@ -584,6 +586,17 @@ pub fn write_table<R>(
             path: path.to_path_buf(),
             source,
         })?;
+    write_batches(path, schema, &[batch], metadata)
+}
+
+/// Writes `batches` (all of `schema`) as one Parquet file at `path`
+/// (atomically), zstd-compressed, with `metadata` plus the tool and model versions.
+pub fn write_batches(
+    path: &Path,
+    schema: Arc<Schema>,
+    batches: &[RecordBatch],
+    metadata: Vec<(String, String)>,
+) -> Result<(), OutputError> {
     let mut kv = vec![
         KeyValue::new(
             "unspool.version".into(),
@@ -604,10 +617,36 @@ pub fn write_table<R>(
     };
     let mut file = AtomicFile::create(path)?;
     let mut writer = ArrowWriter::try_new(file.writer(), schema, Some(props)).map_err(pq)?;
-    writer.write(&batch).map_err(pq)?;
+    for batch in batches {
+        writer.write(batch).map_err(pq)?;
+    }
     writer.close().map_err(pq)?;
     file.commit()?;
     Ok(())
+}
+
+/// Reads every record batch of the Parquet file at `path`.
+pub fn read_batches(path: &Path) -> Result<(Arc<Schema>, Vec<RecordBatch>), OutputError> {
+    let file = std::fs::File::open(path).map_err(|source| OutputError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let pq = |source| OutputError::Parquet {
+        path: path.to_path_buf(),
+        source,
+    };
+    let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
+        .map_err(pq)?
+        .build()
+        .map_err(pq)?;
+    let schema = reader.schema();
+    let batches = reader
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|source| OutputError::Arrow {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    Ok((schema, batches))
 }
 
 /// Writes a run's samples to `path` with its resolved scenario in the metadata.

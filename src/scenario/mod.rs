@@ -87,7 +87,16 @@ pub struct Scenario {
 pub struct ScenarioFile {
     pub path: PathBuf,
     base: Table,
-    sweep: Vec<(String, Vec<Value>)>,
+    axes: Vec<Axis>,
+}
+
+/// One dimension of the grid: a plain sweep key, or a `[[sweep.zip]]` group
+/// whose keys take their k-th values together.
+#[derive(Debug, Clone)]
+struct Axis {
+    keys: Vec<String>,
+    /// `rows[k][j]`: the k-th value of `keys[j]`.
+    rows: Vec<Vec<Value>>,
 }
 
 fn line_column(text: &str, offset: usize) -> (usize, usize) {
@@ -164,6 +173,25 @@ impl ScenarioFile {
             Some(Value::Table(t)) => t,
             Some(_) => return Err(invalid("sweep", "must be a table of key = [values]".into())),
         };
+        let mut zips: Vec<Table> = match sweep_table.remove("zip") {
+            None => Vec::new(),
+            Some(Value::Array(groups)) => groups
+                .into_iter()
+                .map(|g| match g {
+                    Value::Table(t) => Ok(t),
+                    _ => Err(invalid(
+                        "sweep.zip",
+                        "must be an array of tables ([[sweep.zip]])".into(),
+                    )),
+                })
+                .collect::<Result<_, _>>()?,
+            Some(_) => {
+                return Err(invalid(
+                    "sweep.zip",
+                    "must be an array of tables ([[sweep.zip]])".into(),
+                ));
+            }
+        };
         for argument in overrides {
             let override_error = |reason: String| ScenarioError::Override {
                 argument: argument.clone(),
@@ -174,52 +202,93 @@ impl ScenarioFile {
                 .ok_or_else(|| override_error("expected KEY=VALUE".into()))?;
             let (key, value) = (key.trim(), parse_value(value.trim()));
             if let Some(swept) = key.strip_prefix("sweep.") {
-                sweep_table.insert(swept.trim_matches('"').to_string(), value);
+                let swept = swept.trim_matches('"');
+                for group in &mut zips {
+                    group.remove(swept);
+                }
+                sweep_table.insert(swept.to_string(), value);
             } else {
                 // a key set on the command line is no longer swept
                 sweep_table.remove(key);
+                for group in &mut zips {
+                    group.remove(key);
+                }
                 set_path(&mut base, key, value).map_err(override_error)?;
             }
         }
-        let mut sweep = Vec::new();
-        for (key, values) in sweep_table {
-            let sweep_key = format!("sweep.\"{key}\"");
-            if !keys::find(&key).is_some_and(|k| k.sweepable) {
-                return Err(invalid(
-                    &sweep_key,
-                    format!("`{key}` is not a scenario parameter (see `unspool check --keys`)"),
-                ));
-            }
-            let values = match values {
-                Value::Array(v) if !v.is_empty() => v,
-                _ => {
+        let list =
+            |sweep_key: &str, key: &str, values: Value| -> Result<Vec<Value>, ScenarioError> {
+                if !keys::find(key).is_some_and(|k| k.sweepable) {
                     return Err(invalid(
-                        &sweep_key,
-                        "must be a non-empty array of values".into(),
+                        sweep_key,
+                        format!("`{key}` is not a scenario parameter (see `unspool keys`)"),
                     ));
                 }
+                match values {
+                    Value::Array(v) if !v.is_empty() => Ok(v),
+                    _ => Err(invalid(
+                        sweep_key,
+                        "must be a non-empty array of values".into(),
+                    )),
+                }
             };
-            sweep.push((key, values));
+        let mut axes = Vec::new();
+        for (key, values) in sweep_table {
+            let values = list(&format!("sweep.\"{key}\""), &key, values)?;
+            axes.push(Axis {
+                rows: values.into_iter().map(|v| vec![v]).collect(),
+                keys: vec![key],
+            });
+        }
+        for (g, group) in zips.into_iter().enumerate().filter(|(_, g)| !g.is_empty()) {
+            let mut keys = Vec::new();
+            let mut columns: Vec<Vec<Value>> = Vec::new();
+            for (key, values) in group {
+                let values = list(&format!("sweep.zip[{g}].\"{key}\""), &key, values)?;
+                if let Some(first) = columns.first()
+                    && first.len() != values.len()
+                {
+                    return Err(invalid(
+                        &format!("sweep.zip[{g}].\"{key}\""),
+                        format!(
+                            "has {} values where `{}` has {}: keys zipped together need lists of one length",
+                            values.len(),
+                            keys[0],
+                            first.len()
+                        ),
+                    ));
+                }
+                keys.push(key);
+                columns.push(values);
+            }
+            let rows = (0..columns[0].len())
+                .map(|k| columns.iter().map(|c| c[k].clone()).collect())
+                .collect();
+            axes.push(Axis { keys, rows });
         }
         Ok(ScenarioFile {
             path: path.to_path_buf(),
             base,
-            sweep,
+            axes,
         })
     }
 
     /// Number of grid points.
     pub fn grid_size(&self) -> usize {
-        self.sweep.iter().map(|(_, v)| v.len()).product()
+        self.axes.iter().map(|a| a.rows.len()).product()
     }
 
-    /// The swept keys, in expansion order (the last varies fastest).
+    /// The swept keys, in expansion order (the last varies fastest; keys of one
+    /// `[[sweep.zip]]` group vary together).
     pub fn swept_keys(&self) -> impl Iterator<Item = &str> {
-        self.sweep.iter().map(|(k, _)| k.as_str())
+        self.axes
+            .iter()
+            .flat_map(|a| a.keys.iter().map(String::as_str))
     }
 
     /// Every grid point, validated, in a deterministic order: the cartesian
-    /// product of the sweep keys in sorted order, the last key varying fastest.
+    /// product of the axes — the plain `[sweep]` keys in sorted order, then the
+    /// `[[sweep.zip]]` groups in file order — the last axis varying fastest.
     /// Fails on the first invalid point.
     pub fn expand(&self) -> Result<Vec<Scenario>, ScenarioError> {
         (0..self.grid_size()).map(|i| self.point(i)).collect()
@@ -227,16 +296,24 @@ impl ScenarioFile {
 
     fn point(&self, mut index: usize) -> Result<Scenario, ScenarioError> {
         let mut table = self.base.clone();
-        let mut point = vec![(String::new(), Value::Boolean(false)); self.sweep.len()];
-        for (slot, (key, values)) in self.sweep.iter().enumerate().rev() {
-            let value = values[index % values.len()].clone();
-            index /= values.len();
-            set_path(&mut table, key, value.clone()).map_err(|reason| ScenarioError::Invalid {
-                file: self.path.clone(),
-                key: key.clone(),
-                reason,
-            })?;
-            point[slot] = (key.clone(), value);
+        let mut chosen = Vec::with_capacity(self.axes.len());
+        for axis in self.axes.iter().rev() {
+            chosen.push(&axis.rows[index % axis.rows.len()]);
+            index /= axis.rows.len();
+        }
+        chosen.reverse();
+        let mut point = Vec::new();
+        for (axis, values) in self.axes.iter().zip(chosen) {
+            for (key, value) in axis.keys.iter().zip(values) {
+                set_path(&mut table, key, value.clone()).map_err(|reason| {
+                    ScenarioError::Invalid {
+                        file: self.path.clone(),
+                        key: key.clone(),
+                        reason,
+                    }
+                })?;
+                point.push((key.clone(), value.clone()));
+            }
         }
         let raw: RawScenario = serde_path_to_error::deserialize(table).map_err(
             |e: serde_path_to_error::Error<toml::de::Error>| {

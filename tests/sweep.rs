@@ -1,0 +1,298 @@
+//! Sweeps through the binary: the same numbers whatever the jobs or shards,
+//! resume after SIGKILL, failure isolation, merge.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use parquet::file::reader::{FileReader, SerializedFileReader};
+
+/// 8 runs (damping × nodes), each well under a second.
+const GRID: &str = r#"
+name = "grid"
+[thread]
+length = 0.5
+linear_density = 0.000735
+tip_mass = 0.0005
+nodes = 6
+stiffness = 1e3
+damping = 1e-3
+[bobbin]
+radius = 0.01
+rate = 3.5
+[spacecraft]
+inertia = 0.004
+spin_rate = 6.0
+hub_offset = 0.05
+[metrics]
+amplitude_window = 2.0
+[sweep]
+"thread.damping" = [1e-4, 1e-3, 1e-2, 1e-1]
+"thread.nodes" = [6, 9]
+"#;
+
+fn unspool(args: &[&str], env: &[(&str, &str)]) -> Output {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_unspool"));
+    cmd.args(args)
+        .env_remove("SLURM_ARRAY_TASK_ID")
+        .env_remove("JOB_COMPLETION_INDEX");
+    for (k, v) in env {
+        cmd.env(k, v);
+    }
+    cmd.output().expect("the binary runs")
+}
+
+fn run_into(scenario: &Path, out: &Path, extra: &[&str], env: &[(&str, &str)]) -> Output {
+    let (s, o) = (scenario.display().to_string(), out.display().to_string());
+    let mut args = vec![
+        "run",
+        s.as_str(),
+        "--out",
+        o.as_str(),
+        "--progress",
+        "never",
+    ];
+    args.extend_from_slice(extra);
+    unspool(&args, env)
+}
+
+/// Every summary row as text keyed by run_id, without the wall-clock columns.
+fn summary_rows(dir: &Path) -> BTreeMap<String, String> {
+    let reader =
+        SerializedFileReader::new(File::open(dir.join("summary.parquet")).unwrap()).unwrap();
+    reader
+        .get_row_iter(None)
+        .unwrap()
+        .map(|row| {
+            let row = row.unwrap();
+            let mut id = String::new();
+            let text: Vec<String> = row
+                .get_column_iter()
+                .filter(|(name, _)| !matches!(name.as_str(), "wall_s" | "ns_per_node_step"))
+                .map(|(name, field)| {
+                    if name == "run_id" {
+                        id = field.to_string();
+                    }
+                    format!("{name}={field}")
+                })
+                .collect();
+            (id, text.join(" "))
+        })
+        .collect()
+}
+
+/// The bytes of every run's time series and marker, keyed by path under `runs/`.
+fn run_files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    let mut files = BTreeMap::new();
+    for run in std::fs::read_dir(dir.join("runs")).unwrap() {
+        let run = run.unwrap().path();
+        for name in ["timeseries.parquet", "complete.toml"] {
+            let key = format!("{}/{name}", run.file_name().unwrap().to_string_lossy());
+            files.insert(key, std::fs::read(run.join(name)).unwrap());
+        }
+    }
+    files
+}
+
+fn setup(text: &str) -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("grid.toml");
+    std::fs::write(&scenario, text).unwrap();
+    (dir, scenario)
+}
+
+#[test]
+fn results_are_identical_whatever_the_jobs_and_shards() {
+    let (dir, scenario) = setup(GRID);
+    let one = dir.path().join("jobs1");
+    let two = dir.path().join("jobs2");
+    let sharded = dir.path().join("shards");
+    assert!(
+        run_into(&scenario, &one, &["--jobs", "1"], &[])
+            .status
+            .success()
+    );
+    assert!(
+        run_into(&scenario, &two, &["--jobs", "2"], &[])
+            .status
+            .success()
+    );
+    // three shards, each chosen a different way: flags, a Slurm array, a Kubernetes Indexed Job
+    let shard0 = run_into(
+        &scenario,
+        &sharded,
+        &["--shard-index", "0", "--shard-count", "3"],
+        &[],
+    );
+    assert!(
+        shard0.status.success(),
+        "{}",
+        String::from_utf8_lossy(&shard0.stderr)
+    );
+    assert!(
+        !sharded.join("summary.parquet").exists(),
+        "one shard alone must not write the summary"
+    );
+    let slurm = [
+        ("SLURM_ARRAY_TASK_ID", "11"),
+        ("SLURM_ARRAY_TASK_MIN", "10"),
+        ("SLURM_ARRAY_TASK_STEP", "1"),
+        ("SLURM_ARRAY_TASK_COUNT", "3"),
+    ];
+    assert!(run_into(&scenario, &sharded, &[], &slurm).status.success());
+    let k8s = [("JOB_COMPLETION_INDEX", "2"), ("UNSPOOL_SHARD_COUNT", "3")];
+    assert!(run_into(&scenario, &sharded, &[], &k8s).status.success());
+    let merged = unspool(&["merge", &sharded.display().to_string()], &[]);
+    assert!(
+        merged.status.success(),
+        "{}",
+        String::from_utf8_lossy(&merged.stdout)
+    );
+
+    let reference = summary_rows(&one);
+    assert_eq!(reference.len(), 8);
+    assert_eq!(summary_rows(&two), reference);
+    assert_eq!(summary_rows(&sharded), reference);
+    let files = run_files(&one);
+    assert_eq!(files.len(), 16);
+    assert_eq!(run_files(&two), files);
+    assert_eq!(run_files(&sharded), files);
+}
+
+#[test]
+fn merge_names_the_missing_runs() {
+    let (dir, scenario) = setup(GRID);
+    let out = dir.path().join("out");
+    assert!(
+        run_into(
+            &scenario,
+            &out,
+            &["--shard-index", "1", "--shard-count", "2"],
+            &[]
+        )
+        .status
+        .success()
+    );
+    let merged = unspool(&["merge", &out.display().to_string()], &[]);
+    assert_eq!(merged.status.code(), Some(4));
+    let text = String::from_utf8_lossy(&merged.stdout);
+    let missing = text
+        .lines()
+        .filter(|l| l.starts_with("missing: run "))
+        .count();
+    let done = std::fs::read_dir(out.join("runs")).unwrap().count();
+    assert_eq!(missing + done, 8, "{text}");
+    assert!(missing > 0 && done > 0);
+}
+
+/// Longer runs (~0.3 s each) so that a kill lands mid-sweep.
+fn slow_grid() -> String {
+    GRID.replace("stiffness = 1e3", "stiffness = 3e5")
+}
+
+#[test]
+fn a_killed_sweep_resumes_with_only_the_missing_runs() {
+    let (dir, scenario) = setup(&slow_grid());
+    let reference = dir.path().join("reference");
+    assert!(
+        run_into(&scenario, &reference, &["--jobs", "1"], &[])
+            .status
+            .success()
+    );
+
+    let out = dir.path().join("out");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_unspool"))
+        .args([
+            "run",
+            &scenario.display().to_string(),
+            "--out",
+            &out.display().to_string(),
+        ])
+        .args(["--progress", "never", "--jobs", "1"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let markers = || {
+        std::fs::read_dir(out.join("runs"))
+            .map(|d| {
+                d.filter(|e| e.as_ref().unwrap().path().join("complete.toml").exists())
+                    .count()
+            })
+            .unwrap_or(0)
+    };
+    let started = Instant::now();
+    while markers() < 3 {
+        assert!(
+            started.elapsed() < Duration::from_secs(120),
+            "the sweep made no progress"
+        );
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the sweep ended before it could be killed"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let done = markers();
+    assert!(done < 8, "the sweep finished before the kill");
+
+    let resumed = run_into(&scenario, &out, &["--jobs", "1"], &[]);
+    assert!(resumed.status.success());
+    let stdout = String::from_utf8_lossy(&resumed.stdout);
+    assert!(
+        stdout.contains(&format!("skipped {done} run(s) already done")),
+        "{stdout}"
+    );
+    let ran = stdout.lines().filter(|l| l.contains(" completed ")).count();
+    assert_eq!(ran, 8 - done, "{stdout}");
+    assert_eq!(summary_rows(&out), summary_rows(&reference));
+    assert_eq!(run_files(&out), run_files(&reference));
+    // nothing left under a temporary name
+    assert_eq!(unspool::output::remove_partials(&out).unwrap(), 0);
+}
+
+#[test]
+fn a_diverging_run_does_not_stop_the_others() {
+    // one step above the RK4 bound (allowed explicitly), three below
+    let text = format!(
+        "{}\n[integrator]\nallow_unstable = true\n",
+        GRID.replace(
+            "\"thread.damping\" = [1e-4, 1e-3, 1e-2, 1e-1]\n\"thread.nodes\" = [6, 9]",
+            "\"integrator.step\" = [1e-4, 2e-4, 3e-4, 5e-3]"
+        )
+    );
+    let (dir, scenario) = setup(&text);
+    let out = dir.path().join("out");
+    let result = run_into(&scenario, &out, &[], &[]);
+    assert_eq!(result.status.code(), Some(3));
+    let rows = summary_rows(&out);
+    assert_eq!(rows.len(), 4);
+    let diverged = rows
+        .values()
+        .filter(|r| r.contains("status=\"diverged\""))
+        .count();
+    let completed = rows
+        .values()
+        .filter(|r| r.contains("status=\"completed\""))
+        .count();
+    assert_eq!((diverged, completed), (1, 3), "{rows:#?}");
+    // a rerun leaves the failure alone unless asked
+    let again = run_into(&scenario, &out, &[], &[]);
+    assert_eq!(again.status.code(), Some(3));
+    assert!(String::from_utf8_lossy(&again.stdout).contains("skipped 4 run(s)"));
+    let retried = run_into(&scenario, &out, &["--retry-failed"], &[]);
+    let retried_out = String::from_utf8_lossy(&retried.stdout);
+    assert_eq!(
+        retried_out
+            .lines()
+            .filter(|l| l.contains(" diverged "))
+            .count(),
+        1,
+        "{retried_out}"
+    );
+    assert!(retried_out.contains("skipped 3 run(s)"), "{retried_out}");
+}
