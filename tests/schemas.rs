@@ -28,8 +28,10 @@ fn scenario_keys_are_documented() {
         "scenario.md",
         "# Scenario file keys\n\nA scenario is a TOML file with these keys (`unspool keys scenario` prints this table).\n\
          A `[sweep]` table maps quoted key paths to lists, e.g. `\"thread.damping\" = [1e-6, 1.0]`: the runs are\n\
-         the cartesian product, keys in sorted order, the last varying fastest. `--set KEY=VALUE` overrides a key\n\
-         (a value that is not TOML is taken as a string); `--set 'sweep.KEY=[...]'` sets a sweep list.",
+         the cartesian product, keys in sorted order, the last varying fastest. Each `[[sweep.zip]]` table\n\
+         maps keys to lists of one length that vary together, as one more axis after the plain keys.\n\
+         `--set KEY=VALUE` overrides a key (a value that is not TOML is taken as a string; the key is then no\n\
+         longer swept); `--set 'sweep.KEY=[...]'` sets a sweep list.",
         keys::markdown(),
     );
 }
