@@ -29,6 +29,25 @@ enum ExitCode {
     RunsFailed = 3,
     /// `merge`: runs of the grid are missing (or a run directory is not its run's).
     Incomplete = 4,
+    /// `run` was stopped by SIGINT or SIGTERM; what was written is whole, the
+    /// runs cut short are `interrupted` and a rerun completes them.
+    Interrupted = 130,
+}
+
+/// Raised by the first SIGINT/SIGTERM; runs stop at their next step.
+static STOP: AtomicBool = AtomicBool::new(false);
+
+/// The first signal asks the runs to stop; a second exits at once.
+fn install_stop_handler() -> anyhow::Result<()> {
+    ctrlc::set_handler(|| {
+        if STOP.swap(true, std::sync::atomic::Ordering::SeqCst) {
+            std::process::exit(ExitCode::Interrupted as i32);
+        }
+        eprintln!(
+            "stopping: the runs end at their next step and their files are closed (again to exit at once)"
+        );
+    })
+    .context("installing the SIGINT/SIGTERM handler")
 }
 
 #[derive(Parser)]
@@ -314,7 +333,7 @@ fn run(
         scenarios.len(),
         out_dir.display()
     );
-    let stop = AtomicBool::new(false);
+    install_stop_handler()?;
     let report = sweep::execute(
         &Sweep {
             scenarios: &scenarios,
@@ -327,7 +346,7 @@ fn run(
             force: options.force,
             retry_failed: options.retry_failed,
         },
-        &stop,
+        &STOP,
     )?;
     let ran: Vec<(&Scenario, &str, &Summary)> = scenarios
         .iter()
@@ -371,7 +390,17 @@ fn run(
     }
     let failed = ran.iter().any(|(_, _, s)| s.status != "completed")
         || skipped.iter().any(|m| m.status != "completed");
-    Ok(if failed {
+    Ok(if STOP.load(std::sync::atomic::Ordering::SeqCst) {
+        let pending = report
+            .runs
+            .iter()
+            .filter(|(_, fate)| matches!(fate, RunFate::NotStarted))
+            .count();
+        eprintln!(
+            "stopped: {pending} run(s) not started; rerun the same command to complete the grid"
+        );
+        ExitCode::Interrupted
+    } else if failed {
         ExitCode::RunsFailed
     } else {
         ExitCode::Success

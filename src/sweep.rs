@@ -121,6 +121,8 @@ pub enum RunFate {
     Skipped(Marker),
     /// Another shard's.
     OtherShard,
+    /// Not started: the sweep was stopped first.
+    NotStarted,
 }
 
 /// The result of a sweep.
@@ -290,24 +292,27 @@ fn run_one(
     });
     let mut summary = Summary::of(scenario, &log, &outcome);
     let dir = run_dir(out_dir, run_id);
-    if let Err(e) = write_timeseries(&dir.join("timeseries.parquet"), scenario, run_id, &log.rows) {
+    if let Err(e) = write_timeseries(
+        &dir.join("timeseries.parquet"),
+        scenario,
+        run_id,
+        &summary.status,
+        &log.rows,
+    ) {
         summary.status = "error".into();
         summary.message = format!("{e}; the run itself: {}", summary.message);
     }
     summary
 }
 
-/// Writes the run's summary row and then its completion marker (an
-/// interrupted run gets neither: it is not done).
+/// Writes the run's summary row and then its completion marker; an
+/// interrupted run gets no marker: it is not done, and a rerun runs it.
 fn finish_run(
     sweep: &Sweep<'_>,
     scenario: &Scenario,
     run_id: &str,
     summary: &Summary,
 ) -> Result<(), SweepError> {
-    if summary.status == "interrupted" {
-        return Ok(());
-    }
     let record = SummaryRecord {
         run_id: run_id.to_string(),
         scenario: scenario.clone(),
@@ -319,6 +324,9 @@ fn finish_run(
         sweep.source,
         sweep.overrides,
     )?;
+    if summary.status == "interrupted" {
+        return Ok(());
+    }
     write_toml(
         &marker_path(sweep.out_dir, run_id),
         &Marker {
@@ -427,12 +435,15 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
             message: e.to_string(),
         })?;
     let total = todo.len();
-    let results: Vec<Result<(usize, Summary), SweepError>> = pool.install(|| {
+    let results: Vec<Option<Result<(usize, Summary), SweepError>>> = pool.install(|| {
         // par_bridge hands the runs out one at a time in cost order, so the
         // longest start first (a split range would start one worker mid-list).
         todo.into_iter()
             .par_bridge()
             .map(|i| {
+                if stop.load(Ordering::Relaxed) {
+                    return None;
+                }
                 let (scenario, id) = (&sweep.scenarios[i], &run_ids[i]);
                 let bar = multi.add(ProgressBar::new_spinner());
                 bar.set_prefix(id.clone());
@@ -449,7 +460,9 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
                 );
                 bar.finish_and_clear();
                 multi.remove(&bar);
-                finish_run(sweep, scenario, id, &summary)?;
+                if let Err(e) = finish_run(sweep, scenario, id, &summary) {
+                    return Some(Err(e));
+                }
                 let done = heartbeat.runs_done.fetch_add(1, Ordering::Relaxed) + 1;
                 let line = format!(
                     "[{done}/{total}] run {id} {}: {} (t = {:.3} s, {} steps, {:.1} s wall)",
@@ -460,14 +473,17 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
                     Progress::Lines(_) => eprintln!("{line}"),
                     Progress::Quiet => {}
                 }
-                Ok((i, summary))
+                Some(Ok((i, summary)))
             })
             .collect()
     });
     overall.finish_and_clear();
-    for result in results {
+    for result in results.into_iter().flatten() {
         let (i, summary) = result?;
         fates[i] = Some(RunFate::Ran(summary));
+    }
+    for fate in &mut fates {
+        fate.get_or_insert(RunFate::NotStarted);
     }
     let merge = merge(sweep.out_dir)?;
     Ok(SweepReport {

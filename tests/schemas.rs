@@ -54,7 +54,8 @@ fn timeseries_columns_are_documented() {
         "timeseries.md",
         "# `runs/<run_id>/timeseries.parquet`\n\nOne row per sample: t = 0, every `output.sample_interval`, and the last state\n\
          (`unspool keys timeseries` prints this table). Positions are in the bobbin (body) frame of MODEL.md §2.\n\
-         Key-value metadata: `unspool.version`, `unspool.model_version`, `unspool.run_id`, `unspool.scenario`\n\
+         Key-value metadata: `unspool.version`, `unspool.model_version`, `unspool.run_id`, `unspool.status`\n\
+         (`completed`, or `diverged`/`interrupted`/`error`: the samples stop early), `unspool.scenario`\n\
          (the resolved scenario as TOML: running it reproduces the run).",
         columns_markdown(&timeseries_columns()),
     );

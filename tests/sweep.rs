@@ -296,3 +296,68 @@ fn a_diverging_run_does_not_stop_the_others() {
     );
     assert!(retried_out.contains("skipped 3 run(s)"), "{retried_out}");
 }
+
+#[test]
+fn sigint_stops_the_runs_with_whole_files_and_a_rerun_completes_them() {
+    let (dir, scenario) = setup(&slow_grid());
+    let out = dir.path().join("out");
+    let child = Command::new(env!("CARGO_BIN_EXE_unspool"))
+        .args([
+            "run",
+            &scenario.display().to_string(),
+            "--out",
+            &out.display().to_string(),
+        ])
+        .args(["--progress", "never", "--jobs", "2"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // wait until the first time series is being written, then interrupt
+    let started = Instant::now();
+    while !out.join("runs").exists() || markers_in(&out) < 1 {
+        assert!(started.elapsed() < Duration::from_secs(120));
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let status = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let output = child.wait_with_output().unwrap();
+    assert_eq!(
+        output.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert!(String::from_utf8_lossy(&output.stdout).contains("interrupted"));
+    // every Parquet file with a final name opens and is whole
+    for run in std::fs::read_dir(out.join("runs")).unwrap() {
+        for file in std::fs::read_dir(run.unwrap().path()).unwrap() {
+            let path = file.unwrap().path();
+            assert!(
+                !path.to_string_lossy().ends_with(".partial"),
+                "{}",
+                path.display()
+            );
+            if path.extension().is_some_and(|e| e == "parquet") {
+                let reader = SerializedFileReader::new(File::open(&path).unwrap()).unwrap();
+                assert!(reader.get_row_iter(None).unwrap().all(|r| r.is_ok()));
+            }
+        }
+    }
+    let resumed = run_into(&scenario, &out, &[], &[]);
+    assert!(resumed.status.success());
+    assert_eq!(markers_in(&out), 8);
+    assert_eq!(summary_rows(&out).len(), 8);
+}
+
+fn markers_in(out: &Path) -> usize {
+    std::fs::read_dir(out.join("runs"))
+        .map(|d| {
+            d.filter(|e| e.as_ref().unwrap().path().join("complete.toml").exists())
+                .count()
+        })
+        .unwrap_or(0)
+}

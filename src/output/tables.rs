@@ -649,11 +649,13 @@ pub fn read_batches(path: &Path) -> Result<(Arc<Schema>, Vec<RecordBatch>), Outp
     Ok((schema, batches))
 }
 
-/// Writes a run's samples to `path` with its resolved scenario in the metadata.
+/// Writes a run's samples to `path` with its resolved scenario and its
+/// status (`completed`, or why the samples stop early) in the metadata.
 pub fn write_timeseries(
     path: &Path,
     scenario: &Scenario,
     run_id: &str,
+    status: &str,
     rows: &[Row],
 ) -> Result<(), OutputError> {
     let sampled: Vec<Sampled<'_>> = rows.iter().map(|row| Sampled { run_id, row }).collect();
@@ -663,6 +665,7 @@ pub fn write_timeseries(
         &sampled,
         vec![
             ("unspool.run_id".into(), run_id.to_string()),
+            ("unspool.status".into(), status.to_string()),
             ("unspool.scenario".into(), scenario.resolved_toml()),
         ],
     )
