@@ -215,14 +215,7 @@ fn a_killed_sweep_resumes_with_only_the_missing_runs() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let markers = || {
-        std::fs::read_dir(out.join("runs"))
-            .map(|d| {
-                d.filter(|e| e.as_ref().unwrap().path().join("complete.toml").exists())
-                    .count()
-            })
-            .unwrap_or(0)
-    };
+    let markers = || markers_in(&out);
     let started = Instant::now();
     while markers() < 3 {
         assert!(
