@@ -49,11 +49,6 @@ pub struct SampleLog {
     pub rows: Vec<Row>,
 }
 
-/// `x / |scale|`, or `x` itself when the scale is zero (then documented as absolute).
-fn relative(x: Real, scale: Real) -> Real {
-    if scale != 0.0 { x / scale.abs() } else { x }
-}
-
 impl Observer for SampleLog {
     fn on_sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
         let d = s.diagnostics;
@@ -72,8 +67,7 @@ impl Observer for SampleLog {
             dv_deg: d.dv.map(Real::to_degrees),
             lag_deg: d.lag.map(Real::to_degrees),
             angmom: spin.map(|x| x.angular_momentum.current),
-            angmom_drift: spin
-                .map(|x| relative(x.angular_momentum.drift(), x.angular_momentum.initial)),
+            angmom_drift: spin.map(|x| x.angular_momentum.relative_drift()),
             tip: [tip.x, tip.y, tip.z],
             boundary_tension: d.boundary_tension,
             max_offline: d.max_offline,
@@ -159,9 +153,7 @@ impl Summary {
             .filter_map(|r| r.angmom_drift)
             .map(Real::abs)
             .reduce(Real::max);
-        summary.angmom_event_jumps = outcome
-            .angular_momentum
-            .map(|am| relative(am.event_jumps, am.initial));
+        summary.angmom_event_jumps = outcome.angular_momentum.map(|am| am.relative_event_jumps());
         let angles: Vec<(Real, Real)> = log
             .rows
             .iter()

@@ -117,6 +117,21 @@ impl AngularMomentum {
     pub fn drift(&self) -> Real {
         self.current - self.initial - self.event_jumps
     }
+
+    /// [`drift`](Self::drift) over `|H(0)|`, or absolute when `H(0) = 0`.
+    pub fn relative_drift(&self) -> Real {
+        relative(self.drift(), self.initial)
+    }
+
+    /// The event jumps over `|H(0)|`, or absolute when `H(0) = 0`.
+    pub fn relative_event_jumps(&self) -> Real {
+        relative(self.event_jumps, self.initial)
+    }
+}
+
+/// `x / |scale|`, or `x` itself when the scale is zero.
+fn relative(x: Real, scale: Real) -> Real {
+    if scale != 0.0 { x / scale.abs() } else { x }
 }
 
 /// What observers are given at each sample.

@@ -20,6 +20,7 @@ use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::output::mcap::McapRecorder;
 use crate::output::tables::{
     SummaryRecord, read_batches, write_batches, write_summary, write_timeseries,
 };
@@ -268,12 +269,27 @@ fn run_one(
         started: Instant::now(),
         heartbeat,
     };
+    let dir = run_dir(out_dir, run_id);
+    let mut recorder = match scenario
+        .mcap
+        .then(|| McapRecorder::create(&dir.join("states.mcap"), scenario, run_id))
+        .transpose()
+    {
+        Ok(recorder) => recorder,
+        Err(e) => {
+            return Summary {
+                status: "error".into(),
+                message: e.to_string(),
+                ..Summary::default()
+            };
+        }
+    };
     let simulated = std::panic::catch_unwind(AssertUnwindSafe(|| {
-        Simulation::new(model, scenario.metrics_node - 1).run(
-            &scenario.plan,
-            &mut [&mut log, &mut progress],
-            stop,
-        )
+        let mut observers: Vec<&mut dyn Observer> = vec![&mut log, &mut progress];
+        if let Some(r) = recorder.as_mut() {
+            observers.push(r);
+        }
+        Simulation::new(model, scenario.metrics_node - 1).run(&scenario.plan, &mut observers, stop)
     }));
     let outcome = simulated.unwrap_or_else(|panic| {
         let message = panic
@@ -291,7 +307,12 @@ fn run_one(
         }
     });
     let mut summary = Summary::of(scenario, &log, &outcome);
-    let dir = run_dir(out_dir, run_id);
+    if let Some(recorder) = recorder
+        && let Err(e) = recorder.finish(&summary.status, &summary.message)
+    {
+        summary.status = "error".into();
+        summary.message = format!("{e}; the run itself: {}", summary.message);
+    }
     if let Err(e) = write_timeseries(
         &dir.join("timeseries.parquet"),
         scenario,

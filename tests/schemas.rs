@@ -23,6 +23,22 @@ fn check(file: &str, heading: &str, table: String) {
 }
 
 #[test]
+fn the_protobuf_schema_is_committed() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("schemas/unspool.proto");
+    let expected = unspool::output::proto::proto_text();
+    if std::env::var_os("UNSPOOL_UPDATE_SCHEMAS").is_some() {
+        std::fs::write(&path, &expected).unwrap();
+    }
+    let committed = std::fs::read_to_string(&path).unwrap_or_default();
+    assert_eq!(
+        committed,
+        expected,
+        "{} is out of date: rerun with UNSPOOL_UPDATE_SCHEMAS=1",
+        path.display()
+    );
+}
+
+#[test]
 fn scenario_keys_are_documented() {
     check(
         "scenario.md",

@@ -88,7 +88,7 @@ fn run_files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
     let mut files = BTreeMap::new();
     for run in std::fs::read_dir(dir.join("runs")).unwrap() {
         let run = run.unwrap().path();
-        for name in ["timeseries.parquet", "complete.toml"] {
+        for name in ["timeseries.parquet", "states.mcap", "complete.toml"] {
             let key = format!("{}/{name}", run.file_name().unwrap().to_string_lossy());
             files.insert(key, std::fs::read(run.join(name)).unwrap());
         }
@@ -156,7 +156,7 @@ fn results_are_identical_whatever_the_jobs_and_shards() {
     assert_eq!(summary_rows(&two), reference);
     assert_eq!(summary_rows(&sharded), reference);
     let files = run_files(&one);
-    assert_eq!(files.len(), 16);
+    assert_eq!(files.len(), 24);
     assert_eq!(run_files(&two), files);
     assert_eq!(run_files(&sharded), files);
 }

@@ -1,6 +1,8 @@
 //! Output files. Every file is written under a temporary name that no reader
 //! globs for, synced, then renamed: a file with its final name is whole.
 
+pub mod mcap;
+pub mod proto;
 pub mod tables;
 
 use std::fs::File;
@@ -25,6 +27,8 @@ pub enum OutputError {
         #[source]
         source: parquet::errors::ParquetError,
     },
+    #[error("{path}: {message}")]
+    Mcap { path: PathBuf, message: String },
     #[error("{path}: {source}")]
     Arrow {
         path: PathBuf,
@@ -37,9 +41,17 @@ pub enum OutputError {
 /// [`AtomicFile::commit`]; dropped uncommitted, the temporary is removed.
 #[derive(Debug)]
 pub struct AtomicFile {
+    writer: BufWriter<File>,
+    pending: PendingRename,
+}
+
+/// The rename that makes a temporary file final; dropped unused, it removes
+/// the temporary.
+#[derive(Debug)]
+pub struct PendingRename {
     path: PathBuf,
     partial: PathBuf,
-    writer: Option<BufWriter<File>>,
+    armed: bool,
 }
 
 impl AtomicFile {
@@ -57,43 +69,57 @@ impl AtomicFile {
         let partial = PathBuf::from(partial);
         let file = File::create(&partial).map_err(io)?;
         Ok(AtomicFile {
-            path: path.to_path_buf(),
-            partial,
-            writer: Some(BufWriter::new(file)),
+            writer: BufWriter::new(file),
+            pending: PendingRename {
+                path: path.to_path_buf(),
+                partial,
+                armed: true,
+            },
         })
     }
 
+    /// The writer of the temporary file.
+    pub fn writer(&mut self) -> &mut BufWriter<File> {
+        &mut self.writer
+    }
+
+    /// The writer, and the rename to do once it is done (for writers that
+    /// take ownership of their output, like MCAP's).
+    pub fn into_parts(self) -> (BufWriter<File>, PendingRename) {
+        (self.writer, self.pending)
+    }
+
+    /// Flushes, syncs and renames the temporary to the final name.
+    pub fn commit(self) -> Result<PathBuf, OutputError> {
+        self.pending.commit(self.writer)
+    }
+}
+
+impl PendingRename {
     /// The final path.
     pub fn path(&self) -> &Path {
         &self.path
     }
 
-    /// The writer of the temporary file.
-    pub fn writer(&mut self) -> &mut BufWriter<File> {
-        self.writer
-            .as_mut()
-            .expect("an uncommitted AtomicFile has a writer")
-    }
-
-    /// Flushes, syncs and renames the temporary to the final name.
-    pub fn commit(mut self) -> Result<PathBuf, OutputError> {
+    /// Flushes and syncs `writer` (the temporary's), then renames the temporary.
+    pub fn commit(mut self, mut writer: BufWriter<File>) -> Result<PathBuf, OutputError> {
         let io = |source| OutputError::Io {
             path: self.path.clone(),
             source,
         };
-        let mut writer = self.writer.take().expect("commit is called once");
         writer.flush().map_err(io)?;
         let file = writer.into_inner().map_err(|e| io(e.into_error()))?;
         file.sync_all().map_err(io)?;
         drop(file);
         std::fs::rename(&self.partial, &self.path).map_err(io)?;
+        self.armed = false;
         Ok(self.path.clone())
     }
 }
 
-impl Drop for AtomicFile {
+impl Drop for PendingRename {
     fn drop(&mut self) {
-        if self.writer.take().is_some() {
+        if self.armed {
             let _ = std::fs::remove_file(&self.partial);
         }
     }

@@ -279,6 +279,13 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
             f(r.scenario.sample_interval)
         }),
         Column {
+            name: "mcap",
+            kind: Kind::Boolean,
+            unit: "-",
+            doc: "output.mcap",
+            get: |r: &R| Cell::Bool(r.scenario.mcap),
+        },
+        Column {
             name: "node",
             kind: Kind::Int64,
             unit: "-",

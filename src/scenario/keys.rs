@@ -143,6 +143,12 @@ pub const KEYS: &[Key] = &[
         "simulated time between samples",
     ),
     key(
+        "output.mcap",
+        "-",
+        "true",
+        "write runs/<run_id>/states.mcap for replay in Foxglove",
+    ),
+    key(
         "metrics.node",
         "-",
         "1",
@@ -235,6 +241,7 @@ mod tests {
             }),
             output: Some(RawOutput {
                 sample_interval: Some(1.0),
+                mcap: Some(true),
             }),
             metrics: Some(RawMetrics {
                 node: Some(1),

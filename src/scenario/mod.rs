@@ -70,6 +70,8 @@ pub struct Scenario {
     pub end_time: Option<Real>,
     /// Simulated time between samples [s].
     pub sample_interval: Real,
+    /// Whether each run records `states.mcap`.
+    pub mcap: bool,
     /// Node whose `Δυ` is reported, 1-based.
     pub metrics_node: usize,
     /// Window `W` of the moving average of `Δυ` [s].
@@ -552,6 +554,7 @@ fn validate(
         allow_unstable,
         end_time,
         sample_interval,
+        mcap: output.mcap.unwrap_or(true),
         metrics_node: metrics_node as usize,
         amplitude_window,
         transient,
@@ -608,6 +611,7 @@ impl Scenario {
             }),
             output: Some(RawOutput {
                 sample_interval: Some(self.sample_interval),
+                mcap: Some(self.mcap),
             }),
             metrics: Some(RawMetrics {
                 node: Some(self.metrics_node as i64),

@@ -132,6 +132,7 @@ pub struct RawRun {
 #[serde(deny_unknown_fields)]
 pub struct RawOutput {
     pub sample_interval: Option<f64>,
+    pub mcap: Option<bool>,
 }
 
 #[derive(Debug, Clone, Default, Deserialize, Serialize)]

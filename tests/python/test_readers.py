@@ -1,0 +1,246 @@
+"""The outputs read by the real readers: mcap + mcap-protobuf-support, polars,
+pandas, pyarrow and duckdb (pinned in requirements.txt). Run by scripts/test."""
+
+import math
+import os
+import re
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import duckdb
+import numpy as np
+import pandas as pd
+import polars as pl
+import pyarrow.parquet as pq
+import pytest
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = os.environ.get("UNSPOOL_BIN", str(ROOT / "target" / "release" / "unspool"))
+
+SCENARIO = """
+name = "readers"
+[thread]
+length = 0.5
+linear_density = 0.000735
+tip_mass = 0.0005
+nodes = 8
+stiffness = 1e3
+damping = 1e-3
+[bobbin]
+radius = 0.01
+rate = 3.5
+[spacecraft]
+inertia = 0.004
+spin_rate = 6.0
+hub_offset = 0.05
+[output]
+sample_interval = 0.02
+[metrics]
+amplitude_window = 2.0
+[sweep]
+"thread.damping" = [1e-3, 1e-2]
+"""
+
+POLARS = {"float64": pl.Float64, "int64": pl.Int64, "string": pl.String, "bool": pl.Boolean}
+
+
+def documented(table):
+    """(column, type) pairs from schemas/<table>.md, the code's own declaration."""
+    text = (ROOT / "schemas" / f"{table}.md").read_text()
+    return re.findall(r"^\| `([a-z0-9_]+)` \| (float64|int64|string|bool) \|", text, re.M)
+
+
+def run(tmp_path, *extra, scenario=SCENARIO, wait=True):
+    path = tmp_path / "s.toml"
+    path.write_text(scenario)
+    out = tmp_path / "out"
+    args = [BIN, "run", str(path), "--out", str(out), "--progress", "never", *extra]
+    if not wait:
+        return out, subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run(args, check=True, capture_output=True)
+    return out
+
+
+@pytest.fixture(scope="module")
+def out(tmp_path_factory):
+    return run(tmp_path_factory.mktemp("readers"))
+
+
+def runs(out):
+    return sorted(p for p in (out / "runs").iterdir() if p.is_dir())
+
+
+def read_mcap(path):
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        messages = [(c.topic, m, d) for _, c, m, d in reader.iter_decoded_messages()]
+        metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+    return summary, messages, metadata
+
+
+def test_every_message_on_every_channel_decodes(out):
+    for run_dir in runs(out):
+        summary, messages, metadata = read_mcap(run_dir / "states.mcap")
+        ts = pl.read_parquet(run_dir / "timeseries.parquet")
+        topics = {c.topic for c in summary.channels.values()}
+        assert topics == {"/thread/nodes", "/thread/scene", "/tf", "/metrics", "/spacecraft"}
+        assert summary.statistics is not None and summary.chunk_indexes
+        for channel in summary.channels.values():
+            assert summary.statistics.channel_message_counts[channel.id] == ts.height
+        assert len(messages) == 5 * ts.height
+        meta = metadata["unspool"]
+        assert meta["run_id"] == run_dir.name and meta["status"] == "completed"
+        assert "[thread]" in meta["scenario"] and meta["version"]
+        # log time is simulated time in ns, the sample times of the time series
+        times = [m.log_time for topic, m, _ in messages if topic == "/thread/nodes"]
+        assert times == [round(t * 1e9) for t in ts["t"].to_list()]
+
+
+def test_node_states_match_the_time_series(out):
+    for run_dir in runs(out):
+        _, messages, _ = read_mcap(run_dir / "states.mcap")
+        ts = pl.read_parquet(run_dir / "timeseries.parquet")
+        nodes = [d for topic, _, d in messages if topic == "/thread/nodes"]
+        assert len(nodes[0].x) == 8 and len(nodes[0].group) == 8
+        tip = np.array([[n.x[0], n.y[0], n.z[0]] for n in nodes])
+        assert np.array_equal(tip, ts.select("tip_x", "tip_y", "tip_z").to_numpy())
+        assert [n.descended for n in nodes] == ts["descended"].to_list()
+        # groups: free nodes, one boundary node, the rest on the bobbin
+        last = nodes[-1]
+        d = last.descended
+        assert list(last.group) == [2] * (d - 1) + [1] + [0] * (8 - d)
+
+
+def quaternion_angle_z(q):
+    return 2.0 * math.atan2(q.z, q.w)
+
+
+def test_scene_draws_the_nodes_in_the_right_frames(out):
+    run_dir = runs(out)[0]
+    _, messages, _ = read_mcap(run_dir / "states.mcap")
+    nodes = [d for topic, _, d in messages if topic == "/thread/nodes"]
+    scenes = [d for topic, _, d in messages if topic == "/thread/scene"]
+    tfs = [d for topic, _, d in messages if topic == "/tf"]
+    spin = [d for topic, _, d in messages if topic == "/spacecraft"]
+    l0 = 0.05
+    for node, scene, tf, sc in list(zip(nodes, scenes, tfs, spin))[:: max(1, len(nodes) // 50)]:
+        entities = {e.id: e for e in scene.entities}
+        thread = entities["thread"]
+        assert thread.frame_id == "bobbin"
+        points = [(p.x, p.y, p.z) for p in thread.lines[0].points]
+        assert points == list(zip(node.x, node.y, node.z))
+        # the second blade: the first turned by pi about the spin axis, in the body frame
+        mirrored = [(p.x, p.y, p.z) for p in entities["thread_2"].lines[0].points]
+        assert entities["thread_2"].frame_id == "body"
+        assert np.allclose(mirrored, [(-x - l0, -y, z) for x, y, z in zip(node.x, node.y, node.z)], atol=0)
+        transforms = {(t.parent_frame_id, t.child_frame_id): t for t in tf.transforms}
+        body = transforms[("body", "bobbin")]
+        assert (body.translation.x, body.translation.y, body.translation.z) == (l0, 0.0, 0.0)
+        world = transforms[("world", "body")]
+        assert math.isclose(math.remainder(quaternion_angle_z(world.rotation) - sc.spin_angle, 2 * math.pi), 0.0, abs_tol=1e-12)
+
+
+@pytest.mark.parametrize("table", ["summary", "timeseries"])
+def test_polars_reads_the_documented_dtypes(out, table):
+    files = [out / "summary.parquet"] if table == "summary" else [r / "timeseries.parquet" for r in runs(out)]
+    expected = documented(table)
+    for f in files:
+        schema = pl.read_parquet_schema(f)
+        assert [(name, schema[name]) for name, _ in expected] == [(n, POLARS[k]) for n, k in expected]
+    if table == "timeseries":
+        frame = pl.read_parquet(str(out / "runs" / "*" / "timeseries.parquet"))
+        assert frame["run_id"].n_unique() == 2
+
+
+def test_pandas_pyarrow_and_duckdb_read_the_tables(out):
+    summary = pd.read_parquet(out / "summary.parquet")
+    assert len(summary) == 2 and set(summary["status"]) == {"completed"}
+    pandas_dtypes = {"float64": ("float64",), "int64": ("int64",), "string": ("object", "str", "string"), "bool": ("bool",)}
+    for name, kind in documented("summary"):
+        assert str(summary[name].dtype) in pandas_dtypes[kind], (name, summary[name].dtype)
+    table = pq.read_table(out / "summary.parquet")
+    assert [f.name for f in table.schema] == [n for n, _ in documented("summary")]
+    meta = pq.read_metadata(out / "summary.parquet").metadata
+    assert b"unspool.version" in meta and b"unspool.scenario" in meta
+    con = duckdb.connect()
+    rows = con.execute(
+        f"select s.damping, count(*) from read_parquet('{out}/runs/*/timeseries.parquet') t "
+        f"join read_parquet('{out}/summary.parquet') s using (run_id) group by s.damping order by 1"
+    ).fetchall()
+    ts_rows = pl.read_parquet(str(out / "runs" / "*" / "timeseries.parquet")).height
+    assert [r[0] for r in rows] == [1e-3, 1e-2] and sum(r[1] for r in rows) == ts_rows
+
+
+def test_filters_on_float_columns_are_right_in_every_reader(out):
+    # arrow-rs marks f64 statistics with the IEEE-754 total column order; a
+    # reader that does not know it must ignore them (pyarrow 26 does), and one
+    # that uses them must not drop rows. Either way the filtered rows must be
+    # exactly those of a full read.
+    f = runs(out)[0] / "timeseries.parquet"
+    meta = pq.read_metadata(f).row_group(0)
+    columns = {meta.column(i).path_in_schema: meta.column(i) for i in range(meta.num_columns)}
+    step = columns["step"].statistics  # int64: type-defined order, which pyarrow uses
+    full = pl.read_parquet(f)
+    assert step.has_min_max and (step.min, step.max) == (full["step"].min(), full["step"].max())
+    t = columns["t"].statistics
+    assert not t.has_min_max or (t.min, t.max) == (full["t"].min(), full["t"].max())
+    for column in ("t", "tip_x", "dv_deg"):
+        cut = full[column].median()
+        expected = full.filter(pl.col(column) > cut).height
+        assert 0 < expected < full.height
+        assert pl.scan_parquet(f).filter(pl.col(column) > cut).collect().height == expected
+        assert pq.read_table(f, filters=[(column, ">", cut)]).num_rows == expected
+        assert duckdb.connect().execute(f"select count(*) from '{f}' where {column} > {cut!r}").fetchall()[0][0] == expected
+        assert len(pd.read_parquet(f, filters=[(column, ">", cut)])) == expected
+
+
+def slow_scenario():
+    return SCENARIO.replace("stiffness = 1e3", "stiffness = 3e5").replace(
+        '"thread.damping" = [1e-3, 1e-2]', '"thread.damping" = [1e-4, 1e-3, 1e-2, 1e-1]'
+    )
+
+
+def every_file_opens(out):
+    opened = 0
+    for path in (out / "runs").rglob("*"):
+        if path.suffix == ".parquet":
+            pl.read_parquet(path)
+            pq.read_table(path)
+            opened += 1
+        elif path.suffix == ".mcap":
+            summary, messages, _ = read_mcap(path)
+            assert summary is not None and messages
+            opened += 1
+    return opened
+
+
+def wait_for_first_marker(out, proc):
+    deadline = time.time() + 120
+    while not list((out / "runs").glob("*/complete.toml")) if (out / "runs").exists() else True:
+        assert time.time() < deadline and proc.poll() is None
+        time.sleep(0.005)
+
+
+def test_sigint_leaves_only_files_the_readers_open(tmp_path):
+    out, proc = run(tmp_path, "--jobs", "2", scenario=slow_scenario(), wait=False)
+    wait_for_first_marker(out, proc)
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=120) == 130
+    assert not list(out.rglob("*.partial"))
+    assert every_file_opens(out) >= 3
+    statuses = {pq.read_metadata(p).metadata[b"unspool.status"] for p in out.rglob("timeseries.parquet")}
+    assert b"interrupted" in statuses
+
+
+def test_sigkill_leaves_no_truncated_file_with_a_final_name(tmp_path):
+    out, proc = run(tmp_path, "--jobs", "2", scenario=slow_scenario(), wait=False)
+    wait_for_first_marker(out, proc)
+    time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=60)
+    assert every_file_opens(out) >= 3  # temporaries (.partial) may remain; final names are whole
