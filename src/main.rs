@@ -131,6 +131,8 @@ enum Command {
         #[arg(value_enum, default_value = "scenario")]
         what: KeysArg,
     },
+    /// Print the JSON Schema of the scenario format.
+    Schema,
     /// Measure the cost per node per step of the heliogyro RHS + RK4.
     Bench {
         /// Node counts.
@@ -211,6 +213,10 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             set,
             jobs,
         } => plan(&scenario, &set, jobs),
+        Command::Schema => {
+            print!("{}", keys::json_schema());
+            Ok(ExitCode::Success)
+        }
         Command::Merge { dir } => {
             let report = sweep::merge(&dir)?;
             Ok(report_merge(&dir, &report))

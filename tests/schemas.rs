@@ -39,6 +39,29 @@ fn the_protobuf_schema_is_committed() {
 }
 
 #[test]
+fn the_scenario_json_schema_is_committed() {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("schemas/scenario.schema.json");
+    let expected = unspool::scenario::keys::json_schema();
+    if std::env::var_os("UNSPOOL_UPDATE_SCHEMAS").is_some() {
+        std::fs::write(&path, &expected).unwrap();
+    }
+    let committed = std::fs::read_to_string(&path).unwrap_or_default();
+    assert_eq!(
+        committed,
+        expected,
+        "{} is out of date: rerun with UNSPOOL_UPDATE_SCHEMAS=1",
+        path.display()
+    );
+    // and `unspool schema` prints it
+    let printed = std::process::Command::new(env!("CARGO_BIN_EXE_unspool"))
+        .arg("schema")
+        .output()
+        .unwrap();
+    assert_eq!(String::from_utf8(printed.stdout).unwrap(), expected);
+}
+
+#[test]
 fn scenario_keys_are_documented() {
     check(
         "scenario.md",

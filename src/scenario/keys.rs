@@ -2,8 +2,47 @@
 //! One table documents each key's unit, default and meaning; `check`, the
 //! sweep validation and the documentation read it.
 
+/// What values a key takes (the validator's rules, for the JSON Schema).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ValueKind {
+    /// A finite number; `min` with `exclusive` bounds it below.
+    Number {
+        min: Option<f64>,
+        exclusive: bool,
+    },
+    /// A whole number in `min..=max`.
+    Integer {
+        min: i64,
+        max: i64,
+    },
+    /// One of these strings.
+    Choice(&'static [&'static str]),
+    /// Seconds (> 0) or the string `"auto"`.
+    SecondsOrAuto,
+    Boolean,
+    Text,
+}
+
+use ValueKind::{Boolean, Choice, Integer, Number, SecondsOrAuto, Text};
+
+/// Any finite number.
+const ANY: ValueKind = Number {
+    min: None,
+    exclusive: false,
+};
+/// A number > 0.
+const POSITIVE: ValueKind = Number {
+    min: Some(0.0),
+    exclusive: true,
+};
+/// A number >= 0.
+const NON_NEGATIVE: ValueKind = Number {
+    min: Some(0.0),
+    exclusive: false,
+};
+
 /// One scenario key.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Key {
     /// Dotted key path, e.g. `thread.stiffness`.
     pub path: &'static str,
@@ -13,12 +52,15 @@ pub struct Key {
     pub default: &'static str,
     /// What it is.
     pub doc: &'static str,
+    /// The values it takes.
+    pub kind: ValueKind,
     /// Whether it is a model or run parameter that may be swept.
     pub sweepable: bool,
 }
 
 const fn key(
     path: &'static str,
+    kind: ValueKind,
     unit: &'static str,
     default: &'static str,
     doc: &'static str,
@@ -28,6 +70,7 @@ const fn key(
         unit,
         default,
         doc,
+        kind,
         sweepable: true,
     }
 }
@@ -38,6 +81,7 @@ pub const KEYS: &[Key] = &[
         sweepable: false,
         ..key(
             "name",
+            Text,
             "-",
             "file stem",
             "scenario name; default output directory out/<name>",
@@ -45,123 +89,178 @@ pub const KEYS: &[Key] = &[
     },
     Key {
         sweepable: false,
-        ..key("description", "-", "\"\"", "free text")
+        ..key("description", Text, "-", "\"\"", "free text")
     },
-    key("thread.length", "m", "required", "thread length L"),
+    key(
+        "thread.length",
+        POSITIVE,
+        "m",
+        "required",
+        "thread length L",
+    ),
     key(
         "thread.linear_density",
+        POSITIVE,
         "kg/m",
         "required",
         "linear density rho_L",
     ),
     key(
         "thread.tip_mass",
+        NON_NEGATIVE,
         "kg",
         "0",
         "tip mass m_k carried by node 1",
     ),
     key(
         "thread.nodes",
+        Integer {
+            min: 2,
+            max: 1_000_000,
+        },
         "-",
         "required",
         "number of nodes n (>= 2); l0 = L/(n-1)",
     ),
-    key("thread.stiffness", "N/m", "required", "link stiffness c"),
-    key("thread.damping", "N*s/m", "0", "link damping d"),
+    key(
+        "thread.stiffness",
+        POSITIVE,
+        "N/m",
+        "required",
+        "link stiffness c",
+    ),
+    key(
+        "thread.damping",
+        NON_NEGATIVE,
+        "N*s/m",
+        "0",
+        "link damping d",
+    ),
     key(
         "thread.boundary",
+        Choice(&["tangent", "chord"]),
         "-",
         "\"tangent\"",
         "boundary-node link: \"tangent\" (to Q, growing rest length) or \"chord\" (to the next node on the bobbin)",
     ),
     key(
         "thread.velocity_turn",
+        Choice(&["follow", "none"]),
         "-",
         "\"follow\"",
         "velocity turn at descent: \"follow\" (12) or \"none\"",
     ),
     key(
         "thread.epsilon",
+        POSITIVE,
         "m",
         "1e-9*l0",
         "below this distance from Q the boundary link points along -X (11)",
     ),
-    key("bobbin.radius", "m", "required", "winding radius r"),
+    key(
+        "bobbin.radius",
+        POSITIVE,
+        "m",
+        "required",
+        "winding radius r",
+    ),
     key(
         "bobbin.rate",
+        NON_NEGATIVE,
         "rad/s",
         "required",
         "bobbin rate; phi = rate*t",
     ),
     key(
         "spacecraft.inertia",
+        POSITIVE,
         "kg*m^2",
         "required in [spacecraft]",
         "body moment of inertia J_KA about the spin axis",
     ),
     key(
         "spacecraft.spin_rate",
+        ANY,
         "rad/s",
         "required in [spacecraft]",
         "initial spin rate Omega0",
     ),
     key(
         "spacecraft.hub_offset",
+        NON_NEGATIVE,
         "m",
         "required in [spacecraft]",
         "spin axis to bobbin axis L0",
     ),
     key(
         "spacecraft.blades",
+        Integer { min: 1, max: 64 },
         "-",
         "2",
         "number of blades deploying symmetrically",
     ),
-    key("integrator.method", "-", "\"rk4\"", "integration method"),
+    key(
+        "integrator.method",
+        Choice(&["rk4"]),
+        "-",
+        "\"rk4\"",
+        "integration method",
+    ),
     key(
         "integrator.step",
+        SecondsOrAuto,
         "s",
         "\"auto\"",
         "fixed step, or \"auto\": 0.8 x the RK4 stability bound, fitted to the sample interval",
     ),
     key(
         "integrator.allow_unstable",
+        Boolean,
         "-",
         "false",
         "run a step above the RK4 stability bound instead of refusing it",
     ),
     key(
         "run.end_time",
+        POSITIVE,
         "s",
         "full deployment",
         "end time; the run also ends at full deployment",
     ),
     key(
         "output.sample_interval",
+        POSITIVE,
         "s",
         "0.01",
         "simulated time between samples",
     ),
     key(
         "output.mcap",
+        Boolean,
         "-",
         "true",
         "write runs/<run_id>/states.mcap for replay in Foxglove",
     ),
     key(
         "metrics.node",
+        Integer {
+            min: 1,
+            max: 1_000_000,
+        },
         "-",
         "1",
-        "node whose angle dv is reported (1 = the tip)",
+        "node whose angle dv is reported (1 = the tip; at most thread.nodes)",
     ),
     key(
         "metrics.amplitude_window",
+        POSITIVE,
         "s",
         "10",
         "window W of the centred moving average of dv",
     ),
     key(
         "metrics.transient",
+        NON_NEGATIVE,
         "s",
         "amplitude_window",
         "initial time left out of the dv mean, maximum and amplitude",
@@ -171,6 +270,107 @@ pub const KEYS: &[Key] = &[
 /// The key with this dotted path.
 pub fn find(path: &str) -> Option<&'static Key> {
     KEYS.iter().find(|k| k.path == path)
+}
+
+fn value_schema(k: &Key) -> serde_json::Value {
+    use serde_json::json;
+    let description = if k.unit == "-" {
+        format!("{} (default: {})", k.doc, k.default)
+    } else {
+        format!("{} [{}] (default: {})", k.doc, k.unit, k.default)
+    };
+    let mut schema = match k.kind {
+        Number { min, exclusive } => {
+            let mut s = json!({ "type": "number" });
+            if let Some(m) = min {
+                s[if exclusive {
+                    "exclusiveMinimum"
+                } else {
+                    "minimum"
+                }] = json!(m);
+            }
+            s
+        }
+        Integer { min, max } => json!({ "type": "integer", "minimum": min, "maximum": max }),
+        Choice(values) => json!({ "type": "string", "enum": values }),
+        SecondsOrAuto => json!({ "oneOf": [
+            { "type": "number", "exclusiveMinimum": 0.0 },
+            { "const": "auto" }
+        ] }),
+        Boolean => json!({ "type": "boolean" }),
+        Text => json!({ "type": "string" }),
+    };
+    schema["description"] = json!(description);
+    schema
+}
+
+/// The JSON Schema (draft 2020-12) of a scenario file, as TOML parses into
+/// JSON; `unspool schema` prints it and `schemas/scenario.schema.json` holds it.
+pub fn json_schema() -> String {
+    use serde_json::{Map, Value, json};
+    let mut top = Map::new();
+    let mut tables: Vec<(&str, Map<String, Value>, Vec<&str>)> = Vec::new();
+    for k in KEYS {
+        match k.path.split_once('.') {
+            None => {
+                top.insert(k.path.to_string(), value_schema(k));
+            }
+            Some((table, leaf)) => {
+                if !tables.iter().any(|(t, _, _)| *t == table) {
+                    tables.push((table, Map::new(), Vec::new()));
+                }
+                let entry = tables
+                    .iter_mut()
+                    .find(|(t, _, _)| *t == table)
+                    .expect("just added");
+                entry.1.insert(leaf.to_string(), value_schema(k));
+                if k.default.starts_with("required") {
+                    entry.2.push(leaf);
+                }
+            }
+        }
+    }
+    let mut required_tables = Vec::new();
+    for (table, properties, required) in tables {
+        // [spacecraft] is optional as a whole; its keys are required within it
+        if !required.is_empty() && table != "spacecraft" {
+            required_tables.push(table);
+        }
+        top.insert(
+            table.to_string(),
+            json!({ "type": "object", "additionalProperties": false, "properties": properties, "required": required }),
+        );
+    }
+    let sweepable: Vec<&str> = KEYS
+        .iter()
+        .filter(|k| k.sweepable)
+        .map(|k| k.path)
+        .collect();
+    let list = json!({ "type": "array", "minItems": 1 });
+    top.insert(
+        "sweep".into(),
+        json!({
+            "description": "the grid: each key (a dotted parameter path) maps to a list of values; the runs are the cartesian product",
+            "type": "object",
+            "propertyNames": { "enum": sweepable.iter().copied().chain(["zip"]).collect::<Vec<_>>() },
+            "properties": { "zip": {
+                "description": "groups of keys whose lists (of one length) vary together",
+                "type": "array",
+                "items": { "type": "object", "propertyNames": { "enum": sweepable }, "additionalProperties": list }
+            } },
+            "additionalProperties": list
+        }),
+    );
+    let schema = json!({
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": "unspool scenario",
+        "description": "A scenario file of unspool (TOML), as JSON. Units are in each key's description.",
+        "type": "object",
+        "additionalProperties": false,
+        "required": required_tables,
+        "properties": top
+    });
+    serde_json::to_string_pretty(&schema).expect("a JSON value serialises") + "\n"
 }
 
 /// The keys as a Markdown table.

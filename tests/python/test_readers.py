@@ -244,3 +244,23 @@ def test_sigkill_leaves_no_truncated_file_with_a_final_name(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=60)
     assert every_file_opens(out) >= 3  # temporaries (.partial) may remain; final names are whole
+
+
+def test_bundled_scenarios_follow_the_json_schema():
+    import json
+    import tomllib
+
+    import jsonschema
+
+    schema = json.loads((ROOT / "schemas" / "scenario.schema.json").read_text())
+    printed = subprocess.run([BIN, "schema"], check=True, capture_output=True, text=True).stdout
+    assert json.loads(printed) == schema
+    validator = jsonschema.Draft202012Validator(schema)
+    files = sorted((ROOT / "scenarios").glob("*.toml")) + [ROOT / "benches" / "throughput.toml"]
+    assert len(files) >= 5
+    for path in files:
+        errors = list(validator.iter_errors(tomllib.loads(path.read_text())))
+        assert not errors, (path.name, [e.message for e in errors])
+    bad = tomllib.loads(SCENARIO.replace("stiffness = 1e3", "stifness = 1e3"))
+    assert not validator.is_valid(bad)
+    assert not validator.is_valid(tomllib.loads(SCENARIO.replace("nodes = 8", "nodes = 1")))
