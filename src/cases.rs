@@ -11,9 +11,14 @@ pub fn default_epsilon(length: Real, nodes: usize) -> Real {
 
 /// The paper's heliogyro (Table IV.1) with `nodes`, stiffness `c` [N/m] and damping `d` [N·s/m].
 pub fn paper_heliogyro(nodes: usize, stiffness: Real, damping: Real) -> Model {
+    heliogyro(5.0, nodes, stiffness, damping)
+}
+
+/// The paper's heliogyro (Table IV.1) with blades of `length` [m] instead of 5 m.
+pub fn heliogyro(length: Real, nodes: usize, stiffness: Real, damping: Real) -> Model {
     Model::new(
         Thread {
-            length: 5.0,
+            length,
             linear_density: 0.000735,
             tip_mass: 0.0005,
             nodes,
@@ -21,7 +26,7 @@ pub fn paper_heliogyro(nodes: usize, stiffness: Real, damping: Real) -> Model {
             damping,
             boundary: Boundary::Tangent,
             velocity_turn: VelocityTurn::Follow,
-            epsilon: default_epsilon(5.0, nodes),
+            epsilon: default_epsilon(length, nodes),
         },
         Bobbin {
             radius: 0.01,

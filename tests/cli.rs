@@ -7,25 +7,8 @@ use std::process::{Command, Output};
 
 use parquet::file::reader::{FileReader, SerializedFileReader};
 
-const SMALL: &str = r#"
-name = "small"
-[thread]
-length = 0.5
-linear_density = 0.000735
-tip_mass = 0.0005
-nodes = 6
-stiffness = 1e3
-damping = 1e-3
-[bobbin]
-radius = 0.01
-rate = 3.5
-[spacecraft]
-inertia = 0.004
-spin_rate = 6.0
-hub_offset = 0.05
-[metrics]
-amplitude_window = 2.0
-"#;
+mod common;
+use common::SMALL;
 
 fn unspool(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_unspool"))

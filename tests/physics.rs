@@ -153,29 +153,7 @@ fn nodes_on_the_bobbin_stay_on_the_circle_at_their_angle() {
 /// motion, not round-off, sets the error at stable steps; d damps the axial
 /// modes excited by the descents.
 fn soft_heliogyro() -> Model {
-    Model::new(
-        Thread {
-            length: 1.0,
-            linear_density: 0.000735,
-            tip_mass: 0.0005,
-            nodes: 6,
-            stiffness: 10.0,
-            damping: 1e-3,
-            boundary: Boundary::Tangent,
-            velocity_turn: VelocityTurn::Follow,
-            epsilon: 1e-10,
-        },
-        Bobbin {
-            radius: 0.01,
-            law: BobbinLaw::Constant { rate: 3.5 },
-        },
-        Some(Spacecraft {
-            inertia: 0.004,
-            spin_rate: 6.0,
-            hub_offset: 0.05,
-            blades: 2,
-        }),
-    )
+    cases::heliogyro(1.0, 6, 10.0, 1e-3)
 }
 
 fn advance(model: &Model, t0: Real, state: &State, t1: Real, steps: u64) -> State {

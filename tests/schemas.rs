@@ -1,58 +1,41 @@
 //! The documentation under `schemas/` is the code's own declaration of the
-//! scenario keys and the Parquet columns; this test fails when they drift.
+//! scenario keys, the Parquet columns and the protobuf messages; this test
+//! fails when they drift.
 //! `UNSPOOL_UPDATE_SCHEMAS=1 cargo test --release --test schemas` rewrites them.
 
 use unspool::output::tables::{columns_markdown, summary_columns, timeseries_columns};
 use unspool::scenario::keys;
 
-fn check(file: &str, heading: &str, table: String) {
+/// Asserts that `schemas/<file>` holds `expected` (or writes it, when asked).
+fn committed(file: &str, expected: &str) {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("schemas")
         .join(file);
-    let expected = format!("{heading}\n\n{table}");
     if std::env::var_os("UNSPOOL_UPDATE_SCHEMAS").is_some() {
-        std::fs::write(&path, &expected).unwrap();
+        std::fs::write(&path, expected).unwrap();
     }
-    let committed = std::fs::read_to_string(&path).unwrap_or_default();
+    let on_disk = std::fs::read_to_string(&path).unwrap_or_default();
     assert_eq!(
-        committed,
+        on_disk,
         expected,
         "{} is out of date: rerun with UNSPOOL_UPDATE_SCHEMAS=1",
         path.display()
     );
+}
+
+fn check(file: &str, heading: &str, table: String) {
+    committed(file, &format!("{heading}\n\n{table}"));
 }
 
 #[test]
 fn the_protobuf_schema_is_committed() {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("schemas/unspool.proto");
-    let expected = unspool::output::proto::proto_text();
-    if std::env::var_os("UNSPOOL_UPDATE_SCHEMAS").is_some() {
-        std::fs::write(&path, &expected).unwrap();
-    }
-    let committed = std::fs::read_to_string(&path).unwrap_or_default();
-    assert_eq!(
-        committed,
-        expected,
-        "{} is out of date: rerun with UNSPOOL_UPDATE_SCHEMAS=1",
-        path.display()
-    );
+    committed("unspool.proto", &unspool::output::proto::proto_text());
 }
 
 #[test]
 fn the_scenario_json_schema_is_committed() {
-    let path =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("schemas/scenario.schema.json");
     let expected = unspool::scenario::keys::json_schema();
-    if std::env::var_os("UNSPOOL_UPDATE_SCHEMAS").is_some() {
-        std::fs::write(&path, &expected).unwrap();
-    }
-    let committed = std::fs::read_to_string(&path).unwrap_or_default();
-    assert_eq!(
-        committed,
-        expected,
-        "{} is out of date: rerun with UNSPOOL_UPDATE_SCHEMAS=1",
-        path.display()
-    );
+    committed("scenario.schema.json", &expected);
     // and `unspool schema` prints it
     let printed = std::process::Command::new(env!("CARGO_BIN_EXE_unspool"))
         .arg("schema")

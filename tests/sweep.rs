@@ -9,29 +9,15 @@ use std::time::{Duration, Instant};
 
 use parquet::file::reader::{FileReader, SerializedFileReader};
 
-/// 8 runs (damping × nodes), each well under a second.
-const GRID: &str = r#"
-name = "grid"
-[thread]
-length = 0.5
-linear_density = 0.000735
-tip_mass = 0.0005
-nodes = 6
-stiffness = 1e3
-damping = 1e-3
-[bobbin]
-radius = 0.01
-rate = 3.5
-[spacecraft]
-inertia = 0.004
-spin_rate = 6.0
-hub_offset = 0.05
-[metrics]
-amplitude_window = 2.0
-[sweep]
-"thread.damping" = [1e-4, 1e-3, 1e-2, 1e-1]
-"thread.nodes" = [6, 9]
-"#;
+mod common;
+
+/// 8 runs (damping × nodes) of the small case, each well under a second.
+fn grid() -> String {
+    format!(
+        "{}\n[sweep]\n\"thread.damping\" = [1e-4, 1e-3, 1e-2, 1e-1]\n\"thread.nodes\" = [6, 9]\n",
+        common::SMALL.replace("name = \"small\"", "name = \"grid\"")
+    )
+}
 
 fn unspool(args: &[&str], env: &[(&str, &str)]) -> Output {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_unspool"));
@@ -105,7 +91,7 @@ fn setup(text: &str) -> (tempfile::TempDir, PathBuf) {
 
 #[test]
 fn results_are_identical_whatever_the_jobs_and_shards() {
-    let (dir, scenario) = setup(GRID);
+    let (dir, scenario) = setup(&grid());
     let one = dir.path().join("jobs1");
     let two = dir.path().join("jobs2");
     let sharded = dir.path().join("shards");
@@ -163,7 +149,7 @@ fn results_are_identical_whatever_the_jobs_and_shards() {
 
 #[test]
 fn merge_names_the_missing_runs() {
-    let (dir, scenario) = setup(GRID);
+    let (dir, scenario) = setup(&grid());
     let out = dir.path().join("out");
     assert!(
         run_into(
@@ -189,7 +175,7 @@ fn merge_names_the_missing_runs() {
 
 /// Longer runs (~0.3 s each) so that a kill lands mid-sweep.
 fn slow_grid() -> String {
-    GRID.replace("stiffness = 1e3", "stiffness = 3e5")
+    grid().replace("stiffness = 1e3", "stiffness = 3e5")
 }
 
 #[test]
@@ -253,7 +239,7 @@ fn a_diverging_run_does_not_stop_the_others() {
     // one step above the RK4 bound (allowed explicitly), three below
     let text = format!(
         "{}\n[integrator]\nallow_unstable = true\n",
-        GRID.replace(
+        grid().replace(
             "\"thread.damping\" = [1e-4, 1e-3, 1e-2, 1e-1]\n\"thread.nodes\" = [6, 9]",
             "\"integrator.step\" = [1e-4, 2e-4, 3e-4, 5e-3]"
         )

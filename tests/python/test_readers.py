@@ -209,8 +209,10 @@ def every_file_opens(out):
     opened = 0
     for path in (out / "runs").rglob("*"):
         if path.suffix == ".parquet":
-            pl.read_parquet(path)
-            pq.read_table(path)
+            rows = pl.read_parquet(path).height
+            assert pq.read_table(path).num_rows == rows
+            assert len(pd.read_parquet(path)) == rows
+            assert duckdb.connect().execute(f"select count(*) from '{path}'").fetchall()[0][0] == rows
             opened += 1
         elif path.suffix == ".mcap":
             summary, messages, _ = read_mcap(path)
