@@ -36,8 +36,6 @@ pub enum Progress {
     Bar,
     /// One plain line per finished run and a heartbeat every `Duration`, on standard error.
     Lines(Duration),
-    /// Nothing.
-    Quiet,
 }
 
 /// Which runs of the grid this process does: those with
@@ -492,7 +490,6 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
                 match sweep.progress {
                     Progress::Bar => overall.println(line),
                     Progress::Lines(_) => eprintln!("{line}"),
-                    Progress::Quiet => {}
                 }
                 Some(Ok((i, summary)))
             })
