@@ -3,7 +3,7 @@
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 use parquet::file::reader::{FileReader, SerializedFileReader};
 
@@ -11,10 +11,7 @@ mod common;
 use common::SMALL;
 
 fn unspool(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_unspool"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
+    common::unspool(args, &[])
 }
 
 struct Case {
@@ -34,17 +31,7 @@ impl Case {
         self.dir.path().join("out")
     }
     fn run(&self, extra: &[&str]) -> Output {
-        let (s, o) = (self.scenario(), self.out().display().to_string());
-        let mut args = vec![
-            "run",
-            s.as_str(),
-            "--out",
-            o.as_str(),
-            "--progress",
-            "never",
-        ];
-        args.extend_from_slice(extra);
-        unspool(&args)
+        common::run_into(&self.dir.path().join("s.toml"), &self.out(), extra, &[])
     }
 }
 

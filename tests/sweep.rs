@@ -4,7 +4,7 @@
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use parquet::file::reader::{FileReader, SerializedFileReader};
@@ -19,30 +19,7 @@ fn grid() -> String {
     )
 }
 
-fn unspool(args: &[&str], env: &[(&str, &str)]) -> Output {
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_unspool"));
-    cmd.args(args)
-        .env_remove("SLURM_ARRAY_TASK_ID")
-        .env_remove("JOB_COMPLETION_INDEX");
-    for (k, v) in env {
-        cmd.env(k, v);
-    }
-    cmd.output().expect("the binary runs")
-}
-
-fn run_into(scenario: &Path, out: &Path, extra: &[&str], env: &[(&str, &str)]) -> Output {
-    let (s, o) = (scenario.display().to_string(), out.display().to_string());
-    let mut args = vec![
-        "run",
-        s.as_str(),
-        "--out",
-        o.as_str(),
-        "--progress",
-        "never",
-    ];
-    args.extend_from_slice(extra);
-    unspool(&args, env)
-}
+use common::{run_into, unspool};
 
 /// Every summary row as text keyed by run_id, without the wall-clock columns.
 fn summary_rows(dir: &Path) -> BTreeMap<String, String> {

@@ -1,4 +1,36 @@
-//! Scenarios shared by the integration tests.
+//! Scenarios and helpers shared by the integration tests (each test crate
+//! uses some of them).
+#![allow(dead_code)]
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+/// Runs the binary with `args` and `env`, clear of any shard variables of the caller's environment.
+pub fn unspool(args: &[&str], env: &[(&str, &str)]) -> Output {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_unspool"));
+    cmd.args(args)
+        .env_remove("SLURM_ARRAY_TASK_ID")
+        .env_remove("JOB_COMPLETION_INDEX");
+    for (k, v) in env {
+        cmd.env(k, v);
+    }
+    cmd.output().expect("the binary runs")
+}
+
+/// `unspool run SCENARIO --out OUT --progress never EXTRA…`.
+pub fn run_into(scenario: &Path, out: &Path, extra: &[&str], env: &[(&str, &str)]) -> Output {
+    let (s, o) = (scenario.display().to_string(), out.display().to_string());
+    let mut args = vec![
+        "run",
+        s.as_str(),
+        "--out",
+        o.as_str(),
+        "--progress",
+        "never",
+    ];
+    args.extend_from_slice(extra);
+    unspool(&args, env)
+}
 
 /// A small spinning case (0.5 m, 6 nodes, soft links): full deployment in
 /// 14.3 s of simulated time, well under a second of wall time.
