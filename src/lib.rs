@@ -15,6 +15,7 @@ pub mod metrics;
 pub mod model;
 pub mod output;
 pub mod plan;
+pub mod plot;
 pub mod record;
 pub mod runner;
 pub mod scenario;

@@ -131,6 +131,19 @@ enum Command {
         #[arg(value_enum, default_value = "scenario")]
         what: KeysArg,
     },
+    /// Draw the paper's figures from an output directory (summary + time series).
+    Plot {
+        /// An output directory of `unspool run`.
+        dir: PathBuf,
+        /// Where the figures go [default: DIR/figures].
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long, value_enum, default_value = "png")]
+        format: FormatArg,
+        /// Only runs with this value in a summary column, e.g. --select damping=0.001.
+        #[arg(long, value_name = "KEY=VALUE")]
+        select: Vec<String>,
+    },
     /// Print the JSON Schema of the scenario format.
     Schema,
     /// Measure the cost per node per step of the heliogyro RHS + RK4.
@@ -145,6 +158,12 @@ enum Command {
         #[arg(long, default_value_t = 3)]
         repeats: usize,
     },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum FormatArg {
+    Svg,
+    Png,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -216,6 +235,35 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Schema => {
             print!("{}", keys::json_schema());
             Ok(ExitCode::Success)
+        }
+        Command::Plot {
+            dir,
+            out,
+            format,
+            select,
+        } => {
+            let format = match format {
+                FormatArg::Svg => unspool::plot::Format::Svg,
+                FormatArg::Png => unspool::plot::Format::Png,
+            };
+            let out = out.unwrap_or_else(|| dir.join("figures"));
+            match unspool::plot::plot(&dir, &out, format, &select) {
+                Ok(files) => {
+                    for f in files {
+                        println!("{}", f.display());
+                    }
+                    Ok(ExitCode::Success)
+                }
+                Err(
+                    e @ (unspool::plot::PlotError::NoRuns(_)
+                    | unspool::plot::PlotError::NoMatch(..)
+                    | unspool::plot::PlotError::BadSelect(_)),
+                ) => {
+                    eprintln!("error: {e}");
+                    Ok(ExitCode::InvalidInput)
+                }
+                Err(e) => Err(e.into()),
+            }
         }
         Command::Merge { dir } => {
             let report = sweep::merge(&dir)?;

@@ -1,0 +1,149 @@
+//! `unspool plot` through the binary: the figures exist, decode (PNG) or
+//! parse (SVG), hold one series per run, and an empty directory is refused.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+mod common;
+use common::{run_into, unspool};
+
+fn grid(dir: &Path, extra: &str) -> std::path::PathBuf {
+    let scenario = dir.join("s.toml");
+    std::fs::write(&scenario, format!("{}{extra}", common::SMALL)).unwrap();
+    let out = dir.join("out");
+    assert!(run_into(&scenario, &out, &[], &[]).status.success());
+    out
+}
+
+/// Strokes of the polylines in an SVG that are not black (the axes and mesh
+/// are), counted: one line and one legend sample per series.
+fn series_strokes(svg: &str) -> BTreeMap<String, usize> {
+    let mut strokes = BTreeMap::new();
+    for element in svg.split("<polyline").skip(1) {
+        let stroke = element
+            .split("stroke=\"")
+            .nth(1)
+            .and_then(|s| s.split('"').next())
+            .unwrap_or("");
+        if stroke != "#000000" {
+            *strokes.entry(stroke.to_string()).or_insert(0) += 1;
+        }
+    }
+    strokes
+}
+
+fn plot(out: &Path, format: &str, extra: &[&str]) -> Vec<String> {
+    let (o, figs) = (
+        out.display().to_string(),
+        out.join("figures").display().to_string(),
+    );
+    let mut args = vec![
+        "plot",
+        o.as_str(),
+        "--out",
+        figs.as_str(),
+        "--format",
+        format,
+    ];
+    args.extend_from_slice(extra);
+    let result = unspool(&args, &[]);
+    assert!(
+        result.status.success(),
+        "{}",
+        String::from_utf8_lossy(&result.stderr)
+    );
+    String::from_utf8(result.stdout)
+        .unwrap()
+        .lines()
+        .map(str::to_string)
+        .collect()
+}
+
+#[test]
+fn spinning_runs_give_png_figures_that_decode() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = grid(
+        dir.path(),
+        "\n[sweep]\n\"thread.damping\" = [1e-3, 1e-2, 1e-1]\n",
+    );
+    let files = plot(&out, "png", &[]);
+    let names: Vec<String> = files
+        .iter()
+        .map(|f| {
+            Path::new(f)
+                .file_name()
+                .unwrap()
+                .to_string_lossy()
+                .into_owned()
+        })
+        .collect();
+    assert_eq!(names, ["spin_rate.png", "dv.png", "angmom_drift.png"]);
+    for f in &files {
+        let image = image::open(f).unwrap();
+        assert_eq!((image.width(), image.height()), (1100, 650));
+        // not blank: more than a handful of colours were drawn
+        let rgb = image.to_rgb8();
+        let distinct: std::collections::BTreeSet<[u8; 3]> = rgb.pixels().map(|p| p.0).collect();
+        assert!(distinct.len() > 10, "{f} looks empty");
+    }
+}
+
+#[test]
+fn svg_figures_parse_and_hold_one_series_per_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = grid(
+        dir.path(),
+        "\n[sweep]\n\"thread.damping\" = [1e-3, 1e-2, 1e-1]\n",
+    );
+    plot(&out, "svg", &[]);
+    let dv = std::fs::read_to_string(out.join("figures/dv.svg")).unwrap();
+    assert!(dv.starts_with("<svg") && dv.trim_end().ends_with("</svg>"));
+    assert_eq!(dv.matches("<svg").count(), 1);
+    let strokes = series_strokes(&dv);
+    assert_eq!(strokes.len(), 3, "{strokes:?}");
+    assert!(
+        strokes.values().all(|&n| n == 2),
+        "a line and a legend sample per run: {strokes:?}"
+    );
+    assert!(dv.contains("damping = 0.01") && dv.contains("Δυ [deg]") && dv.contains("t [s]"));
+    // --select keeps the matching runs only
+    plot(&out, "svg", &["--select", "damping=0.01"]);
+    let one = std::fs::read_to_string(out.join("figures/dv.svg")).unwrap();
+    assert_eq!(series_strokes(&one).len(), 1);
+}
+
+#[test]
+fn free_unwinding_gives_the_offline_figure_on_a_log_scale() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = common::SMALL
+        .replace(
+            "[spacecraft]\ninertia = 0.004\nspin_rate = 6.0\nhub_offset = 0.05\n",
+            "",
+        )
+        .replace("stiffness = 1e3", "stiffness = 1e4");
+    assert!(!text.contains("spacecraft"));
+    let scenario = dir.path().join("s.toml");
+    std::fs::write(
+        &scenario,
+        format!("{text}\n[sweep]\n\"thread.boundary\" = [\"tangent\", \"chord\"]\n"),
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    assert!(run_into(&scenario, &out, &[], &[]).status.success());
+    let files = plot(&out, "svg", &[]);
+    assert!(files.iter().any(|f| f.ends_with("offline.svg")));
+    assert!(!files.iter().any(|f| f.ends_with("spin_rate.svg")));
+    let offline = std::fs::read_to_string(out.join("figures/offline.svg")).unwrap();
+    assert_eq!(series_strokes(&offline).len(), 2);
+    assert!(offline.contains("boundary = tangent") && offline.contains("boundary = chord"));
+    assert!(offline.contains("(log)"));
+}
+
+#[test]
+fn a_directory_without_runs_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let result = unspool(&["plot", &dir.path().display().to_string()], &[]);
+    assert_eq!(result.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&result.stderr).contains("no runs to plot"));
+    assert!(!dir.path().join("figures").exists());
+}
