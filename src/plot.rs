@@ -347,6 +347,8 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &Figure) -> Resu
     root.fill(&WHITE).map_err(e)?;
     let (x0, x1) = range(fig.series.iter().flat_map(|s| s.points.iter().map(|p| p.0)));
     let (y0, y1) = range(fig.series.iter().flat_map(|s| s.points.iter().map(|p| p.1)));
+    // tiny or huge values (a drift of 1e-13) need exponents to be read at all
+    let scientific = y1 - y0 < 1e-3 || y0.abs().max(y1.abs()) > 1e5;
     let mut builder = ChartBuilder::on(root);
     builder
         .caption(&fig.title, ("sans-serif", 22))
@@ -359,9 +361,13 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &Figure) -> Resu
             let chart = &mut $chart;
             chart
                 .configure_mesh()
-                .y_label_formatter(&|v| {
+                .y_label_formatter(&|&v| {
+                    // a tick at zero computed as 1e-29
+                    let v = if v.abs() < 1e-9 * (y1 - y0) { 0.0 } else { v };
                     if fig.log_y {
                         format!("{v:.0e}")
+                    } else if scientific {
+                        format!("{v:.2e}")
                     } else {
                         format!("{v}")
                     }
