@@ -379,7 +379,8 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &Figure) -> Resu
                 .draw()
                 .map_err(e)?;
             for s in &fig.series {
-                let style = palette(s.colour).stroke_width(2);
+                // 1 px: plotters' bitmap backend draws wider near-vertical segments past the plot area
+                let style = palette(s.colour).stroke_width(1);
                 let c = palette(s.colour);
                 if s.dashed {
                     chart
