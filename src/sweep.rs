@@ -305,11 +305,14 @@ fn run_one(
         }
     });
     let mut summary = Summary::of(scenario, &log, &outcome);
+    let failed_output = |summary: &mut Summary, e: OutputError| {
+        summary.status = "error".into();
+        summary.message = format!("{e}; the run itself: {}", summary.message);
+    };
     if let Some(recorder) = recorder
         && let Err(e) = recorder.finish(&summary.status, &summary.message)
     {
-        summary.status = "error".into();
-        summary.message = format!("{e}; the run itself: {}", summary.message);
+        failed_output(&mut summary, e);
     }
     if let Err(e) = write_timeseries(
         &dir.join("timeseries.parquet"),
@@ -318,8 +321,7 @@ fn run_one(
         &summary.status,
         &log.rows,
     ) {
-        summary.status = "error".into();
-        summary.message = format!("{e}; the run itself: {}", summary.message);
+        failed_output(&mut summary, e);
     }
     summary
 }
