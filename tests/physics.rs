@@ -6,7 +6,7 @@ use std::sync::atomic::AtomicBool;
 use unspool::cases;
 use unspool::dynamics::State;
 use unspool::math::{Real, Vec3};
-use unspool::model::{Bobbin, BobbinLaw, Boundary, Model, Spacecraft, Thread, VelocityTurn};
+use unspool::model::{Bobbin, BobbinLaw, Boundary, Model, Thread, VelocityTurn};
 use unspool::runner::{Observer, ObserverError, Outcome, RunPlan, Sample, Simulation, Termination};
 use unspool::stability::StabilityBounds;
 
@@ -80,6 +80,75 @@ fn free_unwinding_with_the_tangent_boundary_is_the_exact_solution() {
     );
     // no term of this scene has a y component
     assert_eq!(dy, 0.0);
+}
+
+#[test]
+fn several_nodes_leaving_in_one_step_still_join_the_line() {
+    // l0 = 0.1 mm and r·φ̇·h = 0.35 mm: about 3.5 nodes leave each step; each is
+    // turned in order to follow the one before, so the free thread is still the
+    // exact solution within the frozen-group bound.
+    let model = Model::new(
+        Thread {
+            length: 0.01,
+            linear_density: 0.000735,
+            tip_mass: 0.0,
+            nodes: 101,
+            stiffness: 1e-3,
+            damping: 0.0,
+            boundary: Boundary::Tangent,
+            velocity_turn: VelocityTurn::Follow,
+            epsilon: cases::default_epsilon(0.01, 101),
+        },
+        Bobbin {
+            radius: 0.01,
+            law: BobbinLaw::Constant { rate: 3.5 },
+        },
+        None,
+    );
+    let h = 0.01;
+    assert!(h < StabilityBounds::of(&model).rk4_step);
+    let r = model.bobbin.radius;
+    assert!(
+        r * 3.5 * h > 3.0 * model.l0,
+        "the case must release several nodes per step"
+    );
+    let plan = RunPlan {
+        step: h,
+        end_time: model.full_deployment_time().unwrap(),
+        ends_fully_deployed: true,
+        sample_every: 1,
+    };
+    let (mut dz, mut dx, mut max_left) = (0.0 as Real, 0.0 as Real, 0usize);
+    let mut last = 1;
+    let outcome = Simulation::new(&model, 0).run(
+        &plan,
+        &mut [&mut FnObserver(|s: &Sample<'_>| {
+            max_left = max_left.max(s.descended - last);
+            last = s.descended;
+            for i in 0..s.descended {
+                let p = s.state.pos[i];
+                dz = dz.max((p.z - r).abs());
+                dx = dx.max((p.x - r * (s.phi - model.descent_angle(i))).abs());
+            }
+        })],
+        &AtomicBool::new(false),
+    );
+    assert_eq!(outcome.termination, Termination::FullyDeployed);
+    assert!(max_left >= 3, "at most {max_left} nodes left in one step");
+    let overshoot = 3.5 * h;
+    let round_off = 64.0 * EPS * (model.thread.length + r);
+    let z_bound = r * (1.0 - overshoot.cos());
+    assert!(dz <= z_bound + round_off, "z off the line by {dz:e} m");
+    // With l0 this short the z offsets matter along x too: two neighbours that
+    // joined at different offsets stretch their link by up to z²/(2·l0), and
+    // the chain answers with axial motion; at most twice that per link, summed
+    // over the links, on top of the r·δ³/6 of a node leaving past Q.
+    let stretch = z_bound * z_bound / (2.0 * model.l0);
+    let x_bound = r * overshoot.powi(3) / 6.0 + 2.0 * stretch * (model.nodes() - 1) as Real;
+    assert!(
+        dx <= x_bound + round_off,
+        "x off by {dx:e} m (bound {x_bound:e} m)"
+    );
 }
 
 #[test]
