@@ -15,6 +15,9 @@ use plotters::prelude::*;
 use crate::output::tables::read_batches;
 use crate::output::{AtomicFile, OutputError};
 
+/// Every figure is against simulated time.
+const X_LABEL: &str = "t [s]";
+
 /// Pixel size of every figure.
 const SIZE: (u32, u32) = (1100, 650);
 
@@ -67,7 +70,6 @@ struct Series {
 struct Figure {
     file: &'static str,
     title: String,
-    x_label: &'static str,
     y_label: &'static str,
     log_y: bool,
     series: Vec<Series>,
@@ -243,6 +245,18 @@ fn figures(scenario: &str, runs: &[Run]) -> Vec<Figure> {
             .collect()
     };
     let mut out = Vec::new();
+    // a figure only where some run has the quantity
+    let mut add = |file, title: String, y_label, log_y, series: Vec<Series>| {
+        if !series.is_empty() {
+            out.push(Figure {
+                file,
+                title,
+                y_label,
+                log_y,
+                series,
+            });
+        }
+    };
     let mut spin = Vec::new();
     for (i, r) in runs.iter().enumerate() {
         if let (Some(w), Some(w18)) = (
@@ -263,27 +277,20 @@ fn figures(scenario: &str, runs: &[Run]) -> Vec<Figure> {
             });
         }
     }
-    if !spin.is_empty() {
-        out.push(Figure {
-            file: "spin_rate",
-            title: format!("{scenario}: spin rate Ω(t) and the conservation law (18), dashed"),
-            x_label: "t [s]",
-            y_label: "Ω [rad/s]",
-            log_y: false,
-            series: spin,
-        });
-    }
-    let dv = lines("dv_deg");
-    if !dv.is_empty() {
-        out.push(Figure {
-            file: "dv",
-            title: format!("{scenario}: angle Δυ(t) of the chosen node at Q"),
-            x_label: "t [s]",
-            y_label: "Δυ [deg]",
-            log_y: false,
-            series: dv,
-        });
-    }
+    add(
+        "spin_rate",
+        format!("{scenario}: spin rate Ω(t) and the conservation law (18), dashed"),
+        "Ω [rad/s]",
+        false,
+        spin,
+    );
+    add(
+        "dv",
+        format!("{scenario}: angle Δυ(t) of the chosen node at Q"),
+        "Δυ [deg]",
+        false,
+        lines("dv_deg"),
+    );
     if runs
         .iter()
         .all(|r| column(&r.columns, "spin_rate").is_none())
@@ -302,30 +309,21 @@ fn figures(scenario: &str, runs: &[Run]) -> Vec<Figure> {
                 s
             })
             .collect();
-        if !offline.is_empty() {
-            out.push(Figure {
-                file: "offline",
-                title: format!(
-                    "{scenario}: largest distance of a descended node from y = 0, z = r"
-                ),
-                x_label: "t [s]",
-                y_label: "distance [m] (log)",
-                log_y: true,
-                series: offline,
-            });
-        }
+        add(
+            "offline",
+            format!("{scenario}: largest distance of a descended node from y = 0, z = r"),
+            "distance [m] (log)",
+            true,
+            offline,
+        );
     }
-    let drift = lines("angmom_drift");
-    if !drift.is_empty() {
-        out.push(Figure {
-            file: "angmom_drift",
-            title: format!("{scenario}: angular-momentum drift (H − H(0) − Σ jumps)/|H(0)|"),
-            x_label: "t [s]",
-            y_label: "relative drift [1]",
-            log_y: false,
-            series: drift,
-        });
-    }
+    add(
+        "angmom_drift",
+        format!("{scenario}: angular-momentum drift (H − H(0) − Σ jumps)/|H(0)|"),
+        "relative drift [1]",
+        false,
+        lines("angmom_drift"),
+    );
     out
 }
 
@@ -372,7 +370,7 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &Figure) -> Resu
                         format!("{v}")
                     }
                 })
-                .x_desc(fig.x_label)
+                .x_desc(X_LABEL)
                 .y_desc(fig.y_label)
                 .label_style(("sans-serif", 15))
                 .axis_desc_style(("sans-serif", 17))

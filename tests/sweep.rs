@@ -4,7 +4,7 @@
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use parquet::file::reader::{FileReader, SerializedFileReader};
@@ -166,18 +166,7 @@ fn a_killed_sweep_resumes_with_only_the_missing_runs() {
     );
 
     let out = dir.path().join("out");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_unspool"))
-        .args([
-            "run",
-            &scenario.display().to_string(),
-            "--out",
-            &out.display().to_string(),
-        ])
-        .args(["--progress", "never", "--jobs", "1"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = spawn_run(&scenario, &out, "1", Stdio::null);
     let markers = || markers_in(&out);
     let started = Instant::now();
     while markers() < 3 {
@@ -257,18 +246,7 @@ fn a_diverging_run_does_not_stop_the_others() {
 fn sigint_stops_the_runs_with_whole_files_and_a_rerun_completes_them() {
     let (dir, scenario) = setup(&slow_grid());
     let out = dir.path().join("out");
-    let child = Command::new(env!("CARGO_BIN_EXE_unspool"))
-        .args([
-            "run",
-            &scenario.display().to_string(),
-            "--out",
-            &out.display().to_string(),
-        ])
-        .args(["--progress", "never", "--jobs", "2"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = spawn_run(&scenario, &out, "2", Stdio::piped);
     // wait until the first time series is being written, then interrupt
     let started = Instant::now();
     while !out.join("runs").exists() || markers_in(&out) < 1 {
@@ -307,6 +285,22 @@ fn sigint_stops_the_runs_with_whole_files_and_a_rerun_completes_them() {
     assert!(resumed.status.success());
     assert_eq!(markers_in(&out), 8);
     assert_eq!(summary_rows(&out).len(), 8);
+}
+
+/// Starts `unspool run` in the background (to be killed or interrupted).
+fn spawn_run(scenario: &Path, out: &Path, jobs: &str, output: fn() -> Stdio) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_unspool"))
+        .args([
+            "run",
+            &scenario.display().to_string(),
+            "--out",
+            &out.display().to_string(),
+        ])
+        .args(["--progress", "never", "--jobs", jobs])
+        .stdout(output())
+        .stderr(output())
+        .spawn()
+        .unwrap()
 }
 
 fn markers_in(out: &Path) -> usize {
