@@ -7,13 +7,21 @@ use std::time::Instant;
 use crate::cases;
 use crate::math::Real;
 use crate::model::Model;
-use crate::runner::Simulation;
+use crate::runner::{Simulation, Stepping};
 use crate::stability::StabilityBounds;
 
 /// Median wall time per node per step [ns] of `repeats` stretches of
 /// `node_steps` node-steps (rounded to whole steps) of `model` at step `h` [s],
-/// each starting at deployed fraction `deployed` (0 ≤ · < 1).
-pub fn step_cost(model: &Model, h: Real, deployed: Real, node_steps: u64, repeats: usize) -> Real {
+/// each starting at deployed fraction `deployed` (0 ≤ · < 1), stepped by
+/// `stepping`. NaN if the implicit iteration fails.
+pub fn step_cost(
+    model: &Model,
+    stepping: Stepping,
+    h: Real,
+    deployed: Real,
+    node_steps: u64,
+    repeats: usize,
+) -> Real {
     let nodes = model.nodes();
     let end = model
         .full_deployment_time()
@@ -22,10 +30,13 @@ pub fn step_cost(model: &Model, h: Real, deployed: Real, node_steps: u64, repeat
     let steps = (node_steps / nodes as u64).max(1);
     let mut samples: Vec<Real> = (0..repeats.max(1))
         .map(|_| {
-            let mut sim = Simulation::from_state(model, t0, cases::free_unwind_state(model, t0), 0);
+            let state = cases::free_unwind_state(model, t0);
+            let mut sim = Simulation::from_state(model, stepping, t0, state, 0);
             let started = Instant::now();
             for k in 1..=steps {
-                sim.step_to(t0 + k as Real * h);
+                if sim.step_to(t0 + k as Real * h).is_err() {
+                    return Real::NAN;
+                }
             }
             started.elapsed().as_secs_f64() * 1e9 / (steps as Real * nodes as Real)
         })
@@ -39,5 +50,12 @@ pub fn step_cost(model: &Model, h: Real, deployed: Real, node_steps: u64, repeat
 pub fn heliogyro_step_cost(nodes: usize, deployed: Real, node_steps: u64, repeats: usize) -> Real {
     let model = cases::paper_heliogyro(nodes, 1e7, 1e-3);
     let h = StabilityBounds::of(&model).auto_step(0.01);
-    step_cost(&model, h, deployed, node_steps, repeats)
+    step_cost(
+        &model,
+        Stepping::REFERENCE,
+        h,
+        deployed,
+        node_steps,
+        repeats,
+    )
 }

@@ -2,7 +2,7 @@
 //! function of `(t, state, groups, model)` writing into a caller's buffer.
 //! No allocation, no I/O, no logging.
 
-use crate::math::{Real, Vec3, cross_z};
+use crate::math::{Mat3, Real, Vec3, cross_z};
 use crate::model::{Boundary, Model, Spacecraft, Thread};
 
 /// The integrated state: every node all the time (MODEL.md §1), plus the body's
@@ -135,6 +135,61 @@ fn link(
     };
     let tension = stiffness * (length - rest_length) + damping * (vb - va).dot(&direction);
     (direction * tension, tension)
+}
+
+/// The derivatives of a link's force on end `a` (see [`link`]) with respect to
+/// the relative position `r_b − r_a` and velocity `v_b − v_a`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinkJacobian {
+    /// `∂F_a/∂(r_b − r_a)` [N/m].
+    pub wrt_position: Mat3,
+    /// `∂F_a/∂(v_b − v_a)` [N·s/m].
+    pub wrt_velocity: Mat3,
+}
+
+impl LinkJacobian {
+    pub const ZERO: LinkJacobian = LinkJacobian {
+        wrt_position: Mat3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        wrt_velocity: Mat3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    };
+}
+
+/// The Jacobian of [`link`]: with `e` the direction, `ℓ` the length, `P = I − e·eᵀ`
+/// and `Δv = v_b − v_a`,
+/// `∂F/∂Δr = c·(e·eᵀ + (1 − l0/ℓ)·P) + (d/ℓ)·((Δv·e)·P + e·(P·Δv)ᵀ)` and
+/// `∂F/∂Δv = d·e·eᵀ`. Where the direction is fixed (degenerate), `P` is dropped.
+#[inline(always)]
+fn link_jacobian(
+    thread: &Thread,
+    rest_length: Real,
+    (ra, va): (&Vec3, &Vec3),
+    (rb, vb): (&Vec3, &Vec3),
+    degenerate: Degenerate,
+) -> LinkJacobian {
+    let (stiffness, damping) = (thread.stiffness, thread.damping);
+    let dr = rb - ra;
+    let length = dr.norm();
+    if length < degenerate.length {
+        let e = degenerate.direction;
+        let axial = e * e.transpose();
+        return LinkJacobian {
+            wrt_position: axial * stiffness,
+            wrt_velocity: axial * damping,
+        };
+    }
+    let e = dr * length.recip();
+    let dv = vb - va;
+    let axial = e * e.transpose();
+    let transverse = Mat3::identity() - axial;
+    let along = dv.dot(&e);
+    let dv_transverse = transverse * dv;
+    LinkJacobian {
+        wrt_position: axial * stiffness
+            + transverse
+                * (stiffness * (1.0 - rest_length / length).max(0.0) + damping * along / length)
+            + e * dv_transverse.transpose() * (damping / length),
+        wrt_velocity: axial * damping,
+    }
 }
 
 /// The boundary node's link to the thread on the bobbin (MODEL.md §5).
@@ -299,6 +354,62 @@ pub fn accelerations<const SPINNING: bool>(
         out.spin_accel = 0.0;
         for i in 0..=b {
             acc[i] *= model.inv_mass[i];
+        }
+    }
+}
+
+/// The link Jacobians of the descended chain at time `t` with `descended`
+/// nodes off the bobbin, for an implicit integrator: `out[i]` for the link
+/// from node `i` to `i + 1` (`i < D − 1`, 0-based), `out[D − 1]` for the
+/// boundary link, whose far end (`Q`, or a node on the bobbin) moves by the
+/// bobbin law and so does not depend on the state. Returns the far end of the
+/// boundary link [m] (where its reaction acts on the body).
+pub fn chain_jacobian(
+    model: &Model,
+    t: Real,
+    descended: usize,
+    pos: &[Vec3],
+    vel: &[Vec3],
+    out: &mut [LinkJacobian],
+) -> Vec3 {
+    let th = &model.thread;
+    let b = descended - 1;
+    for i in 0..b {
+        out[i] = link_jacobian(
+            th,
+            model.l0,
+            (&pos[i], &vel[i]),
+            (&pos[i + 1], &vel[i + 1]),
+            INNER_DEGENERATE,
+        );
+    }
+    let k = model.bobbin.law.kinematics(t);
+    match th.boundary {
+        Boundary::Tangent => {
+            let r = model.bobbin.radius;
+            let anchor = Vec3::new(0.0, 0.0, r);
+            let anchor_velocity = Vec3::new(r * k.phi_dot, 0.0, 0.0);
+            out[b] = link_jacobian(
+                th,
+                r * (k.phi - model.descent_angle(b)),
+                (&pos[b], &vel[b]),
+                (&anchor, &anchor_velocity),
+                Degenerate {
+                    length: th.epsilon,
+                    direction: Vec3::new(-1.0, 0.0, 0.0),
+                },
+            );
+            anchor
+        }
+        Boundary::Chord => {
+            out[b] = link_jacobian(
+                th,
+                model.l0,
+                (&pos[b], &vel[b]),
+                (&pos[b + 1], &vel[b + 1]),
+                INNER_DEGENERATE,
+            );
+            pos[b + 1]
         }
     }
 }

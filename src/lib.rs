@@ -21,3 +21,4 @@ pub mod runner;
 pub mod scenario;
 pub mod stability;
 pub mod sweep;
+pub mod tradeoff;

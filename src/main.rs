@@ -10,7 +10,9 @@ use clap::{Parser, Subcommand, ValueEnum};
 
 use std::time::Duration;
 
-use unspool::output::tables::{columns_markdown, summary_columns, timeseries_columns};
+use unspool::output::tables::{
+    columns_markdown, summary_columns, timeseries_columns, tradeoff_columns, write_table,
+};
 use unspool::record::Summary;
 use unspool::scenario::{Scenario, ScenarioError, ScenarioFile, StepChoice, keys};
 use unspool::sweep::{self, Marker, Progress, RunFate, Sweep};
@@ -144,6 +146,30 @@ enum Command {
         #[arg(long, value_name = "KEY=VALUE")]
         select: Vec<String>,
     },
+    /// Run a ladder of settings against a reference run and report CPU time
+    /// against the error of dv(t), Omega_final, the oscillation amplitude and H drift.
+    Tradeoff {
+        /// The scenario file (TOML).
+        scenario: PathBuf,
+        /// A knob and its values, e.g. --vary integrator.step=1e-3,4e-3 (repeat for
+        /// several: the ladder is their cartesian product).
+        #[arg(long, value_name = "KEY=V1,V2,...", required = true)]
+        vary: Vec<String>,
+        /// The reference's value of a key [default: integrator.method = rk4 with
+        /// step = auto when the method is varied, else the smallest step listed;
+        /// the largest stiffness and node count listed; exact descents off].
+        #[arg(long = "reference", value_name = "KEY=VALUE")]
+        reference: Vec<String>,
+        /// Override a key of the scenario for every run.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Output directory [default: out/<name>-tradeoff].
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Worker threads [default: all cores].
+        #[arg(long)]
+        jobs: Option<usize>,
+    },
     /// Print the JSON Schema of the scenario format.
     Schema,
     /// Measure the cost per node per step of the heliogyro RHS + RK4.
@@ -232,6 +258,14 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             set,
             jobs,
         } => plan(&scenario, &set, jobs),
+        Command::Tradeoff {
+            scenario,
+            vary,
+            reference,
+            set,
+            out,
+            jobs,
+        } => tradeoff(&scenario, &vary, &reference, &set, out, jobs),
         Command::Schema => {
             print!("{}", keys::json_schema());
             Ok(ExitCode::Success)
@@ -360,6 +394,200 @@ fn shard_from_env() -> anyhow::Result<Option<(u64, u64)>> {
     Ok(None)
 }
 
+/// A `--vary KEY=V1,V2` as the `--set sweep.KEY=[V1, V2]` override, each value
+/// a TOML number or boolean if it parses as one, else a string.
+fn vary_override(vary: &str) -> Result<(String, Vec<String>), ScenarioError> {
+    let refused = |reason: &str| ScenarioError::Override {
+        argument: format!("--vary {vary}"),
+        reason: reason.into(),
+    };
+    let (key, values) = vary
+        .split_once('=')
+        .ok_or_else(|| refused("expected KEY=V1,V2,..."))?;
+    let values: Vec<String> = values
+        .split(',')
+        .map(|v| v.trim())
+        .filter(|v| !v.is_empty())
+        .map(|v| {
+            if v.parse::<f64>().is_ok() || v == "true" || v == "false" {
+                v.to_string()
+            } else {
+                format!("\"{v}\"")
+            }
+        })
+        .collect();
+    if values.is_empty() {
+        return Err(refused("no values"));
+    }
+    Ok((key.trim().to_string(), values))
+}
+
+/// The reference's value of a varied key when the user names none.
+fn default_reference(key: &str, values: &[String], method_varied: bool) -> String {
+    let numbers = || values.iter().filter_map(|v| v.parse::<f64>().ok());
+    let pick = |best: Option<f64>| best.map_or_else(|| values[0].clone(), |v| format!("{v:e}"));
+    match key {
+        "integrator.method" => "\"rk4\"".into(),
+        "integrator.descent_events" => "\"end_of_step\"".into(),
+        "integrator.step" if method_varied => "\"auto\"".into(),
+        "integrator.step" => pick(numbers().reduce(f64::min)),
+        "thread.nodes" => numbers()
+            .reduce(f64::max)
+            .map_or_else(|| values[0].clone(), |v| format!("{}", v as i64)),
+        "thread.stiffness" => pick(numbers().reduce(f64::max)),
+        _ => values[0].clone(),
+    }
+}
+
+fn tradeoff(
+    path: &Path,
+    vary: &[String],
+    reference: &[String],
+    set: &[String],
+    out: Option<PathBuf>,
+    jobs: Option<usize>,
+) -> anyhow::Result<ExitCode> {
+    let varied: Vec<(String, Vec<String>)> = vary
+        .iter()
+        .map(|v| vary_override(v))
+        .collect::<Result<_, _>>()?;
+    let mut ladder_overrides = set.to_vec();
+    ladder_overrides.extend(
+        varied
+            .iter()
+            .map(|(k, values)| format!("sweep.{k}=[{}]", values.join(", "))),
+    );
+    let (_, ladder) = load(path, &ladder_overrides)?;
+    let method_varied = varied.iter().any(|(k, _)| k == "integrator.method");
+    let mut reference_overrides = set.to_vec();
+    for (key, values) in &varied {
+        if !reference
+            .iter()
+            .any(|r| r.split('=').next().map(str::trim) == Some(key))
+        {
+            reference_overrides.push(format!(
+                "{key}={}",
+                default_reference(key, values, method_varied)
+            ));
+        }
+    }
+    reference_overrides.extend(reference.iter().cloned());
+    let (_, references) = load(path, &reference_overrides)?;
+    if references.len() != 1 {
+        return Err(ScenarioError::Override {
+            argument: format!("--reference {}", reference.join(" --reference ")),
+            reason: format!(
+                "the reference is {} runs: the scenario sweeps {}; fix those keys with --set or --reference",
+                references.len(),
+                references[0]
+                    .sweep_point
+                    .iter()
+                    .map(|(k, _)| k.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        }
+        .into());
+    }
+    if jobs == Some(0) {
+        anyhow::bail!("--jobs must be at least 1");
+    }
+    let out_dir =
+        out.unwrap_or_else(|| PathBuf::from("out").join(format!("{}-tradeoff", ladder[0].name)));
+    std::fs::create_dir_all(&out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+    eprintln!(
+        "{} setting(s) and the reference ({}), {} thread(s); results into {}",
+        ladder.len(),
+        reference_overrides.join(" "),
+        jobs.unwrap_or_else(rayon::current_num_threads),
+        out_dir.display()
+    );
+    install_stop_handler()?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.unwrap_or(0))
+        .build()
+        .context("starting the worker threads")?;
+    let rungs = pool.install(|| unspool::tradeoff::run(&ladder, &references[0], &STOP));
+    let source =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let table = out_dir.join("tradeoff.parquet");
+    write_table(
+        &table,
+        &tradeoff_columns(),
+        &rungs,
+        vec![
+            ("unspool.scenario_source".into(), source),
+            ("unspool.tradeoff_vary".into(), vary.join(" ")),
+            (
+                "unspool.tradeoff_reference".into(),
+                reference_overrides.join(" "),
+            ),
+        ],
+    )?;
+    print_tradeoff(&rungs);
+    println!("results: {}", table.display());
+    Ok(if STOP.load(std::sync::atomic::Ordering::SeqCst) {
+        ExitCode::Interrupted
+    } else if rungs.iter().any(|r| r.summary.status != "completed") {
+        ExitCode::RunsFailed
+    } else {
+        ExitCode::Success
+    })
+}
+
+fn print_tradeoff(rungs: &[unspool::tradeoff::Rung]) {
+    println!(
+        "{:<44} {:<7} {:>9} {:>8} {:>5} {:<10} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8} {:>8} P",
+        "point",
+        "method",
+        "step s",
+        "c N/m",
+        "n",
+        "status",
+        "wall s",
+        "speedup",
+        "dv rms°",
+        "dv max°",
+        "Omega err",
+        "amp err°",
+        "H drift"
+    );
+    for r in rungs {
+        let e = r.error;
+        let point = if r.reference {
+            "reference".to_string()
+        } else {
+            r.scenario
+                .sweep_point
+                .iter()
+                .map(|(k, v)| format!("{}={v}", k.rsplit('.').next().unwrap_or(k)))
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
+        println!(
+            "{:<44} {:<7} {:>9.3e} {:>8.1e} {:>5} {:<10} {:>8.2} {:>8} {:>8} {:>8} {:>9} {:>8} {:>8} {}",
+            point,
+            r.scenario.stepping.method.name(),
+            r.scenario.step,
+            r.scenario.model.thread.stiffness,
+            r.scenario.model.nodes(),
+            r.summary.status,
+            r.summary.wall_s,
+            cell(r.speedup, 1),
+            e.map_or("-".into(), |e| format!("{:.4}", e.dv_rms_deg)),
+            e.map_or("-".into(), |e| format!("{:.4}", e.dv_max_deg)),
+            e.and_then(|e| e.spin_rate_final_rel)
+                .map_or("-".into(), |v| format!("{v:.1e}")),
+            e.and_then(|e| e.dv_amp_max_deg)
+                .map_or("-".into(), |v| format!("{v:.4}")),
+            r.summary
+                .angmom_drift_max
+                .map_or("-".into(), |v| format!("{v:.1e}")),
+            if r.pareto { "*" } else { "" }
+        );
+    }
+}
+
 fn run(
     path: &Path,
     out: Option<PathBuf>,
@@ -406,7 +634,7 @@ fn run(
         .iter()
         .zip(&report.runs)
         .filter_map(|(s, (id, fate))| match fate {
-            RunFate::Ran(summary) => Some((s, id.as_str(), summary)),
+            RunFate::Ran(summary) => Some((s, id.as_str(), summary.as_ref())),
             _ => None,
         })
         .collect();

@@ -9,6 +9,9 @@ pub type Real = f64;
 /// A 3-vector in the bobbin (body) frame.
 pub type Vec3 = nalgebra::Vector3<Real>;
 
+/// A 3×3 matrix (the blocks of the chain's Jacobian).
+pub type Mat3 = nalgebra::Matrix3<Real>;
+
 /// `z` component of `a × b`: the torque (or angular momentum) about an axis
 /// parallel to `Z`.
 #[inline(always)]

@@ -53,17 +53,21 @@ pub struct GridEstimate {
 /// depends on both, and on the deployed fraction: it is averaged over 10 %,
 /// 50 % and 90 %), then estimates every run.
 pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
-    let mut calibrated: Vec<((usize, bool), Real)> = Vec::new();
+    let mut calibrated: Vec<((usize, bool, &str), Real)> = Vec::new();
     let runs: Vec<RunEstimate> = scenarios
         .iter()
         .map(|s| {
-            let key = (s.model.nodes(), s.model.spacecraft.is_some());
+            let key = (
+                s.model.nodes(),
+                s.model.spacecraft.is_some(),
+                s.stepping.method.name(),
+            );
             let ns = match calibrated.iter().find(|(k, _)| *k == key) {
                 Some(&(_, ns)) => ns,
                 None => {
                     let ns = [0.1, 0.5, 0.9]
                         .iter()
-                        .map(|&f| step_cost(&s.model, s.step, f, 3_000_000, 1))
+                        .map(|&f| step_cost(&s.model, s.stepping, s.step, f, 3_000_000, 1))
                         .sum::<Real>()
                         / 3.0;
                     calibrated.push((key, ns));

@@ -84,6 +84,16 @@ pub struct Summary {
     /// Time reached [s].
     pub t_end: Real,
     pub steps: u64,
+    /// Integrator steps: `steps` plus the splits at exact descent times.
+    pub integrator_steps: u64,
+    /// Mean Newton iterations per stage (implicit methods).
+    pub newton_iterations_mean: Option<Real>,
+    /// Most Newton iterations of one stage (implicit methods).
+    pub newton_iterations_max: Option<u32>,
+    /// Factorisations beyond one per step (implicit methods).
+    pub newton_refactorisations: Option<u64>,
+    /// Implicit steps halved after their iteration failed.
+    pub halvings: u64,
     /// Nodes that left the bobbin.
     pub descents: usize,
     /// `Ω` at the end [rad/s].
@@ -121,12 +131,20 @@ impl Summary {
     pub fn of(scenario: &Scenario, log: &SampleLog, outcome: &Outcome) -> Summary {
         let termination = &outcome.termination;
         let wall_s = outcome.wall.as_secs_f64();
-        let node_steps = outcome.steps as Real * scenario.model.nodes() as Real;
+        let node_steps = outcome.integrator_steps as Real * scenario.model.nodes() as Real;
         let mut summary = Summary {
             status: termination.status().to_string(),
             message: termination.message(),
             t_end: outcome.t_end,
             steps: outcome.steps,
+            integrator_steps: outcome.integrator_steps,
+            newton_iterations_mean: outcome
+                .newton
+                .filter(|n| n.stages > 0)
+                .map(|n| n.iterations as Real / n.stages as Real),
+            newton_iterations_max: outcome.newton.map(|n| n.max_iterations),
+            newton_refactorisations: outcome.newton.map(|n| n.refactorisations),
+            halvings: outcome.halvings,
             descents: outcome.descents,
             max_offline_max: log.rows.iter().map(|r| r.max_offline).fold(0.0, Real::max),
             wall_s,

@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use crate::dynamics::{NonFinite, State, boundary_link};
-use crate::integrator::Rk4;
+use crate::integrator::{Method, NewtonFailure, NewtonStats, Stepper};
 use crate::math::Real;
 use crate::metrics;
 use crate::model::{Model, VelocityTurn};
@@ -41,6 +41,44 @@ fn steps_to(end: Real, h: Real) -> u64 {
     whole as u64 + u64::from(rest > 1e-9 * h)
 }
 
+/// How many times a failing implicit step is halved before the run fails.
+pub const MAX_HALVINGS: u32 = 10;
+
+/// How a run integrates: the method, how descent events are timed, and how
+/// the nodes on the bobbin move.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stepping {
+    pub method: Method,
+    /// Split a step at each node's descent time `φ(t*) = (i − 1)·Δφ`
+    /// (MODEL.md §7's option) instead of deciding the groups at the step's end.
+    pub exact_descents: bool,
+    pub bobbin_nodes: BobbinNodes,
+}
+
+/// How the nodes on the bobbin move (MODEL.md §5, (2)).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BobbinNodes {
+    /// Their accelerations (2) are integrated like any others (MODEL.md as
+    /// written). The method's error on the circle then accumulates until the
+    /// node leaves: negligible with RK4, a phase lag of O(h²) over the run with
+    /// a second-order method, which the stiff boundary link turns into a kick
+    /// at the descent.
+    Integrated,
+    /// Integrated, then set to the law's position and velocity (2) at the end
+    /// of every step: exact while `φ(t)` is prescribed.
+    Law,
+}
+
+impl Stepping {
+    /// The paper's reference: RK4, groups decided at the end of each step,
+    /// the nodes on the bobbin integrated.
+    pub const REFERENCE: Stepping = Stepping {
+        method: Method::Rk4,
+        exact_descents: false,
+        bobbin_nodes: BobbinNodes::Integrated,
+    };
+}
+
 /// Why a run stopped.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Termination {
@@ -51,6 +89,9 @@ pub enum Termination {
     /// The state went non-finite after the step ending at `t` [s]; `node` is the
     /// first bad node (1-based), `None` for the body.
     Diverged { t: Real, node: Option<usize> },
+    /// The implicit integrator's Newton iteration did not converge in the
+    /// step from `t` [s].
+    SolverFailed { t: Real, failure: NewtonFailure },
     /// The stop flag was raised; the run ended at `t` [s].
     Interrupted { t: Real },
     /// An observer failed (e.g. a write error).
@@ -64,7 +105,7 @@ impl Termination {
     pub fn status(&self) -> &'static str {
         match self {
             Termination::FullyDeployed | Termination::EndTime => "completed",
-            Termination::Diverged { .. } => "diverged",
+            Termination::Diverged { .. } | Termination::SolverFailed { .. } => "diverged",
             Termination::Interrupted { .. } => "interrupted",
             Termination::ObserverFailed { .. } | Termination::Panicked { .. } => "error",
         }
@@ -84,6 +125,12 @@ impl Termination {
             Termination::Diverged { t, node: None } => {
                 format!("body spin went non-finite in the step ending at t = {t:.9} s")
             }
+            Termination::SolverFailed { t, failure } => format!(
+                "Newton iteration of stage {} did not converge in the step from t = {t:.9} s, \
+                 halved {MAX_HALVINGS} times ({} iterations, last update {:e} m); use a smaller \
+                 integrator.step or a larger integrator.newton_tolerance",
+                failure.stage, failure.iterations, failure.last_update
+            ),
             Termination::Interrupted { t } => format!("interrupted at t = {t:.6} s"),
             Termination::ObserverFailed { t, message } => {
                 format!("output failed at t = {t:.6} s: {message}")
@@ -200,6 +247,13 @@ pub struct Outcome {
     pub t_end: Real,
     /// Steps taken.
     pub steps: u64,
+    /// Integrator steps taken: `steps` plus the splits at descent times and
+    /// the halves of failed implicit steps.
+    pub integrator_steps: u64,
+    /// Implicit steps whose iteration failed and were halved.
+    pub halvings: u64,
+    /// The implicit integrator's Newton counts.
+    pub newton: Option<NewtonStats>,
     /// Nodes that left the bobbin during the run.
     pub descents: usize,
     /// Wall time of the loop, observers included.
@@ -215,7 +269,11 @@ pub struct Simulation<'m> {
     state: State,
     t: Real,
     descended: usize,
-    integrator: Rk4,
+    integrator: Stepper,
+    exact_descents: bool,
+    bobbin_nodes: BobbinNodes,
+    integrator_steps: u64,
+    halvings: u64,
     ledger: Option<AngularMomentumLedger>,
     metrics_node: usize,
 }
@@ -223,14 +281,15 @@ pub struct Simulation<'m> {
 impl<'m> Simulation<'m> {
     /// The simulation at `t = 0` with the initial conditions (17). `metrics_node`
     /// is the 0-based node whose `Δυ` is reported.
-    pub fn new(model: &'m Model, metrics_node: usize) -> Simulation<'m> {
-        Simulation::from_state(model, 0.0, State::initial(model), metrics_node)
+    pub fn new(model: &'m Model, stepping: Stepping, metrics_node: usize) -> Simulation<'m> {
+        Simulation::from_state(model, stepping, 0.0, State::initial(model), metrics_node)
     }
 
     /// The simulation started from `state` at time `t` [s] (the groups follow
     /// from `φ(t)`; `H` is booked from this state).
     pub fn from_state(
         model: &'m Model,
+        stepping: Stepping,
         t: Real,
         state: State,
         metrics_node: usize,
@@ -242,7 +301,11 @@ impl<'m> Simulation<'m> {
         });
         Simulation {
             model,
-            integrator: Rk4::new(&state),
+            integrator: Stepper::new(&stepping.method, &state),
+            exact_descents: stepping.exact_descents,
+            bobbin_nodes: stepping.bobbin_nodes,
+            integrator_steps: 0,
+            halvings: 0,
             state,
             t,
             descended,
@@ -266,29 +329,86 @@ impl<'m> Simulation<'m> {
         self.descended
     }
 
-    /// One RK4 step of `h` [s] with the groups frozen, then the groups
-    /// re-decided at its end and the velocity turn applied to each node that
-    /// left, in order (MODEL.md §6, §7). Returns the number of nodes that left.
+    /// Advances to `t_next` [s]: one step with the groups frozen, then the
+    /// groups re-decided at its end and the velocity turn applied to each
+    /// node that left, in order (MODEL.md §6, §7). With exact descents the
+    /// step is first split at every descent time it contains. Returns the
+    /// number of nodes that left.
     ///
-    /// The time after the step is `t_next` (passed in so that `t = k·h` is not
-    /// accumulated by repeated addition).
-    pub fn step_to(&mut self, t_next: Real) -> usize {
-        let h = t_next - self.t;
+    /// `t_next` is passed in so that `t = k·h` is not accumulated by repeated
+    /// addition.
+    pub fn step_to(&mut self, t_next: Real) -> Result<usize, NewtonFailure> {
         let model = self.model;
-        if model.spacecraft.is_some() {
-            self.integrator
-                .step::<true>(model, self.t, h, self.descended, &mut self.state);
-        } else {
-            self.integrator
-                .step::<false>(model, self.t, h, self.descended, &mut self.state);
+        let mut left = 0;
+        if self.exact_descents {
+            while let Some(t_event) = self.next_descent_time()
+                && t_event < t_next
+            {
+                self.integrate_to(t_event)?;
+                // φ(t*) may round below the descent angle: the node leaves now.
+                let now = model
+                    .descended_at(model.bobbin.law.kinematics(t_event).phi)
+                    .max(self.descended + 1);
+                left += now - self.descended;
+                self.descend(now);
+            }
         }
-        self.t = t_next;
+        self.integrate_to(t_next)?;
         let now = model.descended_at(model.bobbin.law.kinematics(t_next).phi);
-        let left = now - self.descended;
-        if left > 0 {
+        if now > self.descended {
+            left += now - self.descended;
             self.descend(now);
         }
-        left
+        Ok(left)
+    }
+
+    /// The time of the next node's descent, after the current time by more
+    /// than a rounding error; `None` when no node is left to leave.
+    fn next_descent_time(&self) -> Option<Real> {
+        let model = self.model;
+        if self.descended >= model.nodes() - 1 {
+            return None;
+        }
+        let t_event = model
+            .bobbin
+            .law
+            .time_of_angle(model.descent_angle(self.descended))?;
+        (t_event > self.t * (1.0 + 1e-12) + Real::MIN_POSITIVE).then_some(t_event)
+    }
+
+    /// One integrator step to `t_next` with the groups as they are. A step
+    /// whose implicit iteration fails is retried as two halves, down to
+    /// `2^−MAX_HALVINGS` of it; only then does the run fail.
+    fn integrate_to(&mut self, t_next: Real) -> Result<(), NewtonFailure> {
+        self.integrate_span(self.t, t_next, 0)
+    }
+
+    fn integrate_span(&mut self, t0: Real, t1: Real, depth: u32) -> Result<(), NewtonFailure> {
+        let h = t1 - t0;
+        if h > 0.0 {
+            match self
+                .integrator
+                .step(self.model, t0, h, self.descended, &mut self.state)
+            {
+                Ok(()) => self.integrator_steps += 1,
+                Err(_) if depth < MAX_HALVINGS => {
+                    self.halvings += 1;
+                    let mid = t0 + 0.5 * h;
+                    self.integrate_span(t0, mid, depth + 1)?;
+                    return self.integrate_span(mid, t1, depth + 1);
+                }
+                Err(failure) => return Err(failure),
+            }
+        }
+        self.t = t1;
+        if self.bobbin_nodes == BobbinNodes::Law {
+            for i in self.descended..self.model.nodes() {
+                let (p, v) = self.model.on_bobbin(i, t1);
+                self.state.pos[i] = p;
+                self.state.vel[i] = v;
+            }
+        }
+        Ok(())
     }
 
     /// Moves the boundary to `now` descended nodes, turning the velocities of
@@ -420,7 +540,13 @@ impl<'m> Simulation<'m> {
             } else {
                 t_start + step as Real * plan.step
             };
-            descents += self.step_to(t_next);
+            match self.step_to(t_next) {
+                Ok(left) => descents += left,
+                Err(failure) => {
+                    termination = Some(Termination::SolverFailed { t: self.t, failure });
+                    break;
+                }
+            }
             if let Some(bad) = self.state.first_non_finite() {
                 termination = Some(Termination::Diverged {
                     t: self.t,
@@ -449,6 +575,9 @@ impl<'m> Simulation<'m> {
             termination,
             t_end: self.t,
             steps: step,
+            integrator_steps: self.integrator_steps,
+            halvings: self.halvings,
+            newton: self.integrator.newton_stats(),
             descents,
             wall: started.elapsed(),
             angular_momentum: self.angular_momentum(),

@@ -77,10 +77,13 @@ impl StabilityBounds {
     /// The step `step = "auto"` uses: [`AUTO_SAFETY`] times the RK4 bound,
     /// shortened so that a whole number of steps fits in `sample_interval` [s].
     pub fn auto_step(&self, sample_interval: Real) -> Real {
-        let target = AUTO_SAFETY * self.rk4_step;
-        let per_sample = (sample_interval / target).ceil().max(1.0);
-        sample_interval / per_sample
+        fit_to_interval(AUTO_SAFETY * self.rk4_step, sample_interval)
     }
+}
+
+/// `target` [s] shortened so that a whole number of steps fits in `interval` [s].
+pub fn fit_to_interval(target: Real, interval: Real) -> Real {
+    interval / (interval / target).ceil().max(1.0)
 }
 
 /// `|R(z)|²` of classic RK4 at `z = re + i·im`.

@@ -115,7 +115,7 @@ pub struct Marker {
 #[derive(Debug, Clone, PartialEq)]
 pub enum RunFate {
     /// Run now.
-    Ran(Summary),
+    Ran(Box<Summary>),
     /// Already done in the directory (its marker); not run again.
     Skipped(Marker),
     /// Another shard's.
@@ -287,7 +287,11 @@ fn run_one(
         if let Some(r) = recorder.as_mut() {
             observers.push(r);
         }
-        Simulation::new(model, scenario.metrics_node - 1).run(&scenario.plan, &mut observers, stop)
+        Simulation::new(model, scenario.stepping, scenario.metrics_node - 1).run(
+            &scenario.plan,
+            &mut observers,
+            stop,
+        )
     }));
     let outcome = simulated.unwrap_or_else(|panic| {
         let message = panic
@@ -299,6 +303,9 @@ fn run_one(
             termination: Termination::Panicked { message },
             t_end: log.rows.last().map_or(0.0, |r| r.t),
             steps: log.rows.last().map_or(0, |r| r.step),
+            integrator_steps: 0,
+            halvings: 0,
+            newton: None,
             descents: 0,
             wall: Duration::ZERO,
             angular_momentum: None,
@@ -500,7 +507,7 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
     overall.finish_and_clear();
     for result in results.into_iter().flatten() {
         let (i, summary) = result?;
-        fates[i] = Some(RunFate::Ran(summary));
+        fates[i] = Some(RunFate::Ran(Box::new(summary)));
     }
     for fate in &mut fates {
         fate.get_or_insert(RunFate::NotStarted);

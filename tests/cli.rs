@@ -363,3 +363,87 @@ fn run_ids_are_stable_and_depend_on_parameters_only() {
     assert_eq!(id(&a), id(&b));
     assert_ne!(id(&a), id(&c));
 }
+
+#[test]
+fn tradeoff_scores_each_setting_against_the_reference() {
+    use arrow::array::{Array, BooleanArray, Float64Array, StringArray};
+    let case = Case::new(SMALL);
+    let out_dir = case.out().display().to_string();
+    let out = unspool(&[
+        "tradeoff",
+        &case.scenario(),
+        "--set",
+        "integrator.method=sdirk2",
+        "--vary",
+        "integrator.step=1e-3,4e-3",
+        "--reference",
+        "integrator.method=rk4",
+        "--reference",
+        "integrator.step=auto",
+        "--out",
+        &out_dir,
+        "--jobs",
+        "2",
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("reference") && stdout.contains("sdirk2"),
+        "{stdout}"
+    );
+    let (_, batches) =
+        unspool::output::tables::read_batches(&case.out().join("tradeoff.parquet")).unwrap();
+    let batch = &batches[0];
+    assert_eq!(batch.num_rows(), 3);
+    let column = |name: &str| batch.column_by_name(name).unwrap().clone();
+    let method = column("method");
+    let method = method.as_any().downcast_ref::<StringArray>().unwrap();
+    let reference = column("reference");
+    let reference = reference.as_any().downcast_ref::<BooleanArray>().unwrap();
+    let step = column("step");
+    let step = step.as_any().downcast_ref::<Float64Array>().unwrap();
+    let rms = column("dv_rms_err_deg");
+    let rms = rms.as_any().downcast_ref::<Float64Array>().unwrap();
+    let pareto = column("pareto");
+    let pareto = pareto.as_any().downcast_ref::<BooleanArray>().unwrap();
+    // the reference first, RK4, no error against itself, on the front
+    assert!(reference.value(0) && method.value(0) == "rk4");
+    assert_eq!(rms.value(0), 0.0);
+    assert!(pareto.value(0));
+    // sdirk2 is second order: four times the step, about sixteen times the error
+    let (fine, coarse) = if step.value(1) < step.value(2) {
+        (rms.value(1), rms.value(2))
+    } else {
+        (rms.value(2), rms.value(1))
+    };
+    assert!(
+        fine > 0.0 && coarse > 4.0 * fine,
+        "dv RMS {fine} vs {coarse}"
+    );
+    assert!((1..3).all(|i| !reference.value(i) && method.value(i) == "sdirk2"));
+    assert!(!rms.is_null(1) && !rms.is_null(2));
+}
+
+#[test]
+fn tradeoff_needs_a_single_reference_run() {
+    let case = Case::new(&format!(
+        "{SMALL}\n[sweep]\n\"thread.damping\" = [1e-3, 1e-2]\n"
+    ));
+    let out = unspool(&[
+        "tradeoff",
+        &case.scenario(),
+        "--vary",
+        "integrator.step=1e-4,2e-4",
+        "--out",
+        &case.out().display().to_string(),
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("thread.damping"), "{stderr}");
+    assert!(!case.out().exists());
+}

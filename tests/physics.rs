@@ -5,25 +5,40 @@ use std::sync::atomic::AtomicBool;
 
 use unspool::cases;
 use unspool::dynamics::State;
+use unspool::integrator::{Method, NewtonSettings};
 use unspool::math::{Real, Vec3};
 use unspool::model::{Bobbin, BobbinLaw, Boundary, Model, Thread, VelocityTurn};
-use unspool::runner::{Observer, ObserverError, Outcome, RunPlan, Sample, Simulation, Termination};
+use unspool::runner::{
+    BobbinNodes, Observer, ObserverError, Outcome, RunPlan, Sample, Simulation, Stepping,
+    Termination,
+};
 use unspool::stability::StabilityBounds;
 
 const EPS: Real = Real::EPSILON;
 
-/// Runs `model` from t = 0 to full deployment at the auto step, calling
+/// Runs `model` from t = 0 to full deployment at the RK4 auto step, calling
 /// `observe` at every `sample_every`-th step.
 fn run_full(model: &Model, sample_every: u64, observer: &mut dyn Observer) -> (Outcome, Real) {
     let h = StabilityBounds::of(model).auto_step(0.01);
+    let outcome = run_full_with(model, Stepping::REFERENCE, h, sample_every, observer);
+    (outcome, h)
+}
+
+/// Runs `model` from t = 0 to full deployment with `stepping` at step `h` [s].
+fn run_full_with(
+    model: &Model,
+    stepping: Stepping,
+    h: Real,
+    sample_every: u64,
+    observer: &mut dyn Observer,
+) -> Outcome {
     let plan = RunPlan {
         step: h,
         end_time: model.full_deployment_time().unwrap(),
         ends_fully_deployed: true,
         sample_every,
     };
-    let outcome = Simulation::new(model, 0).run(&plan, &mut [observer], &AtomicBool::new(false));
-    (outcome, h)
+    Simulation::new(model, stepping, 0).run(&plan, &mut [observer], &AtomicBool::new(false))
 }
 
 struct FnObserver<F: FnMut(&Sample<'_>)>(F);
@@ -35,12 +50,21 @@ impl<F: FnMut(&Sample<'_>)> Observer for FnObserver<F> {
 }
 
 /// Largest deviations (x, y, z) of the descended nodes from the exact free
-/// unwinding `x = r·(φ − (i−1)·Δφ), y = 0, z = r` over every step.
+/// unwinding `x = r·(φ − (i−1)·Δφ), y = 0, z = r` over every step, at the
+/// RK4 auto step.
 fn free_unwind_deviation(model: &Model) -> (Outcome, Real, [Real; 3]) {
+    let h = StabilityBounds::of(model).auto_step(0.01);
+    let (outcome, worst) = free_unwind_deviation_with(model, Stepping::REFERENCE, h);
+    (outcome, h, worst)
+}
+
+fn free_unwind_deviation_with(model: &Model, stepping: Stepping, h: Real) -> (Outcome, [Real; 3]) {
     let r = model.bobbin.radius;
     let mut worst = [0.0 as Real; 3];
-    let (outcome, h) = run_full(
+    let outcome = run_full_with(
         model,
+        stepping,
+        h,
         1,
         &mut FnObserver(|s: &Sample<'_>| {
             for i in 0..s.descended {
@@ -52,7 +76,7 @@ fn free_unwind_deviation(model: &Model) -> (Outcome, Real, [Real; 3]) {
             }
         }),
     );
-    (outcome, h, worst)
+    (outcome, worst)
 }
 
 #[test]
@@ -120,7 +144,7 @@ fn several_nodes_leaving_in_one_step_still_join_the_line() {
     };
     let (mut dz, mut dx, mut max_left) = (0.0 as Real, 0.0 as Real, 0usize);
     let mut last = 1;
-    let outcome = Simulation::new(&model, 0).run(
+    let outcome = Simulation::new(&model, Stepping::REFERENCE, 0).run(
         &plan,
         &mut [&mut FnObserver(|s: &Sample<'_>| {
             max_left = max_left.max(s.descended - last);
@@ -190,11 +214,11 @@ fn nodes_on_the_bobbin_stay_on_the_circle_at_their_angle() {
     let h = StabilityBounds::of(&model).auto_step(0.01);
     let end = 0.999 * model.full_deployment_time().unwrap();
     let steps = (end / h) as u64;
-    let mut sim = Simulation::new(&model, 0);
+    let mut sim = Simulation::new(&model, Stepping::REFERENCE, 0);
     let (mut worst_position, mut worst_radius, mut worst_angle) =
         (0.0 as Real, 0.0 as Real, 0.0 as Real);
     for k in 1..=steps {
-        sim.step_to(k as Real * h);
+        sim.step_to(k as Real * h).unwrap();
         if k % 1000 == 0 || k == steps {
             for i in sim.descended()..model.nodes() {
                 let (exact, _) = model.on_bobbin(i, sim.time());
@@ -225,15 +249,23 @@ fn soft_heliogyro() -> Model {
     cases::heliogyro(1.0, 6, 10.0, 1e-3)
 }
 
-fn advance(model: &Model, t0: Real, state: &State, t1: Real, steps: u64) -> State {
-    let mut sim = Simulation::from_state(model, t0, state.clone(), 0);
+fn advance(
+    model: &Model,
+    stepping: Stepping,
+    t0: Real,
+    state: &State,
+    t1: Real,
+    steps: u64,
+) -> State {
+    let mut sim = Simulation::from_state(model, stepping, t0, state.clone(), 0);
     let descended = sim.descended();
     for k in 1..=steps {
         sim.step_to(if k == steps {
             t1
         } else {
             t0 + (t1 - t0) * k as Real / steps as Real
-        });
+        })
+        .unwrap();
     }
     assert_eq!(
         sim.descended(),
@@ -264,30 +296,51 @@ fn distance(a: &State, b: &State) -> Real {
     })
 }
 
-#[test]
-fn rk4_error_falls_sixteen_fold_per_halving_on_a_smooth_stretch() {
+/// The soft heliogyro from 1.3 node spacings (two nodes off, one free), and
+/// the end of a 1-s stretch without events (the next descent is at 2 spacings
+/// = 11.4 s), with the state there from a fine RK4 run.
+fn smooth_stretch() -> (Model, Real, Real, State) {
     let model = soft_heliogyro();
-    // From 1.3 node spacings (two nodes off, one free) over 1 s: the next
-    // descent is at 2 spacings = 11.4 s.
     let t0 = 1.3 * model.delta_phi / 3.5;
-    let t1 = t0 + 1.0;
     let bound = StabilityBounds::of(&model).rk4_step;
     let warm_steps = (t0 / (0.2 * bound)).ceil() as u64;
-    let mut sim = Simulation::new(&model, 0);
+    let mut sim = Simulation::new(&model, Stepping::REFERENCE, 0);
     for k in 1..=warm_steps {
-        sim.step_to(t0 * k as Real / warm_steps as Real);
+        sim.step_to(t0 * k as Real / warm_steps as Real).unwrap();
     }
     let start = sim.state().clone();
-    let reference = advance(&model, t0, &start, t1, 1 << 18);
+    (model, t0, t0 + 1.0, start)
+}
+
+/// Observed orders `log2(e(h)/e(h/2))` of `stepping` with `2^k` steps over
+/// the smooth stretch, `k` in `ks`, against RK4 with 2^18 steps.
+fn observed_orders(
+    stepping: Stepping,
+    ks: std::ops::RangeInclusive<u32>,
+) -> (Vec<Real>, Vec<Real>) {
+    let (model, t0, t1, start) = smooth_stretch();
+    let reference = advance(&model, Stepping::REFERENCE, t0, &start, t1, 1 << 18);
+    let errors: Vec<Real> = ks
+        .map(|k| {
+            distance(
+                &advance(&model, stepping, t0, &start, t1, 1 << k),
+                &reference,
+            )
+        })
+        .collect();
+    let orders = errors.windows(2).map(|p| (p[0] / p[1]).log2()).collect();
+    (orders, errors)
+}
+
+#[test]
+fn rk4_error_falls_sixteen_fold_per_halving_on_a_smooth_stretch() {
     // h from 0.09 to 0.022 of the stability bound (ω_max·h from 0.25 to 0.06:
     // the asymptotic range for the axial modes too); errors 2e-8 … 7e-11, far
     // above the round-off floor (~1e-13) and the reference's own error.
-    let errors: Vec<Real> = (11..=13)
-        .map(|k| distance(&advance(&model, t0, &start, t1, 1 << k), &reference))
-        .collect();
+    let bound = StabilityBounds::of(&soft_heliogyro()).rk4_step;
     assert!(1.0 / (1u64 << 11) as Real <= 0.1 * bound);
-    for pair in errors.windows(2) {
-        let order = (pair[0] / pair[1]).log2();
+    let (orders, errors) = observed_orders(Stepping::REFERENCE, 11..=13);
+    for order in orders {
         assert!(
             (order - 4.0).abs() <= 0.15,
             "observed order {order}; errors {errors:?}"
@@ -382,7 +435,7 @@ fn a_step_above_the_bound_diverges_and_is_reported_with_time_and_node() {
         sample_every: 100,
     };
     let mut finite = true;
-    let outcome = Simulation::new(&model, 0).run(
+    let outcome = Simulation::new(&model, Stepping::REFERENCE, 0).run(
         &plan,
         &mut [&mut FnObserver(|s: &Sample<'_>| {
             finite &= s.state.first_non_finite().is_none();
@@ -437,7 +490,7 @@ fn auto_step_runs_stay_finite_at_the_corners() {
             sample_every: 1000,
         };
         let mut largest = 0.0 as Real;
-        let outcome = Simulation::new(&model, 0).run(
+        let outcome = Simulation::new(&model, Stepping::REFERENCE, 0).run(
             &plan,
             &mut [&mut FnObserver(|s: &Sample<'_>| {
                 largest = largest.max(s.state.vel.iter().map(Vec3::norm).fold(0.0, Real::max));
@@ -454,4 +507,145 @@ fn auto_step_runs_stay_finite_at_the_corners() {
         );
         assert!(largest.is_finite(), "{label}");
     }
+}
+
+const RK4_EXACT: Stepping = Stepping {
+    method: Method::Rk4,
+    exact_descents: true,
+    bobbin_nodes: BobbinNodes::Integrated,
+};
+
+fn sdirk2(exact_descents: bool) -> Stepping {
+    Stepping {
+        method: Method::Sdirk2(NewtonSettings {
+            tolerance: 1e-14,
+            max_iterations: 50,
+        }),
+        exact_descents,
+        bobbin_nodes: BobbinNodes::Law,
+    }
+}
+
+#[test]
+fn exact_descents_leave_each_node_on_the_line() {
+    // With the step split at each descent time a node leaves exactly at Q with
+    // the velocity (r·φ̇, 0, 0): the frozen-group overshoot r(1 − cos δ) of the
+    // reference is gone, whatever the step.
+    let model = cases::free_unwind(0.2, 30, Boundary::Tangent);
+    let r = model.bobbin.radius;
+    let (_, h, [_, _, dz_end]) = free_unwind_deviation(&model);
+    let (outcome, [dx, dy, dz]) = free_unwind_deviation_with(&model, RK4_EXACT, h);
+    assert_eq!(outcome.termination, Termination::FullyDeployed);
+    assert_eq!(outcome.descents, 28);
+    assert_eq!(
+        outcome.integrator_steps,
+        outcome.steps + 28,
+        "one split per descent"
+    );
+    // left: the rounding of the on-bobbin circle (N·ε·r, see the on-bobbin
+    // test) and of positions of size L
+    let bound = outcome.steps as Real * EPS * r + 64.0 * EPS * (model.thread.length + r);
+    assert!(
+        dz <= bound && dx <= bound && dy == 0.0,
+        "{dx:e} {dz:e} > {bound:e}"
+    );
+    assert!(dz < 1e-3 * dz_end, "exact {dz:e} vs end of step {dz_end:e}");
+
+    // The same with sdirk2 at 400 times the RK4 step (10 ms, far past RK4's
+    // bound): every stage is solved to 1e-14·L, so the line holds to that
+    // times the stages.
+    let h = 0.01;
+    assert!(h > 100.0 * StabilityBounds::of(&model).rk4_step);
+    let (outcome, [dx, dy, dz]) = free_unwind_deviation_with(&model, sdirk2(true), h);
+    assert_eq!(outcome.termination, Termination::FullyDeployed);
+    let stages = 2.0 * outcome.integrator_steps as Real;
+    let bound = stages * 1e-14 * model.thread.length;
+    assert!(
+        dz <= bound && dx <= bound && dy == 0.0,
+        "{dx:e} {dz:e} > {bound:e}"
+    );
+}
+
+#[test]
+fn sdirk2_on_the_bobbin_law_avoids_the_kick_of_its_phase_lag() {
+    // MODEL.md integrates the on-bobbin accelerations (2). A second-order
+    // method's phase error on the circle, ~(ωh)³/… per step, adds up until a
+    // node leaves; the boundary link then starts off its rest length. With
+    // sdirk2 at 10 ms (ω·h = 0.035) that breaks the exact free solution by
+    // more than r, while resetting the nodes to the law keeps it to 1e-9 m.
+    let model = cases::free_unwind(0.2, 30, Boundary::Tangent);
+    let integrated = Stepping {
+        bobbin_nodes: BobbinNodes::Integrated,
+        ..sdirk2(true)
+    };
+    let (_, [_, _, dz_integrated]) = free_unwind_deviation_with(&model, integrated, 0.01);
+    let (_, [_, _, dz_law]) = free_unwind_deviation_with(&model, sdirk2(true), 0.01);
+    assert!(
+        dz_integrated > 0.1 * model.bobbin.radius,
+        "{dz_integrated:e}"
+    );
+    assert!(dz_law < 1e-9, "{dz_law:e}");
+}
+
+#[test]
+fn sdirk2_error_falls_fourfold_per_halving_on_a_smooth_stretch() {
+    // Second order once the axial modes are resolved too: h = 1/1024 … 1/4096 s
+    // (ω_max·h from 0.5 to 0.13; at ω_max·h ≈ 2 the stiff components reduce
+    // the observed order to about 1), errors far above the Newton tolerance
+    // (1e-14·L per stage).
+    let (orders, errors) = observed_orders(sdirk2(false), 10..=12);
+    eprintln!("sdirk2 errors {errors:?}, observed orders {orders:?}");
+    for order in orders {
+        assert!(
+            (order - 2.0).abs() <= 0.2,
+            "observed order {order}; errors {errors:?}"
+        );
+    }
+}
+
+/// `Δυ(t)` RMS difference [deg] between `stepping` at `h` and the RK4
+/// reference on `model`, both with exact descents, and the Newton counts.
+fn dv_against_rk4(model: &Model, stepping: Stepping, h: Real) -> (Real, Outcome) {
+    let sampled = |stepping: Stepping, h: Real| {
+        let mut log = unspool::record::SampleLog::default();
+        let every = ((0.01 / h).round() as u64).max(1);
+        let outcome = run_full_with(model, stepping, h, every, &mut log);
+        assert_eq!(outcome.termination, Termination::FullyDeployed);
+        (log.rows, outcome)
+    };
+    let rk4_h = StabilityBounds::of(model).auto_step(0.01);
+    let (reference, _) = sampled(RK4_EXACT, rk4_h);
+    let (rows, outcome) = sampled(stepping, h);
+    let (rms, _, samples) = unspool::tradeoff::compare_dv(&rows, &reference).unwrap();
+    assert!(samples as Real > 0.9 * model.full_deployment_time().unwrap() / 0.01);
+    (rms, outcome)
+}
+
+#[test]
+fn sdirk2_agrees_with_rk4_on_a_reduced_heliogyro() {
+    // 1 m blade in 6 nodes at c = 1e5 N/m: RK4's stable step is 5.4e-5 s;
+    // sdirk2 at about 37 and 18 times that. Both locate the descents exactly, so what
+    // is left is sdirk2's O(h²) error: a quarter per halving (asserted: under a
+    // third), and at the finer step under 0.01° over the whole deployment.
+    let model = cases::heliogyro(1.0, 6, 1e5, 1e-3);
+    let rk4_h = StabilityBounds::of(&model).rk4_step;
+    let h = 2e-3;
+    assert!(h > 30.0 * rk4_h);
+    let (coarse, _) = dv_against_rk4(&model, sdirk2(true), h);
+    let (fine, outcome) = dv_against_rk4(&model, sdirk2(true), h / 2.0);
+    eprintln!(
+        "dv RMS against RK4: {coarse:e}° at {h} s, {fine:e}° at {} s; Newton {:?}",
+        h / 2.0,
+        outcome.newton
+    );
+    assert!(
+        fine < coarse / 3.0,
+        "dv RMS {coarse:e}° at h, {fine:e}° at h/2"
+    );
+    assert!(fine < 0.01, "dv RMS {fine:e}°");
+    // the iteration: quadratic convergence gives two or three iterations a stage
+    let newton = outcome.newton.unwrap();
+    let mean = newton.iterations as Real / newton.stages as Real;
+    assert!(mean < 3.0, "{mean} Newton iterations per stage");
+    assert_eq!(outcome.halvings, 0);
 }

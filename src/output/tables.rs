@@ -19,6 +19,7 @@ use super::{AtomicFile, OutputError};
 use crate::model::{BobbinLaw, Boundary, VelocityTurn};
 use crate::record::{Row, Summary};
 use crate::scenario::{MODEL_VERSION, Scenario};
+use crate::tradeoff::Rung;
 
 /// A column's Parquet/Arrow type.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -239,7 +240,38 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
             kind: Kind::Utf8,
             unit: "-",
             doc: "integrator.method",
-            get: |_: &R| Cell::Str("rk4".into()),
+            get: |r: &R| Cell::Str(r.scenario.stepping.method.name().into()),
+        },
+        Column {
+            name: "bobbin_nodes",
+            kind: Kind::Utf8,
+            unit: "-",
+            doc: "integrator.bobbin_nodes",
+            get: |r: &R| {
+                Cell::Str(
+                    match r.scenario.stepping.bobbin_nodes {
+                        crate::runner::BobbinNodes::Integrated => "integrated",
+                        crate::runner::BobbinNodes::Law => "law",
+                    }
+                    .into(),
+                )
+            },
+        },
+        Column {
+            name: "descent_events",
+            kind: Kind::Utf8,
+            unit: "-",
+            doc: "integrator.descent_events",
+            get: |r: &R| {
+                Cell::Str(
+                    if r.scenario.stepping.exact_descents {
+                        "exact"
+                    } else {
+                        "end_of_step"
+                    }
+                    .into(),
+                )
+            },
         },
         float("step", "s", "integrator.step as used", |r: &R| {
             f(r.scenario.step)
@@ -319,8 +351,42 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
             name: "steps",
             kind: Kind::Int64,
             unit: "-",
-            doc: "RK4 steps taken",
+            doc: "steps of integrator.step taken",
             get: |r: &R| int(r.summary.steps),
+        },
+        Column {
+            name: "integrator_steps",
+            kind: Kind::Int64,
+            unit: "-",
+            doc: "integrator steps: steps plus the splits at exact descent times and the halves of failed implicit steps",
+            get: |r: &R| int(r.summary.integrator_steps),
+        },
+        float(
+            "newton_iterations_mean",
+            "-",
+            "sdirk2: mean Newton iterations per stage (null for rk4)",
+            |r: &R| opt(r.summary.newton_iterations_mean),
+        ),
+        Column {
+            name: "newton_iterations_max",
+            kind: Kind::Int64,
+            unit: "-",
+            doc: "sdirk2: most Newton iterations of one stage (null for rk4)",
+            get: |r: &R| Cell::I64(r.summary.newton_iterations_max.map(i64::from)),
+        },
+        Column {
+            name: "newton_refactorisations",
+            kind: Kind::Int64,
+            unit: "-",
+            doc: "sdirk2: matrix factorisations beyond one per step, for slow contraction (null for rk4)",
+            get: |r: &R| Cell::I64(r.summary.newton_refactorisations.map(|n| n as i64)),
+        },
+        Column {
+            name: "halvings",
+            kind: Kind::Int64,
+            unit: "-",
+            doc: "sdirk2: steps retried as two halves after their Newton iteration failed",
+            get: |r: &R| int(r.summary.halvings),
         },
         Column {
             name: "descents",
@@ -401,7 +467,7 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
         float(
             "ns_per_node_step",
             "ns",
-            "wall time per node per step",
+            "wall time per node per integrator step",
             |r: &R| f(r.summary.ns_per_node_step),
         ),
     ]
@@ -576,6 +642,168 @@ fn array_of<R>(column: &Column<R>, rows: &[R]) -> ArrayRef {
                 .collect::<BooleanArray>(),
         ),
     }
+}
+
+/// The columns of `tradeoff.parquet`: one row per rung of the ladder.
+pub fn tradeoff_columns() -> Vec<Column<Rung>> {
+    vec![
+        Column {
+            name: "run_id",
+            kind: Kind::Utf8,
+            unit: "-",
+            doc: "hash of the resolved scenario (as in summary.parquet)",
+            get: |r: &Rung| Cell::Str(r.run_id.clone()),
+        },
+        Column {
+            name: "point",
+            kind: Kind::Utf8,
+            unit: "-",
+            doc: "the varied keys and their values at this rung (\"reference\" for the reference run when it is not a rung)",
+            get: |r: &Rung| {
+                Cell::Str(if r.scenario.sweep_point.is_empty() {
+                    "reference".into()
+                } else {
+                    r.scenario
+                        .sweep_point
+                        .iter()
+                        .map(|(k, v)| format!("{k}={v}"))
+                        .collect::<Vec<_>>()
+                        .join(" ")
+                })
+            },
+        },
+        Column {
+            name: "reference",
+            kind: Kind::Boolean,
+            unit: "-",
+            doc: "whether this is the reference run",
+            get: |r: &Rung| Cell::Bool(r.reference),
+        },
+        Column {
+            name: "method",
+            kind: Kind::Utf8,
+            unit: "-",
+            doc: "integrator.method",
+            get: |r: &Rung| Cell::Str(r.scenario.stepping.method.name().into()),
+        },
+        Column {
+            name: "descent_events",
+            kind: Kind::Utf8,
+            unit: "-",
+            doc: "integrator.descent_events",
+            get: |r: &Rung| {
+                Cell::Str(
+                    if r.scenario.stepping.exact_descents {
+                        "exact"
+                    } else {
+                        "end_of_step"
+                    }
+                    .into(),
+                )
+            },
+        },
+        float("step", "s", "integrator.step as used", |r: &Rung| {
+            f(r.scenario.step)
+        }),
+        float("stiffness", "N/m", "thread.stiffness", |r: &Rung| {
+            f(r.scenario.model.thread.stiffness)
+        }),
+        Column {
+            name: "nodes",
+            kind: Kind::Int64,
+            unit: "-",
+            doc: "thread.nodes",
+            get: |r: &Rung| int(r.scenario.model.nodes() as u64),
+        },
+        Column {
+            name: "status",
+            kind: Kind::Utf8,
+            unit: "-",
+            doc: "completed | diverged | interrupted | error",
+            get: |r: &Rung| Cell::Str(r.summary.status.clone()),
+        },
+        Column {
+            name: "message",
+            kind: Kind::Utf8,
+            unit: "-",
+            doc: "how the run ended",
+            get: |r: &Rung| Cell::Str(r.summary.message.clone()),
+        },
+        float(
+            "wall_s",
+            "s",
+            "wall time of the run, on one core",
+            |r: &Rung| f(r.summary.wall_s),
+        ),
+        Column {
+            name: "node_steps",
+            kind: Kind::Int64,
+            unit: "-",
+            doc: "integrator steps x nodes",
+            get: |r: &Rung| int(r.summary.integrator_steps * r.scenario.model.nodes() as u64),
+        },
+        float(
+            "newton_iterations_mean",
+            "-",
+            "sdirk2: mean Newton iterations per stage",
+            |r: &Rung| opt(r.summary.newton_iterations_mean),
+        ),
+        float(
+            "speedup",
+            "1",
+            "the reference's wall time over this run's",
+            |r: &Rung| opt(r.speedup),
+        ),
+        float(
+            "dv_rms_err_deg",
+            "deg",
+            "RMS of dv(t) - dv_ref(t) over this run's samples (reference interpolated linearly)",
+            |r: &Rung| opt(r.error.map(|e| e.dv_rms_deg)),
+        ),
+        float(
+            "dv_max_err_deg",
+            "deg",
+            "largest |dv(t) - dv_ref(t)| over those samples",
+            |r: &Rung| opt(r.error.map(|e| e.dv_max_deg)),
+        ),
+        float(
+            "spin_rate_final",
+            "rad/s",
+            "spin rate Omega at the end",
+            |r: &Rung| opt(r.summary.spin_rate_final),
+        ),
+        float(
+            "spin_rate_final_rel_err",
+            "1",
+            "|Omega_final - Omega_final,ref| / Omega_final,ref",
+            |r: &Rung| opt(r.error.and_then(|e| e.spin_rate_final_rel)),
+        ),
+        float(
+            "dv_amp_max_deg",
+            "deg",
+            "largest oscillation amplitude of dv after the transient (as in summary.parquet)",
+            |r: &Rung| opt(r.summary.dv_amp_max_deg),
+        ),
+        float(
+            "dv_amp_max_err_deg",
+            "deg",
+            "|dv_amp_max_deg - that of the reference|",
+            |r: &Rung| opt(r.error.and_then(|e| e.dv_amp_max_deg)),
+        ),
+        float(
+            "angmom_drift_max",
+            "1",
+            "max relative angular-momentum drift between events (as in summary.parquet)",
+            |r: &Rung| opt(r.summary.angmom_drift_max),
+        ),
+        Column {
+            name: "pareto",
+            kind: Kind::Boolean,
+            unit: "-",
+            doc: "on the (wall_s, dv_rms_err_deg) Pareto front: no other run is as fast and as accurate and better in one",
+            get: |r: &Rung| Cell::Bool(r.pareto),
+        },
+    ]
 }
 
 /// Writes `rows` as one Parquet file at `path` (atomically), zstd-compressed,

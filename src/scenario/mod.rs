@@ -12,10 +12,11 @@ use sha2::{Digest, Sha256};
 use toml::{Table, Value};
 
 use crate::cases::default_epsilon;
+use crate::integrator::{Method, NewtonSettings};
 use crate::math::Real;
 use crate::model::{Bobbin, BobbinLaw, Boundary, Model, Spacecraft, Thread, VelocityTurn};
-use crate::runner::RunPlan;
-use crate::stability::StabilityBounds;
+use crate::runner::{BobbinNodes, RunPlan, Stepping};
+use crate::stability::{StabilityBounds, fit_to_interval};
 use raw::*;
 
 /// The version of the model equations; part of every `run_id`.
@@ -43,7 +44,8 @@ pub enum ScenarioError {
         key: String,
         reason: String,
     },
-    #[error("--set {argument}: {reason}")]
+    /// A command-line option, e.g. `--set KEY=VALUE`, as typed.
+    #[error("{argument}: {reason}")]
     Override { argument: String, reason: String },
 }
 
@@ -63,6 +65,8 @@ pub struct Scenario {
     pub description: String,
     pub model: Model,
     pub step_choice: StepChoice,
+    /// The method and the timing of descent events.
+    pub stepping: Stepping,
     /// The step used [s].
     pub step: Real,
     pub allow_unstable: bool,
@@ -70,6 +74,8 @@ pub struct Scenario {
     pub end_time: Option<Real>,
     /// Simulated time between samples [s].
     pub sample_interval: Real,
+    /// A run planned for more steps × nodes is refused.
+    pub max_node_steps: Real,
     /// Whether each run records `states.mcap`.
     pub mcap: bool,
     /// Node whose `Δυ` is reported, 1-based.
@@ -196,7 +202,7 @@ impl ScenarioFile {
         };
         for argument in overrides {
             let override_error = |reason: String| ScenarioError::Override {
-                argument: argument.clone(),
+                argument: format!("--set {argument}"),
                 reason,
             };
             let (key, value) = argument
@@ -381,6 +387,41 @@ impl Checker<'_> {
     }
 }
 
+/// `integrator.newton_tolerance` by default. The straight free thread of
+/// MODEL.md §10 carries no tension, and a compressed linear link buckles: at
+/// 1e-12 a stage's residual stretch (1e-12·L ≈ 5e-12 m, 0.05 N at c = 1e10 N/m)
+/// was enough to move the paper's free-unwinding blade 3.8e-4 m off its line
+/// over the deployment; at 1e-14 it stays within 5e-10 m, for the same
+/// iteration count (Newton converges quadratically: 2.006 vs 2.008 a stage).
+pub const DEFAULT_NEWTON_TOLERANCE: Real = 1e-14;
+
+/// `run.max_node_steps` by default: about 6 CPU-days at 50 ns per node-step.
+pub const DEFAULT_MAX_NODE_STEPS: Real = 1e13;
+
+/// `step = "auto"` with `sdirk2`: the step turns the bobbin (or the body) by
+/// this angle [rad] at most.
+pub const SDIRK_AUTO_TURN: Real = 0.05;
+
+/// `step = "auto"` with `sdirk2`: the step pays out at most this fraction of `l0`.
+pub const SDIRK_AUTO_PAYOUT: Real = 0.01;
+
+/// The `sdirk2` step for `step = "auto"` [s], before fitting to the sample
+/// interval: accuracy-bound, not stability-bound. On the paper's case it is
+/// 5 ms (the turn rule at Ω0 = 6 rad/s), measured at 0.0015° RMS from RK4 at c = 1e9.
+fn sdirk_auto_step(model: &Model, sample_interval: Real) -> Real {
+    let rate = model.bobbin.law.max_rate();
+    let fastest_turn = rate.max(model.spacecraft.as_ref().map_or(0.0, |s| s.spin_rate.abs()));
+    let mut h = sample_interval;
+    if fastest_turn > 0.0 {
+        h = h.min(SDIRK_AUTO_TURN / fastest_turn);
+    }
+    let payout_speed = model.bobbin.radius * rate;
+    if payout_speed > 0.0 {
+        h = h.min(SDIRK_AUTO_PAYOUT * model.l0 / payout_speed);
+    }
+    h
+}
+
 fn validate(
     file: &Path,
     raw: RawScenario,
@@ -514,29 +555,86 @@ fn validate(
     )?;
 
     let integrator = raw.integrator.unwrap_or_default();
-    let RawMethod::Rk4 = integrator.method.unwrap_or(RawMethod::Rk4);
+    let method = match integrator.method.unwrap_or(RawMethod::Rk4) {
+        RawMethod::Rk4 => Method::Rk4,
+        RawMethod::Sdirk2 => {
+            let max_iterations = integrator.newton_max_iterations.unwrap_or(20);
+            if !(1..=100).contains(&max_iterations) {
+                return Err(ck.fail(
+                    "integrator.newton_max_iterations",
+                    format!("must be from 1 to 100, got {max_iterations}"),
+                ));
+            }
+            let tolerance = ck.positive(
+                "integrator.newton_tolerance",
+                integrator
+                    .newton_tolerance
+                    .unwrap_or(DEFAULT_NEWTON_TOLERANCE),
+            )?;
+            if tolerance < 1e-15 {
+                return Err(ck.fail(
+                    "integrator.newton_tolerance",
+                    format!(
+                        "{tolerance:e} is below the round-off of the positions (1e-15 x L); \
+                         the iteration could never meet it"
+                    ),
+                ));
+            }
+            Method::Sdirk2(NewtonSettings {
+                tolerance,
+                max_iterations: max_iterations as u32,
+            })
+        }
+    };
+    if matches!(method, Method::Sdirk2(_)) && model.thread.boundary == Boundary::Chord {
+        return Err(ck.fail(
+            "thread.boundary",
+            format!(
+                "\"chord\" with integrator.method = \"sdirk2\": the chord link starts at \
+                 2r*sin(dphi/2) = {:e} m against its rest length l0 = {:e} m, a stage equation \
+                 sdirk2's Newton iteration cannot solve; use integrator.method = \"rk4\"",
+                2.0 * radius * (0.5 * model.delta_phi).sin().abs(),
+                model.l0
+            ),
+        ));
+    }
+    let exact_descents = match integrator.descent_events {
+        Some(RawDescentEvents::Exact) => true,
+        Some(RawDescentEvents::EndOfStep) => false,
+        None => method != Method::Rk4,
+    };
+    let bobbin_nodes = match integrator.bobbin_nodes {
+        Some(RawBobbinNodes::Integrated) => BobbinNodes::Integrated,
+        Some(RawBobbinNodes::Law) => BobbinNodes::Law,
+        None if method == Method::Rk4 => BobbinNodes::Integrated,
+        None => BobbinNodes::Law,
+    };
     let allow_unstable = integrator.allow_unstable.unwrap_or(false);
     let bounds = StabilityBounds::of(&model);
     let step_choice = match integrator.step.unwrap_or(RawStep::Auto) {
         RawStep::Auto => StepChoice::Auto,
         RawStep::Seconds(h) => StepChoice::Seconds(ck.positive("integrator.step", h)?),
     };
-    let step = match step_choice {
-        StepChoice::Auto => bounds.auto_step(sample_interval),
-        StepChoice::Seconds(h) => {
+    let step = match (step_choice, method) {
+        (StepChoice::Auto, Method::Rk4) => bounds.auto_step(sample_interval),
+        (StepChoice::Auto, Method::Sdirk2(_)) => {
+            fit_to_interval(sdirk_auto_step(&model, sample_interval), sample_interval)
+        }
+        (StepChoice::Seconds(h), Method::Rk4) => {
             if h > bounds.rk4_step && !allow_unstable {
                 return Err(ck.fail(
                     "integrator.step",
                     format!(
                         "{h:e} s exceeds the RK4 stability bound {:e} s (c = {stiffness:e} N/m, \
                          d = {damping:e} N*s/m, m_min = {:e} kg); use step = \"auto\", a smaller step, \
-                         or integrator.allow_unstable = true",
+                         integrator.method = \"sdirk2\", or integrator.allow_unstable = true",
                         bounds.rk4_step, bounds.m_min
                     ),
                 ));
             }
             h
         }
+        (StepChoice::Seconds(h), Method::Sdirk2(_)) => h,
     };
     let sample_every = ((sample_interval / step).round() as u64).max(1);
     let plan = RunPlan {
@@ -545,15 +643,39 @@ fn validate(
         ends_fully_deployed,
         sample_every,
     };
+    let max_node_steps = ck.positive(
+        "run.max_node_steps",
+        run.max_node_steps.unwrap_or(DEFAULT_MAX_NODE_STEPS),
+    )?;
+    let node_steps = plan.steps() as Real * nodes as Real;
+    if node_steps > max_node_steps {
+        return Err(ck.fail(
+            "run.max_node_steps",
+            format!(
+                "the run is {} steps of {step:e} s over {end:e} s with {nodes} nodes: {node_steps:.2e} \
+                 node-steps, over the limit {max_node_steps:e} (about {:.0} CPU-hours at 50 ns per \
+                 node-step); use integrator.method = \"sdirk2\", a lower thread.stiffness, a \
+                 run.end_time, or raise run.max_node_steps",
+                plan.steps(),
+                node_steps * 50e-9 / 3600.0
+            ),
+        ));
+    }
     Ok(Scenario {
         name,
         description: raw.description.unwrap_or_default(),
         model,
         step_choice,
+        stepping: Stepping {
+            method,
+            exact_descents,
+            bobbin_nodes,
+        },
         step,
         allow_unstable,
         end_time,
         sample_interval,
+        max_node_steps,
         mcap: output.mcap.unwrap_or(true),
         metrics_node: metrics_node as usize,
         amplitude_window,
@@ -571,6 +693,10 @@ impl Scenario {
         let m = &self.model;
         let th = &m.thread;
         let BobbinLaw::Constant { rate } = m.bobbin.law;
+        let newton = match self.stepping.method {
+            Method::Rk4 => None,
+            Method::Sdirk2(settings) => Some(settings),
+        };
         RawScenario {
             name: Some(self.name.clone()),
             description: Some(self.description.clone()),
@@ -602,12 +728,27 @@ impl Scenario {
                 blades: Some(sc.blades as i64),
             }),
             integrator: Some(RawIntegrator {
-                method: Some(RawMethod::Rk4),
+                method: Some(match self.stepping.method {
+                    Method::Rk4 => RawMethod::Rk4,
+                    Method::Sdirk2(_) => RawMethod::Sdirk2,
+                }),
                 step: Some(RawStep::Seconds(self.step)),
                 allow_unstable: Some(self.allow_unstable),
+                descent_events: Some(if self.stepping.exact_descents {
+                    RawDescentEvents::Exact
+                } else {
+                    RawDescentEvents::EndOfStep
+                }),
+                bobbin_nodes: Some(match self.stepping.bobbin_nodes {
+                    BobbinNodes::Integrated => RawBobbinNodes::Integrated,
+                    BobbinNodes::Law => RawBobbinNodes::Law,
+                }),
+                newton_tolerance: newton.map(|n| n.tolerance),
+                newton_max_iterations: newton.map(|n| i64::from(n.max_iterations)),
             }),
             run: Some(RawRun {
                 end_time: self.end_time,
+                max_node_steps: Some(self.max_node_steps),
             }),
             output: Some(RawOutput {
                 sample_interval: Some(self.sample_interval),

@@ -69,12 +69,31 @@ pub struct RawIntegrator {
     pub method: Option<RawMethod>,
     pub step: Option<RawStep>,
     pub allow_unstable: Option<bool>,
+    pub descent_events: Option<RawDescentEvents>,
+    pub bobbin_nodes: Option<RawBobbinNodes>,
+    pub newton_tolerance: Option<f64>,
+    pub newton_max_iterations: Option<i64>,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RawBobbinNodes {
+    Integrated,
+    Law,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RawDescentEvents {
+    EndOfStep,
+    Exact,
 }
 
 #[derive(Debug, Clone, Copy, Deserialize, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum RawMethod {
     Rk4,
+    Sdirk2,
 }
 
 /// `integrator.step`: seconds, or the string `"auto"`.
@@ -126,6 +145,7 @@ impl<'de> Deserialize<'de> for RawStep {
 #[serde(deny_unknown_fields)]
 pub struct RawRun {
     pub end_time: Option<f64>,
+    pub max_node_steps: Option<f64>,
 }
 
 #[derive(Debug, Clone, Default, Deserialize, Serialize)]

@@ -162,7 +162,13 @@ def test_pandas_pyarrow_and_duckdb_read_the_tables(out):
     assert len(summary) == 2 and set(summary["status"]) == {"completed"}
     pandas_dtypes = {"float64": ("float64",), "int64": ("int64",), "string": ("object", "str", "string"), "bool": ("bool",)}
     for name, kind in documented("summary"):
-        assert str(summary[name].dtype) in pandas_dtypes[kind], (name, summary[name].dtype)
+        dtype = str(summary[name].dtype)
+        if kind == "int64" and summary[name].isna().all():
+            # pandas' numpy backend holds an all-null integer column as float64 NaN
+            # (pyarrow's schema, checked below, keeps int64)
+            assert dtype == "float64", (name, dtype)
+        else:
+            assert dtype in pandas_dtypes[kind], (name, dtype)
     table = pq.read_table(out / "summary.parquet")
     assert [f.name for f in table.schema] == [n for n, _ in documented("summary")]
     meta = pq.read_metadata(out / "summary.parquet").metadata

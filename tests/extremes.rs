@@ -1,0 +1,290 @@
+//! Numerical stability at the corners of the parameter space (issue 5): every
+//! corner, with either method at its automatic step, is refused at validation
+//! with a message naming the key, or completes with its invariants holding:
+//! a finite state at every sample, the angular-momentum account (with a
+//! spacecraft) and the exact free-unwinding line (without one).
+//!
+//! Each run is cut to at most `STEPS` steps (from its validated step), so the
+//! whole table stays a matter of seconds; validation sees the full run.
+
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+use unspool::math::Real;
+use unspool::runner::{Observer, ObserverError, RunPlan, Sample, Simulation, Termination};
+use unspool::scenario::ScenarioFile;
+
+/// The paper's blade, spinning (Table IV.1 with c = 1e7 N/m).
+const SPINNING: &str = r#"
+[thread]
+length = 5.0
+linear_density = 0.000735
+tip_mass = 0.0005
+nodes = 20
+stiffness = 1e7
+damping = 1e-3
+[bobbin]
+radius = 0.01
+rate = 3.5
+[spacecraft]
+inertia = 0.004
+spin_rate = 6.0
+hub_offset = 0.05
+"#;
+
+/// The same blade unwinding in a fixed frame, without forces.
+const FIXED: &str = r#"
+[thread]
+length = 5.0
+linear_density = 0.000735
+tip_mass = 0.0005
+nodes = 20
+stiffness = 1e7
+damping = 1e-3
+[bobbin]
+radius = 0.01
+rate = 3.5
+"#;
+
+const STEPS: u64 = 20_000;
+
+enum Expect {
+    Completes,
+    /// Refused, the message naming this key.
+    Refused(&'static str),
+}
+
+struct Corner {
+    label: &'static str,
+    base: &'static str,
+    set: &'static [&'static str],
+    rk4: Expect,
+    sdirk2: Expect,
+}
+
+use Expect::{Completes, Refused};
+
+const fn both(label: &'static str, base: &'static str, set: &'static [&'static str]) -> Corner {
+    Corner {
+        label,
+        base,
+        set,
+        rk4: Completes,
+        sdirk2: Completes,
+    }
+}
+
+fn corners() -> Vec<Corner> {
+    vec![
+        both("soft c = 1e2", SPINNING, &["thread.stiffness=1e2"]),
+        both("stiff c = 1e10", SPINNING, &["thread.stiffness=1e10"]),
+        both(
+            "stiff c = 1e10, fixed frame",
+            FIXED,
+            &["thread.stiffness=1e10"],
+        ),
+        both("undamped d = 0", SPINNING, &["thread.damping=0.0"]),
+        both("heavily damped d = 10", SPINNING, &["thread.damping=10.0"]),
+        both("n = 2", SPINNING, &["thread.nodes=2"]),
+        both("n = 1000", SPINNING, &["thread.nodes=1000"]),
+        both("n = 1000, fixed frame", FIXED, &["thread.nodes=1000"]),
+        // Δφ = L/(r(n − 1)) = 1/(0.1·999) ≈ 0.01 rad: 600 nodes per turn
+        both(
+            "dphi = 0.01 rad",
+            FIXED,
+            &[
+                "thread.length=1.0",
+                "bobbin.radius=0.1",
+                "thread.nodes=1000",
+            ],
+        ),
+        // Δφ = 10/(1e-3·10) = 1000 rad: 160 turns between nodes
+        both(
+            "dphi = 1000 rad",
+            SPINNING,
+            &[
+                "thread.length=10.0",
+                "bobbin.radius=1e-3",
+                "thread.nodes=11",
+            ],
+        ),
+        both("r = 1e-4 m", SPINNING, &["bobbin.radius=1e-4"]),
+        both("r = 1 m", SPINNING, &["bobbin.radius=1.0"]),
+        both("rate = 1e-3 rad/s", SPINNING, &["bobbin.rate=1e-3"]),
+        both("rate = 1e3 rad/s", SPINNING, &["bobbin.rate=1e3"]),
+        both("rate = 1e3 rad/s, fixed frame", FIXED, &["bobbin.rate=1e3"]),
+        both("L = 1 mm", SPINNING, &["thread.length=1e-3"]),
+        both("L = 1 km", SPINNING, &["thread.length=1e3"]),
+        both("no tip mass", SPINNING, &["thread.tip_mass=0.0"]),
+        // 1000 × ρ_L·L
+        both("tip 1000 x thread", SPINNING, &["thread.tip_mass=3.675"]),
+        both("no spin", SPINNING, &["spacecraft.spin_rate=0.0"]),
+        both("spin 600 rad/s", SPINNING, &["spacecraft.spin_rate=600.0"]),
+        // r·φ̇ = 10 m/s: Coriolis 2Ω·v = 1200 m/s² against Ω²·L0 = 180 m/s² at the hub
+        both(
+            "Coriolis-dominated",
+            SPINNING,
+            &["spacecraft.spin_rate=60.0", "bobbin.rate=1e3"],
+        ),
+        // the chord link starts at 2r·sin(Δφ/2) = 1e-2 m against its rest length
+        // l0 = 0.26 m: sdirk2's stage equations have no solution near its guess
+        Corner {
+            label: "chord boundary",
+            base: FIXED,
+            set: &["thread.boundary=\"chord\""],
+            rk4: Completes,
+            sdirk2: Refused("thread.boundary"),
+        },
+        // 1e3 m in 999 links of 1 m at c = 1e10: RK4 needs 3e-7 s steps over the
+        // 2.9e4 s of the deployment: 9e13 node-steps, refused; sdirk2 is not bounded by c.
+        Corner {
+            label: "stiff, long and fine",
+            base: SPINNING,
+            set: &[
+                "thread.stiffness=1e10",
+                "thread.length=1e3",
+                "thread.nodes=1000",
+            ],
+            rk4: Refused("run.max_node_steps"),
+            sdirk2: Completes,
+        },
+    ]
+}
+
+/// Checks every sample: finite, and the corner's invariant.
+struct Invariants {
+    radius: Real,
+    /// Frozen-group overshoot bound of a descending node off the line [m].
+    line_tolerance: Real,
+    spinning: bool,
+    worst_line: Real,
+    worst_drift: Real,
+    finite: bool,
+    samples: usize,
+}
+
+impl Observer for Invariants {
+    fn on_sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
+        self.samples += 1;
+        self.finite &= s.state.first_non_finite().is_none();
+        if self.spinning {
+            let am = s.diagnostics.spin.unwrap().angular_momentum;
+            self.worst_drift = self.worst_drift.max(am.relative_drift().abs());
+        } else {
+            for p in &s.state.pos[..s.descended] {
+                let off = p.y.hypot(p.z - self.radius);
+                self.worst_line = self.worst_line.max(off);
+            }
+        }
+        Ok(())
+    }
+}
+
+fn check(corner: &Corner, method: &str, expect: &Expect) -> Result<String, String> {
+    let mut set: Vec<String> = corner.set.iter().map(|s| s.to_string()).collect();
+    set.push(format!("integrator.method=\"{method}\""));
+    let parsed =
+        ScenarioFile::parse(Path::new("corner.toml"), corner.base, &set).and_then(|f| f.expand());
+    let scenario = match (parsed, expect) {
+        (Err(e), Refused(key)) => {
+            let message = e.to_string();
+            return if message.contains(key) {
+                Ok(format!("refused: {message}"))
+            } else {
+                Err(format!("refused without naming {key}: {message}"))
+            };
+        }
+        (Err(e), Completes) => return Err(format!("refused: {e}")),
+        (Ok(_), Refused(key)) => return Err(format!("accepted, expected a refusal on {key}")),
+        (Ok(mut s), Completes) => s.remove(0),
+    };
+    let model = &scenario.model;
+    let full = scenario.plan.end_time;
+    let end = full.min(STEPS as Real * scenario.step);
+    let plan = RunPlan {
+        end_time: end,
+        ends_fully_deployed: end == full,
+        sample_every: (STEPS / 200).max(1),
+        ..scenario.plan
+    };
+    let r = model.bobbin.radius;
+    let overshoot = (model.bobbin.law.max_rate() * scenario.step).min(std::f64::consts::PI);
+    let mut invariants = Invariants {
+        radius: r,
+        // end-of-step groups: a node leaves up to one step past Q on the circle
+        // (its distance from the line r(1 − cos δ), δ = φ̇h); exact descents: 0.
+        // Plus the rounding of positions of size L over the run.
+        line_tolerance: if scenario.stepping.exact_descents {
+            0.0
+        } else {
+            r * (1.0 - overshoot.cos())
+        } + 1e-9 * (model.thread.length + r),
+        spinning: model.spacecraft.is_some(),
+        worst_line: 0.0,
+        worst_drift: 0.0,
+        finite: true,
+        samples: 0,
+    };
+    let outcome = Simulation::new(model, scenario.stepping, scenario.metrics_node - 1).run(
+        &plan,
+        &mut [&mut invariants],
+        &AtomicBool::new(false),
+    );
+    if !matches!(
+        outcome.termination,
+        Termination::FullyDeployed | Termination::EndTime
+    ) {
+        return Err(outcome.termination.message());
+    }
+    if !invariants.finite || invariants.samples < 2 {
+        return Err(format!(
+            "non-finite samples ({} samples)",
+            invariants.samples
+        ));
+    }
+    // H between events: RK4 conserves it to round-off at its stable step
+    // (1e-6 bounds it). sdirk2 conserves it to its O(h²) truncation at an
+    // accuracy-bound step (1e-9 on the paper's case); at the fast corners
+    // (bobbin at 1e3 rad/s, r = 1 m) its auto step is coarse for H: 1 % bounds
+    // what the README reports for them.
+    let rk4 = scenario.stepping.method == unspool::integrator::Method::Rk4;
+    let drift_bound = if rk4 { 1e-6 } else { 1e-2 };
+    if invariants.spinning && invariants.worst_drift > drift_bound {
+        return Err(format!("H drift {:e}", invariants.worst_drift));
+    }
+    // The straight free thread carries no tension, and a compressed linear
+    // link buckles: sdirk2's stage residuals (1e-14·L) seed that, so its line
+    // holds to 1e-5·r rather than to round-off.
+    let line_bound = if rk4 {
+        invariants.line_tolerance
+    } else {
+        invariants.line_tolerance + 1e-5 * r
+    };
+    if !invariants.spinning
+        && model.thread.boundary == unspool::model::Boundary::Tangent
+        && invariants.worst_line > line_bound
+    {
+        return Err(format!(
+            "off the free-unwinding line by {:e} m (bound {line_bound:e} m)",
+            invariants.worst_line
+        ));
+    }
+    Ok(format!(
+        "completed to t = {:.3e} s in {} steps of {:.2e} s, H drift {:.1e}, line {:.1e} m",
+        outcome.t_end, outcome.steps, scenario.step, invariants.worst_drift, invariants.worst_line
+    ))
+}
+
+#[test]
+fn every_corner_completes_with_its_invariants_or_is_refused() {
+    let mut failures = Vec::new();
+    for corner in corners() {
+        for (method, expect) in [("rk4", &corner.rk4), ("sdirk2", &corner.sdirk2)] {
+            match check(&corner, method, expect) {
+                Ok(report) => eprintln!("{:<32} {method:<7} {report}", corner.label),
+                Err(why) => failures.push(format!("{} ({method}): {why}", corner.label)),
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
