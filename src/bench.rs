@@ -45,17 +45,45 @@ pub fn step_cost(
     samples[samples.len() / 2]
 }
 
-/// [`step_cost`] on the paper's heliogyro (Table IV.1, c = 1e7 N/m,
-/// d = 1e−3 N·s/m) with `nodes` nodes at its auto step.
-pub fn heliogyro_step_cost(nodes: usize, deployed: Real, node_steps: u64, repeats: usize) -> Real {
-    let model = cases::paper_heliogyro(nodes, 1e7, 1e-3);
-    let h = StabilityBounds::of(&model).auto_step(0.01);
-    step_cost(
-        &model,
-        Stepping::REFERENCE,
-        h,
-        deployed,
-        node_steps,
-        repeats,
-    )
+/// What `unspool bench` measures.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BenchCase {
+    /// With the spinning body (the paper's heliogyro), or the same blade in a fixed frame.
+    pub spinning: bool,
+    /// `None`: RK4 at its auto step; `Some(h)`: sdirk2 (exact descents, the
+    /// law on the bobbin) at `h` [s].
+    pub sdirk2_step: Option<Real>,
+}
+
+/// [`step_cost`] on the paper's blade (Table IV.1, c = 1e7 N/m, d = 1e−3 N·s/m)
+/// with `nodes` nodes.
+pub fn paper_step_cost(
+    case: BenchCase,
+    nodes: usize,
+    deployed: Real,
+    node_steps: u64,
+    repeats: usize,
+) -> Real {
+    let mut model = cases::paper_heliogyro(nodes, 1e7, 1e-3);
+    if !case.spinning {
+        model.spacecraft = None;
+    }
+    let (stepping, h) = match case.sdirk2_step {
+        None => (
+            Stepping::REFERENCE,
+            StabilityBounds::of(&model).auto_step(0.01),
+        ),
+        Some(h) => (
+            Stepping {
+                method: crate::integrator::Method::Sdirk2(crate::integrator::NewtonSettings {
+                    tolerance: crate::scenario::DEFAULT_NEWTON_TOLERANCE,
+                    max_iterations: 20,
+                }),
+                exact_descents: true,
+                bobbin_nodes: crate::runner::BobbinNodes::Law,
+            },
+            h,
+        ),
+    };
+    step_cost(&model, stepping, h, deployed, node_steps, repeats)
 }

@@ -183,6 +183,12 @@ enum Command {
         /// Repeats (the median is reported).
         #[arg(long, default_value_t = 3)]
         repeats: usize,
+        /// The blade in a fixed frame (no spacecraft): what the spacecraft terms cost.
+        #[arg(long)]
+        fixed_frame: bool,
+        /// Measure sdirk2 at this step [s] instead of RK4 at its auto step.
+        #[arg(long, value_name = "SECONDS")]
+        sdirk2_step: Option<f64>,
     },
 }
 
@@ -319,9 +325,23 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             nodes,
             node_steps,
             repeats,
+            fixed_frame,
+            sdirk2_step,
         } => {
+            let case = unspool::bench::BenchCase {
+                spinning: !fixed_frame,
+                sdirk2_step,
+            };
             println!(
-                "heliogyro (Table IV.1, c = 1e7 N/m, d = 1e-3 N*s/m), RHS + RK4, ns per node-step (median of {repeats}):"
+                "{} (Table IV.1, c = 1e7 N/m, d = 1e-3 N*s/m), RHS + {}, ns per node-step (median of {repeats}):",
+                if fixed_frame {
+                    "the blade in a fixed frame"
+                } else {
+                    "heliogyro"
+                },
+                sdirk2_step.map_or("RK4 at its auto step".to_string(), |h| format!(
+                    "sdirk2 at {h} s"
+                ))
             );
             println!(
                 "{:>6} {:>14} {:>14} {:>14}",
@@ -332,7 +352,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                     n >= 2,
                     "--nodes: every node count must be at least 2, got {n}"
                 );
-                let cost = |f| unspool::bench::heliogyro_step_cost(n, f, node_steps, repeats);
+                let cost = |f| unspool::bench::paper_step_cost(case, n, f, node_steps, repeats);
                 println!(
                     "{n:>6} {:>14.1} {:>14.1} {:>14.1}",
                     cost(0.0),
