@@ -2,7 +2,9 @@
 //! the bundled scenarios' documentation.
 
 use crate::math::Real;
-use crate::model::{Bobbin, BobbinLaw, Boundary, Model, Spacecraft, Thread, VelocityTurn};
+use crate::model::{
+    Bobbin, BobbinLaw, Boundary, FrameTerms, Links, Model, Spacecraft, Thread, VelocityTurn,
+};
 
 /// The default `ε` of MODEL.md §5: `1e−9·l0` [m].
 pub fn default_epsilon(length: Real, nodes: usize) -> Real {
@@ -26,6 +28,7 @@ pub fn heliogyro(length: Real, nodes: usize, stiffness: Real, damping: Real) -> 
             damping,
             boundary: Boundary::Tangent,
             velocity_turn: VelocityTurn::Follow,
+            links: Links::Linear,
             epsilon: default_epsilon(length, nodes),
         },
         Bobbin {
@@ -37,6 +40,7 @@ pub fn heliogyro(length: Real, nodes: usize, stiffness: Real, damping: Real) -> 
             spin_rate: 6.0,
             hub_offset: 0.05,
             blades: 2,
+            terms: FrameTerms::ALL,
         }),
     )
 }
@@ -77,6 +81,7 @@ pub fn free_unwind(length: Real, nodes: usize, boundary: Boundary) -> Model {
             damping: 1e-4,
             boundary,
             velocity_turn: VelocityTurn::Follow,
+            links: Links::Linear,
             epsilon: default_epsilon(length, nodes),
         },
         Bobbin {

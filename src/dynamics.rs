@@ -3,7 +3,7 @@
 //! No allocation, no I/O, no logging.
 
 use crate::math::{Mat3, Real, Vec3, cross_z};
-use crate::model::{Boundary, Model, Spacecraft, Thread};
+use crate::model::{Boundary, Links, Model, Spacecraft, Thread};
 
 /// The integrated state: every node all the time (MODEL.md §1), plus the body's
 /// spin when there is a spacecraft.
@@ -134,7 +134,23 @@ fn link(
         dr * length.recip()
     };
     let tension = stiffness * (length - rest_length) + damping * (vb - va).dot(&direction);
+    if thread.links == Links::TensionOnly && tension < 0.0 {
+        return (Vec3::zeros(), 0.0);
+    }
     (direction * tension, tension)
+}
+
+/// The tension [N] of the link from node `i` to `i + 1` (0-based), as the
+/// right-hand side computes it (0 when a tension-only link is slack).
+pub fn link_tension(model: &Model, i: usize, pos: &[Vec3], vel: &[Vec3]) -> Real {
+    link(
+        &model.thread,
+        model.l0,
+        (&pos[i], &vel[i]),
+        (&pos[i + 1], &vel[i + 1]),
+        INNER_DEGENERATE,
+    )
+    .1
 }
 
 /// The derivatives of a link's force on end `a` (see [`link`]) with respect to
@@ -169,6 +185,12 @@ fn link_jacobian(
     let (stiffness, damping) = (thread.stiffness, thread.damping);
     let dr = rb - ra;
     let length = dr.norm();
+    if thread.links == Links::TensionOnly {
+        let (_, tension) = link(thread, rest_length, (ra, va), (rb, vb), degenerate);
+        if tension == 0.0 {
+            return LinkJacobian::ZERO;
+        }
+    }
     if length < degenerate.length {
         let e = degenerate.direction;
         let axial = e * e.transpose();
@@ -200,7 +222,7 @@ pub struct BoundaryLink {
     /// Axial tension [N], positive when the link pulls.
     pub tension: Real,
     /// Where the reaction `−force` acts on the bobbin [m]: `Q` for the tangent
-    /// link, node `D+1` for the chord link.
+    /// link, node `D+1` for the chord link (`Q`, with no force, once released).
     pub anchor: Vec3,
     /// Rest length [m]: `l0(t) = r·(φ − (φ_D)_desc)` (10), or `l0` for the chord.
     pub rest_length: Real,
@@ -219,6 +241,14 @@ pub fn boundary_link(
 ) -> BoundaryLink {
     let b = descended - 1;
     let th = &model.thread;
+    if model.is_released(descended) {
+        return BoundaryLink {
+            force: Vec3::zeros(),
+            tension: 0.0,
+            anchor: model.tangent_point(),
+            rest_length: 0.0,
+        };
+    }
     match th.boundary {
         Boundary::Tangent => {
             let r = model.bobbin.radius;
@@ -330,6 +360,20 @@ pub fn accelerations<const SPINNING: bool>(
     }
     let boundary = boundary_link(model, descended, k.phi, k.phi_dot, pos, vel);
     acc[b] += boundary.force;
+    if !model.forces.is_empty() {
+        let anchor = (!model.is_released(descended)).then_some(boundary.anchor);
+        crate::scene::add_external_forces(
+            &model.forces,
+            t,
+            descended,
+            pos,
+            vel,
+            &model.share,
+            &model.mass,
+            anchor,
+            acc,
+        );
+    }
 
     if SPINNING {
         let sc = model
@@ -338,14 +382,17 @@ pub fn accelerations<const SPINNING: bool>(
             .expect("SPINNING requires a spacecraft");
         let spin_accel = spin_acceleration(sc, &boundary);
         out.spin_accel = spin_accel;
-        let omega2 = spin_rate * spin_rate;
-        // Inertial forces (14) per unit mass on every descended node.
+        // Inertial forces (14) per unit mass on every descended node, each
+        // term switched by the scenario (all on for the model).
+        let (centrifugal, coriolis, euler) = sc.terms.factors();
+        let omega2 = centrifugal * spin_rate * spin_rate;
+        let (euler_accel, coriolis_rate) = (euler * spin_accel, 2.0 * coriolis * spin_rate);
         for i in 0..=b {
             let rho = from_spin_axis(sc, &pos[i]);
             let v = &vel[i];
             let inertial = Vec3::new(
-                omega2 * rho.x + spin_accel * rho.y + 2.0 * spin_rate * v.y,
-                omega2 * rho.y - spin_accel * rho.x - 2.0 * spin_rate * v.x,
+                omega2 * rho.x + euler_accel * rho.y + coriolis_rate * v.y,
+                omega2 * rho.y - euler_accel * rho.x - coriolis_rate * v.x,
                 0.0,
             );
             acc[i] = acc[i] * model.inv_mass[i] + inertial;
@@ -384,6 +431,10 @@ pub fn chain_jacobian(
         );
     }
     let k = model.bobbin.law.kinematics(t);
+    if model.is_released(descended) {
+        out[b] = LinkJacobian::ZERO;
+        return model.tangent_point();
+    }
     match th.boundary {
         Boundary::Tangent => {
             let r = model.bobbin.radius;

@@ -19,6 +19,7 @@ pub mod plot;
 pub mod record;
 pub mod runner;
 pub mod scenario;
+pub mod scene;
 pub mod stability;
 pub mod sweep;
 pub mod tradeoff;

@@ -5,6 +5,7 @@
 //! built from plain numbers (by `scenario` or by a test) and is then read-only.
 
 use crate::math::{Real, Vec3};
+use crate::scene::{Expression, Force};
 
 /// How the boundary node is linked to the thread still on the bobbin (MODEL.md §5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -22,6 +23,16 @@ pub enum VelocityTurn {
     Follow,
     /// The velocity is kept as it is.
     None,
+}
+
+/// What a link carries (MODEL.md §5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Links {
+    /// Tension and compression, `c·(ℓ − l0) + d·(Δv·e)` (3), (4); the paper's.
+    Linear,
+    /// No compression: a link whose tension would be negative carries nothing
+    /// (a slack thread).
+    TensionOnly,
 }
 
 /// The thread and its discretisation inputs.
@@ -43,6 +54,8 @@ pub struct Thread {
     pub boundary: Boundary,
     /// Velocity turn at descent.
     pub velocity_turn: VelocityTurn,
+    /// What the links carry.
+    pub links: Links,
     /// Distance `ε` [m] under which the boundary link direction is set to `(−1, 0, 0)` (11).
     pub epsilon: Real,
 }
@@ -56,11 +69,57 @@ pub struct Bobbin {
     pub law: BobbinLaw,
 }
 
-/// The bobbin's rotation law `φ(t)`, continuous, with `φ(0) = 0`.
+/// The bobbin's rotation law `φ(t)`: continuous, non-decreasing, `φ(0) = 0`.
 #[derive(Debug, Clone, PartialEq)]
 pub enum BobbinLaw {
     /// `φ = rate·t`, `rate` [rad/s] ≥ 0.
     Constant { rate: Real },
+    /// `φ̇` rising linearly from 0 to `rate` [rad/s] over `ramp_time` [s], then constant.
+    Ramp { rate: Real, ramp_time: Real },
+    /// `φ̇` interpolated linearly in a table, `φ` its exact integral.
+    Profile(RateProfile),
+    /// `φ(t)` an expression; `φ̇`, `φ̈` its symbolic derivatives (by `exmex`).
+    Expression(Box<PhiLaw>),
+}
+
+/// A table of bobbin rates: `φ̇` linear between the points, held after the last.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RateProfile {
+    /// Times [s], from 0, increasing.
+    pub times: Vec<Real>,
+    /// Rates [rad/s] ≥ 0 at those times.
+    pub rates: Vec<Real>,
+    /// `φ` [rad] at those times.
+    phis: Vec<Real>,
+}
+
+impl RateProfile {
+    /// The profile through `(times[k], rates[k])` (validated by the caller:
+    /// `times[0] = 0`, increasing, rates finite and ≥ 0).
+    pub fn new(times: Vec<Real>, rates: Vec<Real>) -> RateProfile {
+        let mut phis = vec![0.0];
+        for k in 1..times.len() {
+            let dt = times[k] - times[k - 1];
+            phis.push(phis[k - 1] + 0.5 * (rates[k - 1] + rates[k]) * dt);
+        }
+        RateProfile { times, rates, phis }
+    }
+
+    /// The segment holding `t` (`None`: after the last point).
+    fn segment(&self, t: Real) -> Option<usize> {
+        let k = self.times.partition_point(|&tk| tk <= t);
+        (k < self.times.len()).then(|| k.max(1) - 1)
+    }
+}
+
+/// `φ(t)` given as an expression, with its derivatives.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PhiLaw {
+    pub phi: Expression,
+    pub phi_dot: Expression,
+    pub phi_ddot: Expression,
+    /// The largest `φ̇` [rad/s] over the run (sampled at validation).
+    pub max_rate: Real,
 }
 
 /// `φ`, `φ̇`, `φ̈` at one instant [rad, rad/s, rad/s²].
@@ -75,28 +134,154 @@ impl BobbinLaw {
     /// The law's angle and its derivatives at time `t` [s].
     #[inline(always)]
     pub fn kinematics(&self, t: Real) -> BobbinKinematics {
-        match *self {
+        match self {
             BobbinLaw::Constant { rate } => BobbinKinematics {
                 phi: rate * t,
-                phi_dot: rate,
+                phi_dot: *rate,
                 phi_ddot: 0.0,
+            },
+            BobbinLaw::Ramp { rate, ramp_time } => {
+                if t < *ramp_time {
+                    let a = rate / ramp_time;
+                    BobbinKinematics {
+                        phi: 0.5 * a * t * t,
+                        phi_dot: a * t,
+                        phi_ddot: a,
+                    }
+                } else {
+                    BobbinKinematics {
+                        phi: rate * (t - 0.5 * ramp_time),
+                        phi_dot: *rate,
+                        phi_ddot: 0.0,
+                    }
+                }
+            }
+            BobbinLaw::Profile(p) => match p.segment(t) {
+                Some(k) => {
+                    let slope = (p.rates[k + 1] - p.rates[k]) / (p.times[k + 1] - p.times[k]);
+                    let tau = t - p.times[k];
+                    BobbinKinematics {
+                        phi: p.phis[k] + p.rates[k] * tau + 0.5 * slope * tau * tau,
+                        phi_dot: p.rates[k] + slope * tau,
+                        phi_ddot: slope,
+                    }
+                }
+                None => {
+                    let last = p.times.len() - 1;
+                    BobbinKinematics {
+                        phi: p.phis[last] + p.rates[last] * (t - p.times[last]),
+                        phi_dot: p.rates[last],
+                        phi_ddot: 0.0,
+                    }
+                }
+            },
+            BobbinLaw::Expression(e) => BobbinKinematics {
+                phi: e.phi.eval(&[t]),
+                phi_dot: e.phi_dot.eval(&[t]),
+                phi_ddot: e.phi_ddot.eval(&[t]),
             },
         }
     }
 
-    /// The first time [s] at which `φ(t) = angle`, or `None` if it is never reached.
+    /// The first time [s] at which `φ(t) = angle` (≥ 0), or `None` if it is never reached.
     pub fn time_of_angle(&self, angle: Real) -> Option<Real> {
-        match *self {
-            BobbinLaw::Constant { rate } if rate > 0.0 => Some(angle / rate),
-            BobbinLaw::Constant { .. } => (angle <= 0.0).then_some(0.0),
+        if angle <= 0.0 {
+            return Some(0.0);
+        }
+        match self {
+            BobbinLaw::Constant { rate } => (*rate > 0.0).then(|| angle / rate),
+            BobbinLaw::Ramp { rate, ramp_time } => {
+                let ramped = 0.5 * rate * ramp_time;
+                if angle <= ramped {
+                    Some((2.0 * angle * ramp_time / rate).sqrt())
+                } else {
+                    (*rate > 0.0).then(|| ramp_time + (angle - ramped) / rate)
+                }
+            }
+            BobbinLaw::Profile(p) => {
+                for k in 0..p.times.len() - 1 {
+                    if p.phis[k + 1] >= angle {
+                        let slope = (p.rates[k + 1] - p.rates[k]) / (p.times[k + 1] - p.times[k]);
+                        let rest = angle - p.phis[k];
+                        let r0 = p.rates[k];
+                        // φ_k + r0·τ + slope·τ²/2 = angle, in the stable form
+                        let tau =
+                            2.0 * rest / (r0 + (r0 * r0 + 2.0 * slope * rest).max(0.0).sqrt());
+                        return Some(p.times[k] + tau);
+                    }
+                }
+                let last = p.times.len() - 1;
+                (p.rates[last] > 0.0)
+                    .then(|| p.times[last] + (angle - p.phis[last]) / p.rates[last])
+            }
+            BobbinLaw::Expression(e) => {
+                // φ is non-decreasing (checked at validation): bracket, then bisect
+                let phi = |t: Real| e.phi.eval(&[t]);
+                let mut hi = 1.0;
+                while phi(hi) < angle || phi(hi).is_nan() {
+                    hi *= 2.0;
+                    if hi > 1e12 {
+                        return None;
+                    }
+                }
+                let mut lo = 0.0;
+                for _ in 0..200 {
+                    let mid = 0.5 * (lo + hi);
+                    if phi(mid) >= angle {
+                        hi = mid;
+                    } else {
+                        lo = mid;
+                    }
+                    if hi - lo <= 1e-15 * hi {
+                        break;
+                    }
+                }
+                Some(hi)
+            }
         }
     }
 
     /// The largest `|φ̇|` [rad/s] the law reaches.
     pub fn max_rate(&self) -> Real {
-        match *self {
-            BobbinLaw::Constant { rate } => rate.abs(),
+        match self {
+            BobbinLaw::Constant { rate } | BobbinLaw::Ramp { rate, .. } => rate.abs(),
+            BobbinLaw::Profile(p) => p.rates.iter().copied().fold(0.0, Real::max),
+            BobbinLaw::Expression(e) => e.max_rate,
         }
+    }
+
+    /// The scenario name of the law.
+    pub fn name(&self) -> &'static str {
+        match self {
+            BobbinLaw::Constant { .. } => "constant",
+            BobbinLaw::Ramp { .. } => "ramp",
+            BobbinLaw::Profile(_) => "profile",
+            BobbinLaw::Expression(_) => "expression",
+        }
+    }
+}
+
+/// Which rotating-frame terms (14) act on the descended nodes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FrameTerms {
+    pub centrifugal: bool,
+    pub coriolis: bool,
+    pub euler: bool,
+}
+
+impl FrameTerms {
+    /// All three: the model.
+    pub const ALL: FrameTerms = FrameTerms {
+        centrifugal: true,
+        coriolis: true,
+        euler: true,
+    };
+
+    /// The terms as factors (1 on, 0 off): centrifugal, Coriolis, Euler.
+    #[inline(always)]
+    pub fn factors(&self) -> (Real, Real, Real) {
+        let f = |on: bool| if on { 1.0 } else { 0.0 };
+        (f(self.centrifugal), f(self.coriolis), f(self.euler))
     }
 }
 
@@ -111,6 +296,8 @@ pub struct Spacecraft {
     pub hub_offset: Real,
     /// Number of blades deploying symmetrically (the paper: 2).
     pub blades: u32,
+    /// The rotating-frame terms switched on (all, for the model).
+    pub terms: FrameTerms,
 }
 
 /// All physical parameters of one run, with the quantities derived from them
@@ -132,6 +319,13 @@ pub struct Model {
     pub descent_cos: Vec<Real>,
     /// `sin((i − 1)·Δφ)` of each node's descent angle.
     pub descent_sin: Vec<Real>,
+    /// Each node's length of thread [m] for distributed forces: `l0/2` at the
+    /// tip and the root, `l0` between.
+    pub share: Vec<Real>,
+    /// The distributed forces on the descended nodes (none in the paper's cases).
+    pub forces: Vec<Force>,
+    /// Whether the root node leaves at full deployment and the thread flies free.
+    pub release: bool,
 }
 
 impl Model {
@@ -158,6 +352,9 @@ impl Model {
             .collect();
         let inv_mass = mass.iter().map(|m| 1.0 / m).collect();
         let (descent_sin, descent_cos) = (0..n).map(|i| (i as Real * delta_phi).sin_cos()).unzip();
+        let share = (0..n)
+            .map(|i| if i == 0 || i == n - 1 { 0.5 * l0 } else { l0 })
+            .collect();
         Model {
             thread,
             bobbin,
@@ -168,6 +365,9 @@ impl Model {
             inv_mass,
             descent_cos,
             descent_sin,
+            share,
+            forces: Vec::new(),
+            release: false,
         }
     }
 
@@ -187,14 +387,29 @@ impl Model {
     }
 
     /// Number of descended nodes `D` at bobbin angle `phi` (MODEL.md §4, criterion (1)):
-    /// the nodes `1..D` with `φ ≥ (i − 1)·Δφ`, at least 1 and at most `n − 1`
-    /// (node `n` never leaves).
+    /// the nodes `1..D` with `φ ≥ (i − 1)·Δφ`, at least 1 and at most
+    /// [`max_descended`](Self::max_descended).
     pub fn descended_at(&self, phi: Real) -> usize {
         let mut descended = 1;
-        while descended < self.nodes() - 1 && phi >= self.descent_angle(descended) {
+        while descended < self.max_descended() && phi >= self.descent_angle(descended) {
             descended += 1;
         }
         descended
+    }
+
+    /// The most nodes that ever leave: `n − 1` (node `n` never leaves), or
+    /// `n` when the thread is released at full deployment.
+    pub fn max_descended(&self) -> usize {
+        if self.release {
+            self.nodes()
+        } else {
+            self.nodes() - 1
+        }
+    }
+
+    /// Whether the thread has left the bobbin altogether (`D = n`, released).
+    pub fn is_released(&self, descended: usize) -> bool {
+        descended == self.nodes()
     }
 
     /// Bobbin angle [rad] at which the thread is fully paid out, `(n − 1)·Δφ`.

@@ -366,7 +366,7 @@ impl<'m> Simulation<'m> {
     /// than a rounding error; `None` when no node is left to leave.
     fn next_descent_time(&self) -> Option<Real> {
         let model = self.model;
-        if self.descended >= model.nodes() - 1 {
+        if self.descended >= model.max_descended() {
             return None;
         }
         let t_event = model

@@ -447,3 +447,100 @@ fn tradeoff_needs_a_single_reference_run() {
     assert!(stderr.contains("thread.damping"), "{stderr}");
     assert!(!case.out().exists());
 }
+
+#[test]
+fn bad_force_expressions_are_refused_with_the_expression_and_the_reason() {
+    let force = |fx: &str| format!("{SMALL}\n[[forces]]\nkind = \"expression\"\nfx = \"{fx}\"\n");
+    refused(
+        &force("k*x"),
+        &[],
+        &["forces[0].fx", "unknown name `k`", "x, y, z, vx, vy, vz, t"],
+    );
+    refused(&force("x*(1+"), &[], &["forces[0].fx", "`x*(1+`"]);
+    refused(
+        &force("1/(2-2)"),
+        &[],
+        &["forces[0].fx", "`1/(2-2)`", "inf", "at the tip at Q"],
+    );
+    refused(&force("sqrt(-1-x)"), &[], &["forces[0].fx", "NaN"]);
+    // a field another kind uses, and a missing one
+    refused(
+        &format!("{SMALL}\n[[forces]]\nkind = \"gravity\"\nforce = [0.0, 0.0, 1.0]\n"),
+        &[],
+        &["forces[0].force", "is not used"],
+    );
+    refused(
+        &format!("{SMALL}\n[[forces]]\nkind = \"uniform\"\n"),
+        &[],
+        &["forces[0].force", "is required"],
+    );
+    // named constants are known
+    let case = Case::new(&format!(
+        "{SMALL}\n[constants]\nk = 1e-4\n[[forces]]\nkind = \"expression\"\nfy = \"k*vx\"\n[run]\nend_time = 0.5\n"
+    ));
+    let out = case.run(&["--set", "output.mcap=false"]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn bobbin_laws_that_reverse_or_do_not_start_at_zero_are_refused() {
+    let law = |lines: &str| SMALL.replace("rate = 3.5\n", lines);
+    refused(
+        &law("law = \"expression\"\nphi = \"3.5*t + 5*sin(t)\"\n"),
+        &[],
+        &[
+            "bobbin.phi",
+            "`3.5*t + 5*sin(t)` reverses",
+            "non-decreasing",
+        ],
+    );
+    refused(
+        &law("law = \"expression\"\nphi = \"sin(t)\"\n"),
+        &[],
+        &["bobbin.phi", "never reaches full deployment"],
+    );
+    refused(
+        &law("law = \"expression\"\nphi = \"t + 1\"\n"),
+        &[],
+        &["bobbin.phi", "phi(0) = 0"],
+    );
+    refused(
+        &law("law = \"profile\"\nprofile = [[0.0, 3.5], [1.0, -1.0]]\n"),
+        &[],
+        &["bobbin.profile[1]", "cannot reverse"],
+    );
+    refused(
+        &law("law = \"profile\"\nprofile = [[1.0, 3.5]]\n"),
+        &[],
+        &["bobbin.profile[0]", "must start at t = 0"],
+    );
+    refused(
+        &law("law = \"ramp\"\nrate = 3.5\n"),
+        &[],
+        &["bobbin.ramp_time", "is required"],
+    );
+    refused(
+        &law("law = \"profile\"\nrate = 3.5\nprofile = [[0.0, 3.5]]\n"),
+        &[],
+        &["bobbin.rate", "is not used by bobbin.law = \"profile\""],
+    );
+    refused(
+        &format!("{SMALL}\n[run]\nrelease = true\n"),
+        &[],
+        &["run.release", "run.end_time"],
+    );
+    // a good expression law runs: φ = 3.5·t + 0.1·t², its rates by exmex
+    let case = Case::new(&law("law = \"expression\"\nphi = \"3.5*t + 0.1*t^2\"\n"));
+    let out = case.run(&["--set", "output.mcap=false"]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

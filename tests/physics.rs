@@ -7,7 +7,7 @@ use unspool::cases;
 use unspool::dynamics::State;
 use unspool::integrator::{Method, NewtonSettings};
 use unspool::math::{Real, Vec3};
-use unspool::model::{Bobbin, BobbinLaw, Boundary, Model, Thread, VelocityTurn};
+use unspool::model::{Bobbin, BobbinLaw, Boundary, Links, Model, Thread, VelocityTurn};
 use unspool::runner::{
     BobbinNodes, Observer, ObserverError, Outcome, RunPlan, Sample, Simulation, Stepping,
     Termination,
@@ -121,6 +121,7 @@ fn several_nodes_leaving_in_one_step_still_join_the_line() {
             damping: 0.0,
             boundary: Boundary::Tangent,
             velocity_turn: VelocityTurn::Follow,
+            links: Links::Linear,
             epsilon: cases::default_epsilon(0.01, 101),
         },
         Bobbin {
@@ -203,6 +204,7 @@ fn nodes_on_the_bobbin_stay_on_the_circle_at_their_angle() {
             damping: 0.0,
             boundary: Boundary::Tangent,
             velocity_turn: VelocityTurn::Follow,
+            links: Links::Linear,
             epsilon: 1e-9,
         },
         Bobbin {

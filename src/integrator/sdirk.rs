@@ -29,6 +29,7 @@
 use crate::dynamics::{LinkJacobian, Rates, State, accelerations, chain_jacobian, from_spin_axis};
 use crate::math::{Mat3, Real, Vec3};
 use crate::model::Model;
+use crate::scene::Force;
 
 /// `γ = 1 − 1/√2`.
 const GAMMA: Real = 1.0 - std::f64::consts::FRAC_1_SQRT_2;
@@ -267,24 +268,28 @@ impl Sdirk2 {
             *s = j.wrt_position * hg2 + j.wrt_velocity * hg;
         }
         let spin_rate = self.stage.spin_rate;
-        let w2 = spin_rate * spin_rate;
+        let (centrifugal, coriolis, euler) = model
+            .spacecraft
+            .as_ref()
+            .map_or((0.0, 0.0, 0.0), |sc| sc.terms.factors());
+        let w2 = centrifugal * spin_rate * spin_rate;
+        let (e, c) = (euler * spin_accel, 2.0 * coriolis * spin_rate);
         // ∂a/∂x and ∂a/∂v of the centrifugal, Euler (at the guessed Ω̇) and Coriolis terms
-        let by_position = Mat3::new(w2, spin_accel, 0.0, -spin_accel, w2, 0.0, 0.0, 0.0, 0.0);
-        let by_velocity = Mat3::new(
-            0.0,
-            2.0 * spin_rate,
-            0.0,
-            -2.0 * spin_rate,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-        );
+        let by_position = Mat3::new(w2, e, 0.0, -e, w2, 0.0, 0.0, 0.0, 0.0);
+        let by_velocity = Mat3::new(0.0, c, 0.0, -c, 0.0, 0.0, 0.0, 0.0, 0.0);
         let inertial = by_position * hg2 + by_velocity * hg;
+        // a linear drag medium: ∂F/∂v = −k·share·I
+        let drag: Real = model
+            .forces
+            .iter()
+            .map(|force| match force {
+                Force::LinearDrag { coefficient } => *coefficient,
+                _ => 0.0,
+            })
+            .sum();
         for i in 0..=b {
             let m = model.mass[i];
-            let mut pivot = Mat3::identity() * m + f.coupling[i];
+            let mut pivot = Mat3::identity() * (m + hg * drag * model.share[i]) + f.coupling[i];
             if SPINNING {
                 pivot -= inertial * m;
             }
@@ -321,6 +326,7 @@ impl Sdirk2 {
         let hg2 = hg * hg;
         let pos = &self.stage.pos;
         let anchor = match model.thread.boundary {
+            _ if model.is_released(b + 1) => Vec3::repeat(Real::INFINITY),
             crate::model::Boundary::Tangent => Vec3::new(0.0, 0.0, model.bobbin.radius),
             crate::model::Boundary::Chord => pos[b + 1],
         };
@@ -400,15 +406,16 @@ impl Sdirk2 {
                     .expect("SPINNING requires a spacecraft");
                 let spin_residual = spin_accel - self.rates.spin_accel;
                 let omega = self.stage.spin_rate;
+                let (centrifugal, coriolis, euler) = sc.terms.factors();
                 for i in 0..=b {
                     // the Euler term's column g = (ρ_y, −ρ_x, 0) and ∂a/∂Ω
                     // (centrifugal and Coriolis), scaled by m_i
                     let rho = from_spin_axis(sc, &self.stage.pos[i]);
                     let v = &self.stage.vel[i];
-                    let g = Vec3::new(rho.y, -rho.x, 0.0);
+                    let g = Vec3::new(rho.y, -rho.x, 0.0) * euler;
                     let by_spin_rate = Vec3::new(
-                        2.0 * (omega * rho.x + v.y),
-                        2.0 * (omega * rho.y - v.x),
+                        2.0 * (centrifugal * omega * rho.x + coriolis * v.y),
+                        2.0 * (centrifugal * omega * rho.y - coriolis * v.x),
                         0.0,
                     );
                     let m = model.mass[i];

@@ -373,7 +373,8 @@ impl Observer for McapRecorder {
             }
         }
         self.groups.clear();
-        let boundary = s.descended - 1;
+        // released (every node off the bobbin): no boundary node, all free
+        let boundary = if s.descended == n { n } else { s.descended - 1 };
         self.groups.extend((0..n).map(|i| match i {
             i if i < boundary => 2,
             i if i == boundary => 1,

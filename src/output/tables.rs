@@ -16,7 +16,7 @@ use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
 
 use super::{AtomicFile, OutputError};
-use crate::model::{BobbinLaw, Boundary, VelocityTurn};
+use crate::model::{Boundary, VelocityTurn};
 use crate::record::{Row, Summary};
 use crate::scenario::{MODEL_VERSION, Scenario};
 use crate::tradeoff::Rung;
@@ -206,10 +206,48 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
         float("radius", "m", "bobbin.radius", |r: &R| {
             f(r.scenario.model.bobbin.radius)
         }),
-        float("rate", "rad/s", "bobbin.rate", |r: &R| {
-            let BobbinLaw::Constant { rate } = r.scenario.model.bobbin.law;
-            f(rate)
-        }),
+        Column {
+            name: "law",
+            kind: Kind::Utf8,
+            unit: "-",
+            doc: "bobbin.law: constant | ramp | profile | expression",
+            get: |r: &R| Cell::Str(r.scenario.model.bobbin.law.name().into()),
+        },
+        float(
+            "rate",
+            "rad/s",
+            "bobbin.rate for a constant law; the largest rate of the others",
+            |r: &R| f(r.scenario.model.bobbin.law.max_rate()),
+        ),
+        Column {
+            name: "forces",
+            kind: Kind::Utf8,
+            unit: "-",
+            doc: "the [[forces]] kinds, comma-separated (\"\" for none)",
+            get: |r: &R| Cell::Str(r.scenario.force_kinds()),
+        },
+        Column {
+            name: "links",
+            kind: Kind::Utf8,
+            unit: "-",
+            doc: "thread.links: linear | tension_only",
+            get: |r: &R| {
+                Cell::Str(
+                    match r.scenario.model.thread.links {
+                        crate::model::Links::Linear => "linear",
+                        crate::model::Links::TensionOnly => "tension_only",
+                    }
+                    .into(),
+                )
+            },
+        },
+        Column {
+            name: "release",
+            kind: Kind::Boolean,
+            unit: "-",
+            doc: "run.release",
+            get: |r: &R| Cell::Bool(r.scenario.model.release),
+        },
         float(
             "inertia",
             "kg*m^2",

@@ -21,9 +21,13 @@ pub enum ValueKind {
     SecondsOrAuto,
     Boolean,
     Text,
+    /// Three finite numbers.
+    Vector,
+    /// A list of `[t, rate]` pairs.
+    Pairs,
 }
 
-use ValueKind::{Boolean, Choice, Integer, Number, SecondsOrAuto, Text};
+use ValueKind::{Boolean, Choice, Integer, Number, Pairs, SecondsOrAuto, Text, Vector};
 
 /// Any finite number.
 const ANY: ValueKind = Number {
@@ -137,6 +141,13 @@ pub const KEYS: &[Key] = &[
         "link damping d",
     ),
     key(
+        "thread.links",
+        Choice(&["linear", "tension_only"]),
+        "-",
+        "\"linear\"",
+        "linear: links carry tension and compression (the paper's); tension_only: a link whose tension would be negative carries nothing (a slack thread)",
+    ),
+    key(
         "thread.boundary",
         Choice(&["tangent", "chord"]),
         "-",
@@ -165,12 +176,46 @@ pub const KEYS: &[Key] = &[
         "winding radius r",
     ),
     key(
+        "bobbin.law",
+        Choice(&["constant", "ramp", "profile", "expression"]),
+        "-",
+        "\"constant\"",
+        "the bobbin law phi(t): constant (phi = rate*t), ramp (rate rising linearly over ramp_time, then constant), profile (rate interpolated in a table, phi its exact integral), expression (phi given, phi' and phi'' by exmex's symbolic derivative); it must be non-decreasing",
+    ),
+    key(
         "bobbin.rate",
         NON_NEGATIVE,
         "rad/s",
-        "required",
-        "bobbin rate; phi = rate*t",
+        "for constant and ramp: required",
+        "constant: the rate; ramp: the top rate",
     ),
+    key(
+        "bobbin.ramp_time",
+        POSITIVE,
+        "s",
+        "for ramp: required",
+        "ramp: time for the rate to rise from 0 to bobbin.rate",
+    ),
+    Key {
+        sweepable: false,
+        ..key(
+            "bobbin.profile",
+            Pairs,
+            "s, rad/s",
+            "for profile: required",
+            "profile: [[t, rate], ...] from t = 0, times increasing, rates >= 0; the last rate holds after the last time",
+        )
+    },
+    Key {
+        sweepable: false,
+        ..key(
+            "bobbin.phi",
+            Text,
+            "rad",
+            "for expression: required",
+            "expression: phi(t) in t and the [constants], phi(0) = 0, checked non-decreasing over the run",
+        )
+    },
     key(
         "spacecraft.inertia",
         POSITIVE,
@@ -198,6 +243,27 @@ pub const KEYS: &[Key] = &[
         "-",
         "2",
         "number of blades deploying symmetrically",
+    ),
+    key(
+        "spacecraft.centrifugal",
+        Boolean,
+        "-",
+        "true",
+        "the centrifugal term of (14) on the descended nodes (off only to study its share)",
+    ),
+    key(
+        "spacecraft.coriolis",
+        Boolean,
+        "-",
+        "true",
+        "the Coriolis term of (14)",
+    ),
+    key(
+        "spacecraft.euler",
+        Boolean,
+        "-",
+        "true",
+        "the Euler term of (14)",
     ),
     key(
         "integrator.method",
@@ -263,6 +329,13 @@ pub const KEYS: &[Key] = &[
         "a run planned for more steps x nodes is refused (1e13 is about 6 CPU-days at 50 ns per node-step)",
     ),
     key(
+        "run.release",
+        Boolean,
+        "-",
+        "false",
+        "the root node leaves at full deployment and the thread flies free (needs run.end_time)",
+    ),
+    key(
         "output.sample_interval",
         POSITIVE,
         "s",
@@ -300,12 +373,132 @@ pub const KEYS: &[Key] = &[
         "amplitude_window",
         "initial time left out of the dv mean, maximum and amplitude",
     ),
+    key(
+        CONSTANT_KEY,
+        ANY,
+        "-",
+        "none",
+        "[constants]: a named number the expressions may use (any name)",
+    ),
+    Key {
+        sweepable: false,
+        ..key(
+            "forces[].kind",
+            Choice(&[
+                "uniform",
+                "gravity",
+                "solar_pressure",
+                "linear_drag",
+                "expression",
+            ]),
+            "-",
+            "required",
+            "[[forces]]: one distributed force on the free and boundary nodes (never on the bobbin), per node over its length of thread (l0; l0/2 at the tip)",
+        )
+    },
+    Key {
+        sweepable: false,
+        ..key(
+            "forces[].force",
+            Vector,
+            "N/m",
+            "for uniform: required",
+            "uniform: the force per length",
+        )
+    },
+    Key {
+        sweepable: false,
+        ..key(
+            "forces[].acceleration",
+            Vector,
+            "m/s^2",
+            "for gravity: required",
+            "gravity: the field; m_i*g on each node (tip mass included)",
+        )
+    },
+    Key {
+        sweepable: false,
+        ..key(
+            "forces[].width",
+            POSITIVE,
+            "m",
+            "for solar_pressure: required",
+            "solar_pressure: blade width (along the bobbin axis Y)",
+        )
+    },
+    Key {
+        sweepable: false,
+        ..key(
+            "forces[].reflectivity",
+            NON_NEGATIVE,
+            "1",
+            "1",
+            "solar_pressure: specular reflectivity rho from 0 to 1, the rest absorbed",
+        )
+    },
+    Key {
+        sweepable: false,
+        ..key(
+            "forces[].sun",
+            Vector,
+            "-",
+            "for solar_pressure: required",
+            "solar_pressure: direction towards the sun in the bobbin (body) frame",
+        )
+    },
+    Key {
+        sweepable: false,
+        ..key(
+            "forces[].pressure",
+            POSITIVE,
+            "N/m^2",
+            "4.54e-6 (1 AU)",
+            "solar_pressure: radiation pressure (solar constant / c)",
+        )
+    },
+    Key {
+        sweepable: false,
+        ..key(
+            "forces[].coefficient",
+            NON_NEGATIVE,
+            "N*s/m^2",
+            "for linear_drag: required",
+            "linear_drag: k in -k*v per length (a medium at rest in the frame)",
+        )
+    },
+    Key {
+        sweepable: false,
+        ..key(
+            "forces[].fx",
+            Text,
+            "N/m",
+            "0",
+            "expression: fx of x, y, z, vx, vy, vz, t and the [constants]",
+        )
+    },
+    Key {
+        sweepable: false,
+        ..key("forces[].fy", Text, "N/m", "0", "expression: fy")
+    },
+    Key {
+        sweepable: false,
+        ..key("forces[].fz", Text, "N/m", "0", "expression: fz")
+    },
 ];
 
 /// The key with this dotted path.
 pub fn find(path: &str) -> Option<&'static Key> {
+    if let Some(name) = path.strip_prefix("constants.")
+        && !name.is_empty()
+        && !name.contains('.')
+    {
+        return KEYS.iter().find(|k| k.path == CONSTANT_KEY);
+    }
     KEYS.iter().find(|k| k.path == path)
 }
+
+/// The documented path of every `[constants]` entry.
+const CONSTANT_KEY: &str = "constants.<name>";
 
 fn value_schema(k: &Key) -> serde_json::Value {
     use serde_json::json;
@@ -334,6 +527,12 @@ fn value_schema(k: &Key) -> serde_json::Value {
         ] }),
         Boolean => json!({ "type": "boolean" }),
         Text => json!({ "type": "string" }),
+        Vector => {
+            json!({ "type": "array", "items": { "type": "number" }, "minItems": 3, "maxItems": 3 })
+        }
+        Pairs => json!({ "type": "array", "minItems": 1, "items": {
+            "type": "array", "items": { "type": "number" }, "minItems": 2, "maxItems": 2
+        } }),
     };
     schema["description"] = json!(description);
     schema
@@ -367,6 +566,25 @@ pub fn json_schema() -> String {
     }
     let mut required_tables = Vec::new();
     for (table, properties, required) in tables {
+        if let Some(array) = table.strip_suffix("[]") {
+            // [[forces]]: an array of tables
+            top.insert(
+                array.to_string(),
+                json!({ "type": "array", "items": {
+                    "type": "object", "additionalProperties": false, "properties": properties, "required": required
+                } }),
+            );
+            continue;
+        }
+        if table == "constants" {
+            // any name: a number
+            let any = properties.values().next().cloned().unwrap_or(json!({}));
+            top.insert(
+                table.to_string(),
+                json!({ "type": "object", "additionalProperties": any }),
+            );
+            continue;
+        }
         // [spacecraft] is optional as a whole; its keys are required within it
         if !required.is_empty() && table != "spacecraft" {
             required_tables.push(table);
@@ -435,6 +653,11 @@ mod tests {
             };
             match v {
                 toml::Value::Table(t) => leaf_paths(&path, t, out),
+                toml::Value::Array(a) if a.iter().all(|x| x.is_table()) && !a.is_empty() => {
+                    for x in a {
+                        leaf_paths(&format!("{path}[]"), x.as_table().unwrap(), out);
+                    }
+                }
                 _ => out.push(path),
             }
         }
@@ -455,16 +678,24 @@ mod tests {
                 boundary: Some(RawBoundary::Tangent),
                 velocity_turn: Some(RawVelocityTurn::Follow),
                 epsilon: Some(1.0),
+                links: Some(RawLinks::Linear),
             }),
             bobbin: Some(RawBobbin {
                 radius: Some(1.0),
+                law: Some(RawLaw::Constant),
                 rate: Some(1.0),
+                ramp_time: Some(1.0),
+                profile: Some(vec![[0.0, 1.0]]),
+                phi: Some("t".into()),
             }),
             spacecraft: Some(RawSpacecraft {
                 inertia: Some(1.0),
                 spin_rate: Some(1.0),
                 hub_offset: Some(1.0),
                 blades: Some(2),
+                centrifugal: Some(true),
+                coriolis: Some(true),
+                euler: Some(true),
             }),
             integrator: Some(RawIntegrator {
                 method: Some(RawMethod::Rk4),
@@ -478,6 +709,7 @@ mod tests {
             run: Some(RawRun {
                 end_time: Some(1.0),
                 max_node_steps: Some(1.0),
+                release: Some(false),
             }),
             output: Some(RawOutput {
                 sample_interval: Some(1.0),
@@ -488,6 +720,20 @@ mod tests {
                 amplitude_window: Some(1.0),
                 transient: Some(1.0),
             }),
+            constants: Some([("<name>".to_string(), 1.0)].into_iter().collect()),
+            forces: Some(vec![RawForce {
+                kind: Some(RawForceKind::Uniform),
+                force: Some([0.0; 3]),
+                acceleration: Some([0.0; 3]),
+                width: Some(1.0),
+                reflectivity: Some(1.0),
+                sun: Some([0.0; 3]),
+                pressure: Some(1.0),
+                coefficient: Some(1.0),
+                fx: Some("0".into()),
+                fy: Some("0".into()),
+                fz: Some("0".into()),
+            }]),
         };
         let table = toml::Table::try_from(&full).unwrap();
         let mut paths = Vec::new();

@@ -14,8 +14,13 @@ use toml::{Table, Value};
 use crate::cases::default_epsilon;
 use crate::integrator::{Method, NewtonSettings};
 use crate::math::Real;
-use crate::model::{Bobbin, BobbinLaw, Boundary, Model, Spacecraft, Thread, VelocityTurn};
+use crate::math::Vec3;
+use crate::model::{
+    Bobbin, BobbinLaw, Boundary, FrameTerms, Links, Model, PhiLaw, RateProfile, Spacecraft, Thread,
+    VelocityTurn,
+};
 use crate::runner::{BobbinNodes, RunPlan, Stepping};
+use crate::scene::{Component, Expression, FORCE_INPUTS, Force, SOLAR_PRESSURE_1AU};
 use crate::stability::{StabilityBounds, fit_to_interval};
 use raw::*;
 
@@ -88,6 +93,10 @@ pub struct Scenario {
     pub plan: RunPlan,
     /// The swept keys and their values at this grid point.
     pub sweep_point: Vec<(String, Value)>,
+    /// `[[forces]]` as resolved (defaults filled in), for the resolved scenario.
+    pub forces: Vec<RawForce>,
+    /// `[constants]`.
+    pub constants: std::collections::BTreeMap<String, Real>,
 }
 
 /// A scenario file parsed, with its overrides applied, ready to expand.
@@ -422,6 +431,329 @@ fn sdirk_auto_step(model: &Model, sample_interval: Real) -> Real {
     h
 }
 
+/// Points of the law's φ̇ sampled to check that it never reverses.
+const LAW_SAMPLES: usize = 10_000;
+
+/// The bobbin law of `bb`, checked: `φ(0) = 0`, finite, non-decreasing up to the
+/// end (`end_time`, or the full deployment at `full_angle` [rad]).
+fn bobbin_law(
+    ck: &Checker<'_>,
+    bb: &RawBobbin,
+    constants: &[(String, Real)],
+    full_angle: Real,
+    end_time: Option<Real>,
+) -> Result<BobbinLaw, ScenarioError> {
+    let kind = bb.law.unwrap_or(RawLaw::Constant);
+    let name = match kind {
+        RawLaw::Constant => "constant",
+        RawLaw::Ramp => "ramp",
+        RawLaw::Profile => "profile",
+        RawLaw::Expression => "expression",
+    };
+    let not_used = |key: &str, present: bool| -> Result<(), ScenarioError> {
+        if present {
+            Err(ck.fail(key, format!("is not used by bobbin.law = \"{name}\"")))
+        } else {
+            Ok(())
+        }
+    };
+    not_used(
+        "bobbin.rate",
+        bb.rate.is_some() && !matches!(kind, RawLaw::Constant | RawLaw::Ramp),
+    )?;
+    not_used(
+        "bobbin.ramp_time",
+        bb.ramp_time.is_some() && kind != RawLaw::Ramp,
+    )?;
+    not_used(
+        "bobbin.profile",
+        bb.profile.is_some() && kind != RawLaw::Profile,
+    )?;
+    not_used("bobbin.phi", bb.phi.is_some() && kind != RawLaw::Expression)?;
+    match kind {
+        RawLaw::Constant => Ok(BobbinLaw::Constant {
+            rate: ck.non_negative("bobbin.rate", ck.required("bobbin.rate", bb.rate)?)?,
+        }),
+        RawLaw::Ramp => Ok(BobbinLaw::Ramp {
+            rate: ck.non_negative("bobbin.rate", ck.required("bobbin.rate", bb.rate)?)?,
+            ramp_time: ck.positive(
+                "bobbin.ramp_time",
+                ck.required("bobbin.ramp_time", bb.ramp_time)?,
+            )?,
+        }),
+        RawLaw::Profile => {
+            let points = ck.required("bobbin.profile", bb.profile.clone())?;
+            if points.is_empty() {
+                return Err(ck.fail("bobbin.profile", "needs at least one [t, rate] point"));
+            }
+            for (k, &[t, rate]) in points.iter().enumerate() {
+                let key = format!("bobbin.profile[{k}]");
+                ck.non_negative(&key, t)?;
+                if rate < 0.0 || !rate.is_finite() {
+                    return Err(ck.fail(
+                        &key,
+                        format!(
+                            "rate {rate} rad/s: the bobbin cannot reverse (rates must be >= 0)"
+                        ),
+                    ));
+                }
+                if k == 0 && t != 0.0 {
+                    return Err(ck.fail(&key, format!("must start at t = 0, got {t}")));
+                }
+                if k > 0 && t <= points[k - 1][0] {
+                    return Err(ck.fail(
+                        &key,
+                        format!("times must increase, got {t} after {}", points[k - 1][0]),
+                    ));
+                }
+            }
+            Ok(BobbinLaw::Profile(RateProfile::new(
+                points.iter().map(|p| p[0]).collect(),
+                points.iter().map(|p| p[1]).collect(),
+            )))
+        }
+        RawLaw::Expression => {
+            let text = ck.required("bobbin.phi", bb.phi.clone())?;
+            let inputs = ["t"];
+            let parse = |text: &str| Expression::parse(text, &inputs, constants);
+            let phi = parse(&text).map_err(|e| ck.fail("bobbin.phi", e))?;
+            let phi_dot = phi
+                .derivative(0, &inputs)
+                .map_err(|e| ck.fail("bobbin.phi", e))?;
+            let phi_ddot = phi_dot
+                .derivative(0, &inputs)
+                .map_err(|e| ck.fail("bobbin.phi", e))?;
+            let at_zero = phi.eval(&[0.0]);
+            let starts_at_zero = at_zero.abs() <= 1e-12;
+            if !starts_at_zero {
+                return Err(ck.fail(
+                    "bobbin.phi",
+                    format!("`{text}` is {at_zero} at t = 0; the law starts at phi(0) = 0"),
+                ));
+            }
+            let mut law = PhiLaw {
+                phi,
+                phi_dot,
+                phi_ddot,
+                max_rate: Real::INFINITY,
+            };
+            let horizon = match end_time {
+                Some(e) => e,
+                None => BobbinLaw::Expression(Box::new(law.clone()))
+                    .time_of_angle(full_angle)
+                    .ok_or_else(|| {
+                        ck.fail(
+                            "bobbin.phi",
+                            format!(
+                                "`{text}` never reaches full deployment ({full_angle} rad); give a run.end_time"
+                            ),
+                        )
+                    })?,
+            };
+            let mut max_rate: Real = 0.0;
+            let mut min_rate = (Real::INFINITY, 0.0);
+            for k in 0..=LAW_SAMPLES {
+                let t = horizon * k as Real / LAW_SAMPLES as Real;
+                let (p, v, a) = (
+                    law.phi.eval(&[t]),
+                    law.phi_dot.eval(&[t]),
+                    law.phi_ddot.eval(&[t]),
+                );
+                if !(p.is_finite() && v.is_finite() && a.is_finite()) {
+                    return Err(ck.fail(
+                        "bobbin.phi",
+                        format!("`{text}` or its derivatives are not finite at t = {t} s (phi = {p}, phi' = {v}, phi'' = {a})"),
+                    ));
+                }
+                max_rate = max_rate.max(v);
+                if v < min_rate.0 {
+                    min_rate = (v, t);
+                }
+            }
+            if min_rate.0 < -1e-9 * max_rate.max(Real::MIN_POSITIVE) {
+                return Err(ck.fail(
+                    "bobbin.phi",
+                    format!(
+                        "`{text}` reverses: phi' = {} rad/s at t = {} s; the bobbin law must be non-decreasing",
+                        min_rate.0, min_rate.1
+                    ),
+                ));
+            }
+            law.max_rate = max_rate;
+            Ok(BobbinLaw::Expression(Box::new(law)))
+        }
+    }
+}
+
+/// A vector key of a `[[forces]]` entry, finite.
+fn finite_vector(ck: &Checker<'_>, key: &str, v: [f64; 3]) -> Result<Vec3, ScenarioError> {
+    for x in v {
+        ck.finite(key, x)?;
+    }
+    Ok(Vec3::new(v[0], v[1], v[2]))
+}
+
+/// The `[[forces]]` entries, checked, and as resolved (defaults filled in).
+/// Expressions are evaluated at two states the run passes through (the tip at
+/// `Q` at t = 0, and the free-unwinding line at half the run) and refused if
+/// not finite there.
+fn external_forces(
+    ck: &Checker<'_>,
+    raw: &[RawForce],
+    constants: &[(String, Real)],
+    model: &Model,
+    end_time: Option<Real>,
+) -> Result<(Vec<Force>, Vec<RawForce>), ScenarioError> {
+    let mut forces = Vec::new();
+    let mut resolved = Vec::new();
+    for (k, entry) in raw.iter().enumerate() {
+        let key = |field: &str| format!("forces[{k}].{field}");
+        let kind = ck.required(&key("kind"), entry.kind)?;
+        let fields = [
+            (
+                "force",
+                entry.force.is_some(),
+                kind == RawForceKind::Uniform,
+            ),
+            (
+                "acceleration",
+                entry.acceleration.is_some(),
+                kind == RawForceKind::Gravity,
+            ),
+            (
+                "width",
+                entry.width.is_some(),
+                kind == RawForceKind::SolarPressure,
+            ),
+            (
+                "reflectivity",
+                entry.reflectivity.is_some(),
+                kind == RawForceKind::SolarPressure,
+            ),
+            (
+                "sun",
+                entry.sun.is_some(),
+                kind == RawForceKind::SolarPressure,
+            ),
+            (
+                "pressure",
+                entry.pressure.is_some(),
+                kind == RawForceKind::SolarPressure,
+            ),
+            (
+                "coefficient",
+                entry.coefficient.is_some(),
+                kind == RawForceKind::LinearDrag,
+            ),
+            ("fx", entry.fx.is_some(), kind == RawForceKind::Expression),
+            ("fy", entry.fy.is_some(), kind == RawForceKind::Expression),
+            ("fz", entry.fz.is_some(), kind == RawForceKind::Expression),
+        ];
+        if let Some((field, _, _)) = fields.iter().find(|(_, present, used)| *present && !*used) {
+            return Err(ck.fail(
+                &key(field),
+                format!("is not used by a force of kind {:?}", kind),
+            ));
+        }
+        let mut entry = entry.clone();
+        let force = match kind {
+            RawForceKind::Uniform => Force::Uniform {
+                per_length: finite_vector(
+                    ck,
+                    &key("force"),
+                    ck.required(&key("force"), entry.force)?,
+                )?,
+            },
+            RawForceKind::Gravity => Force::Gravity {
+                acceleration: finite_vector(
+                    ck,
+                    &key("acceleration"),
+                    ck.required(&key("acceleration"), entry.acceleration)?,
+                )?,
+            },
+            RawForceKind::LinearDrag => Force::LinearDrag {
+                coefficient: ck.non_negative(
+                    &key("coefficient"),
+                    ck.required(&key("coefficient"), entry.coefficient)?,
+                )?,
+            },
+            RawForceKind::SolarPressure => {
+                let width = ck.positive(&key("width"), ck.required(&key("width"), entry.width)?)?;
+                let reflectivity =
+                    ck.non_negative(&key("reflectivity"), entry.reflectivity.unwrap_or(1.0))?;
+                if reflectivity > 1.0 {
+                    return Err(ck.fail(
+                        &key("reflectivity"),
+                        format!("must be from 0 to 1, got {reflectivity}"),
+                    ));
+                }
+                let sun = finite_vector(ck, &key("sun"), ck.required(&key("sun"), entry.sun)?)?;
+                if sun.norm() == 0.0 {
+                    return Err(ck.fail(&key("sun"), "must be a direction, got [0, 0, 0]"));
+                }
+                let pressure = ck.positive(
+                    &key("pressure"),
+                    entry.pressure.unwrap_or(SOLAR_PRESSURE_1AU),
+                )?;
+                entry.reflectivity = Some(reflectivity);
+                entry.pressure = Some(pressure);
+                Force::SolarPressure {
+                    width,
+                    reflectivity,
+                    sun: sun.normalize(),
+                    pressure,
+                }
+            }
+            RawForceKind::Expression => {
+                let parts = [
+                    ("fx", &mut entry.fx),
+                    ("fy", &mut entry.fy),
+                    ("fz", &mut entry.fz),
+                ];
+                let mut parsed = Vec::new();
+                for (field, text) in parts {
+                    let text = text.get_or_insert_with(|| "0".into()).clone();
+                    let e = Expression::parse(&text, &FORCE_INPUTS, constants)
+                        .map_err(|e| ck.fail(&key(field), e))?;
+                    for (label, inputs) in expression_test_points(model, end_time) {
+                        let v = e.eval(&inputs);
+                        if !v.is_finite() {
+                            return Err(ck.fail(
+                                &key(field),
+                                format!("`{text}` is {v} at {label} (x, y, z, vx, vy, vz, t = {inputs:?})"),
+                            ));
+                        }
+                    }
+                    parsed.push(e);
+                }
+                let [fx, fy, fz]: [Expression; 3] = parsed.try_into().expect("three components");
+                Force::Expression(Box::new([fx, fy, fz].map(Component::of)))
+            }
+        };
+        forces.push(force);
+        resolved.push(entry);
+    }
+    Ok((forces, resolved))
+}
+
+/// Two states a run passes through, for checking expressions at load.
+fn expression_test_points(model: &Model, end_time: Option<Real>) -> [(&'static str, [Real; 7]); 2] {
+    let r = model.bobbin.radius;
+    let start = model.bobbin.law.kinematics(0.0);
+    let half = 0.5 * end_time.or(model.full_deployment_time()).unwrap_or(1.0);
+    let k = model.bobbin.law.kinematics(half);
+    [
+        (
+            "the tip at Q at t = 0",
+            [0.0, 0.0, r, r * start.phi_dot, 0.0, 0.0, 0.0],
+        ),
+        (
+            "the tip of the free-unwinding line at half the run",
+            [r * k.phi, 0.0, r, r * k.phi_dot, 0.0, 0.0, half],
+        ),
+    ]
+}
+
 fn validate(
     file: &Path,
     raw: RawScenario,
@@ -461,7 +793,6 @@ fn validate(
     };
     let bb = ck.required("bobbin", raw.bobbin)?;
     let radius = ck.positive("bobbin.radius", ck.required("bobbin.radius", bb.radius)?)?;
-    let rate = ck.non_negative("bobbin.rate", ck.required("bobbin.rate", bb.rate)?)?;
     let spacecraft = match raw.spacecraft {
         None => None,
         Some(sc) => {
@@ -486,10 +817,40 @@ fn validate(
                     ck.required("spacecraft.hub_offset", sc.hub_offset)?,
                 )?,
                 blades: blades as u32,
+                terms: FrameTerms {
+                    centrifugal: sc.centrifugal.unwrap_or(true),
+                    coriolis: sc.coriolis.unwrap_or(true),
+                    euler: sc.euler.unwrap_or(true),
+                },
             })
         }
     };
-    let model = Model::new(
+    let constants: Vec<(String, Real)> = raw
+        .constants
+        .clone()
+        .unwrap_or_default()
+        .into_iter()
+        .map(|(name, value)| {
+            Ok((
+                name.clone(),
+                ck.finite(&format!("constants.{name}"), value)?,
+            ))
+        })
+        .collect::<Result<_, ScenarioError>>()?;
+    let run = raw.run.unwrap_or_default();
+    let end_time = run
+        .end_time
+        .map(|t| ck.positive("run.end_time", t))
+        .transpose()?;
+    let release = run.release.unwrap_or(false);
+    if release && end_time.is_none() {
+        return Err(ck.fail(
+            "run.release",
+            "needs a run.end_time: the released thread flies on after full deployment",
+        ));
+    }
+    let law = bobbin_law(&ck, &bb, &constants, length / radius, end_time)?;
+    let mut model = Model::new(
         Thread {
             length,
             linear_density,
@@ -505,29 +866,31 @@ fn validate(
                 RawVelocityTurn::Follow => VelocityTurn::Follow,
                 RawVelocityTurn::None => VelocityTurn::None,
             },
+            links: match th.links.unwrap_or(RawLinks::Linear) {
+                RawLinks::Linear => Links::Linear,
+                RawLinks::TensionOnly => Links::TensionOnly,
+            },
             epsilon,
         },
-        Bobbin {
-            radius,
-            law: BobbinLaw::Constant { rate },
-        },
+        Bobbin { radius, law },
         spacecraft,
     );
+    model.release = release;
+    let raw_forces = raw.forces.clone().unwrap_or_default();
+    let (forces, resolved_forces) =
+        external_forces(&ck, &raw_forces, &constants, &model, end_time)?;
+    model.forces = forces;
 
-    let run = raw.run.unwrap_or_default();
-    let end_time = run
-        .end_time
-        .map(|t| ck.positive("run.end_time", t))
-        .transpose()?;
     let full = model.full_deployment_time();
     let (end, ends_fully_deployed) = match (full, end_time) {
+        (_, Some(e)) if release => (e, false),
         (Some(f), Some(e)) if f <= e => (f, true),
         (_, Some(e)) => (e, false),
         (Some(f), None) => (f, true),
         (None, None) => {
             return Err(ck.fail(
                 "run.end_time",
-                "is required when the bobbin never pays the thread out (bobbin.rate = 0)",
+                "is required when the bobbin never pays the whole thread out",
             ));
         }
     };
@@ -683,6 +1046,8 @@ fn validate(
         bounds,
         plan,
         sweep_point,
+        forces: resolved_forces,
+        constants: constants.into_iter().collect(),
     })
 }
 
@@ -692,7 +1057,33 @@ impl Scenario {
     pub fn resolved(&self) -> RawScenario {
         let m = &self.model;
         let th = &m.thread;
-        let BobbinLaw::Constant { rate } = m.bobbin.law;
+        let mut bobbin = RawBobbin {
+            radius: Some(m.bobbin.radius),
+            law: Some(match m.bobbin.law {
+                BobbinLaw::Constant { .. } => RawLaw::Constant,
+                BobbinLaw::Ramp { .. } => RawLaw::Ramp,
+                BobbinLaw::Profile(_) => RawLaw::Profile,
+                BobbinLaw::Expression(_) => RawLaw::Expression,
+            }),
+            ..RawBobbin::default()
+        };
+        match &m.bobbin.law {
+            BobbinLaw::Constant { rate } => bobbin.rate = Some(*rate),
+            BobbinLaw::Ramp { rate, ramp_time } => {
+                bobbin.rate = Some(*rate);
+                bobbin.ramp_time = Some(*ramp_time);
+            }
+            BobbinLaw::Profile(p) => {
+                bobbin.profile = Some(
+                    p.times
+                        .iter()
+                        .zip(&p.rates)
+                        .map(|(&t, &r)| [t, r])
+                        .collect(),
+                )
+            }
+            BobbinLaw::Expression(e) => bobbin.phi = Some(e.phi.text().to_string()),
+        }
         let newton = match self.stepping.method {
             Method::Rk4 => None,
             Method::Sdirk2(settings) => Some(settings),
@@ -716,16 +1107,20 @@ impl Scenario {
                     VelocityTurn::None => RawVelocityTurn::None,
                 }),
                 epsilon: Some(th.epsilon),
+                links: Some(match th.links {
+                    Links::Linear => RawLinks::Linear,
+                    Links::TensionOnly => RawLinks::TensionOnly,
+                }),
             }),
-            bobbin: Some(RawBobbin {
-                radius: Some(m.bobbin.radius),
-                rate: Some(rate),
-            }),
+            bobbin: Some(bobbin),
             spacecraft: m.spacecraft.as_ref().map(|sc| RawSpacecraft {
                 inertia: Some(sc.inertia),
                 spin_rate: Some(sc.spin_rate),
                 hub_offset: Some(sc.hub_offset),
                 blades: Some(sc.blades as i64),
+                centrifugal: Some(sc.terms.centrifugal),
+                coriolis: Some(sc.terms.coriolis),
+                euler: Some(sc.terms.euler),
             }),
             integrator: Some(RawIntegrator {
                 method: Some(match self.stepping.method {
@@ -749,6 +1144,7 @@ impl Scenario {
             run: Some(RawRun {
                 end_time: self.end_time,
                 max_node_steps: Some(self.max_node_steps),
+                release: Some(m.release),
             }),
             output: Some(RawOutput {
                 sample_interval: Some(self.sample_interval),
@@ -759,7 +1155,25 @@ impl Scenario {
                 amplitude_window: Some(self.amplitude_window),
                 transient: Some(self.transient),
             }),
+            constants: (!self.constants.is_empty()).then(|| self.constants.clone()),
+            forces: (!self.forces.is_empty()).then(|| self.forces.clone()),
         }
+    }
+
+    /// The `[[forces]]` kinds, comma-separated ("" for none).
+    pub fn force_kinds(&self) -> String {
+        self.forces
+            .iter()
+            .filter_map(|f| f.kind)
+            .map(|k| match k {
+                RawForceKind::Uniform => "uniform",
+                RawForceKind::Gravity => "gravity",
+                RawForceKind::SolarPressure => "solar_pressure",
+                RawForceKind::LinearDrag => "linear_drag",
+                RawForceKind::Expression => "expression",
+            })
+            .collect::<Vec<_>>()
+            .join(",")
     }
 
     /// The resolved scenario as TOML text (written into every output's metadata).

@@ -17,6 +17,53 @@ pub struct RawScenario {
     pub run: Option<RawRun>,
     pub output: Option<RawOutput>,
     pub metrics: Option<RawMetrics>,
+    /// Named numbers the expressions may use.
+    pub constants: Option<std::collections::BTreeMap<String, f64>>,
+    /// `[[forces]]`: distributed forces on the descended thread.
+    pub forces: Option<Vec<RawForce>>,
+}
+
+/// One `[[forces]]` entry; which fields apply depends on `kind`.
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawForce {
+    pub kind: Option<RawForceKind>,
+    pub force: Option<[f64; 3]>,
+    pub acceleration: Option<[f64; 3]>,
+    pub width: Option<f64>,
+    pub reflectivity: Option<f64>,
+    pub sun: Option<[f64; 3]>,
+    pub pressure: Option<f64>,
+    pub coefficient: Option<f64>,
+    pub fx: Option<String>,
+    pub fy: Option<String>,
+    pub fz: Option<String>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RawForceKind {
+    Uniform,
+    Gravity,
+    SolarPressure,
+    LinearDrag,
+    Expression,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RawLinks {
+    Linear,
+    TensionOnly,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RawLaw {
+    Constant,
+    Ramp,
+    Profile,
+    Expression,
 }
 
 #[derive(Debug, Clone, Default, Deserialize, Serialize)]
@@ -31,6 +78,7 @@ pub struct RawThread {
     pub boundary: Option<RawBoundary>,
     pub velocity_turn: Option<RawVelocityTurn>,
     pub epsilon: Option<f64>,
+    pub links: Option<RawLinks>,
 }
 
 #[derive(Debug, Clone, Copy, Deserialize, Serialize)]
@@ -51,7 +99,11 @@ pub enum RawVelocityTurn {
 #[serde(deny_unknown_fields)]
 pub struct RawBobbin {
     pub radius: Option<f64>,
+    pub law: Option<RawLaw>,
     pub rate: Option<f64>,
+    pub ramp_time: Option<f64>,
+    pub profile: Option<Vec<[f64; 2]>>,
+    pub phi: Option<String>,
 }
 
 #[derive(Debug, Clone, Default, Deserialize, Serialize)]
@@ -61,6 +113,9 @@ pub struct RawSpacecraft {
     pub spin_rate: Option<f64>,
     pub hub_offset: Option<f64>,
     pub blades: Option<i64>,
+    pub centrifugal: Option<bool>,
+    pub coriolis: Option<bool>,
+    pub euler: Option<bool>,
 }
 
 #[derive(Debug, Clone, Default, Deserialize, Serialize)]
@@ -146,6 +201,7 @@ impl<'de> Deserialize<'de> for RawStep {
 pub struct RawRun {
     pub end_time: Option<f64>,
     pub max_node_steps: Option<f64>,
+    pub release: Option<bool>,
 }
 
 #[derive(Debug, Clone, Default, Deserialize, Serialize)]
