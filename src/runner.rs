@@ -69,7 +69,26 @@ pub enum BobbinNodes {
     Law,
 }
 
+impl BobbinNodes {
+    /// The scenario name.
+    pub fn name(&self) -> &'static str {
+        match self {
+            BobbinNodes::Integrated => "integrated",
+            BobbinNodes::Law => "law",
+        }
+    }
+}
+
 impl Stepping {
+    /// The scenario name of the descent-event timing.
+    pub fn descent_events_name(&self) -> &'static str {
+        if self.exact_descents {
+            "exact"
+        } else {
+            "end_of_step"
+        }
+    }
+
     /// The paper's reference: RK4, groups decided at the end of each step,
     /// the nodes on the bobbin integrated.
     pub const REFERENCE: Stepping = Stepping {

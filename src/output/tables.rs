@@ -285,31 +285,14 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
             kind: Kind::Utf8,
             unit: "-",
             doc: "integrator.bobbin_nodes",
-            get: |r: &R| {
-                Cell::Str(
-                    match r.scenario.stepping.bobbin_nodes {
-                        crate::runner::BobbinNodes::Integrated => "integrated",
-                        crate::runner::BobbinNodes::Law => "law",
-                    }
-                    .into(),
-                )
-            },
+            get: |r: &R| Cell::Str(r.scenario.stepping.bobbin_nodes.name().into()),
         },
         Column {
             name: "descent_events",
             kind: Kind::Utf8,
             unit: "-",
             doc: "integrator.descent_events",
-            get: |r: &R| {
-                Cell::Str(
-                    if r.scenario.stepping.exact_descents {
-                        "exact"
-                    } else {
-                        "end_of_step"
-                    }
-                    .into(),
-                )
-            },
+            get: |r: &R| Cell::Str(r.scenario.stepping.descent_events_name().into()),
         },
         float("step", "s", "integrator.step as used", |r: &R| {
             f(r.scenario.step)
@@ -729,16 +712,7 @@ pub fn tradeoff_columns() -> Vec<Column<Rung>> {
             kind: Kind::Utf8,
             unit: "-",
             doc: "integrator.descent_events",
-            get: |r: &Rung| {
-                Cell::Str(
-                    if r.scenario.stepping.exact_descents {
-                        "exact"
-                    } else {
-                        "end_of_step"
-                    }
-                    .into(),
-                )
-            },
+            get: |r: &Rung| Cell::Str(r.scenario.stepping.descent_events_name().into()),
         },
         float("step", "s", "integrator.step as used", |r: &Rung| {
             f(r.scenario.step)
