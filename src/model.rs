@@ -443,6 +443,17 @@ impl Model {
             .fold(Real::INFINITY, Real::min)
     }
 
+    /// The summed coefficient [N·s/m²] of the `linear_drag` forces (0 without).
+    pub fn linear_drag(&self) -> Real {
+        self.forces
+            .iter()
+            .map(|f| match f {
+                Force::LinearDrag { coefficient } => *coefficient,
+                _ => 0.0,
+            })
+            .sum()
+    }
+
     /// Total thread mass `ρ_L·L` plus the tip mass [kg].
     pub fn total_mass(&self) -> Real {
         self.mass.iter().sum()

@@ -70,7 +70,7 @@ impl StabilityBounds {
             } else {
                 Real::INFINITY
             },
-            rk4_step: largest_stable_step(c, d, mu_max),
+            rk4_step: largest_stable_step(c, d, mu_max).min(drag_bound(model)),
         }
     }
 
@@ -78,6 +78,21 @@ impl StabilityBounds {
     /// shortened so that a whole number of steps fits in `sample_interval` [s].
     pub fn auto_step(&self, sample_interval: Real) -> Real {
         fit_to_interval(AUTO_SAFETY * self.rk4_step, sample_interval)
+    }
+}
+
+/// RK4's bound [s] from a `linear_drag` medium: each node's velocity decays
+/// at `k·share/m`, a real eigenvalue, stable while `h·k·share/m ≤ 2.785`
+/// (RK4's real-axis limit); infinite without drag.
+fn drag_bound(model: &Model) -> Real {
+    let drag = model.linear_drag();
+    let fastest = (0..model.nodes() - 1)
+        .map(|i| drag * model.share[i] * model.inv_mass[i])
+        .fold(0.0, Real::max);
+    if fastest > 0.0 {
+        2.785 / fastest
+    } else {
+        Real::INFINITY
     }
 }
 
@@ -172,5 +187,22 @@ mod tests {
         let auto = b.auto_step(0.01);
         assert!(auto <= AUTO_SAFETY * b.rk4_step && auto > 0.99 * AUTO_SAFETY * b.rk4_step);
         assert!(((0.01 / auto) - (0.01 / auto).round()).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_strong_drag_medium_bounds_the_rk4_step() {
+        let mut m = crate::cases::free_unwind(0.2, 30, crate::model::Boundary::Tangent);
+        let free = StabilityBounds::of(&m).rk4_step;
+        // interior nodes: share l0, mass ρ_L·l0, so the rate is k/ρ_L
+        let k = 1e3;
+        m.forces
+            .push(crate::scene::Force::LinearDrag { coefficient: k });
+        let bound = 2.785 * m.thread.linear_density / k;
+        assert!(bound < free);
+        let dragged = StabilityBounds::of(&m).rk4_step;
+        assert!(
+            (dragged - bound).abs() <= 1e-12 * bound,
+            "{dragged} vs {bound}"
+        );
     }
 }

@@ -11,6 +11,9 @@ use unspool::record::{Row, SampleLog};
 use unspool::runner::{Observer, ObserverError, Outcome, Sample, Simulation};
 use unspool::scenario::{Scenario, ScenarioFile};
 
+mod common;
+use common::SMALL;
+
 const EPS: Real = Real::EPSILON;
 
 fn scenario(text: &str) -> Scenario {
@@ -263,24 +266,8 @@ sun = [0.0, 0.0, 2.0]
 
 #[test]
 fn an_expression_equal_to_a_built_in_force_gives_the_same_run() {
-    let base = r#"
-[thread]
-length = 0.5
-linear_density = 0.000735
-tip_mass = 0.0005
-nodes = 6
-stiffness = 1e3
-damping = 1e-3
-[bobbin]
-radius = 0.01
-rate = 3.5
-[spacecraft]
-inertia = 0.004
-spin_rate = 6.0
-hub_offset = 0.05
-[constants]
-a = 0.001
-"#;
+    // the small spinning case of the CLI tests, with a named constant
+    let base = format!("{SMALL}\n[constants]\na = 0.001\n");
     let uniform = scenario(&format!(
         "{base}[[forces]]\nkind = \"uniform\"\nforce = [0.001, 0.0, 0.002]\n"
     ));
@@ -294,7 +281,7 @@ a = 0.001
         assert_eq!(ru.spin_rate, re.spin_rate);
     }
     // and the force did something
-    let bare = rows(&scenario(base));
+    let bare = rows(&scenario(&base));
     assert_ne!(bare.last().unwrap().tip, u.last().unwrap().tip);
 }
 

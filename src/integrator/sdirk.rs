@@ -29,7 +29,6 @@
 use crate::dynamics::{LinkJacobian, Rates, State, accelerations, chain_jacobian, from_spin_axis};
 use crate::math::{Mat3, Real, Vec3};
 use crate::model::Model;
-use crate::scene::Force;
 
 /// `γ = 1 − 1/√2`.
 const GAMMA: Real = 1.0 - std::f64::consts::FRAC_1_SQRT_2;
@@ -279,14 +278,7 @@ impl Sdirk2 {
         let by_velocity = Mat3::new(0.0, c, 0.0, -c, 0.0, 0.0, 0.0, 0.0, 0.0);
         let inertial = by_position * hg2 + by_velocity * hg;
         // a linear drag medium: ∂F/∂v = −k·share·I
-        let drag: Real = model
-            .forces
-            .iter()
-            .map(|force| match force {
-                Force::LinearDrag { coefficient } => *coefficient,
-                _ => 0.0,
-            })
-            .sum();
+        let drag = model.linear_drag();
         for i in 0..=b {
             let m = model.mass[i];
             let mut pivot = Mat3::identity() * (m + hg * drag * model.share[i]) + f.coupling[i];
