@@ -203,6 +203,7 @@ enum KeysArg {
     Scenario,
     Summary,
     Timeseries,
+    Tradeoff,
 }
 
 fn main() -> std::process::ExitCode {
@@ -317,6 +318,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                     KeysArg::Scenario => keys::markdown(),
                     KeysArg::Summary => columns_markdown(&summary_columns()),
                     KeysArg::Timeseries => columns_markdown(&timeseries_columns()),
+                    KeysArg::Tradeoff => columns_markdown(&tradeoff_columns()),
                 }
             );
             Ok(ExitCode::Success)

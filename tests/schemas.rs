@@ -3,7 +3,9 @@
 //! fails when they drift.
 //! `UNSPOOL_UPDATE_SCHEMAS=1 cargo test --release --test schemas` rewrites them.
 
-use unspool::output::tables::{columns_markdown, summary_columns, timeseries_columns};
+use unspool::output::tables::{
+    columns_markdown, summary_columns, timeseries_columns, tradeoff_columns,
+};
 use unspool::scenario::keys;
 
 /// Asserts that `schemas/<file>` holds `expected` (or writes it, when asked).
@@ -80,5 +82,17 @@ fn timeseries_columns_are_documented() {
          (`completed`, or `diverged`/`interrupted`/`error`: the samples stop early), `unspool.scenario`\n\
          (the resolved scenario as TOML: running it reproduces the run).",
         columns_markdown(&timeseries_columns()),
+    );
+}
+
+#[test]
+fn tradeoff_columns_are_documented() {
+    check(
+        "tradeoff.md",
+        "# `tradeoff.parquet`\n\nOne row per setting of `unspool tradeoff`, the reference first (`unspool keys tradeoff`\n\
+         prints this table). Errors are against the reference and null where either run did not complete.\n\
+         Key-value metadata: `unspool.version`, `unspool.model_version`, `unspool.scenario_source`,\n\
+         `unspool.tradeoff_vary` (the `--vary` arguments), `unspool.tradeoff_reference` (the reference's overrides).",
+        columns_markdown(&tradeoff_columns()),
     );
 }

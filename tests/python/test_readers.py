@@ -157,6 +157,31 @@ def test_polars_reads_the_documented_dtypes(out, table):
         assert frame["run_id"].n_unique() == 2
 
 
+def test_the_tradeoff_table_reads_as_documented(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(SCENARIO.split("[sweep]")[0])
+    table = tmp_path / "t"
+    subprocess.run(
+        [BIN, "tradeoff", str(path), "--set", "integrator.method=sdirk2", "--vary", "integrator.step=2e-3,4e-3",
+         "--reference", "integrator.method=rk4", "--reference", "integrator.step=auto", "--out", str(table)],
+        check=True, capture_output=True,
+    )
+    f = table / "tradeoff.parquet"
+    expected = documented("tradeoff")
+    schema = pl.read_parquet_schema(f)
+    assert [(name, schema[name]) for name, _ in expected] == [(n, POLARS[k]) for n, k in expected]
+    frame = pl.read_parquet(f)
+    assert frame.height == 3 and frame["reference"].to_list() == [True, False, False]
+    # the coarser step is further from the reference, in every reader
+    by_step = dict(zip(frame["step"].to_list(), frame["dv_rms_err_deg"].to_list()))
+    assert by_step[4e-3] > by_step[2e-3] > 0.0
+    ranked = duckdb.connect().execute(
+        f"select step from read_parquet('{f}') where not reference order by dv_rms_err_deg"
+    ).fetchall()
+    assert ranked == [(2e-3,), (4e-3,)]
+    assert pd.read_parquet(f)["pareto"].dtype == bool
+
+
 def test_pandas_pyarrow_and_duckdb_read_the_tables(out):
     summary = pd.read_parquet(out / "summary.parquet")
     assert len(summary) == 2 and set(summary["status"]) == {"completed"}
