@@ -189,7 +189,9 @@ impl Sdirk2 {
             spin_rate_known: state.spin_rate,
             number: 1,
         };
-        let spin_accel_1 = self.solve_stage::<SPINNING>(model, &stage_1, guess)?;
+        let spin_accel_1 = self
+            .solve_stage::<SPINNING>(model, &stage_1, guess)
+            .inspect_err(|_| self.restore_guess(guess))?;
         let spin_rate_1 = state.spin_rate + hg * spin_accel_1;
         // Stage 2: the known part is y + h(1−γ)·K1.
         self.first_vel.copy_from_slice(&self.stage.vel);
@@ -219,7 +221,9 @@ impl Sdirk2 {
             stage_2.spin_rate_known,
             spin_guess,
         );
-        let spin_accel_2 = self.solve_stage::<SPINNING>(model, &stage_2, spin_guess)?;
+        let spin_accel_2 = self
+            .solve_stage::<SPINNING>(model, &stage_2, spin_guess)
+            .inspect_err(|_| self.restore_guess(guess))?;
         // Stiffly accurate: the new state is the second stage.
         state.pos.copy_from_slice(&self.stage.pos);
         state.vel.copy_from_slice(&self.stage.vel);
@@ -228,6 +232,13 @@ impl Sdirk2 {
         state.spin_rate = spin_rate_2;
         self.rates.spin_accel = spin_accel_2;
         Ok(())
+    }
+
+    /// After a failed step: the guesses of the step's start again (a failed
+    /// iteration may have left them far off, or non-finite), for the retry.
+    fn restore_guess(&mut self, spin_accel: Real) {
+        self.acc.copy_from_slice(&self.start_acc);
+        self.rates.spin_accel = spin_accel;
     }
 
     /// Forms the stage `X, V, Ω` from the known part and the unknowns `A`, `Ω̇`.
