@@ -75,6 +75,26 @@ struct Figure {
     series: Vec<Series>,
 }
 
+/// A setting of `tradeoff.parquet` that can be drawn (completed, error > 0).
+struct Setting {
+    label: String,
+    wall: f64,
+    error: f64,
+    pareto: bool,
+}
+
+/// The speed-against-accuracy figure of a `tradeoff.parquet`.
+struct TradeoffFigure {
+    title: String,
+    settings: Vec<Setting>,
+}
+
+/// What one file draws.
+enum Chart {
+    Lines(Figure),
+    Tradeoff(TradeoffFigure),
+}
+
 /// A run found in the summary, with its time series' columns.
 struct Run {
     label: String,
@@ -136,6 +156,75 @@ fn column(batch: &RecordBatch, name: &str) -> Option<Vec<(f64, f64)>> {
         thinned.push(last);
     }
     (!thinned.is_empty()).then_some(thinned)
+}
+
+/// The settings of `path` (a `tradeoff.parquet`): each completed one with a
+/// positive `Δυ` RMS error; the reference (error 0) goes into the title.
+fn load_tradeoff(path: &Path) -> Result<TradeoffFigure, PlotError> {
+    let (_, batches) = read_batches(path)?;
+    let batch = concat(batches).ok_or_else(|| PlotError::NoRuns(path.to_path_buf()))?;
+    let strings = |name: &str| batch.column_by_name(name).cloned();
+    let floats = |name: &str| {
+        batch
+            .column_by_name(name)
+            .and_then(|c| c.as_any().downcast_ref::<Float64Array>().cloned())
+    };
+    let (Some(point), Some(status), Some(method), Some(wall), Some(error), Some(step)) = (
+        strings("point"),
+        strings("status"),
+        strings("method"),
+        floats("wall_s"),
+        floats("dv_rms_err_deg"),
+        floats("step"),
+    ) else {
+        return Err(PlotError::NoRuns(path.to_path_buf()));
+    };
+    let flag = |name: &str, row: usize| {
+        text(&strings(name).expect("checked before the loop"), row) == "true"
+    };
+    if strings("reference").is_none() || strings("pareto").is_none() {
+        return Err(PlotError::NoRuns(path.to_path_buf()));
+    }
+    let mut reference = String::new();
+    let mut settings = Vec::new();
+    for row in 0..batch.num_rows() {
+        if flag("reference", row) {
+            reference = format!(
+                "reference {} at h = {:.3e} s, {:.1} s",
+                text(&method, row),
+                step.value(row),
+                wall.value(row)
+            );
+        }
+        // a log axis takes positive errors only (NaN compares false)
+        let drawable = error.is_valid(row) && error.value(row) > 0.0;
+        if text(&status, row) != "completed" || !drawable {
+            continue;
+        }
+        // `integrator.step=0.01 thread.nodes=40` → `step=0.01 nodes=40`
+        let label = text(&point, row)
+            .split(' ')
+            .map(|kv| match kv.split_once('=') {
+                Some((key, value)) => format!(
+                    "{}={}",
+                    key.rsplit('.').next().unwrap_or(key),
+                    value.trim_matches('"')
+                ),
+                None => kv.to_string(),
+            })
+            .collect::<Vec<_>>()
+            .join(" ");
+        settings.push(Setting {
+            label: format!("{} {label}", text(&method, row)),
+            wall: wall.value(row),
+            error: error.value(row),
+            pareto: flag("pareto", row),
+        });
+    }
+    Ok(TradeoffFigure {
+        title: format!("Δυ error against CPU time ({reference}); ● Pareto front"),
+        settings,
+    })
 }
 
 /// Reads the runs of `dir` that match `select` (`KEY=VALUE` on summary columns).
@@ -422,7 +511,81 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &Figure) -> Resu
     root.present().map_err(e)
 }
 
-fn render(fig: &Figure, path: &Path, format: Format) -> Result<(), PlotError> {
+/// The tradeoff figure: one point per setting on log-log axes, the Pareto
+/// front filled and joined.
+fn draw_tradeoff<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    fig: &TradeoffFigure,
+) -> Result<(), String> {
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    // a factor of 2 around the points; 8 to the right, for the labels
+    let bounds = |values: Vec<f64>, right: f64| {
+        let lo = values.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        (lo / 2.0, hi * right)
+    };
+    let (x0, x1) = bounds(fig.settings.iter().map(|s| s.wall).collect(), 8.0);
+    let (y0, y1) = bounds(fig.settings.iter().map(|s| s.error).collect(), 2.0);
+    let mut chart = ChartBuilder::on(root)
+        .caption(&fig.title, ("sans-serif", 20))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(90)
+        .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_label_formatter(&|v| format!("{v:.0e}"))
+        .y_label_formatter(&|v| format!("{v:.0e}"))
+        .x_desc("wall time of the run on one core [s] (log)")
+        .y_desc("Δυ RMS error [deg] (log)")
+        .label_style(("sans-serif", 15))
+        .axis_desc_style(("sans-serif", 17))
+        .draw()
+        .map_err(e)?;
+    let colour = Palette99::pick(0).to_rgba();
+    let mut front: Vec<(f64, f64)> = fig
+        .settings
+        .iter()
+        .filter(|s| s.pareto)
+        .map(|s| (s.wall, s.error))
+        .collect();
+    front.sort_by(|a, b| a.0.total_cmp(&b.0));
+    chart
+        .draw_series(LineSeries::new(front, colour.stroke_width(1)))
+        .map_err(e)?;
+    for s in &fig.settings {
+        let style = if s.pareto {
+            colour.filled()
+        } else {
+            colour.stroke_width(1)
+        };
+        chart
+            .draw_series(std::iter::once(Circle::new((s.wall, s.error), 4, style)))
+            .map_err(e)?;
+        chart
+            .draw_series(std::iter::once(Text::new(
+                s.label.clone(),
+                (s.wall, s.error),
+                ("sans-serif", 12),
+            )))
+            .map_err(e)?;
+    }
+    root.present().map_err(e)
+}
+
+fn draw_chart<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    chart: &Chart,
+) -> Result<(), String> {
+    match chart {
+        Chart::Lines(fig) => draw(root, fig),
+        Chart::Tradeoff(fig) => draw_tradeoff(root, fig),
+    }
+}
+
+fn render(fig: &Chart, path: &Path, format: Format) -> Result<(), PlotError> {
     let fail = |message: String| PlotError::Draw {
         path: path.to_path_buf(),
         message,
@@ -435,7 +598,7 @@ fn render(fig: &Figure, path: &Path, format: Format) -> Result<(), PlotError> {
     match format {
         Format::Svg => {
             let mut svg = String::new();
-            draw(
+            draw_chart(
                 &SVGBackend::with_string(&mut svg, SIZE).into_drawing_area(),
                 fig,
             )
@@ -444,7 +607,7 @@ fn render(fig: &Figure, path: &Path, format: Format) -> Result<(), PlotError> {
         }
         Format::Png => {
             let mut rgb = vec![0u8; (SIZE.0 * SIZE.1 * 3) as usize];
-            draw(
+            draw_chart(
                 &BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area(),
                 fig,
             )
@@ -471,11 +634,22 @@ pub fn plot(
             message: "the embedded font does not load".into(),
         }
     })?;
+    let tradeoff = dir.join("tradeoff.parquet");
+    if tradeoff.exists() {
+        // an `unspool tradeoff` directory: its one figure
+        let fig = load_tradeoff(&tradeoff)?;
+        if fig.settings.is_empty() {
+            return Err(PlotError::NoRuns(dir.to_path_buf()));
+        }
+        let path = out_dir.join(format!("tradeoff.{}", format.extension()));
+        render(&Chart::Tradeoff(fig), &path, format)?;
+        return Ok(vec![path]);
+    }
     let (scenario, runs) = load_runs(dir, select)?;
     let mut written = Vec::new();
     for fig in figures(&scenario, &runs) {
         let path = out_dir.join(format!("{}.{}", fig.file, format.extension()));
-        render(&fig, &path, format)?;
+        render(&Chart::Lines(fig), &path, format)?;
         written.push(path);
     }
     Ok(written)

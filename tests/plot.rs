@@ -147,3 +147,51 @@ fn a_directory_without_runs_is_refused() {
     assert!(String::from_utf8_lossy(&result.stderr).contains("no runs to plot"));
     assert!(!dir.path().join("figures").exists());
 }
+
+#[test]
+fn a_tradeoff_directory_gets_its_error_against_time_figure() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("s.toml");
+    std::fs::write(&scenario, common::SMALL).unwrap();
+    let out = dir.path().join("t");
+    let (s, o) = (scenario.display().to_string(), out.display().to_string());
+    let result = unspool(
+        &[
+            "tradeoff",
+            &s,
+            "--set",
+            "integrator.method=sdirk2",
+            "--vary",
+            "integrator.step=1e-3,2e-3,4e-3",
+            "--reference",
+            "integrator.method=rk4",
+            "--reference",
+            "integrator.step=auto",
+            "--out",
+            &o,
+        ],
+        &[],
+    );
+    assert!(
+        result.status.success(),
+        "{}",
+        String::from_utf8_lossy(&result.stderr)
+    );
+    let files = plot(&out, "svg", &[]);
+    assert_eq!(
+        files,
+        vec![
+            out.join("figures")
+                .join("tradeoff.svg")
+                .display()
+                .to_string()
+        ]
+    );
+    let svg = std::fs::read_to_string(out.join("figures").join("tradeoff.svg")).unwrap();
+    // one point per setting (the reference, at zero error, is in the title)
+    assert_eq!(svg.matches("<circle").count(), 3, "{svg}");
+    assert!(svg.contains("step=0.002") && svg.contains("reference rk4"));
+    let png = plot(&out, "png", &[]);
+    let image = image::open(&png[0]).unwrap();
+    assert_eq!((image.width(), image.height()), (1100, 650));
+}
