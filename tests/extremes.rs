@@ -32,19 +32,24 @@ spin_rate = 6.0
 hub_offset = 0.05
 "#;
 
-/// The same blade unwinding in a fixed frame, without forces.
-const FIXED: &str = r#"
-[thread]
-length = 5.0
-linear_density = 0.000735
-tip_mass = 0.0005
-nodes = 20
-stiffness = 1e7
-damping = 1e-3
-[bobbin]
-radius = 0.01
-rate = 3.5
-"#;
+/// The frame of a corner: [`SPINNING`], or the same blade without the
+/// spacecraft, unwinding in a fixed frame without forces.
+#[derive(Clone, Copy)]
+enum Frame {
+    Spinning,
+    Fixed,
+}
+
+impl Frame {
+    fn scenario(self) -> String {
+        match self {
+            Frame::Spinning => SPINNING.to_string(),
+            Frame::Fixed => SPINNING[..SPINNING.find("[spacecraft]").unwrap()].to_string(),
+        }
+    }
+}
+
+use Frame::{Fixed, Spinning};
 
 const STEPS: u64 = 20_000;
 
@@ -56,7 +61,7 @@ enum Expect {
 
 struct Corner {
     label: &'static str,
-    base: &'static str,
+    base: Frame,
     set: &'static [&'static str],
     rk4: Expect,
     sdirk2: Expect,
@@ -64,7 +69,7 @@ struct Corner {
 
 use Expect::{Completes, Refused};
 
-const fn both(label: &'static str, base: &'static str, set: &'static [&'static str]) -> Corner {
+const fn both(label: &'static str, base: Frame, set: &'static [&'static str]) -> Corner {
     Corner {
         label,
         base,
@@ -76,22 +81,22 @@ const fn both(label: &'static str, base: &'static str, set: &'static [&'static s
 
 fn corners() -> Vec<Corner> {
     vec![
-        both("soft c = 1e2", SPINNING, &["thread.stiffness=1e2"]),
-        both("stiff c = 1e10", SPINNING, &["thread.stiffness=1e10"]),
+        both("soft c = 1e2", Spinning, &["thread.stiffness=1e2"]),
+        both("stiff c = 1e10", Spinning, &["thread.stiffness=1e10"]),
         both(
             "stiff c = 1e10, fixed frame",
-            FIXED,
+            Fixed,
             &["thread.stiffness=1e10"],
         ),
-        both("undamped d = 0", SPINNING, &["thread.damping=0.0"]),
-        both("heavily damped d = 10", SPINNING, &["thread.damping=10.0"]),
-        both("n = 2", SPINNING, &["thread.nodes=2"]),
-        both("n = 1000", SPINNING, &["thread.nodes=1000"]),
-        both("n = 1000, fixed frame", FIXED, &["thread.nodes=1000"]),
+        both("undamped d = 0", Spinning, &["thread.damping=0.0"]),
+        both("heavily damped d = 10", Spinning, &["thread.damping=10.0"]),
+        both("n = 2", Spinning, &["thread.nodes=2"]),
+        both("n = 1000", Spinning, &["thread.nodes=1000"]),
+        both("n = 1000, fixed frame", Fixed, &["thread.nodes=1000"]),
         // Δφ = L/(r(n − 1)) = 1/(0.1·999) ≈ 0.01 rad: 600 nodes per turn
         both(
             "dphi = 0.01 rad",
-            FIXED,
+            Fixed,
             &[
                 "thread.length=1.0",
                 "bobbin.radius=0.1",
@@ -101,36 +106,36 @@ fn corners() -> Vec<Corner> {
         // Δφ = 10/(1e-3·10) = 1000 rad: 160 turns between nodes
         both(
             "dphi = 1000 rad",
-            SPINNING,
+            Spinning,
             &[
                 "thread.length=10.0",
                 "bobbin.radius=1e-3",
                 "thread.nodes=11",
             ],
         ),
-        both("r = 1e-4 m", SPINNING, &["bobbin.radius=1e-4"]),
-        both("r = 1 m", SPINNING, &["bobbin.radius=1.0"]),
-        both("rate = 1e-3 rad/s", SPINNING, &["bobbin.rate=1e-3"]),
-        both("rate = 1e3 rad/s", SPINNING, &["bobbin.rate=1e3"]),
-        both("rate = 1e3 rad/s, fixed frame", FIXED, &["bobbin.rate=1e3"]),
-        both("L = 1 mm", SPINNING, &["thread.length=1e-3"]),
-        both("L = 1 km", SPINNING, &["thread.length=1e3"]),
-        both("no tip mass", SPINNING, &["thread.tip_mass=0.0"]),
+        both("r = 1e-4 m", Spinning, &["bobbin.radius=1e-4"]),
+        both("r = 1 m", Spinning, &["bobbin.radius=1.0"]),
+        both("rate = 1e-3 rad/s", Spinning, &["bobbin.rate=1e-3"]),
+        both("rate = 1e3 rad/s", Spinning, &["bobbin.rate=1e3"]),
+        both("rate = 1e3 rad/s, fixed frame", Fixed, &["bobbin.rate=1e3"]),
+        both("L = 1 mm", Spinning, &["thread.length=1e-3"]),
+        both("L = 1 km", Spinning, &["thread.length=1e3"]),
+        both("no tip mass", Spinning, &["thread.tip_mass=0.0"]),
         // 1000 × ρ_L·L
-        both("tip 1000 x thread", SPINNING, &["thread.tip_mass=3.675"]),
-        both("no spin", SPINNING, &["spacecraft.spin_rate=0.0"]),
-        both("spin 600 rad/s", SPINNING, &["spacecraft.spin_rate=600.0"]),
+        both("tip 1000 x thread", Spinning, &["thread.tip_mass=3.675"]),
+        both("no spin", Spinning, &["spacecraft.spin_rate=0.0"]),
+        both("spin 600 rad/s", Spinning, &["spacecraft.spin_rate=600.0"]),
         // r·φ̇ = 10 m/s: Coriolis 2Ω·v = 1200 m/s² against Ω²·L0 = 180 m/s² at the hub
         both(
             "Coriolis-dominated",
-            SPINNING,
+            Spinning,
             &["spacecraft.spin_rate=60.0", "bobbin.rate=1e3"],
         ),
         // the chord link starts at 2r·sin(Δφ/2) = 1e-2 m against its rest length
         // l0 = 0.26 m: sdirk2's stage equations have no solution near its guess
         Corner {
             label: "chord boundary",
-            base: FIXED,
+            base: Fixed,
             set: &["thread.boundary=\"chord\""],
             rk4: Completes,
             sdirk2: Refused("thread.boundary"),
@@ -139,7 +144,7 @@ fn corners() -> Vec<Corner> {
         // 2.9e4 s of the deployment: 9e13 node-steps, refused; sdirk2 is not bounded by c.
         Corner {
             label: "stiff, long and fine",
-            base: SPINNING,
+            base: Spinning,
             set: &[
                 "thread.stiffness=1e10",
                 "thread.length=1e3",
@@ -183,8 +188,8 @@ impl Observer for Invariants {
 fn check(corner: &Corner, method: &str, expect: &Expect) -> Result<String, String> {
     let mut set: Vec<String> = corner.set.iter().map(|s| s.to_string()).collect();
     set.push(format!("integrator.method=\"{method}\""));
-    let parsed =
-        ScenarioFile::parse(Path::new("corner.toml"), corner.base, &set).and_then(|f| f.expand());
+    let parsed = ScenarioFile::parse(Path::new("corner.toml"), &corner.base.scenario(), &set)
+        .and_then(|f| f.expand());
     let scenario = match (parsed, expect) {
         (Err(e), Refused(key)) => {
             let message = e.to_string();

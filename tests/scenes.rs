@@ -384,24 +384,11 @@ fn tension_only_links_never_push() {
 
 #[test]
 fn a_released_thread_keeps_its_linear_momentum() {
-    let text = r#"
-[thread]
-length = 0.5
-linear_density = 0.000735
-tip_mass = 0.0005
-nodes = 6
-stiffness = 1e3
-damping = 1e-3
-[bobbin]
-radius = 0.01
-rate = 3.5
-[run]
-release = true
-end_time = 17.0
-[output]
-sample_interval = 0.01
-"#;
-    let s = scenario(text);
+    let text = format!(
+        "{}\n[run]\nrelease = true\nend_time = 17.0\n[output]\nsample_interval = 0.01\n",
+        common::small_fixed()
+    );
+    let s = scenario(&text);
     let m = s.model.clone();
     let full = m.full_deployment_time().unwrap();
     let mut momenta: Vec<(Real, Vec3)> = Vec::new();
@@ -441,26 +428,15 @@ sample_interval = 0.01
 
 #[test]
 fn with_every_rotating_frame_term_off_the_thread_moves_as_in_a_fixed_frame() {
-    let fixed = r#"
-[thread]
-length = 0.5
-linear_density = 0.000735
-tip_mass = 0.0005
-nodes = 6
-stiffness = 1e3
-damping = 1e-3
-[bobbin]
-radius = 0.01
-rate = 3.5
-[[forces]]
-kind = "uniform"
-force = [0.0, 1e-4, 0.0]
-"#;
+    let fixed = format!(
+        "{}\n[[forces]]\nkind = \"uniform\"\nforce = [0.0, 1e-4, 0.0]\n",
+        common::small_fixed()
+    );
     let spinning = format!(
         "{fixed}[spacecraft]\ninertia = 0.004\nspin_rate = 6.0\nhub_offset = 0.05\n\
          centrifugal = false\ncoriolis = false\neuler = false\n"
     );
-    let (a, b) = (rows(&scenario(fixed)), rows(&scenario(&spinning)));
+    let (a, b) = (rows(&scenario(&fixed)), rows(&scenario(&spinning)));
     assert_eq!(a.len(), b.len());
     for (ra, rb) in a.iter().zip(&b) {
         assert_eq!(ra.tip, rb.tip, "t = {}", ra.t);

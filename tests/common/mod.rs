@@ -53,3 +53,12 @@ hub_offset = 0.05
 [metrics]
 amplitude_window = 2.0
 "#;
+
+/// [`SMALL`] without its spacecraft: the same thread in a fixed frame.
+pub fn small_fixed() -> String {
+    let (before, rest) = SMALL
+        .split_once("[spacecraft]")
+        .expect("SMALL has a spacecraft");
+    let after = &rest[rest.find("\n[").expect("a table follows [spacecraft]")..];
+    format!("{before}{after}")
+}
