@@ -10,8 +10,10 @@
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
+use unspool::batch::Run;
+use unspool::integrate::{DescentEvents, MethodKind};
 use unspool::math::Real;
-use unspool::runner::{Observer, ObserverError, RunPlan, Sample, Simulation, Termination};
+use unspool::run::{Observer, ObserverError, RunPlan, Sample, StepPlan, Termination};
 use unspool::scenario::ScenarioFile;
 
 /// The paper's blade, spinning (Table IV.1 with c = 1e7 N/m).
@@ -169,7 +171,7 @@ struct Invariants {
 }
 
 impl Observer for Invariants {
-    fn on_sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
+    fn sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
         self.samples += 1;
         self.finite &= s.state.first_non_finite().is_none();
         if self.spinning {
@@ -203,23 +205,27 @@ fn check(corner: &Corner, method: &str, expect: &Expect) -> Result<String, Strin
         (Ok(_), Refused(key)) => return Err(format!("accepted, expected a refusal on {key}")),
         (Ok(mut s), Completes) => s.remove(0),
     };
-    let model = &scenario.model;
+    let step = scenario.plan.step();
     let full = scenario.plan.end_time;
-    let end = full.min(STEPS as Real * scenario.step);
-    let plan = RunPlan {
+    let end = full.min(STEPS as Real * step);
+    let mut scenario = scenario;
+    scenario.plan = RunPlan {
+        steps: StepPlan::Fixed {
+            step,
+            sample_every: (STEPS / 200).max(1),
+        },
         end_time: end,
         ends_fully_deployed: end == full,
-        sample_every: (STEPS / 200).max(1),
-        ..scenario.plan
     };
+    let model = &scenario.model;
     let r = model.bobbin.radius;
-    let overshoot = (model.bobbin.law.max_rate() * scenario.step).min(std::f64::consts::PI);
+    let overshoot = (model.bobbin.law.max_rate() * step).min(std::f64::consts::PI);
     let mut invariants = Invariants {
         radius: r,
         // end-of-step groups: a node leaves up to one step past Q on the circle
         // (its distance from the line r(1 − cos δ), δ = φ̇h); exact descents: 0.
         // Plus the rounding of positions of size L over the run.
-        line_tolerance: if scenario.stepping.exact_descents {
+        line_tolerance: if scenario.stepping.descent_events == DescentEvents::Exact {
             0.0
         } else {
             r * (1.0 - overshoot.cos())
@@ -230,11 +236,9 @@ fn check(corner: &Corner, method: &str, expect: &Expect) -> Result<String, Strin
         finite: true,
         samples: 0,
     };
-    let outcome = Simulation::new(model, scenario.stepping, scenario.metrics_node - 1).run(
-        &plan,
-        &mut [&mut invariants],
-        &AtomicBool::new(false),
-    );
+    let outcome = Run::new(&scenario)
+        .execute(&mut [&mut invariants], &AtomicBool::new(false))
+        .outcome;
     if !matches!(
         outcome.termination,
         Termination::FullyDeployed | Termination::EndTime
@@ -252,7 +256,7 @@ fn check(corner: &Corner, method: &str, expect: &Expect) -> Result<String, Strin
     // accuracy-bound step (1e-9 on the paper's case); at the fast corners
     // (bobbin at 1e3 rad/s, r = 1 m) its auto step is coarse for H: 1 % bounds
     // what the README reports for them.
-    let rk4 = scenario.stepping.method == unspool::integrator::Method::Rk4;
+    let rk4 = scenario.stepping.method.kind() == MethodKind::Rk4;
     let drift_bound = if rk4 { 1e-6 } else { 1e-2 };
     if invariants.spinning && invariants.worst_drift > drift_bound {
         return Err(format!("H drift {:e}", invariants.worst_drift));
@@ -276,7 +280,7 @@ fn check(corner: &Corner, method: &str, expect: &Expect) -> Result<String, Strin
     }
     Ok(format!(
         "completed to t = {:.3e} s in {} steps of {:.2e} s, H drift {:.1e}, line {:.1e} m",
-        outcome.t_end, outcome.steps, scenario.step, invariants.worst_drift, invariants.worst_line
+        outcome.t_end, outcome.steps, step, invariants.worst_drift, invariants.worst_line
     ))
 }
 

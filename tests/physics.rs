@@ -3,16 +3,16 @@
 
 use std::sync::atomic::AtomicBool;
 
-use unspool::cases;
-use unspool::dynamics::State;
-use unspool::integrator::{Method, NewtonSettings};
+use unspool::integrate::{BobbinNodes, DescentEvents, Method, NewtonSettings, Stepping};
 use unspool::math::{Real, Vec3};
+use unspool::model::cases;
+use unspool::model::stability::StabilityBounds;
+use unspool::model::state::State;
 use unspool::model::{Bobbin, BobbinLaw, Boundary, Links, Model, Thread, VelocityTurn};
-use unspool::runner::{
-    BobbinNodes, Observer, ObserverError, Outcome, RunPlan, Sample, Simulation, Stepping,
-    Termination,
+use unspool::run::record::RunRecord;
+use unspool::run::{
+    Observer, ObserverError, Outcome, RunPlan, Sample, Simulation, StepPlan, Termination,
 };
-use unspool::stability::StabilityBounds;
 
 const EPS: Real = Real::EPSILON;
 
@@ -33,17 +33,19 @@ fn run_full_with(
     observer: &mut dyn Observer,
 ) -> Outcome {
     let plan = RunPlan {
-        step: h,
+        steps: StepPlan::Fixed {
+            step: h,
+            sample_every,
+        },
         end_time: model.full_deployment_time().unwrap(),
         ends_fully_deployed: true,
-        sample_every,
     };
     Simulation::new(model, stepping, 0).run(&plan, &mut [observer], &AtomicBool::new(false))
 }
 
 struct FnObserver<F: FnMut(&Sample<'_>)>(F);
 impl<F: FnMut(&Sample<'_>)> Observer for FnObserver<F> {
-    fn on_sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
+    fn sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
         (self.0)(s);
         Ok(())
     }
@@ -138,10 +140,12 @@ fn several_nodes_leaving_in_one_step_still_join_the_line() {
         "the case must release several nodes per step"
     );
     let plan = RunPlan {
-        step: h,
+        steps: StepPlan::Fixed {
+            step: h,
+            sample_every: 1,
+        },
         end_time: model.full_deployment_time().unwrap(),
         ends_fully_deployed: true,
-        sample_every: 1,
     };
     let (mut dz, mut dx, mut max_left) = (0.0 as Real, 0.0 as Real, 0usize);
     let mut last = 1;
@@ -396,7 +400,7 @@ fn mean_tip_angle(model: &Model) -> (Real, Real) {
         }),
     );
     assert_eq!(outcome.termination, Termination::FullyDeployed);
-    let stats = unspool::metrics::angle_stats(&angles, 10.0, 10.0);
+    let stats = unspool::model::metrics::angle_stats(&angles, 10.0, 10.0);
     (stats.mean.unwrap(), stats.amplitude_rel.unwrap())
 }
 
@@ -431,10 +435,12 @@ fn a_step_above_the_bound_diverges_and_is_reported_with_time_and_node() {
     let model = cases::paper_heliogyro(20, 1e5, 1e-3);
     let bound = StabilityBounds::of(&model).rk4_step;
     let plan = RunPlan {
-        step: 1.5 * bound,
+        steps: StepPlan::Fixed {
+            step: 1.5 * bound,
+            sample_every: 100,
+        },
         end_time: 20.0,
         ends_fully_deployed: false,
-        sample_every: 100,
     };
     let mut finite = true;
     let outcome = Simulation::new(&model, Stepping::REFERENCE, 0).run(
@@ -486,10 +492,12 @@ fn auto_step_runs_stay_finite_at_the_corners() {
         let h = StabilityBounds::of(&model).auto_step(0.01);
         let end = model.full_deployment_time().unwrap().min(2.0);
         let plan = RunPlan {
-            step: h,
+            steps: StepPlan::Fixed {
+                step: h,
+                sample_every: 1000,
+            },
             end_time: end,
             ends_fully_deployed: false,
-            sample_every: 1000,
         };
         let mut largest = 0.0 as Real;
         let outcome = Simulation::new(&model, Stepping::REFERENCE, 0).run(
@@ -513,17 +521,17 @@ fn auto_step_runs_stay_finite_at_the_corners() {
 
 const RK4_EXACT: Stepping = Stepping {
     method: Method::Rk4,
-    exact_descents: true,
+    descent_events: DescentEvents::Exact,
     bobbin_nodes: BobbinNodes::Integrated,
 };
 
-fn sdirk2(exact_descents: bool) -> Stepping {
+fn sdirk2(descent_events: DescentEvents) -> Stepping {
     Stepping {
         method: Method::Sdirk2(NewtonSettings {
             tolerance: 1e-14,
             max_iterations: 50,
         }),
-        exact_descents,
+        descent_events,
         bobbin_nodes: BobbinNodes::Law,
     }
 }
@@ -558,7 +566,8 @@ fn exact_descents_leave_each_node_on_the_line() {
     // times the stages.
     let h = 0.01;
     assert!(h > 100.0 * StabilityBounds::of(&model).rk4_step);
-    let (outcome, [dx, dy, dz]) = free_unwind_deviation_with(&model, sdirk2(true), h);
+    let (outcome, [dx, dy, dz]) =
+        free_unwind_deviation_with(&model, sdirk2(DescentEvents::Exact), h);
     assert_eq!(outcome.termination, Termination::FullyDeployed);
     let stages = 2.0 * outcome.integrator_steps as Real;
     let bound = stages * 1e-14 * model.thread.length;
@@ -578,10 +587,11 @@ fn sdirk2_on_the_bobbin_law_avoids_the_kick_of_its_phase_lag() {
     let model = cases::free_unwind(0.2, 30, Boundary::Tangent);
     let integrated = Stepping {
         bobbin_nodes: BobbinNodes::Integrated,
-        ..sdirk2(true)
+        ..sdirk2(DescentEvents::Exact)
     };
     let (_, [_, _, dz_integrated]) = free_unwind_deviation_with(&model, integrated, 0.01);
-    let (_, [_, _, dz_law]) = free_unwind_deviation_with(&model, sdirk2(true), 0.01);
+    let (_, [_, _, dz_law]) =
+        free_unwind_deviation_with(&model, sdirk2(DescentEvents::Exact), 0.01);
     assert!(
         dz_integrated > 0.1 * model.bobbin.radius,
         "{dz_integrated:e}"
@@ -595,7 +605,7 @@ fn sdirk2_error_falls_fourfold_per_halving_on_a_smooth_stretch() {
     // (ω_max·h from 0.5 to 0.13; at ω_max·h ≈ 2 the stiff components reduce
     // the observed order to about 1), errors far above the Newton tolerance
     // (1e-14·L per stage).
-    let (orders, errors) = observed_orders(sdirk2(false), 10..=12);
+    let (orders, errors) = observed_orders(sdirk2(DescentEvents::EndOfStep), 10..=12);
     eprintln!("sdirk2 errors {errors:?}, observed orders {orders:?}");
     for order in orders {
         assert!(
@@ -609,16 +619,16 @@ fn sdirk2_error_falls_fourfold_per_halving_on_a_smooth_stretch() {
 /// reference on `model`, both with exact descents, and the Newton counts.
 fn dv_against_rk4(model: &Model, stepping: Stepping, h: Real) -> (Real, Outcome) {
     let sampled = |stepping: Stepping, h: Real| {
-        let mut log = unspool::record::SampleLog::default();
+        let mut record = RunRecord::default();
         let every = ((0.01 / h).round() as u64).max(1);
-        let outcome = run_full_with(model, stepping, h, every, &mut log);
+        let outcome = run_full_with(model, stepping, h, every, &mut record);
         assert_eq!(outcome.termination, Termination::FullyDeployed);
-        (log.rows, outcome)
+        (record.dv_deg, outcome)
     };
     let rk4_h = StabilityBounds::of(model).auto_step(0.01);
     let (reference, _) = sampled(RK4_EXACT, rk4_h);
     let (rows, outcome) = sampled(stepping, h);
-    let (rms, _, samples) = unspool::tradeoff::compare_dv(&rows, &reference).unwrap();
+    let (rms, _, samples) = unspool::batch::tradeoff::compare_dv(&rows, &reference).unwrap();
     assert!(samples as Real > 0.9 * model.full_deployment_time().unwrap() / 0.01);
     (rms, outcome)
 }
@@ -633,8 +643,8 @@ fn sdirk2_agrees_with_rk4_on_a_reduced_heliogyro() {
     let rk4_h = StabilityBounds::of(&model).rk4_step;
     let h = 2e-3;
     assert!(h > 30.0 * rk4_h);
-    let (coarse, _) = dv_against_rk4(&model, sdirk2(true), h);
-    let (fine, outcome) = dv_against_rk4(&model, sdirk2(true), h / 2.0);
+    let (coarse, _) = dv_against_rk4(&model, sdirk2(DescentEvents::Exact), h);
+    let (fine, outcome) = dv_against_rk4(&model, sdirk2(DescentEvents::Exact), h / 2.0);
     eprintln!(
         "dv RMS against RK4: {coarse:e}° at {h} s, {fine:e}° at {} s; Newton {:?}",
         h / 2.0,

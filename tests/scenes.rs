@@ -1,14 +1,17 @@
-//! Scenes (issue 7): external forces, bobbin laws, slack links and release,
+//! Scenes: external forces, bobbin laws, slack links and release,
 //! each against a known answer. The scenes are scenario text, parsed and
 //! validated as a user's file would be.
 
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
-use unspool::dynamics::{Rates, State, accelerations, link_tension};
+use unspool::batch::Run;
 use unspool::math::{Real, Vec3};
-use unspool::record::{Row, SampleLog};
-use unspool::runner::{Observer, ObserverError, Outcome, Sample, Simulation};
+use unspool::model::dynamics::accelerations;
+use unspool::model::links::link_tension;
+use unspool::model::state::{Rates, State};
+use unspool::run::record::Row;
+use unspool::run::{Observer, ObserverError, Outcome, Sample, Status};
 use unspool::scenario::{Scenario, ScenarioFile};
 
 mod common;
@@ -25,27 +28,31 @@ fn scenario(text: &str) -> Scenario {
 
 /// Runs `s` with `observer`, the plan as validated.
 fn run(s: &Scenario, observer: &mut dyn Observer) -> Outcome {
-    let outcome = Simulation::new(&s.model, s.stepping, s.metrics_node - 1).run(
-        &s.plan,
-        &mut [observer],
-        &AtomicBool::new(false),
+    let report = Run::new(s).execute(&mut [observer], &AtomicBool::new(false));
+    assert_eq!(
+        report.summary.status,
+        Status::Completed,
+        "{:?}",
+        report.outcome
     );
-    assert_eq!(outcome.termination.status(), "completed", "{outcome:?}");
-    outcome
+    report.outcome
 }
 
 struct FnObserver<F: FnMut(&Sample<'_>)>(F);
 impl<F: FnMut(&Sample<'_>)> Observer for FnObserver<F> {
-    fn on_sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
+    fn sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
         (self.0)(s);
         Ok(())
     }
 }
 
 fn rows(s: &Scenario) -> Vec<Row> {
-    let mut log = SampleLog::default();
-    run(s, &mut log);
-    log.rows
+    let mut rows = Vec::new();
+    run(
+        s,
+        &mut FnObserver(|sample: &Sample<'_>| rows.push(Row::of(sample))),
+    );
+    rows
 }
 
 /// A 2 m thread of 11 nodes paid out at 1 cm/s, hanging along +X under gravity.
@@ -243,13 +250,13 @@ sun = [0.0, 0.0, 2.0]
     let mut bare = m.clone();
     bare.forces.clear();
     let t = 70.0;
-    let state = unspool::cases::free_unwind_state(m, t);
+    let state = unspool::model::cases::free_unwind_state(m, t);
     let descended = m.descended_at(m.bobbin.law.kinematics(t).phi);
     assert!(descended > 5);
     let (mut a, mut b) = (Rates::new(m.nodes()), Rates::new(m.nodes()));
     accelerations::<false>(m, t, descended, &state.pos, &state.vel, 0.0, &mut a);
     accelerations::<false>(&bare, t, descended, &state.pos, &state.vel, 0.0, &mut b);
-    let p = unspool::scene::SOLAR_PRESSURE_1AU;
+    let p = unspool::model::forces::SOLAR_PRESSURE_1AU;
     for i in 0..descended {
         let force = (a.acc[i] - b.acc[i]) * m.mass[i];
         let expected = Vec3::new(0.0, 0.0, -p * (1.0 + 0.9) * 0.3 * m.share[i]);

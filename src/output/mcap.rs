@@ -12,7 +12,7 @@
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use foxglove::Encode;
 use foxglove::messages::{
@@ -23,7 +23,7 @@ use foxglove::messages::{
 use super::proto::{self, Value};
 use super::{AtomicFile, OutputError, PendingRename};
 use crate::math::Vec3;
-use crate::runner::{Observer, ObserverError, Sample};
+use crate::run::{Observer, ObserverError, RunEnd, Sample};
 use crate::scenario::{MODEL_VERSION, Scenario};
 
 /// Points of the drawn bobbin circle.
@@ -37,19 +37,26 @@ struct Channels {
     spacecraft: Option<u16>,
 }
 
-/// The MCAP writer of one run (an [`Observer`]); [`McapRecorder::finish`]
-/// closes it and gives the file its final name.
+/// The MCAP writer of one run (an [`Observer`]): the file is created at the
+/// run's start and closed, with how the run ended, at its finish.
 pub struct McapRecorder {
+    path: PathBuf,
+    run_id: String,
+    resolved: String,
+    radius: f64,
+    hub_offset: Option<f64>,
+    open: Option<OpenFile>,
+    buf: Vec<u8>,
+    xyz: [Vec<f64>; 6],
+    groups: Vec<i32>,
+}
+
+/// The file being written.
+struct OpenFile {
     writer: mcap::Writer<BufWriter<File>>,
     pending: PendingRename,
     channels: Channels,
     sequence: u32,
-    metadata: BTreeMap<String, String>,
-    radius: f64,
-    hub_offset: Option<f64>,
-    buf: Vec<u8>,
-    xyz: [Vec<f64>; 6],
-    groups: Vec<i32>,
 }
 
 fn mcap_error(path: &Path) -> impl Fn(mcap::McapError) -> OutputError + '_ {
@@ -94,12 +101,25 @@ fn identity() -> Quaternion {
 }
 
 impl McapRecorder {
-    /// Creates `path` (under a temporary name) with its schemas and channels.
-    pub fn create(
-        path: &Path,
-        scenario: &Scenario,
-        run_id: &str,
-    ) -> Result<McapRecorder, OutputError> {
+    /// The recorder of `scenario`'s run `run_id` into `path`.
+    pub fn new(path: &Path, scenario: &Scenario, run_id: &str) -> McapRecorder {
+        let n = scenario.model.nodes();
+        McapRecorder {
+            path: path.to_path_buf(),
+            run_id: run_id.to_string(),
+            resolved: scenario.resolved_toml(),
+            radius: scenario.model.bobbin.radius,
+            hub_offset: scenario.model.spacecraft.as_ref().map(|s| s.hub_offset),
+            open: None,
+            buf: Vec::new(),
+            xyz: std::array::from_fn(|_| Vec::with_capacity(n)),
+            groups: Vec::with_capacity(n),
+        }
+    }
+
+    /// Creates the file (under a temporary name) with its schemas and channels.
+    fn create(&self) -> Result<OpenFile, OutputError> {
+        let path = &self.path;
         let (file, pending) = AtomicFile::create(path)?.into_parts();
         let err = mcap_error(path);
         let mut writer = mcap::WriteOptions::new()
@@ -121,7 +141,7 @@ impl McapRecorder {
         };
         let nodes = own(&proto::THREAD_NODES, "/thread/nodes")?;
         let metrics = own(&proto::METRICS, "/metrics")?;
-        let spacecraft = match scenario.model.spacecraft {
+        let spacecraft = match self.hub_offset {
             Some(_) => Some(own(&proto::SPACECRAFT, "/spacecraft")?),
             None => None,
         };
@@ -137,14 +157,7 @@ impl McapRecorder {
             };
         let scene = foxglove(SceneUpdate::get_schema(), "/thread/scene")?;
         let tf = foxglove(FrameTransforms::get_schema(), "/tf")?;
-        let metadata = BTreeMap::from([
-            ("version".to_string(), env!("CARGO_PKG_VERSION").to_string()),
-            ("model_version".to_string(), MODEL_VERSION.to_string()),
-            ("run_id".to_string(), run_id.to_string()),
-            ("scenario".to_string(), scenario.resolved_toml()),
-        ]);
-        let n = scenario.model.nodes();
-        Ok(McapRecorder {
+        Ok(OpenFile {
             writer,
             pending,
             channels: Channels {
@@ -155,26 +168,21 @@ impl McapRecorder {
                 spacecraft,
             },
             sequence: 0,
-            metadata,
-            radius: scenario.model.bobbin.radius,
-            hub_offset: scenario.model.spacecraft.as_ref().map(|s| s.hub_offset),
-            buf: Vec::new(),
-            xyz: std::array::from_fn(|_| Vec::with_capacity(n)),
-            groups: Vec::with_capacity(n),
         })
     }
 
-    fn write(&mut self, channel: u16, t: f64) -> Result<(), mcap::McapError> {
+    /// Writes `buf` as a message of `channel` at simulated time `t` [s].
+    fn write(open: &mut OpenFile, buf: &[u8], channel: u16, t: f64) -> Result<(), mcap::McapError> {
         let time = (t * 1e9).round().max(0.0) as u64;
-        self.sequence += 1;
-        self.writer.write_to_known_channel(
+        open.sequence += 1;
+        open.writer.write_to_known_channel(
             &mcap::records::MessageHeader {
                 channel_id: channel,
-                sequence: self.sequence,
+                sequence: open.sequence,
                 log_time: time,
                 publish_time: time,
             },
-            &self.buf,
+            buf,
         )
     }
 
@@ -236,7 +244,7 @@ impl McapRecorder {
                 vec![],
             ),
         ];
-        if let Some(l0) = self.hub_offset {
+        if let Some(hub_offset) = self.hub_offset {
             // blade 2 is blade 1 turned by π about the spin axis: (x, y, z) in
             // `bobbin` is (x + L0, y, z) in `body`, and turns to (−x − L0, −y, z)
             let mirrored: Vec<Point3> = s
@@ -244,12 +252,12 @@ impl McapRecorder {
                 .pos
                 .iter()
                 .map(|p| Point3 {
-                    x: -p.x - l0,
+                    x: -p.x - hub_offset,
                     y: -p.y,
                     z: p.z,
                 })
                 .collect();
-            let bobbin_2 = circle(Vec3::new(-l0, 0.0, 0.0));
+            let bobbin_2 = circle(Vec3::new(-hub_offset, 0.0, 0.0));
             entities.push(entity(
                 "body",
                 "thread_2",
@@ -272,8 +280,8 @@ impl McapRecorder {
                     orientation: Some(identity()),
                 }),
                 size: Some(Vector3 {
-                    x: l0,
-                    y: l0,
+                    x: hub_offset,
+                    y: hub_offset,
                     z: 2.0 * r,
                 }),
                 bottom_scale: 1.0,
@@ -310,7 +318,7 @@ impl McapRecorder {
             z: 0.0,
         };
         let transforms = match (self.hub_offset, s.diagnostics.spin) {
-            (Some(l0), Some(spin)) => {
+            (Some(hub_offset), Some(spin)) => {
                 let half = 0.5 * spin.spin_angle;
                 vec![
                     transform(
@@ -328,7 +336,7 @@ impl McapRecorder {
                         "body",
                         "bobbin",
                         Vector3 {
-                            x: l0,
+                            x: hub_offset,
                             y: 0.0,
                             z: 0.0,
                         },
@@ -340,28 +348,15 @@ impl McapRecorder {
         };
         FrameTransforms { transforms }
     }
-
-    /// Writes the metadata (with how the run ended) and the summary, then
-    /// syncs and renames the file.
-    pub fn finish(mut self, status: &str, message: &str) -> Result<(), OutputError> {
-        let path = self.pending.path().to_path_buf();
-        let err = mcap_error(&path);
-        self.metadata.insert("status".into(), status.to_string());
-        self.metadata.insert("message".into(), message.to_string());
-        self.writer
-            .write_metadata(&mcap::records::Metadata {
-                name: "unspool".into(),
-                metadata: std::mem::take(&mut self.metadata),
-            })
-            .map_err(&err)?;
-        self.writer.finish().map_err(&err)?;
-        self.pending.commit(self.writer.into_inner())?;
-        Ok(())
-    }
 }
 
 impl Observer for McapRecorder {
-    fn on_sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
+    fn start(&mut self) -> Result<(), ObserverError> {
+        self.open = Some(self.create()?);
+        Ok(())
+    }
+
+    fn sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
         let d = s.diagnostics;
         let n = s.state.pos.len();
         for c in &mut self.xyz {
@@ -380,6 +375,11 @@ impl Observer for McapRecorder {
             i if i == boundary => 1,
             _ => 0,
         }));
+        let scene = self.scene(s);
+        let transforms = self.transforms(s);
+        let Some(open) = self.open.as_mut() else {
+            return Err("the MCAP file was not started".into());
+        };
 
         self.buf.clear();
         let [x, y, z, vx, vy, vz] = &self.xyz;
@@ -399,7 +399,7 @@ impl Observer for McapRecorder {
             ],
             &mut self.buf,
         );
-        self.write(self.channels.nodes, s.t)?;
+        Self::write(open, &self.buf, open.channels.nodes, s.t)?;
 
         self.buf.clear();
         proto::encode(
@@ -415,9 +415,9 @@ impl Observer for McapRecorder {
             ],
             &mut self.buf,
         );
-        self.write(self.channels.metrics, s.t)?;
+        Self::write(open, &self.buf, open.channels.metrics, s.t)?;
 
-        if let (Some(channel), Some(spin)) = (self.channels.spacecraft, d.spin) {
+        if let (Some(channel), Some(spin)) = (open.channels.spacecraft, d.spin) {
             let am = spin.angular_momentum;
             self.buf.clear();
             proto::encode(
@@ -433,15 +433,41 @@ impl Observer for McapRecorder {
                 ],
                 &mut self.buf,
             );
-            self.write(channel, s.t)?;
+            Self::write(open, &self.buf, channel, s.t)?;
         }
 
         self.buf.clear();
-        self.scene(s).encode(&mut self.buf)?;
-        self.write(self.channels.scene, s.t)?;
+        scene.encode(&mut self.buf)?;
+        Self::write(open, &self.buf, open.channels.scene, s.t)?;
         self.buf.clear();
-        self.transforms(s).encode(&mut self.buf)?;
-        self.write(self.channels.tf, s.t)?;
+        transforms.encode(&mut self.buf)?;
+        Self::write(open, &self.buf, open.channels.tf, s.t)?;
+        Ok(())
+    }
+
+    /// Writes the metadata (the versions, the resolved scenario and how the
+    /// run ended) and the summary, then syncs and renames the file.
+    fn finish(&mut self, end: &RunEnd) -> Result<(), ObserverError> {
+        let Some(mut open) = self.open.take() else {
+            return Ok(());
+        };
+        let err = mcap_error(&self.path);
+        let metadata = BTreeMap::from([
+            ("version".to_string(), env!("CARGO_PKG_VERSION").to_string()),
+            ("model_version".to_string(), MODEL_VERSION.to_string()),
+            ("run_id".to_string(), self.run_id.clone()),
+            ("scenario".to_string(), self.resolved.clone()),
+            ("status".to_string(), end.status.name().to_string()),
+            ("message".to_string(), end.message.clone()),
+        ]);
+        open.writer
+            .write_metadata(&mcap::records::Metadata {
+                name: "unspool".into(),
+                metadata,
+            })
+            .map_err(&err)?;
+        open.writer.finish().map_err(&err)?;
+        open.pending.commit(open.writer.into_inner())?;
         Ok(())
     }
 }

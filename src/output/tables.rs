@@ -16,10 +16,10 @@ use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
 
 use super::{AtomicFile, OutputError};
-use crate::model::{Boundary, VelocityTurn};
-use crate::record::{Row, Summary};
+use crate::batch::tradeoff::Rung;
+use crate::run::record::{Row, Summary};
+use crate::run::{Observer, ObserverError, RunEnd, Sample};
 use crate::scenario::{MODEL_VERSION, Scenario};
-use crate::tradeoff::Rung;
 
 /// A column's Parquet/Arrow type.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -135,7 +135,7 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
             kind: Kind::Utf8,
             unit: "-",
             doc: "completed | diverged | interrupted | error",
-            get: |r: &R| Cell::Str(r.summary.status.clone()),
+            get: |r: &R| Cell::Str(r.summary.status.name().into()),
         },
         Column {
             name: "message",
@@ -175,30 +175,14 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
             kind: Kind::Utf8,
             unit: "-",
             doc: "thread.boundary",
-            get: |r: &R| {
-                Cell::Str(
-                    match r.scenario.model.thread.boundary {
-                        Boundary::Tangent => "tangent",
-                        Boundary::Chord => "chord",
-                    }
-                    .into(),
-                )
-            },
+            get: |r: &R| Cell::Str(r.scenario.model.thread.boundary.name().into()),
         },
         Column {
             name: "velocity_turn",
             kind: Kind::Utf8,
             unit: "-",
             doc: "thread.velocity_turn",
-            get: |r: &R| {
-                Cell::Str(
-                    match r.scenario.model.thread.velocity_turn {
-                        VelocityTurn::Follow => "follow",
-                        VelocityTurn::None => "none",
-                    }
-                    .into(),
-                )
-            },
+            get: |r: &R| Cell::Str(r.scenario.model.thread.velocity_turn.name().into()),
         },
         float("epsilon", "m", "thread.epsilon", |r: &R| {
             f(r.scenario.model.thread.epsilon)
@@ -211,7 +195,7 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
             kind: Kind::Utf8,
             unit: "-",
             doc: "bobbin.law: constant | ramp | profile | expression",
-            get: |r: &R| Cell::Str(r.scenario.model.bobbin.law.name().into()),
+            get: |r: &R| Cell::Str(r.scenario.model.bobbin.law.kind().name().into()),
         },
         float(
             "rate",
@@ -231,15 +215,7 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
             kind: Kind::Utf8,
             unit: "-",
             doc: "thread.links: linear | tension_only",
-            get: |r: &R| {
-                Cell::Str(
-                    match r.scenario.model.thread.links {
-                        crate::model::Links::Linear => "linear",
-                        crate::model::Links::TensionOnly => "tension_only",
-                    }
-                    .into(),
-                )
-            },
+            get: |r: &R| Cell::Str(r.scenario.model.thread.links.name().into()),
         },
         Column {
             name: "release",
@@ -278,7 +254,7 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
             kind: Kind::Utf8,
             unit: "-",
             doc: "integrator.method",
-            get: |r: &R| Cell::Str(r.scenario.stepping.method.name().into()),
+            get: |r: &R| Cell::Str(r.scenario.stepping.method.kind().name().into()),
         },
         Column {
             name: "bobbin_nodes",
@@ -292,10 +268,10 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
             kind: Kind::Utf8,
             unit: "-",
             doc: "integrator.descent_events",
-            get: |r: &R| Cell::Str(r.scenario.stepping.descent_events_name().into()),
+            get: |r: &R| Cell::Str(r.scenario.stepping.descent_events.name().into()),
         },
         float("step", "s", "integrator.step as used", |r: &R| {
-            f(r.scenario.step)
+            f(r.scenario.plan.step())
         }),
         Column {
             name: "step_auto",
@@ -343,16 +319,16 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
             kind: Kind::Int64,
             unit: "-",
             doc: "metrics.node (1 = the tip)",
-            get: |r: &R| int(r.scenario.metrics_node as u64),
+            get: |r: &R| int(r.scenario.metrics.node as u64),
         },
         float(
             "amplitude_window",
             "s",
             "metrics.amplitude_window",
-            |r: &R| f(r.scenario.amplitude_window),
+            |r: &R| f(r.scenario.metrics.amplitude_window),
         ),
         float("transient", "s", "metrics.transient", |r: &R| {
-            f(r.scenario.transient)
+            f(r.scenario.metrics.transient)
         }),
         float(
             "l0",
@@ -705,17 +681,17 @@ pub fn tradeoff_columns() -> Vec<Column<Rung>> {
             kind: Kind::Utf8,
             unit: "-",
             doc: "integrator.method",
-            get: |r: &Rung| Cell::Str(r.scenario.stepping.method.name().into()),
+            get: |r: &Rung| Cell::Str(r.scenario.stepping.method.kind().name().into()),
         },
         Column {
             name: "descent_events",
             kind: Kind::Utf8,
             unit: "-",
             doc: "integrator.descent_events",
-            get: |r: &Rung| Cell::Str(r.scenario.stepping.descent_events_name().into()),
+            get: |r: &Rung| Cell::Str(r.scenario.stepping.descent_events.name().into()),
         },
         float("step", "s", "integrator.step as used", |r: &Rung| {
-            f(r.scenario.step)
+            f(r.scenario.plan.step())
         }),
         float("stiffness", "N/m", "thread.stiffness", |r: &Rung| {
             f(r.scenario.model.thread.stiffness)
@@ -732,7 +708,7 @@ pub fn tradeoff_columns() -> Vec<Column<Rung>> {
             kind: Kind::Utf8,
             unit: "-",
             doc: "completed | diverged | interrupted | error",
-            get: |r: &Rung| Cell::Str(r.summary.status.clone()),
+            get: |r: &Rung| Cell::Str(r.summary.status.name().into()),
         },
         Column {
             name: "message",
@@ -896,24 +872,77 @@ pub fn read_batches(path: &Path) -> Result<(Arc<Schema>, Vec<RecordBatch>), Outp
     Ok((schema, batches))
 }
 
-/// Writes a run's samples to `path` with its resolved scenario and its
-/// status (`completed`, or why the samples stop early) in the metadata.
-pub fn write_timeseries(
+/// The sink of `runs/<run_id>/timeseries.parquet`: a row per sample, the
+/// file written at the finish with the resolved scenario and how the run
+/// ended (`completed`, or why the samples stop early) in its metadata.
+pub struct TimeseriesWriter {
+    path: std::path::PathBuf,
+    run_id: String,
+    resolved: String,
+    rows: Vec<Row>,
+    written: bool,
+}
+
+impl TimeseriesWriter {
+    /// The writer of `scenario`'s run `run_id` into `path`.
+    pub fn new(path: &Path, scenario: &Scenario, run_id: &str) -> TimeseriesWriter {
+        TimeseriesWriter {
+            path: path.to_path_buf(),
+            run_id: run_id.to_string(),
+            resolved: scenario.resolved_toml(),
+            rows: Vec::new(),
+            written: false,
+        }
+    }
+}
+
+impl Observer for TimeseriesWriter {
+    fn sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
+        self.rows.push(Row::of(s));
+        Ok(())
+    }
+
+    fn finish(&mut self, end: &RunEnd) -> Result<(), ObserverError> {
+        if std::mem::replace(&mut self.written, true) {
+            return Ok(());
+        }
+        let run_id = self.run_id.as_str();
+        let sampled: Vec<Sampled<'_>> = self
+            .rows
+            .iter()
+            .map(|row| Sampled { run_id, row })
+            .collect();
+        write_table(
+            &self.path,
+            &timeseries_columns(),
+            &sampled,
+            vec![
+                ("unspool.run_id".into(), run_id.to_string()),
+                ("unspool.status".into(), end.status.name().to_string()),
+                ("unspool.scenario".into(), self.resolved.clone()),
+            ],
+        )?;
+        Ok(())
+    }
+}
+
+/// Writes `tradeoff.parquet` with the scenario file's text, the `--vary`
+/// lists and the reference's overrides in its metadata.
+pub fn write_tradeoff(
     path: &Path,
-    scenario: &Scenario,
-    run_id: &str,
-    status: &str,
-    rows: &[Row],
+    rungs: &[Rung],
+    source: &str,
+    vary: &[String],
+    reference: &[String],
 ) -> Result<(), OutputError> {
-    let sampled: Vec<Sampled<'_>> = rows.iter().map(|row| Sampled { run_id, row }).collect();
     write_table(
         path,
-        &timeseries_columns(),
-        &sampled,
+        &tradeoff_columns(),
+        rungs,
         vec![
-            ("unspool.run_id".into(), run_id.to_string()),
-            ("unspool.status".into(), status.to_string()),
-            ("unspool.scenario".into(), scenario.resolved_toml()),
+            ("unspool.scenario_source".into(), source.to_string()),
+            ("unspool.tradeoff_vary".into(), vary.join(" ")),
+            ("unspool.tradeoff_reference".into(), reference.join(" ")),
         ],
     )
 }

@@ -1,21 +1,27 @@
-//! The scenario keys: the public interface users sweep over and `--set`.
-//! One table documents each key's unit, default and meaning; `check`, the
-//! sweep validation and the documentation read it.
+//! The scenario keys: the public interface users write, sweep and `--set`.
+//! Each key is defined once, beside its field, by [`scenario_table!`]: its
+//! path, the values it takes (type, range or choices), unit, default, doc
+//! and whether it may be swept. The raw form's serde fields, the validators'
+//! defaults, ranges and messages, `unspool keys`, `schemas/scenario.md`, the
+//! JSON Schema and the summary's parameter columns all read that definition.
 
-/// What values a key takes (the validator's rules, for the JSON Schema).
+use crate::names::Named;
+
+/// What values a key takes.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ValueKind {
-    /// A finite number; `min` with `exclusive` bounds it below.
+    /// A finite number; `min` (with `exclusive`) and `max` bound it.
     Number {
         min: Option<f64>,
         exclusive: bool,
+        max: Option<f64>,
     },
     /// A whole number in `min..=max`.
     Integer {
         min: i64,
         max: i64,
     },
-    /// One of these strings.
+    /// One of these names.
     Choice(&'static [&'static str]),
     /// Seconds (> 0) or the string `"auto"`.
     SecondsOrAuto,
@@ -27,488 +33,213 @@ pub enum ValueKind {
     Pairs,
 }
 
-use ValueKind::{Boolean, Choice, Integer, Number, Pairs, SecondsOrAuto, Text, Vector};
-
 /// Any finite number.
-const ANY: ValueKind = Number {
+pub const ANY: ValueKind = ValueKind::Number {
     min: None,
     exclusive: false,
+    max: None,
 };
 /// A number > 0.
-const POSITIVE: ValueKind = Number {
+pub const POSITIVE: ValueKind = ValueKind::Number {
     min: Some(0.0),
     exclusive: true,
+    max: None,
 };
 /// A number >= 0.
-const NON_NEGATIVE: ValueKind = Number {
+pub const NON_NEGATIVE: ValueKind = ValueKind::Number {
     min: Some(0.0),
     exclusive: false,
+    max: None,
 };
+/// A number from 0 to 1.
+pub const FRACTION: ValueKind = ValueKind::Number {
+    min: Some(0.0),
+    exclusive: false,
+    max: Some(1.0),
+};
+
+/// The choices of a [`Named`] enum.
+pub const fn choice<T: Named>() -> ValueKind {
+    ValueKind::Choice(T::NAMES)
+}
+
+/// A key's default.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Default {
+    /// No default: the key must be given.
+    Required,
+    /// Must be given where the text says (e.g. "for ramp", "in [spacecraft]"); not used otherwise.
+    RequiredWhen(&'static str),
+    Number(f64),
+    Integer(i64),
+    Bool(bool),
+    /// A choice, by its name.
+    Name(&'static str),
+    Text(&'static str),
+    /// Computed by the validator from other keys; the text says how.
+    Derived(&'static str),
+}
 
 /// One scenario key.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Key {
     /// Dotted key path, e.g. `thread.stiffness`.
     pub path: &'static str,
-    /// Unit, or `-` for none.
-    pub unit: &'static str,
-    /// Default, or `required`.
-    pub default: &'static str,
-    /// What it is.
-    pub doc: &'static str,
     /// The values it takes.
     pub kind: ValueKind,
+    /// Unit, or `-` for none.
+    pub unit: &'static str,
+    pub default: Default,
+    /// What it is.
+    pub doc: &'static str,
     /// Whether it is a model or run parameter that may be swept.
     pub sweepable: bool,
+    /// Whether `summary.parquet` has a column of its resolved value (named
+    /// by the last part of the path).
+    pub summary: bool,
 }
 
-const fn key(
-    path: &'static str,
-    kind: ValueKind,
-    unit: &'static str,
-    default: &'static str,
-    doc: &'static str,
-) -> Key {
-    Key {
-        path,
-        unit,
-        default,
-        doc,
-        kind,
-        sweepable: true,
+impl Key {
+    /// A sweepable key with a summary column; the path is set by [`scenario_table!`].
+    pub const fn new(
+        kind: ValueKind,
+        unit: &'static str,
+        default: Default,
+        doc: &'static str,
+    ) -> Key {
+        Key {
+            path: "",
+            kind,
+            unit,
+            default,
+            doc,
+            sweepable: true,
+            summary: true,
+        }
+    }
+
+    /// The same key, not sweepable (and so without a summary column).
+    pub const fn fixed(self) -> Key {
+        Key {
+            sweepable: false,
+            summary: false,
+            ..self
+        }
+    }
+
+    /// The same key, sweepable but without a summary column of its own.
+    pub const fn no_column(self) -> Key {
+        Key {
+            summary: false,
+            ..self
+        }
+    }
+
+    /// The last part of the path: the name of its summary column.
+    pub fn leaf(&self) -> &'static str {
+        self.path.rsplit('.').next().unwrap_or(self.path)
+    }
+
+    /// The table the key is in (`""` at the top level).
+    pub fn table(&self) -> &'static str {
+        self.path.rsplit_once('.').map_or("", |(table, _)| table)
+    }
+
+    /// The default as the documentation writes it.
+    pub fn default_text(&self) -> String {
+        match self.default {
+            Default::Required if OPTIONAL_TABLES.contains(&self.table()) => {
+                format!("required in [{}]", self.table())
+            }
+            Default::Required => "required".into(),
+            Default::RequiredWhen(when) => format!("required {when}"),
+            Default::Number(v) => number_text(v),
+            Default::Integer(v) => v.to_string(),
+            Default::Bool(v) => v.to_string(),
+            Default::Name(v) => format!("\"{v}\""),
+            Default::Text(v) => format!("\"{v}\""),
+            Default::Derived(how) => how.into(),
+        }
     }
 }
 
-/// Every key of a scenario file, in the order they are documented.
-pub const KEYS: &[Key] = &[
-    Key {
-        sweepable: false,
-        ..key(
-            "name",
-            Text,
-            "-",
-            "file stem",
-            "scenario name; default output directory out/<name>",
-        )
-    },
-    Key {
-        sweepable: false,
-        ..key("description", Text, "-", "\"\"", "free text")
-    },
-    key(
-        "thread.length",
-        POSITIVE,
-        "m",
-        "required",
-        "thread length L",
-    ),
-    key(
-        "thread.linear_density",
-        POSITIVE,
-        "kg/m",
-        "required",
-        "linear density rho_L",
-    ),
-    key(
-        "thread.tip_mass",
-        NON_NEGATIVE,
-        "kg",
-        "0",
-        "tip mass m_k carried by node 1",
-    ),
-    key(
-        "thread.nodes",
-        Integer {
-            min: 2,
-            max: 1_000_000,
-        },
-        "-",
-        "required",
-        "number of nodes n (>= 2); l0 = L/(n-1)",
-    ),
-    key(
-        "thread.stiffness",
-        POSITIVE,
-        "N/m",
-        "required",
-        "link stiffness c",
-    ),
-    key(
-        "thread.damping",
-        NON_NEGATIVE,
-        "N*s/m",
-        "0",
-        "link damping d",
-    ),
-    key(
-        "thread.links",
-        Choice(&["linear", "tension_only"]),
-        "-",
-        "\"linear\"",
-        "linear: links carry tension and compression (the paper's); tension_only: a link whose tension would be negative carries nothing (a slack thread)",
-    ),
-    key(
-        "thread.boundary",
-        Choice(&["tangent", "chord"]),
-        "-",
-        "\"tangent\"",
-        "boundary-node link: \"tangent\" (to Q, growing rest length) or \"chord\" (to the next node on the bobbin)",
-    ),
-    key(
-        "thread.velocity_turn",
-        Choice(&["follow", "none"]),
-        "-",
-        "\"follow\"",
-        "velocity turn at descent: \"follow\" (12) or \"none\"",
-    ),
-    key(
-        "thread.epsilon",
-        POSITIVE,
-        "m",
-        "1e-9*l0",
-        "below this distance from Q the boundary link points along -X (11)",
-    ),
-    key(
-        "bobbin.radius",
-        POSITIVE,
-        "m",
-        "required",
-        "winding radius r",
-    ),
-    key(
-        "bobbin.law",
-        Choice(&["constant", "ramp", "profile", "expression"]),
-        "-",
-        "\"constant\"",
-        "the bobbin law phi(t): constant (phi = rate*t), ramp (rate rising linearly over ramp_time, then constant), profile (rate interpolated in a table, phi its exact integral), expression (phi given, phi' and phi'' by exmex's symbolic derivative); it must be non-decreasing",
-    ),
-    key(
-        "bobbin.rate",
-        NON_NEGATIVE,
-        "rad/s",
-        "for constant and ramp: required",
-        "constant: the rate; ramp: the top rate",
-    ),
-    key(
-        "bobbin.ramp_time",
-        POSITIVE,
-        "s",
-        "for ramp: required",
-        "ramp: time for the rate to rise from 0 to bobbin.rate",
-    ),
-    Key {
-        sweepable: false,
-        ..key(
-            "bobbin.profile",
-            Pairs,
-            "s, rad/s",
-            "for profile: required",
-            "profile: [[t, rate], ...] from t = 0, times increasing, rates >= 0; the last rate holds after the last time",
-        )
-    },
-    Key {
-        sweepable: false,
-        ..key(
-            "bobbin.phi",
-            Text,
-            "rad",
-            "for expression: required",
-            "expression: phi(t) in t and the [constants], phi(0) = 0, checked non-decreasing over the run",
-        )
-    },
-    key(
-        "spacecraft.inertia",
-        POSITIVE,
-        "kg*m^2",
-        "required in [spacecraft]",
-        "body moment of inertia J_KA about the spin axis",
-    ),
-    key(
-        "spacecraft.spin_rate",
-        ANY,
-        "rad/s",
-        "required in [spacecraft]",
-        "initial spin rate Omega0",
-    ),
-    key(
-        "spacecraft.hub_offset",
-        NON_NEGATIVE,
-        "m",
-        "required in [spacecraft]",
-        "spin axis to bobbin axis L0",
-    ),
-    key(
-        "spacecraft.blades",
-        Integer { min: 1, max: 64 },
-        "-",
-        "2",
-        "number of blades deploying symmetrically",
-    ),
-    key(
-        "spacecraft.centrifugal",
-        Boolean,
-        "-",
-        "true",
-        "the centrifugal term of (14) on the descended nodes (off only to study its share)",
-    ),
-    key(
-        "spacecraft.coriolis",
-        Boolean,
-        "-",
-        "true",
-        "the Coriolis term of (14)",
-    ),
-    key(
-        "spacecraft.euler",
-        Boolean,
-        "-",
-        "true",
-        "the Euler term of (14)",
-    ),
-    key(
-        "integrator.method",
-        Choice(&["rk4", "sdirk2"]),
-        "-",
-        "\"rk4\"",
-        "rk4: the paper's classic RK4, stable only under a step bound that shrinks with sqrt(c); sdirk2: two-stage L-stable SDIRK (order 2), Newton on the block-tridiagonal chain, no stability bound",
-    ),
-    key(
-        "integrator.step",
-        SecondsOrAuto,
-        "s",
-        "\"auto\"",
-        "fixed step, or \"auto\": rk4, 0.8 x its stability bound; sdirk2, the smaller of 0.05 rad of bobbin or body turn and 1 % of l0 paid out per step; either fitted to the sample interval",
-    ),
-    key(
-        "integrator.allow_unstable",
-        Boolean,
-        "-",
-        "false",
-        "run a step above the RK4 stability bound instead of refusing it",
-    ),
-    key(
-        "integrator.descent_events",
-        Choice(&["end_of_step", "exact"]),
-        "-",
-        "rk4: \"end_of_step\"; sdirk2: \"exact\"",
-        "end_of_step: the groups are decided at the end of each step (the reference); exact: a step is split at each node's descent time",
-    ),
-    key(
-        "integrator.bobbin_nodes",
-        Choice(&["integrated", "law"]),
-        "-",
-        "rk4: \"integrated\"; sdirk2: \"law\"",
-        "integrated: the on-bobbin accelerations (2) are integrated like any others (MODEL.md); law: also reset to the law's position and velocity after each step (a 2nd-order method's phase lag on the circle otherwise kicks each node as it leaves)",
-    ),
-    key(
-        "integrator.newton_tolerance",
-        POSITIVE,
-        "1",
-        "1e-14",
-        "sdirk2: a stage has converged when Newton's last update moved no node by more than this x L",
-    ),
-    key(
-        "integrator.newton_max_iterations",
-        Integer { min: 1, max: 100 },
-        "-",
-        "20",
-        "sdirk2: Newton iterations per stage before the step is retried as two halves (10 times at most; then the run ends as diverged)",
-    ),
-    key(
-        "run.end_time",
-        POSITIVE,
-        "s",
-        "full deployment",
-        "end time; the run also ends at full deployment",
-    ),
-    key(
-        "run.max_node_steps",
-        POSITIVE,
-        "-",
-        "1e13",
-        "a run planned for more steps x nodes is refused (1e13 is about 6 CPU-days at 50 ns per node-step)",
-    ),
-    key(
-        "run.release",
-        Boolean,
-        "-",
-        "false",
-        "the root node leaves at full deployment and the thread flies free (needs run.end_time)",
-    ),
-    key(
-        "output.sample_interval",
-        POSITIVE,
-        "s",
-        "0.01",
-        "simulated time between samples",
-    ),
-    key(
-        "output.mcap",
-        Boolean,
-        "-",
-        "true",
-        "write runs/<run_id>/states.mcap for replay in Foxglove",
-    ),
-    key(
-        "metrics.node",
-        Integer {
-            min: 1,
-            max: 1_000_000,
-        },
-        "-",
-        "1",
-        "node whose angle dv is reported (1 = the tip; at most thread.nodes)",
-    ),
-    key(
-        "metrics.amplitude_window",
-        POSITIVE,
-        "s",
-        "10",
-        "window W of the centred moving average of dv",
-    ),
-    key(
-        "metrics.transient",
-        NON_NEGATIVE,
-        "s",
-        "amplitude_window",
-        "initial time left out of the dv mean, maximum and amplitude",
-    ),
-    key(
-        CONSTANT_KEY,
-        ANY,
-        "-",
-        "none",
-        "[constants]: a named number the expressions may use (any name)",
-    ),
-    Key {
-        sweepable: false,
-        ..key(
-            "forces[].kind",
-            Choice(&[
-                "uniform",
-                "gravity",
-                "solar_pressure",
-                "linear_drag",
-                "expression",
-            ]),
-            "-",
-            "required",
-            "[[forces]]: one distributed force on the free and boundary nodes (never on the bobbin), per node over its length of thread (l0; l0/2 at the tip)",
-        )
-    },
-    Key {
-        sweepable: false,
-        ..key(
-            "forces[].force",
-            Vector,
-            "N/m",
-            "for uniform: required",
-            "uniform: the force per length",
-        )
-    },
-    Key {
-        sweepable: false,
-        ..key(
-            "forces[].acceleration",
-            Vector,
-            "m/s^2",
-            "for gravity: required",
-            "gravity: the field; m_i*g on each node (tip mass included)",
-        )
-    },
-    Key {
-        sweepable: false,
-        ..key(
-            "forces[].width",
-            POSITIVE,
-            "m",
-            "for solar_pressure: required",
-            "solar_pressure: blade width (along the bobbin axis Y)",
-        )
-    },
-    Key {
-        sweepable: false,
-        ..key(
-            "forces[].reflectivity",
-            NON_NEGATIVE,
-            "1",
-            "1",
-            "solar_pressure: specular reflectivity rho from 0 to 1, the rest absorbed",
-        )
-    },
-    Key {
-        sweepable: false,
-        ..key(
-            "forces[].sun",
-            Vector,
-            "-",
-            "for solar_pressure: required",
-            "solar_pressure: direction towards the sun in the bobbin (body) frame",
-        )
-    },
-    Key {
-        sweepable: false,
-        ..key(
-            "forces[].pressure",
-            POSITIVE,
-            "N/m^2",
-            "4.54e-6 (1 AU)",
-            "solar_pressure: radiation pressure (solar constant / c)",
-        )
-    },
-    Key {
-        sweepable: false,
-        ..key(
-            "forces[].coefficient",
-            NON_NEGATIVE,
-            "N*s/m^2",
-            "for linear_drag: required",
-            "linear_drag: k in -k*v per length (a medium at rest in the frame)",
-        )
-    },
-    Key {
-        sweepable: false,
-        ..key(
-            "forces[].fx",
-            Text,
-            "N/m",
-            "0",
-            "expression: fx of x, y, z, vx, vy, vz, t and the [constants]",
-        )
-    },
-    Key {
-        sweepable: false,
-        ..key("forces[].fy", Text, "N/m", "0", "expression: fy")
-    },
-    Key {
-        sweepable: false,
-        ..key("forces[].fz", Text, "N/m", "0", "expression: fz")
-    },
-];
+/// A number as the documentation writes it: plain in `[1e-3, 1e6)`, else
+/// in scientific notation.
+pub fn number_text(v: f64) -> String {
+    if v == 0.0 || (1e-3..1e6).contains(&v.abs()) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
 
-/// The key with this dotted path.
+/// Defines a table of a scenario file: its raw serde struct (every field an
+/// `Option` of the TOML type, unknown fields refused) and, for every field,
+/// its [`Key`] as an associated constant of the same name and in `KEYS`, in
+/// file order. `$table` is the table's path (`"thread"`, `"forces[]"`).
+macro_rules! scenario_table {
+    (
+        $(#[$meta:meta])*
+        $raw:ident = $table:literal {
+            $($field:ident: $ty:ty => $key:expr;)+
+        }
+    ) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, Default, PartialEq, serde::Deserialize, serde::Serialize)]
+        #[serde(deny_unknown_fields)]
+        pub struct $raw {
+            $(pub $field: Option<$ty>,)+
+        }
+
+        #[allow(non_upper_case_globals)]
+        impl $raw {
+            $(
+                #[doc = concat!("The key `", $table, ".", stringify!($field), "`.")]
+                pub const $field: $crate::scenario::keys::Key = $crate::scenario::keys::Key {
+                    path: concat!($table, ".", stringify!($field)),
+                    ..$key
+                };
+            )+
+            /// The keys of this table, in file order.
+            pub const KEYS: &'static [$crate::scenario::keys::Key] = &[$($raw::$field),+];
+        }
+    };
+}
+pub(crate) use scenario_table;
+
+/// The tables that may be left out as a whole (their required keys are
+/// required only when the table is there); the other tables with a
+/// required key are required.
+pub const OPTIONAL_TABLES: &[&str] = &["spacecraft"];
+
+/// The documented path of every `[constants]` entry.
+pub const CONSTANT_PATH: &str = "constants.<name>";
+
+/// The key with this dotted path (`constants.NAME` for any name).
 pub fn find(path: &str) -> Option<&'static Key> {
     if let Some(name) = path.strip_prefix("constants.")
         && !name.is_empty()
         && !name.contains('.')
     {
-        return KEYS.iter().find(|k| k.path == CONSTANT_KEY);
+        return super::all_keys().find(|k| k.path == CONSTANT_PATH);
     }
-    KEYS.iter().find(|k| k.path == path)
+    super::all_keys().find(|k| k.path == path)
 }
-
-/// The documented path of every `[constants]` entry.
-const CONSTANT_KEY: &str = "constants.<name>";
 
 fn value_schema(k: &Key) -> serde_json::Value {
     use serde_json::json;
+    let default = k.default_text();
     let description = if k.unit == "-" {
-        format!("{} (default: {})", k.doc, k.default)
+        format!("{} (default: {default})", k.doc)
     } else {
-        format!("{} [{}] (default: {})", k.doc, k.unit, k.default)
+        format!("{} [{}] (default: {default})", k.doc, k.unit)
     };
     let mut schema = match k.kind {
-        Number { min, exclusive } => {
+        ValueKind::Number {
+            min,
+            exclusive,
+            max,
+        } => {
             let mut s = json!({ "type": "number" });
             if let Some(m) = min {
                 s[if exclusive {
@@ -517,20 +248,25 @@ fn value_schema(k: &Key) -> serde_json::Value {
                     "minimum"
                 }] = json!(m);
             }
+            if let Some(m) = max {
+                s["maximum"] = json!(m);
+            }
             s
         }
-        Integer { min, max } => json!({ "type": "integer", "minimum": min, "maximum": max }),
-        Choice(values) => json!({ "type": "string", "enum": values }),
-        SecondsOrAuto => json!({ "oneOf": [
+        ValueKind::Integer { min, max } => {
+            json!({ "type": "integer", "minimum": min, "maximum": max })
+        }
+        ValueKind::Choice(values) => json!({ "type": "string", "enum": values }),
+        ValueKind::SecondsOrAuto => json!({ "oneOf": [
             { "type": "number", "exclusiveMinimum": 0.0 },
             { "const": "auto" }
         ] }),
-        Boolean => json!({ "type": "boolean" }),
-        Text => json!({ "type": "string" }),
-        Vector => {
+        ValueKind::Boolean => json!({ "type": "boolean" }),
+        ValueKind::Text => json!({ "type": "string" }),
+        ValueKind::Vector => {
             json!({ "type": "array", "items": { "type": "number" }, "minItems": 3, "maxItems": 3 })
         }
-        Pairs => json!({ "type": "array", "minItems": 1, "items": {
+        ValueKind::Pairs => json!({ "type": "array", "minItems": 1, "items": {
             "type": "array", "items": { "type": "number" }, "minItems": 2, "maxItems": 2
         } }),
     };
@@ -544,7 +280,7 @@ pub fn json_schema() -> String {
     use serde_json::{Map, Value, json};
     let mut top = Map::new();
     let mut tables: Vec<(&str, Map<String, Value>, Vec<&str>)> = Vec::new();
-    for k in KEYS {
+    for k in super::all_keys() {
         match k.path.split_once('.') {
             None => {
                 top.insert(k.path.to_string(), value_schema(k));
@@ -558,7 +294,7 @@ pub fn json_schema() -> String {
                     .find(|(t, _, _)| *t == table)
                     .expect("just added");
                 entry.1.insert(leaf.to_string(), value_schema(k));
-                if k.default.starts_with("required") {
+                if k.default == Default::Required {
                     entry.2.push(leaf);
                 }
             }
@@ -585,8 +321,7 @@ pub fn json_schema() -> String {
             );
             continue;
         }
-        // [spacecraft] is optional as a whole; its keys are required within it
-        if !required.is_empty() && table != "spacecraft" {
+        if !required.is_empty() && !OPTIONAL_TABLES.contains(&table) {
             required_tables.push(table);
         }
         top.insert(
@@ -594,8 +329,7 @@ pub fn json_schema() -> String {
             json!({ "type": "object", "additionalProperties": false, "properties": properties, "required": required }),
         );
     }
-    let sweepable: Vec<&str> = KEYS
-        .iter()
+    let sweepable: Vec<&str> = super::all_keys()
         .filter(|k| k.sweepable)
         .map(|k| k.path)
         .collect();
@@ -626,121 +360,48 @@ pub fn json_schema() -> String {
     serde_json::to_string_pretty(&schema).expect("a JSON value serialises") + "\n"
 }
 
+/// What values a key takes, in words.
+fn values_text(kind: &ValueKind) -> String {
+    match *kind {
+        ValueKind::Number {
+            min,
+            exclusive,
+            max,
+        } => match (min, max) {
+            (Some(lo), Some(hi)) => format!("{} to {}", number_text(lo), number_text(hi)),
+            (Some(lo), None) if exclusive => format!("> {}", number_text(lo)),
+            (Some(lo), None) => format!(">= {}", number_text(lo)),
+            (None, Some(hi)) => format!("<= {}", number_text(hi)),
+            (None, None) => "number".into(),
+        },
+        ValueKind::Integer { min, max } => format!("integer {min} to {max}"),
+        ValueKind::Choice(names) => names
+            .iter()
+            .map(|n| format!("\"{n}\""))
+            .collect::<Vec<_>>()
+            .join(", "),
+        ValueKind::SecondsOrAuto => "> 0 or \"auto\"".into(),
+        ValueKind::Boolean => "true, false".into(),
+        ValueKind::Text => "text".into(),
+        ValueKind::Vector => "[x, y, z]".into(),
+        ValueKind::Pairs => "[[t, rate], ...]".into(),
+    }
+}
+
 /// The keys as a Markdown table.
 pub fn markdown() -> String {
-    let mut out = String::from("| key | unit | default | meaning |\n|---|---|---|---|\n");
-    for k in KEYS {
+    let mut out =
+        String::from("| key | values | unit | default | meaning |\n|---|---|---|---|---|\n");
+    for k in super::all_keys() {
         let swept = if k.sweepable { "" } else { " (not sweepable)" };
         out.push_str(&format!(
-            "| `{}` | {} | {} | {}{swept} |\n",
-            k.path, k.unit, k.default, k.doc
+            "| `{}` | {} | {} | {} | {}{swept} |\n",
+            k.path,
+            values_text(&k.kind),
+            k.unit,
+            k.default_text(),
+            k.doc
         ));
     }
     out
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::scenario::raw::*;
-
-    fn leaf_paths(prefix: &str, table: &toml::Table, out: &mut Vec<String>) {
-        for (k, v) in table {
-            let path = if prefix.is_empty() {
-                k.clone()
-            } else {
-                format!("{prefix}.{k}")
-            };
-            match v {
-                toml::Value::Table(t) => leaf_paths(&path, t, out),
-                toml::Value::Array(a) if a.iter().all(|x| x.is_table()) && !a.is_empty() => {
-                    for x in a {
-                        leaf_paths(&format!("{path}[]"), x.as_table().unwrap(), out);
-                    }
-                }
-                _ => out.push(path),
-            }
-        }
-    }
-
-    #[test]
-    fn every_raw_field_is_documented_and_every_documented_key_exists() {
-        let full = RawScenario {
-            name: Some(String::new()),
-            description: Some(String::new()),
-            thread: Some(RawThread {
-                length: Some(1.0),
-                linear_density: Some(1.0),
-                tip_mass: Some(1.0),
-                nodes: Some(2),
-                stiffness: Some(1.0),
-                damping: Some(1.0),
-                boundary: Some(RawBoundary::Tangent),
-                velocity_turn: Some(RawVelocityTurn::Follow),
-                epsilon: Some(1.0),
-                links: Some(RawLinks::Linear),
-            }),
-            bobbin: Some(RawBobbin {
-                radius: Some(1.0),
-                law: Some(RawLaw::Constant),
-                rate: Some(1.0),
-                ramp_time: Some(1.0),
-                profile: Some(vec![[0.0, 1.0]]),
-                phi: Some("t".into()),
-            }),
-            spacecraft: Some(RawSpacecraft {
-                inertia: Some(1.0),
-                spin_rate: Some(1.0),
-                hub_offset: Some(1.0),
-                blades: Some(2),
-                centrifugal: Some(true),
-                coriolis: Some(true),
-                euler: Some(true),
-            }),
-            integrator: Some(RawIntegrator {
-                method: Some(RawMethod::Rk4),
-                step: Some(RawStep::Auto),
-                allow_unstable: Some(false),
-                descent_events: Some(RawDescentEvents::Exact),
-                bobbin_nodes: Some(RawBobbinNodes::Law),
-                newton_tolerance: Some(1.0),
-                newton_max_iterations: Some(1),
-            }),
-            run: Some(RawRun {
-                end_time: Some(1.0),
-                max_node_steps: Some(1.0),
-                release: Some(false),
-            }),
-            output: Some(RawOutput {
-                sample_interval: Some(1.0),
-                mcap: Some(true),
-            }),
-            metrics: Some(RawMetrics {
-                node: Some(1),
-                amplitude_window: Some(1.0),
-                transient: Some(1.0),
-            }),
-            constants: Some([("<name>".to_string(), 1.0)].into_iter().collect()),
-            forces: Some(vec![RawForce {
-                kind: Some(RawForceKind::Uniform),
-                force: Some([0.0; 3]),
-                acceleration: Some([0.0; 3]),
-                width: Some(1.0),
-                reflectivity: Some(1.0),
-                sun: Some([0.0; 3]),
-                pressure: Some(1.0),
-                coefficient: Some(1.0),
-                fx: Some("0".into()),
-                fy: Some("0".into()),
-                fz: Some("0".into()),
-            }]),
-        };
-        let table = toml::Table::try_from(&full).unwrap();
-        let mut paths = Vec::new();
-        leaf_paths("", &table, &mut paths);
-        paths.sort();
-        let mut documented: Vec<String> = KEYS.iter().map(|k| k.path.to_string()).collect();
-        documented.sort();
-        assert_eq!(paths, documented);
-    }
 }

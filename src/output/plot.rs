@@ -14,6 +14,7 @@ use plotters::prelude::*;
 
 use crate::output::tables::read_batches;
 use crate::output::{AtomicFile, OutputError};
+use crate::run::Status;
 
 /// Every figure is against simulated time.
 const X_LABEL: &str = "t [s]";
@@ -22,7 +23,7 @@ const X_LABEL: &str = "t [s]";
 const SIZE: (u32, u32) = (1100, 650);
 
 /// The embedded font.
-static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 
 /// Output format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -198,7 +199,7 @@ fn load_tradeoff(path: &Path) -> Result<TradeoffFigure, PlotError> {
         }
         // a log axis takes positive errors only (NaN compares false)
         let drawable = error.is_valid(row) && error.value(row) > 0.0;
-        if text(&status, row) != "completed" || !drawable {
+        if text(&status, row) != Status::Completed.name() || !drawable {
             continue;
         }
         // `integrator.step=0.01 thread.nodes=40` → `step=0.01 nodes=40`
@@ -314,7 +315,7 @@ fn load_runs(dir: &Path, select: &[String]) -> Result<(String, Vec<Run>), PlotEr
 
 fn figures(scenario: &str, runs: &[Run]) -> Vec<Figure> {
     let label = |r: &Run| {
-        if r.status == "completed" {
+        if r.status == Status::Completed.name() {
             r.label.clone()
         } else {
             format!("{} ({})", r.label, r.status)

@@ -10,7 +10,7 @@
 //! DIR/summary.parquet               every run's row in grid order, once all are done
 //! ```
 
-use std::panic::AssertUnwindSafe;
+use std::num::NonZeroUsize;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -20,13 +20,12 @@ use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::output::mcap::McapRecorder;
-use crate::output::tables::{
-    SummaryRecord, read_batches, write_batches, write_summary, write_timeseries,
-};
-use crate::output::{AtomicFile, OutputError, remove_partials};
-use crate::record::{SampleLog, Summary};
-use crate::runner::{Observer, ObserverError, Outcome, Sample, Simulation, Termination};
+use crate::batch::shard::Shard;
+use crate::batch::{Run, pool, workers};
+use crate::output::tables::{SummaryRecord, read_batches, write_batches, write_summary};
+use crate::output::{AtomicFile, OutputError, remove_partials, run_sinks};
+use crate::run::record::Summary;
+use crate::run::{Observer, ObserverError, Sample, Status};
 use crate::scenario::{MODEL_VERSION, Scenario};
 
 /// How progress is shown.
@@ -36,22 +35,6 @@ pub enum Progress {
     Bar,
     /// One plain line per finished run and a heartbeat every `Duration`, on standard error.
     Lines(Duration),
-}
-
-/// Which runs of the grid this process does: those with
-/// `hash(run_id) mod count == index`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Shard {
-    pub index: u64,
-    pub count: u64,
-}
-
-impl Shard {
-    /// Whether this shard runs `run_id` (a hex hash; its first 16 digits are the hash).
-    pub fn owns(&self, run_id: &str) -> bool {
-        let digits = &run_id[..run_id.len().min(16)];
-        u64::from_str_radix(digits, 16).unwrap_or(0) % self.count == self.index
-    }
 }
 
 /// Why a sweep could not be carried out at all (a single run's failure is
@@ -79,7 +62,7 @@ pub struct Sweep<'a> {
     /// Output directory.
     pub out_dir: &'a Path,
     /// Worker threads (`None`: all cores).
-    pub jobs: Option<usize>,
+    pub jobs: Option<NonZeroUsize>,
     pub progress: Progress,
     /// The scenario file's text and the overrides, for the summary's metadata.
     pub source: &'a str,
@@ -107,7 +90,7 @@ pub struct GridFile {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Marker {
     pub run_id: String,
-    pub status: String,
+    pub status: Status,
     pub message: String,
 }
 
@@ -192,13 +175,17 @@ fn marker_path(out_dir: &Path, run_id: &str) -> PathBuf {
     run_dir(out_dir, run_id).join("complete.toml")
 }
 
-/// Advances the progress display at every sample.
+/// Advances the progress display at every sample, by simulated time: the
+/// overall bar counts each run's expected node-steps in proportion to the
+/// time it has covered.
 struct ProgressObserver<'a> {
     overall: &'a ProgressBar,
     run: &'a ProgressBar,
-    nodes: u64,
+    /// The run's expected node-steps.
+    cost: u64,
+    /// What this run has added to the overall bar so far.
+    counted: u64,
     end_time: f64,
-    last_step: u64,
     started: Instant,
     heartbeat: &'a Heartbeat,
 }
@@ -234,9 +221,11 @@ impl Heartbeat {
 }
 
 impl Observer for ProgressObserver<'_> {
-    fn on_sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
-        self.overall.inc((s.step - self.last_step) * self.nodes);
-        self.last_step = s.step;
+    fn sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
+        let covered = (s.t / self.end_time).clamp(0.0, 1.0);
+        let reached = (covered * self.cost as f64) as u64;
+        self.overall.inc(reached.saturating_sub(self.counted));
+        self.counted = self.counted.max(reached);
         let rate = s.step as f64 / self.started.elapsed().as_secs_f64().max(1e-9);
         self.run.set_message(format!(
             "t = {:.2}/{:.2} s, {:.2e} steps/s",
@@ -245,6 +234,11 @@ impl Observer for ProgressObserver<'_> {
         self.heartbeat.beat(self.overall);
         Ok(())
     }
+}
+
+/// The expected cost of a run [node-steps], for the order and the progress.
+fn cost(scenario: &Scenario) -> u64 {
+    scenario.plan.expected_steps(0.0) * scenario.model.nodes() as u64
 }
 
 /// Runs one grid point into `out_dir/runs/<run_id>/` and returns its summary.
@@ -256,81 +250,19 @@ fn run_one(
     heartbeat: &Heartbeat,
     stop: &AtomicBool,
 ) -> Summary {
-    let model = &scenario.model;
-    let mut log = SampleLog::default();
     let mut progress = ProgressObserver {
         overall: bars.0,
         run: bars.1,
-        nodes: model.nodes() as u64,
+        cost: cost(scenario),
+        counted: 0,
         end_time: scenario.plan.end_time,
-        last_step: 0,
         started: Instant::now(),
         heartbeat,
     };
-    let dir = run_dir(out_dir, run_id);
-    let mut recorder = match scenario
-        .mcap
-        .then(|| McapRecorder::create(&dir.join("states.mcap"), scenario, run_id))
-        .transpose()
-    {
-        Ok(recorder) => recorder,
-        Err(e) => {
-            return Summary {
-                status: "error".into(),
-                message: e.to_string(),
-                ..Summary::default()
-            };
-        }
-    };
-    let simulated = std::panic::catch_unwind(AssertUnwindSafe(|| {
-        let mut observers: Vec<&mut dyn Observer> = vec![&mut log, &mut progress];
-        if let Some(r) = recorder.as_mut() {
-            observers.push(r);
-        }
-        Simulation::new(model, scenario.stepping, scenario.metrics_node - 1).run(
-            &scenario.plan,
-            &mut observers,
-            stop,
-        )
-    }));
-    let outcome = simulated.unwrap_or_else(|panic| {
-        let message = panic
-            .downcast_ref::<&str>()
-            .map(|s| s.to_string())
-            .or_else(|| panic.downcast_ref::<String>().cloned())
-            .unwrap_or_else(|| "unknown panic".into());
-        Outcome {
-            termination: Termination::Panicked { message },
-            t_end: log.rows.last().map_or(0.0, |r| r.t),
-            steps: log.rows.last().map_or(0, |r| r.step),
-            integrator_steps: 0,
-            halvings: 0,
-            newton: None,
-            descents: 0,
-            wall: Duration::ZERO,
-            angular_momentum: None,
-        }
-    });
-    let mut summary = Summary::of(scenario, &log, &outcome);
-    let failed_output = |summary: &mut Summary, e: OutputError| {
-        summary.status = "error".into();
-        summary.message = format!("{e}; the run itself: {}", summary.message);
-    };
-    if let Some(recorder) = recorder
-        && let Err(e) = recorder.finish(&summary.status, &summary.message)
-    {
-        failed_output(&mut summary, e);
-    }
-    if let Err(e) = write_timeseries(
-        &dir.join("timeseries.parquet"),
-        scenario,
-        run_id,
-        &summary.status,
-        &log.rows,
-    ) {
-        failed_output(&mut summary, e);
-    }
-    summary
+    let mut sinks = run_sinks(scenario, run_id, &run_dir(out_dir, run_id));
+    let mut observers: Vec<&mut dyn Observer> = vec![&mut progress];
+    observers.extend(sinks.iter_mut().map(|s| &mut **s as &mut dyn Observer));
+    Run::new(scenario).execute(&mut observers, stop).summary
 }
 
 /// Writes the run's summary row and then its completion marker; an
@@ -352,14 +284,14 @@ fn finish_run(
         sweep.source,
         sweep.overrides,
     )?;
-    if summary.status == "interrupted" {
+    if summary.status == Status::Interrupted {
         return Ok(());
     }
     write_toml(
         &marker_path(sweep.out_dir, run_id),
         &Marker {
             run_id: run_id.to_string(),
-            status: summary.status.clone(),
+            status: summary.status,
             message: summary.message.clone(),
         },
     )
@@ -422,7 +354,7 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
             Some(m)
                 if m.run_id == *id
                     && !sweep.force
-                    && (m.status == "completed" || !sweep.retry_failed) =>
+                    && (m.status == Status::Completed || !sweep.retry_failed) =>
             {
                 fates[i] = Some(RunFate::Skipped(m));
             }
@@ -435,13 +367,12 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
             None => todo.push(i),
         }
     }
-    let cost = |i: &usize| {
-        let s = &sweep.scenarios[*i];
-        s.plan.steps() * s.model.nodes() as u64
-    };
-    todo.sort_by_key(|i| std::cmp::Reverse(cost(i)));
+    todo.sort_by_key(|&i| std::cmp::Reverse(cost(&sweep.scenarios[i])));
 
-    let (multi, overall) = bars(sweep.progress, todo.iter().map(cost).sum());
+    let (multi, overall) = bars(
+        sweep.progress,
+        todo.iter().map(|&i| cost(&sweep.scenarios[i])).sum(),
+    );
     let heartbeat = Heartbeat {
         every: match sweep.progress {
             Progress::Lines(every) => Some(every),
@@ -452,16 +383,7 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
         runs_done: AtomicUsize::new(0),
         runs_total: todo.len(),
     };
-    let jobs = sweep
-        .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(jobs)
-        .build()
-        .map_err(|e| SweepError::Threads {
-            jobs,
-            message: e.to_string(),
-        })?;
+    let pool = pool(workers(sweep.jobs))?;
     let total = todo.len();
     let results: Vec<Option<Result<(usize, Summary), SweepError>>> = pool.install(|| {
         // par_bridge hands the runs out one at a time in cost order, so the
@@ -538,7 +460,7 @@ pub fn merge(dir: &Path) -> Result<MergeReport, SweepError> {
     for id in &grid.runs {
         match read_toml::<Marker>(&marker_path(dir, id))? {
             Some(m) if m.run_id == *id => {
-                if m.status != "completed" {
+                if m.status != Status::Completed {
                     report.failed.push(id.clone());
                 }
                 present.push(id.clone());

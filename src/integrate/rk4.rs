@@ -2,9 +2,10 @@
 //! the second-order system `ẋ = v, v̇ = a(t, x, v)` so that no position
 //! derivative is ever copied. The groups are frozen during a step.
 
-use crate::dynamics::{Rates, State, accelerations};
 use crate::math::{Real, Vec3};
 use crate::model::Model;
+use crate::model::dynamics::accelerations;
+use crate::model::state::{Rates, State};
 
 /// Preallocated workspace of the RK4 stepper; one per run.
 #[derive(Debug, Clone)]

@@ -1,38 +1,55 @@
 //! The physical model of MODEL.md: typed, validated parameters and the
-//! quantities derived from them once per run (§3).
+//! quantities derived from them once per run (§3), the state and its
+//! right-hand side, and what a run reports of a state.
 //!
 //! Nothing here parses files or knows about output formats: a [`Model`] is
 //! built from plain numbers (by `scenario` or by a test) and is then read-only.
 
+pub mod bobbin;
+pub mod cases;
+pub mod dynamics;
+pub mod expression;
+pub mod forces;
+pub mod links;
+pub mod metrics;
+pub mod stability;
+pub mod state;
+
+pub use bobbin::{BobbinKinematics, BobbinLaw, LawKind, PhiLaw, RateProfile};
+
 use crate::math::{Real, Vec3};
-use crate::scene::{Expression, Force};
+use crate::model::forces::{Force, ForceJacobian};
+use crate::names::named_enum;
 
-/// How the boundary node is linked to the thread still on the bobbin (MODEL.md §5).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Boundary {
-    /// Link to the tangent point `Q` with the growing rest length (7)–(11); the default.
-    Tangent,
-    /// The naive chord link (3), (4) to the next node on the bobbin, rest length `l0`.
-    Chord,
+named_enum! {
+    /// How the boundary node is linked to the thread still on the bobbin (MODEL.md §5).
+    pub enum Boundary {
+        /// Link to the tangent point `Q` with the growing rest length (7)–(11); the default.
+        Tangent = "tangent",
+        /// The naive chord link (3), (4) to the next node on the bobbin, rest length `l0`.
+        Chord = "chord",
+    }
 }
 
-/// What happens to a node's velocity when it leaves the bobbin (MODEL.md §6).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum VelocityTurn {
-    /// `v_i ← |v_i|·v_{i−1}/|v_{i−1}|` (12); the default.
-    Follow,
-    /// The velocity is kept as it is.
-    None,
+named_enum! {
+    /// What happens to a node's velocity when it leaves the bobbin (MODEL.md §6).
+    pub enum VelocityTurn {
+        /// `v_i ← |v_i|·v_{i−1}/|v_{i−1}|` (12); the default.
+        Follow = "follow",
+        /// The velocity is kept as it is.
+        None = "none",
+    }
 }
 
-/// What a link carries (MODEL.md §5).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Links {
-    /// Tension and compression, `c·(ℓ − l0) + d·(Δv·e)` (3), (4); the paper's.
-    Linear,
-    /// No compression: a link whose tension would be negative carries nothing
-    /// (a slack thread).
-    TensionOnly,
+named_enum! {
+    /// What a link carries (MODEL.md §5).
+    pub enum Links {
+        /// Tension and compression, `c·(ℓ − l0) + d·(Δv·e)` (3), (4); the paper's.
+        Linear = "linear",
+        /// No compression: a link whose tension would be negative carries nothing
+        /// (a slack thread).
+        TensionOnly = "tension_only",
+    }
 }
 
 /// The thread and its discretisation inputs.
@@ -67,198 +84,6 @@ pub struct Bobbin {
     pub radius: Real,
     /// Rotation law.
     pub law: BobbinLaw,
-}
-
-/// The bobbin's rotation law `φ(t)`: continuous, non-decreasing, `φ(0) = 0`.
-#[derive(Debug, Clone, PartialEq)]
-pub enum BobbinLaw {
-    /// `φ = rate·t`, `rate` [rad/s] ≥ 0.
-    Constant { rate: Real },
-    /// `φ̇` rising linearly from 0 to `rate` [rad/s] over `ramp_time` [s], then constant.
-    Ramp { rate: Real, ramp_time: Real },
-    /// `φ̇` interpolated linearly in a table, `φ` its exact integral.
-    Profile(RateProfile),
-    /// `φ(t)` an expression; `φ̇`, `φ̈` its symbolic derivatives (by `exmex`).
-    Expression(Box<PhiLaw>),
-}
-
-/// A table of bobbin rates: `φ̇` linear between the points, held after the last.
-#[derive(Debug, Clone, PartialEq)]
-pub struct RateProfile {
-    /// Times [s], from 0, increasing.
-    pub times: Vec<Real>,
-    /// Rates [rad/s] ≥ 0 at those times.
-    pub rates: Vec<Real>,
-    /// `φ` [rad] at those times.
-    phis: Vec<Real>,
-}
-
-impl RateProfile {
-    /// The profile through `(times[k], rates[k])` (validated by the caller:
-    /// `times[0] = 0`, increasing, rates finite and ≥ 0).
-    pub fn new(times: Vec<Real>, rates: Vec<Real>) -> RateProfile {
-        let mut phis = vec![0.0];
-        for k in 1..times.len() {
-            let dt = times[k] - times[k - 1];
-            phis.push(phis[k - 1] + 0.5 * (rates[k - 1] + rates[k]) * dt);
-        }
-        RateProfile { times, rates, phis }
-    }
-
-    /// The segment holding `t` (`None`: after the last point).
-    fn segment(&self, t: Real) -> Option<usize> {
-        let k = self.times.partition_point(|&tk| tk <= t);
-        (k < self.times.len()).then(|| k.max(1) - 1)
-    }
-}
-
-/// `φ(t)` given as an expression, with its derivatives.
-#[derive(Debug, Clone, PartialEq)]
-pub struct PhiLaw {
-    pub phi: Expression,
-    pub phi_dot: Expression,
-    pub phi_ddot: Expression,
-    /// The largest `φ̇` [rad/s] over the run (sampled at validation).
-    pub max_rate: Real,
-}
-
-/// `φ`, `φ̇`, `φ̈` at one instant [rad, rad/s, rad/s²].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BobbinKinematics {
-    pub phi: Real,
-    pub phi_dot: Real,
-    pub phi_ddot: Real,
-}
-
-impl BobbinLaw {
-    /// The law's angle and its derivatives at time `t` [s].
-    #[inline(always)]
-    pub fn kinematics(&self, t: Real) -> BobbinKinematics {
-        match self {
-            BobbinLaw::Constant { rate } => BobbinKinematics {
-                phi: rate * t,
-                phi_dot: *rate,
-                phi_ddot: 0.0,
-            },
-            BobbinLaw::Ramp { rate, ramp_time } => {
-                if t < *ramp_time {
-                    let a = rate / ramp_time;
-                    BobbinKinematics {
-                        phi: 0.5 * a * t * t,
-                        phi_dot: a * t,
-                        phi_ddot: a,
-                    }
-                } else {
-                    BobbinKinematics {
-                        phi: rate * (t - 0.5 * ramp_time),
-                        phi_dot: *rate,
-                        phi_ddot: 0.0,
-                    }
-                }
-            }
-            BobbinLaw::Profile(p) => match p.segment(t) {
-                Some(k) => {
-                    let slope = (p.rates[k + 1] - p.rates[k]) / (p.times[k + 1] - p.times[k]);
-                    let tau = t - p.times[k];
-                    BobbinKinematics {
-                        phi: p.phis[k] + p.rates[k] * tau + 0.5 * slope * tau * tau,
-                        phi_dot: p.rates[k] + slope * tau,
-                        phi_ddot: slope,
-                    }
-                }
-                None => {
-                    let last = p.times.len() - 1;
-                    BobbinKinematics {
-                        phi: p.phis[last] + p.rates[last] * (t - p.times[last]),
-                        phi_dot: p.rates[last],
-                        phi_ddot: 0.0,
-                    }
-                }
-            },
-            BobbinLaw::Expression(e) => BobbinKinematics {
-                phi: e.phi.eval(&[t]),
-                phi_dot: e.phi_dot.eval(&[t]),
-                phi_ddot: e.phi_ddot.eval(&[t]),
-            },
-        }
-    }
-
-    /// The first time [s] at which `φ(t) = angle` (≥ 0), or `None` if it is never reached.
-    pub fn time_of_angle(&self, angle: Real) -> Option<Real> {
-        if angle <= 0.0 {
-            return Some(0.0);
-        }
-        match self {
-            BobbinLaw::Constant { rate } => (*rate > 0.0).then(|| angle / rate),
-            BobbinLaw::Ramp { rate, ramp_time } => {
-                let ramped = 0.5 * rate * ramp_time;
-                if angle <= ramped {
-                    Some((2.0 * angle * ramp_time / rate).sqrt())
-                } else {
-                    (*rate > 0.0).then(|| ramp_time + (angle - ramped) / rate)
-                }
-            }
-            BobbinLaw::Profile(p) => {
-                for k in 0..p.times.len() - 1 {
-                    if p.phis[k + 1] >= angle {
-                        let slope = (p.rates[k + 1] - p.rates[k]) / (p.times[k + 1] - p.times[k]);
-                        let rest = angle - p.phis[k];
-                        let r0 = p.rates[k];
-                        // φ_k + r0·τ + slope·τ²/2 = angle, in the stable form
-                        let tau =
-                            2.0 * rest / (r0 + (r0 * r0 + 2.0 * slope * rest).max(0.0).sqrt());
-                        return Some(p.times[k] + tau);
-                    }
-                }
-                let last = p.times.len() - 1;
-                (p.rates[last] > 0.0)
-                    .then(|| p.times[last] + (angle - p.phis[last]) / p.rates[last])
-            }
-            BobbinLaw::Expression(e) => {
-                // φ is non-decreasing (checked at validation): bracket, then bisect
-                let phi = |t: Real| e.phi.eval(&[t]);
-                let mut hi = 1.0;
-                while phi(hi) < angle || phi(hi).is_nan() {
-                    hi *= 2.0;
-                    if hi > 1e12 {
-                        return None;
-                    }
-                }
-                let mut lo = 0.0;
-                for _ in 0..200 {
-                    let mid = 0.5 * (lo + hi);
-                    if phi(mid) >= angle {
-                        hi = mid;
-                    } else {
-                        lo = mid;
-                    }
-                    if hi - lo <= 1e-15 * hi {
-                        break;
-                    }
-                }
-                Some(hi)
-            }
-        }
-    }
-
-    /// The largest `|φ̇|` [rad/s] the law reaches.
-    pub fn max_rate(&self) -> Real {
-        match self {
-            BobbinLaw::Constant { rate } | BobbinLaw::Ramp { rate, .. } => rate.abs(),
-            BobbinLaw::Profile(p) => p.rates.iter().copied().fold(0.0, Real::max),
-            BobbinLaw::Expression(e) => e.max_rate,
-        }
-    }
-
-    /// The scenario name of the law.
-    pub fn name(&self) -> &'static str {
-        match self {
-            BobbinLaw::Constant { .. } => "constant",
-            BobbinLaw::Ramp { .. } => "ramp",
-            BobbinLaw::Profile(_) => "profile",
-            BobbinLaw::Expression(_) => "expression",
-        }
-    }
 }
 
 /// Which rotating-frame terms (14) act on the descended nodes.
@@ -443,13 +268,15 @@ impl Model {
             .fold(Real::INFINITY, Real::min)
     }
 
-    /// The summed coefficient [N·s/m²] of the `linear_drag` forces (0 without).
-    pub fn linear_drag(&self) -> Real {
+    /// The summed isotropic resistance per length [N·s/m²] of the force
+    /// terms ([`ForceJacobian::Damping`]; 0 without): each free node's
+    /// velocity decays at this times `share_i/m_i`.
+    pub fn damping_per_length(&self) -> Real {
         self.forces
             .iter()
-            .map(|f| match f {
-                Force::LinearDrag { coefficient } => *coefficient,
-                _ => 0.0,
+            .map(|f| match f.jacobian() {
+                ForceJacobian::Damping { per_length } => per_length,
+                ForceJacobian::Zero | ForceJacobian::Omitted { .. } => 0.0,
             })
             .sum()
     }
@@ -462,7 +289,7 @@ impl Model {
 
 #[cfg(test)]
 mod tests {
-    use crate::cases;
+    use crate::model::cases;
 
     #[test]
     fn masses_sum_to_thread_plus_tip() {

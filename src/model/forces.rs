@@ -1,15 +1,16 @@
-//! What a scenario adds to the bare model (issue 7): distributed external
-//! forces on the descended thread, and user expressions (forces, the bobbin
-//! law) parsed and checked once at load with `exmex`.
+//! The distributed external forces on the descended thread (MODEL.md §5:
+//! `F_ext,i`, the resultant over the node's length of thread) that a scene
+//! adds to the bare model.
 //!
 //! The force terms are a short list composed once per run; the right-hand
 //! side walks the list once per call, each term a tight loop over the nodes,
-//! so a scene without a term pays nothing for it.
-
-use exmex::Differentiate;
-use exmex::prelude::*;
+//! so a scene without a term pays nothing for it. Each term states its
+//! contribution to the implicit methods' Jacobian beside its force
+//! ([`Force::jacobian`]).
 
 use crate::math::{Real, Vec3};
+use crate::model::expression::Expression;
+use crate::names::named_enum;
 
 /// The variables an expression of a force may use, in this order.
 pub const FORCE_INPUTS: [&str; 7] = ["x", "y", "z", "vx", "vy", "vz", "t"];
@@ -18,132 +19,14 @@ pub const FORCE_INPUTS: [&str; 7] = ["x", "y", "z", "vx", "vy", "vz", "t"];
 /// 1361 W/m² over the speed of light (McInnes, *Solar Sailing*, 1999, §2.3.2).
 pub const SOLAR_PRESSURE_1AU: Real = 1361.0 / 299_792_458.0;
 
-/// The most variables (inputs and constants) one expression may name.
-const MAX_VARIABLES: usize = 32;
-
-/// An expression parsed and checked at load: its variables mapped, in
-/// `exmex`'s (alphabetical) order, to an input slot or a constant.
-#[derive(Debug, Clone)]
-pub struct Expression {
-    text: String,
-    flat: FlatEx<Real>,
-    sources: Vec<Source>,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Source {
-    Input(usize),
-    Constant(Real),
-}
-
-impl PartialEq for Expression {
-    fn eq(&self, other: &Expression) -> bool {
-        self.text == other.text && self.sources == other.sources
-    }
-}
-
-impl Expression {
-    /// Parses `text`, whose names are `inputs` or the keys of `constants`;
-    /// an unknown name or a syntax error is an error message.
-    pub fn parse(
-        text: &str,
-        inputs: &[&str],
-        constants: &[(String, Real)],
-    ) -> Result<Expression, String> {
-        let flat = FlatEx::<Real>::parse(text).map_err(|e| format!("`{text}`: {e}"))?;
-        Expression::from_flat(text, flat, inputs, constants)
-    }
-
-    fn from_flat(
-        text: &str,
-        flat: FlatEx<Real>,
-        inputs: &[&str],
-        constants: &[(String, Real)],
-    ) -> Result<Expression, String> {
-        let sources = flat
-            .var_names()
-            .iter()
-            .map(|name| {
-                if let Some(k) = inputs.iter().position(|i| i == name) {
-                    Ok(Source::Input(k))
-                } else if let Some((_, v)) = constants.iter().find(|(c, _)| c == name) {
-                    Ok(Source::Constant(*v))
-                } else {
-                    Err(format!(
-                        "`{text}`: unknown name `{name}` (known: {}{})",
-                        inputs.join(", "),
-                        constants
-                            .iter()
-                            .map(|(c, _)| format!(", {c}"))
-                            .collect::<String>()
-                    ))
-                }
-            })
-            .collect::<Result<Vec<_>, _>>()?;
-        if sources.len() > MAX_VARIABLES {
-            return Err(format!(
-                "`{text}` names {} variables; at most {MAX_VARIABLES}",
-                sources.len()
-            ));
-        }
-        Ok(Expression {
-            text: text.to_string(),
-            flat,
-            sources,
-        })
-    }
-
-    /// Whether the expression depends on no input (only on constants).
-    pub fn names_no_input(&self) -> bool {
-        self.sources
-            .iter()
-            .all(|s| matches!(s, Source::Constant(_)))
-    }
-
-    /// The text as given.
-    pub fn text(&self) -> &str {
-        &self.text
-    }
-
-    /// The value at `inputs` (in the order given to [`parse`](Self::parse));
-    /// NaN where the expression cannot be evaluated.
-    #[inline]
-    pub fn eval(&self, inputs: &[Real]) -> Real {
-        let mut values = [0.0; MAX_VARIABLES];
-        for (value, source) in values.iter_mut().zip(&self.sources) {
-            *value = match *source {
-                Source::Input(k) => inputs[k],
-                Source::Constant(c) => c,
-            };
-        }
-        self.flat
-            .eval(&values[..self.sources.len()])
-            .unwrap_or(Real::NAN)
-    }
-
-    /// The symbolic partial derivative (by `exmex`) with respect to input
-    /// `input` (0 if the expression does not name it).
-    pub fn derivative(&self, input: usize, inputs: &[&str]) -> Result<Expression, String> {
-        let Some(index) = self.sources.iter().position(|s| *s == Source::Input(input)) else {
-            return Expression::parse("0", inputs, &[]);
-        };
-        let flat = self
-            .flat
-            .clone()
-            .partial(index)
-            .map_err(|e| format!("`{}`: no derivative: {e}", self.text))?;
-        let constants: Vec<(String, Real)> = self
-            .flat
-            .var_names()
-            .iter()
-            .zip(&self.sources)
-            .filter_map(|(name, s)| match s {
-                Source::Constant(c) => Some((name.clone(), *c)),
-                Source::Input(_) => None,
-            })
-            .collect();
-        let text = format!("d({})/d{}", self.text, inputs[input]);
-        Expression::from_flat(&text, flat, inputs, &constants)
+named_enum! {
+    /// The kinds of [`Force`], by their scenario names (`forces[].kind`).
+    pub enum ForceKind {
+        Uniform = "uniform",
+        Gravity = "gravity",
+        SolarPressure = "solar_pressure",
+        LinearDrag = "linear_drag",
+        Expression = "expression",
     }
 }
 
@@ -171,6 +54,61 @@ pub enum Force {
     LinearDrag { coefficient: Real },
     /// `(fx, fy, fz)` [N/m] of `x, y, z, vx, vy, vz, t` and the constants.
     Expression(Box<[Component; 3]>),
+}
+
+impl Force {
+    /// Which kind of term this is.
+    pub fn kind(&self) -> ForceKind {
+        match self {
+            Force::Uniform { .. } => ForceKind::Uniform,
+            Force::Gravity { .. } => ForceKind::Gravity,
+            Force::SolarPressure { .. } => ForceKind::SolarPressure,
+            Force::LinearDrag { .. } => ForceKind::LinearDrag,
+            Force::Expression(_) => ForceKind::Expression,
+        }
+    }
+
+    /// This term's share of the Jacobian of the node forces, for the
+    /// implicit methods' Newton matrix. Every kind answers: a new kind does
+    /// not compile until it says what it contributes.
+    pub fn jacobian(&self) -> ForceJacobian {
+        match self {
+            Force::Uniform { .. } | Force::Gravity { .. } => ForceJacobian::Zero,
+            Force::LinearDrag { coefficient } => ForceJacobian::Damping {
+                per_length: *coefficient,
+            },
+            Force::SolarPressure { .. } => ForceJacobian::Omitted {
+                why: "sunlight depends on the positions through the local tangent; its \
+                      derivative, O(p*w) per radian of turn, is negligible against the links'",
+            },
+            Force::Expression(f) => {
+                if f.iter().all(|c| matches!(c, Component::Constant(_))) {
+                    ForceJacobian::Zero
+                } else {
+                    ForceJacobian::Omitted {
+                        why: "an expression of the state is not differentiated for the \
+                              Newton matrix",
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// A force term's share of the Jacobian of the node forces. Where a share
+/// is [`Omitted`](ForceJacobian::Omitted), Newton's iteration still
+/// converges to the exact stage solution (its residual holds the whole
+/// force), at most in more iterations.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ForceJacobian {
+    /// The force does not depend on the state.
+    Zero,
+    /// An isotropic resistance `k` per length of thread [N·s/m²] on each
+    /// node's own velocity: `∂F_i/∂v_i = −k·share_i·I`.
+    Damping { per_length: Real },
+    /// The force depends on the state, and its derivative is left out of the
+    /// Newton matrix, for the reason given.
+    Omitted { why: &'static str },
 }
 
 /// One component of an expression force: folded to its value at load when it
@@ -297,18 +235,6 @@ pub fn add_external_forces(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn expressions_map_names_to_inputs_and_constants() {
-        let c = vec![("k".to_string(), 2.0)];
-        let e = Expression::parse("k*x + t^2", &FORCE_INPUTS, &c).unwrap();
-        assert_eq!(e.eval(&[3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 4.0]), 22.0);
-        let d = e.derivative(6, &FORCE_INPUTS).unwrap();
-        assert!((d.eval(&[3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 4.0]) - 8.0).abs() < 1e-12);
-        let err = Expression::parse("k*w", &FORCE_INPUTS, &c).unwrap_err();
-        assert!(err.contains("unknown name `w`"), "{err}");
-        assert!(Expression::parse("x*(", &FORCE_INPUTS, &c).is_err());
-    }
 
     #[test]
     fn a_blade_facing_the_sun_feels_p_times_one_plus_rho() {

@@ -85,7 +85,7 @@ impl StabilityBounds {
 /// at `k·share/m`, a real eigenvalue, stable while `h·k·share/m ≤ 2.785`
 /// (RK4's real-axis limit); infinite without drag.
 fn drag_bound(model: &Model) -> Real {
-    let drag = model.linear_drag();
+    let drag = model.damping_per_length();
     let fastest = (0..model.nodes() - 1)
         .map(|i| drag * model.share[i] * model.inv_mass[i])
         .fold(0.0, Real::max);
@@ -179,7 +179,7 @@ mod tests {
 
     #[test]
     fn paper_case_bounds_match_the_rules_of_thumb() {
-        let m = crate::cases::paper_heliogyro(20, 1e7, 1e-3);
+        let m = crate::model::cases::paper_heliogyro(20, 1e7, 1e-3);
         let b = StabilityBounds::of(&m);
         // with d small the RK4 bound is the spring rule with 2√2 in place of 2.8
         let ratio = b.rk4_step / b.rule_of_thumb_spring;
@@ -191,12 +191,12 @@ mod tests {
 
     #[test]
     fn a_strong_drag_medium_bounds_the_rk4_step() {
-        let mut m = crate::cases::free_unwind(0.2, 30, crate::model::Boundary::Tangent);
+        let mut m = crate::model::cases::free_unwind(0.2, 30, crate::model::Boundary::Tangent);
         let free = StabilityBounds::of(&m).rk4_step;
         // interior nodes: share l0, mass ρ_L·l0, so the rate is k/ρ_L
         let k = 1e3;
         m.forces
-            .push(crate::scene::Force::LinearDrag { coefficient: k });
+            .push(crate::model::forces::Force::LinearDrag { coefficient: k });
         let bound = 2.785 * m.thread.linear_density / k;
         assert!(bound < free);
         let dragged = StabilityBounds::of(&m).rk4_step;

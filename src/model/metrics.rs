@@ -1,8 +1,9 @@
 //! What a run reports (MODEL.md §9): instantaneous diagnostics of a state, and
 //! the summary statistics of a run's samples.
 
-use crate::dynamics::{State, from_spin_axis};
 use crate::math::{Real, Vec3, cross_z};
+use crate::model::dynamics::from_spin_axis;
+use crate::model::state::State;
 use crate::model::{Model, Spacecraft};
 
 /// The angle `Δυ` (19) [rad] at `Q` between the `X1` axis and the line from `Q`

@@ -1,10 +1,10 @@
-//! A run's record: every sample as a row, and the summary computed from them.
-//! Format-agnostic: `output` decides how rows and summaries are written.
+//! A run's record: a sample as a row, what the summary needs of the samples,
+//! and the summary. Format-agnostic: `output` decides how rows and summaries
+//! are written.
 
 use crate::math::Real;
-use crate::metrics::angle_stats;
-use crate::runner::{Observer, ObserverError, Outcome, Sample};
-use crate::scenario::Scenario;
+use crate::model::metrics::angle_stats;
+use crate::run::{Observer, ObserverError, Outcome, RunEnd, Sample, Status};
 
 /// One sample of a run (the columns of `timeseries.parquet`).
 #[derive(Debug, Clone, PartialEq)]
@@ -43,18 +43,13 @@ pub struct Row {
     pub max_offline: Real,
 }
 
-/// The observer that keeps every sample as a [`Row`].
-#[derive(Debug, Clone, Default)]
-pub struct SampleLog {
-    pub rows: Vec<Row>,
-}
-
-impl Observer for SampleLog {
-    fn on_sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
+impl Row {
+    /// The row of a sample.
+    pub fn of(s: &Sample<'_>) -> Row {
         let d = s.diagnostics;
         let tip = s.state.pos[0];
         let spin = d.spin;
-        self.rows.push(Row {
+        Row {
             t: s.t,
             step: s.step,
             phi: s.phi,
@@ -71,15 +66,57 @@ impl Observer for SampleLog {
             tip: [tip.x, tip.y, tip.z],
             boundary_tension: d.boundary_tension,
             max_offline: d.max_offline,
-        });
+        }
+    }
+}
+
+/// What a run's summary needs of its samples: the observer every run has.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RunRecord {
+    /// `(t [s], Δυ [deg])` at every sample where the chosen node has left.
+    pub dv_deg: Vec<(Real, Real)>,
+    /// The last sample's time [s] and step count.
+    pub last: Option<(Real, u64)>,
+    /// `Ω` and `Ω_18` [rad/s] at the last sample, with a spacecraft.
+    pub last_spin: Option<(Real, Real)>,
+    /// Largest `|H − H(0) − Σ jumps|/|H(0)|` over the samples, with a spacecraft.
+    pub angmom_drift_max: Option<Real>,
+    /// Largest distance of a descended node from `y = 0, z = r` over the samples [m].
+    pub max_offline_max: Real,
+}
+
+impl Observer for RunRecord {
+    fn sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
+        let d = s.diagnostics;
+        if let Some(dv) = d.dv {
+            self.dv_deg.push((s.t, dv.to_degrees()));
+        }
+        self.last = Some((s.t, s.step));
+        self.last_spin = d.spin.map(|x| (x.spin_rate, x.spin_rate_eq18));
+        if let Some(spin) = d.spin {
+            let drift = spin.angular_momentum.relative_drift().abs();
+            self.angmom_drift_max = Some(self.angmom_drift_max.map_or(drift, |m| m.max(drift)));
+        }
+        self.max_offline_max = self.max_offline_max.max(d.max_offline);
         Ok(())
     }
 }
 
+/// How a run's `Δυ` is summarised (MODEL.md §9).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MetricsSettings {
+    /// Node whose `Δυ` is reported, 1-based.
+    pub node: usize,
+    /// Window `W` of the moving average of `Δυ` [s].
+    pub amplitude_window: Real,
+    /// Initial time left out of the `Δυ` statistics [s].
+    pub transient: Real,
+}
+
 /// The results of one run (the result columns of `summary.parquet`).
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Summary {
-    pub status: String,
+    pub status: Status,
     pub message: String,
     /// Time reached [s].
     pub t_end: Real,
@@ -125,16 +162,22 @@ pub struct Summary {
 }
 
 impl Summary {
-    /// The summary of a run from its samples and outcome. A run that did not
-    /// complete reports no physics metrics (they would describe a partial or
-    /// broken run).
-    pub fn of(scenario: &Scenario, log: &SampleLog, outcome: &Outcome) -> Summary {
-        let termination = &outcome.termination;
+    /// The summary of a run of `nodes` nodes from its record, its outcome and
+    /// how it ended (`end`: the status after its outputs were closed). A run
+    /// that did not complete reports no physics metrics (they would describe
+    /// a partial or broken run).
+    pub fn of(
+        nodes: usize,
+        metrics: &MetricsSettings,
+        record: &RunRecord,
+        outcome: &Outcome,
+        end: &RunEnd,
+    ) -> Summary {
         let wall_s = outcome.wall.as_secs_f64();
-        let node_steps = outcome.integrator_steps as Real * scenario.model.nodes() as Real;
+        let node_steps = outcome.integrator_steps as Real * nodes as Real;
         let mut summary = Summary {
-            status: termination.status().to_string(),
-            message: termination.message(),
+            status: end.status,
+            message: end.message.clone(),
             t_end: outcome.t_end,
             steps: outcome.steps,
             integrator_steps: outcome.integrator_steps,
@@ -146,38 +189,36 @@ impl Summary {
             newton_refactorisations: outcome.newton.map(|n| n.refactorisations),
             halvings: outcome.halvings,
             descents: outcome.descents,
-            max_offline_max: log.rows.iter().map(|r| r.max_offline).fold(0.0, Real::max),
+            spin_rate_final: None,
+            spin_rate_final_eq18: None,
+            spin_rate_rel_err: None,
+            angmom_drift_max: None,
+            angmom_event_jumps: None,
+            dv_final_deg: None,
+            dv_mean_deg: None,
+            dv_max_deg: None,
+            dv_amp_max_deg: None,
+            dv_amp_rel: None,
+            max_offline_max: record.max_offline_max,
             wall_s,
             ns_per_node_step: if node_steps > 0.0 {
                 wall_s * 1e9 / node_steps
             } else {
                 0.0
             },
-            ..Summary::default()
         };
-        if termination.status() != "completed" {
+        if outcome.termination.status() != Status::Completed {
             return summary;
         }
-        let last = log.rows.last();
-        summary.spin_rate_final = last.and_then(|r| r.spin_rate);
-        summary.spin_rate_final_eq18 = last.and_then(|r| r.spin_rate_eq18);
+        summary.spin_rate_final = record.last_spin.map(|(w, _)| w);
+        summary.spin_rate_final_eq18 = record.last_spin.map(|(_, w18)| w18);
         summary.spin_rate_rel_err = match (summary.spin_rate_final, summary.spin_rate_final_eq18) {
             (Some(w), Some(w18)) if w18 != 0.0 => Some(((w - w18) / w18).abs()),
             _ => None,
         };
-        summary.angmom_drift_max = log
-            .rows
-            .iter()
-            .filter_map(|r| r.angmom_drift)
-            .map(Real::abs)
-            .reduce(Real::max);
+        summary.angmom_drift_max = record.angmom_drift_max;
         summary.angmom_event_jumps = outcome.angular_momentum.map(|am| am.relative_event_jumps());
-        let angles: Vec<(Real, Real)> = log
-            .rows
-            .iter()
-            .filter_map(|r| r.dv_deg.map(|a| (r.t, a)))
-            .collect();
-        let stats = angle_stats(&angles, scenario.amplitude_window, scenario.transient);
+        let stats = angle_stats(&record.dv_deg, metrics.amplitude_window, metrics.transient);
         summary.dv_final_deg = stats.last;
         summary.dv_mean_deg = stats.mean;
         summary.dv_max_deg = stats.max;

@@ -26,9 +26,15 @@
 //! follows its quasi-static value) instead of resolving it: the step is then
 //! bounded by accuracy of the slow transverse motion, not by `√c`.
 
-use crate::dynamics::{LinkJacobian, Rates, State, accelerations, chain_jacobian, from_spin_axis};
+use crate::integrate::chain_solve::ChainFactor;
 use crate::math::{Mat3, Real, Vec3};
 use crate::model::Model;
+use crate::model::dynamics::{
+    accelerations, chain_jacobian, inertial_jacobian, inertial_spin_derivatives,
+    spin_acceleration_row,
+};
+use crate::model::links::{LinkJacobian, boundary_geometry};
+use crate::model::state::{Rates, State};
 
 /// `γ = 1 − 1/√2`.
 const GAMMA: Real = 1.0 - std::f64::consts::FRAC_1_SQRT_2;
@@ -75,34 +81,6 @@ pub struct NewtonStats {
     pub refactorisations: u64,
 }
 
-/// The factored iteration matrix of the chain, rows scaled by the node masses:
-/// diagonal blocks `m_i·(I − hγ·∂a_i/∂v_i − (hγ)²·∂a_i/∂x_i)` (links and the
-/// node's own inertial terms), off-diagonal blocks `−S_i`, `S_i` the link's
-/// `hγ·∂F/∂Δv + (hγ)²·∂F/∂Δr`.
-#[derive(Debug, Clone)]
-struct ChainFactor {
-    coupling: Vec<Mat3>,
-    /// Inverses of the pivots of the block Thomas factorisation.
-    pivot_inv: Vec<Mat3>,
-    /// The lower factors `−S_{i−1}·pivot_{i−1}⁻¹`.
-    lower: Vec<Mat3>,
-}
-
-impl ChainFactor {
-    /// Solves for `rhs` in place, nodes `0..=b`.
-    fn solve(&self, b: usize, rhs: &mut [Vec3]) {
-        for i in 1..=b {
-            let prev = rhs[i - 1];
-            rhs[i] -= self.lower[i] * prev;
-        }
-        rhs[b] = self.pivot_inv[b] * rhs[b];
-        for i in (0..b).rev() {
-            let next = rhs[i + 1];
-            rhs[i] = self.pivot_inv[i] * (rhs[i] + self.coupling[i] * next);
-        }
-    }
-}
-
 /// Preallocated workspace of the SDIRK stepper; one per run.
 #[derive(Debug, Clone)]
 pub struct Sdirk2 {
@@ -133,7 +111,6 @@ impl Sdirk2 {
     pub fn new(like: &State, settings: NewtonSettings) -> Sdirk2 {
         let n = like.pos.len();
         let zeros = vec![Vec3::zeros(); n];
-        let mats = vec![Mat3::zeros(); n];
         Sdirk2 {
             settings,
             stage: like.zeros_like(),
@@ -144,11 +121,7 @@ impl Sdirk2 {
             first_vel: zeros.clone(),
             rates: Rates::new(n),
             links: vec![LinkJacobian::ZERO; n],
-            factor: ChainFactor {
-                coupling: mats.clone(),
-                pivot_inv: mats.clone(),
-                lower: mats,
-            },
+            factor: ChainFactor::new(n),
             residual: zeros.clone(),
             spin_column: zeros,
             torque_row: Vec3::zeros(),
@@ -273,66 +246,47 @@ impl Sdirk2 {
             &mut self.links,
         );
         let hg2 = hg * hg;
-        let f = &mut self.factor;
-        for (s, j) in f.coupling[..=b].iter_mut().zip(&self.links) {
+        for (s, j) in self.factor.couplings_mut(b).iter_mut().zip(&self.links) {
             *s = j.wrt_position * hg2 + j.wrt_velocity * hg;
         }
-        let spin_rate = self.stage.spin_rate;
-        let (centrifugal, coriolis, euler) = model
-            .spacecraft
-            .as_ref()
-            .map_or((0.0, 0.0, 0.0), |sc| sc.terms.factors());
-        let w2 = centrifugal * spin_rate * spin_rate;
-        let (e, c) = (euler * spin_accel, 2.0 * coriolis * spin_rate);
-        // ∂a/∂x and ∂a/∂v of the centrifugal, Euler (at the guessed Ω̇) and Coriolis terms
-        let by_position = Mat3::new(w2, e, 0.0, -e, w2, 0.0, 0.0, 0.0, 0.0);
-        let by_velocity = Mat3::new(0.0, c, 0.0, -c, 0.0, 0.0, 0.0, 0.0, 0.0);
-        let inertial = by_position * hg2 + by_velocity * hg;
-        // a linear drag medium: ∂F/∂v = −k·share·I
-        let drag = model.linear_drag();
-        for i in 0..=b {
+        // ∂a/∂x and ∂a/∂v of the centrifugal, Euler (at the guessed Ω̇) and
+        // Coriolis terms, and of the forces' isotropic damping: ∂F/∂v = −k·share·I.
+        let inertial = match (SPINNING, &model.spacecraft) {
+            (true, Some(sc)) => {
+                let (by_position, by_velocity) =
+                    inertial_jacobian(sc, self.stage.spin_rate, spin_accel);
+                by_position * hg2 + by_velocity * hg
+            }
+            _ => Mat3::zeros(),
+        };
+        let drag = model.damping_per_length();
+        // Rows scaled by the node masses: m_i·(I − hγ·∂a_i/∂v_i − (hγ)²·∂a_i/∂x_i).
+        self.factor.factor(b, |i, coupling| {
             let m = model.mass[i];
-            let mut pivot = Mat3::identity() * (m + hg * drag * model.share[i]) + f.coupling[i];
+            let mut pivot = Mat3::identity() * (m + hg * drag * model.share[i]) + coupling;
             if SPINNING {
                 pivot -= inertial * m;
             }
-            if i > 0 {
-                pivot += f.coupling[i - 1];
-                // L_i = U_{i−1} = −S_{i−1}
-                let lower = -f.coupling[i - 1] * f.pivot_inv[i - 1];
-                pivot += lower * f.coupling[i - 1];
-                f.lower[i] = lower;
-            }
-            // Diagonally dominant for positive masses; non-finite input gives
-            // a non-finite inverse, and the iteration then fails.
-            f.pivot_inv[i] = pivot
-                .try_inverse()
-                .unwrap_or_else(|| Mat3::from_element(Real::NAN));
-        }
+            pivot
+        });
         if SPINNING {
             let sc = model
                 .spacecraft
                 .as_ref()
                 .expect("SPINNING requires a spacecraft");
-            // Ω̇ = T/J, T = N·[ρ_anchor × (−F)]_z, and ∂F/∂A_b = −S_b.
-            let rho = from_spin_axis(sc, &anchor);
-            let s = &f.coupling[b];
-            self.torque_row = (s.row(1).transpose() * rho.x - s.row(0).transpose() * rho.y)
-                * (sc.blades as Real / sc.inertia);
+            self.torque_row = spin_acceleration_row(sc, &anchor, self.factor.coupling(b));
         }
     }
 
     /// The factor (≤ 1) of the Newton update in `residual` that moves no
     /// descended node by more than [`MAX_UPDATE_PER_LINK`] of its shortest link
     /// (the boundary link measured to its anchor, at least `ε`).
-    fn update_damping(&self, model: &Model, hg: Real, b: usize) -> Real {
+    fn update_damping(&self, model: &Model, t_stage: Real, hg: Real, b: usize) -> Real {
         let hg2 = hg * hg;
         let pos = &self.stage.pos;
-        let anchor = match model.thread.boundary {
-            _ if model.is_released(b + 1) => Vec3::repeat(Real::INFINITY),
-            crate::model::Boundary::Tangent => Vec3::new(0.0, 0.0, model.bobbin.radius),
-            crate::model::Boundary::Chord => pos[b + 1],
-        };
+        let k = model.bobbin.law.kinematics(t_stage);
+        let anchor = boundary_geometry(model, b + 1, k.phi, k.phi_dot, pos, &self.stage.vel)
+            .map_or(Vec3::repeat(Real::INFINITY), |g| g.anchor);
         let mut damping: Real = 1.0;
         let mut previous_link = Real::INFINITY;
         for i in 0..=b {
@@ -409,17 +363,14 @@ impl Sdirk2 {
                     .expect("SPINNING requires a spacecraft");
                 let spin_residual = spin_accel - self.rates.spin_accel;
                 let omega = self.stage.spin_rate;
-                let (centrifugal, coriolis, euler) = sc.terms.factors();
                 for i in 0..=b {
-                    // the Euler term's column g = (ρ_y, −ρ_x, 0) and ∂a/∂Ω
-                    // (centrifugal and Coriolis), scaled by m_i
-                    let rho = from_spin_axis(sc, &self.stage.pos[i]);
-                    let v = &self.stage.vel[i];
-                    let g = Vec3::new(rho.y, -rho.x, 0.0) * euler;
-                    let by_spin_rate = Vec3::new(
-                        2.0 * (centrifugal * omega * rho.x + coriolis * v.y),
-                        2.0 * (centrifugal * omega * rho.y - coriolis * v.x),
-                        0.0,
+                    // the columns of Ω̇ (the Euler term) and of Ω (centrifugal
+                    // and Coriolis, through Ω = Ω_known + hγ·Ω̇), scaled by m_i
+                    let (g, by_spin_rate) = inertial_spin_derivatives(
+                        sc,
+                        &self.stage.pos[i],
+                        &self.stage.vel[i],
+                        omega,
                     );
                     let m = model.mass[i];
                     self.residual[i] += g * (spin_residual * m);
@@ -443,7 +394,7 @@ impl Sdirk2 {
             // update (the boundary link just after a descent) is the case where
             // the linearisation's basin is small: the length is quadratic in a
             // sideways move.
-            let damping = self.update_damping(model, hg, b);
+            let damping = self.update_damping(model, stage.t, hg, b);
             for i in 0..=b {
                 let u = self.residual[i] * damping;
                 update = update.max(u.amax());

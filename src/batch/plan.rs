@@ -2,7 +2,7 @@
 //! node-steps per run, CPU time from a short calibration on this machine,
 //! output size, and the wall time on `jobs` workers.
 
-use crate::bench::step_cost;
+use crate::batch::bench::step_cost;
 use crate::math::Real;
 use crate::scenario::Scenario;
 
@@ -60,23 +60,23 @@ pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
             let key = (
                 s.model.nodes(),
                 s.model.spacecraft.is_some(),
-                s.stepping.method.name(),
+                s.stepping.method.kind().name(),
             );
             let ns = match calibrated.iter().find(|(k, _)| *k == key) {
                 Some(&(_, ns)) => ns,
                 None => {
                     let ns = [0.1, 0.5, 0.9]
                         .iter()
-                        .map(|&f| step_cost(&s.model, s.stepping, s.step, f, 3_000_000, 1))
+                        .map(|&f| step_cost(s, f, 3_000_000, 1))
                         .sum::<Real>()
                         / 3.0;
                     calibrated.push((key, ns));
                     ns
                 }
             };
-            let steps = s.plan.steps();
+            let steps = s.plan.expected_steps(0.0);
             let node_steps = steps * s.model.nodes() as u64;
-            let samples = (steps / s.plan.sample_every + 2) as Real;
+            let samples = (s.plan.end_time / s.plan.sample_interval()).floor() + 2.0;
             RunEstimate {
                 run_id: s.run_id(),
                 steps,

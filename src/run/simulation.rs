@@ -1,163 +1,21 @@
 //! The loop of one run: stepping, the descent events and the velocity turn,
 //! termination, and observers fed with samples (MODEL.md §6, §7).
-//!
-//! Observers (writers, progress, metric recorders) only see [`Sample`]s; they
-//! never reach into the physics, and the runner knows nothing of file formats.
 
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
-use crate::dynamics::{NonFinite, State, boundary_link};
-use crate::integrator::{Method, NewtonFailure, NewtonStats, Stepper};
+use crate::integrate::{BobbinNodes, DescentEvents, NewtonFailure, StepControl, Stepper, Stepping};
 use crate::math::Real;
-use crate::metrics;
+use crate::model::links::boundary_link;
+use crate::model::metrics;
+use crate::model::state::{NonFinite, State};
 use crate::model::{Model, VelocityTurn};
-
-/// How a run is stepped and sampled.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RunPlan {
-    /// Fixed RK4 step `h` [s].
-    pub step: Real,
-    /// End time [s]: full deployment or the given end time, whichever is first.
-    pub end_time: Real,
-    /// Whether `end_time` is the full deployment (rather than a given end time).
-    pub ends_fully_deployed: bool,
-    /// A sample every this many steps (plus the first and the last state).
-    pub sample_every: u64,
-}
-
-impl RunPlan {
-    /// Number of steps the run takes (the last one may be shorter than `step`).
-    pub fn steps(&self) -> u64 {
-        steps_to(self.end_time, self.step)
-    }
-}
-
-/// Number of steps of size `h` to reach `end`, the last shortened to land on it;
-/// a remainder below `1e−9·h` is dropped.
-fn steps_to(end: Real, h: Real) -> u64 {
-    let whole = (end / h).floor();
-    let rest = end - whole * h;
-    whole as u64 + u64::from(rest > 1e-9 * h)
-}
+use crate::run::{
+    Diagnostics, Observer, ObserverError, Outcome, RunPlan, Sample, SpinDiagnostics, Termination,
+};
 
 /// How many times a failing implicit step is halved before the run fails.
 pub const MAX_HALVINGS: u32 = 10;
-
-/// How a run integrates: the method, how descent events are timed, and how
-/// the nodes on the bobbin move.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Stepping {
-    pub method: Method,
-    /// Split a step at each node's descent time `φ(t*) = (i − 1)·Δφ`
-    /// (MODEL.md §7's option) instead of deciding the groups at the step's end.
-    pub exact_descents: bool,
-    pub bobbin_nodes: BobbinNodes,
-}
-
-/// How the nodes on the bobbin move (MODEL.md §5, (2)).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum BobbinNodes {
-    /// Their accelerations (2) are integrated like any others (MODEL.md as
-    /// written). The method's error on the circle then accumulates until the
-    /// node leaves: negligible with RK4, a phase lag of O(h²) over the run with
-    /// a second-order method, which the stiff boundary link turns into a kick
-    /// at the descent.
-    Integrated,
-    /// Integrated, then set to the law's position and velocity (2) at the end
-    /// of every step: exact while `φ(t)` is prescribed.
-    Law,
-}
-
-impl BobbinNodes {
-    /// The scenario name.
-    pub fn name(&self) -> &'static str {
-        match self {
-            BobbinNodes::Integrated => "integrated",
-            BobbinNodes::Law => "law",
-        }
-    }
-}
-
-impl Stepping {
-    /// The scenario name of the descent-event timing.
-    pub fn descent_events_name(&self) -> &'static str {
-        if self.exact_descents {
-            "exact"
-        } else {
-            "end_of_step"
-        }
-    }
-
-    /// The paper's reference: RK4, groups decided at the end of each step,
-    /// the nodes on the bobbin integrated.
-    pub const REFERENCE: Stepping = Stepping {
-        method: Method::Rk4,
-        exact_descents: false,
-        bobbin_nodes: BobbinNodes::Integrated,
-    };
-}
-
-/// Why a run stopped.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Termination {
-    /// The thread is fully paid out, `φ ≥ (n − 1)·Δφ`.
-    FullyDeployed,
-    /// The given end time was reached first.
-    EndTime,
-    /// The state went non-finite after the step ending at `t` [s]; `node` is the
-    /// first bad node (1-based), `None` for the body.
-    Diverged { t: Real, node: Option<usize> },
-    /// The implicit integrator's Newton iteration did not converge in the
-    /// step from `t` [s].
-    SolverFailed { t: Real, failure: NewtonFailure },
-    /// The stop flag was raised; the run ended at `t` [s].
-    Interrupted { t: Real },
-    /// An observer failed (e.g. a write error).
-    ObserverFailed { t: Real, message: String },
-    /// The run panicked (a defect of the simulator, isolated to this run).
-    Panicked { message: String },
-}
-
-impl Termination {
-    /// The short status word written to the results.
-    pub fn status(&self) -> &'static str {
-        match self {
-            Termination::FullyDeployed | Termination::EndTime => "completed",
-            Termination::Diverged { .. } | Termination::SolverFailed { .. } => "diverged",
-            Termination::Interrupted { .. } => "interrupted",
-            Termination::ObserverFailed { .. } | Termination::Panicked { .. } => "error",
-        }
-    }
-
-    /// A human-readable message.
-    pub fn message(&self) -> String {
-        match self {
-            Termination::FullyDeployed => "fully deployed".into(),
-            Termination::EndTime => "end time reached".into(),
-            Termination::Diverged {
-                t,
-                node: Some(node),
-            } => {
-                format!("state of node {node} went non-finite in the step ending at t = {t:.9} s")
-            }
-            Termination::Diverged { t, node: None } => {
-                format!("body spin went non-finite in the step ending at t = {t:.9} s")
-            }
-            Termination::SolverFailed { t, failure } => format!(
-                "Newton iteration of stage {} did not converge in the step from t = {t:.9} s, \
-                 halved {MAX_HALVINGS} times ({} iterations, last update {:e} m); use a smaller \
-                 integrator.step or a larger integrator.newton_tolerance",
-                failure.stage, failure.iterations, failure.last_update
-            ),
-            Termination::Interrupted { t } => format!("interrupted at t = {t:.6} s"),
-            Termination::ObserverFailed { t, message } => {
-                format!("output failed at t = {t:.6} s: {message}")
-            }
-            Termination::Panicked { message } => format!("internal error (panic): {message}"),
-        }
-    }
-}
 
 /// The account of the angular momentum `H` (MODEL.md §9) at one time.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -200,87 +58,6 @@ fn relative(x: Real, scale: Real) -> Real {
     if scale != 0.0 { x / scale.abs() } else { x }
 }
 
-/// What observers are given at each sample.
-#[derive(Debug, Clone, Copy)]
-pub struct Sample<'a> {
-    /// Time [s].
-    pub t: Real,
-    /// Steps taken so far.
-    pub step: u64,
-    /// Bobbin angle `φ` [rad].
-    pub phi: Real,
-    /// Number of descended nodes `D`.
-    pub descended: usize,
-    /// The whole state.
-    pub state: &'a State,
-    /// Derived quantities.
-    pub diagnostics: &'a Diagnostics,
-}
-
-/// Quantities derived from a state at a sample.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Diagnostics {
-    /// Deployed length `r·φ` [m].
-    pub deployed_length: Real,
-    /// `Δυ` of the chosen node [rad], `None` while it is on the bobbin.
-    pub dv: Option<Real>,
-    /// Signed lag of the chosen node [rad], `None` while it is on the bobbin.
-    pub lag: Option<Real>,
-    /// Axial tension of the boundary link [N].
-    pub boundary_tension: Real,
-    /// Largest distance of a descended node from `y = 0, z = r` [m].
-    pub max_offline: Real,
-    /// Spacecraft quantities, when there is one.
-    pub spin: Option<SpinDiagnostics>,
-}
-
-/// The spacecraft part of [`Diagnostics`].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SpinDiagnostics {
-    /// `Ω` [rad/s].
-    pub spin_rate: Real,
-    /// `ψ` [rad].
-    pub spin_angle: Real,
-    /// `Ω_18(r·φ)` [rad/s].
-    pub spin_rate_eq18: Real,
-    /// Torque on the body `M` (15) [N·m].
-    pub torque: Real,
-    /// The angular-momentum account.
-    pub angular_momentum: AngularMomentum,
-}
-
-/// An error an observer reports; it ends the run with [`Termination::ObserverFailed`].
-pub type ObserverError = Box<dyn std::error::Error + Send + Sync>;
-
-/// Something fed with the run's samples (a writer, a recorder, a progress bar).
-pub trait Observer {
-    /// Called at `t = 0`, every `sample_every` steps, and at the last state.
-    fn on_sample(&mut self, sample: &Sample<'_>) -> Result<(), ObserverError>;
-}
-
-/// How a run ended and what it cost.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Outcome {
-    pub termination: Termination,
-    /// Time reached [s].
-    pub t_end: Real,
-    /// Steps taken.
-    pub steps: u64,
-    /// Integrator steps taken: `steps` plus the splits at descent times and
-    /// the halves of failed implicit steps.
-    pub integrator_steps: u64,
-    /// Implicit steps whose iteration failed and were halved.
-    pub halvings: u64,
-    /// The implicit integrator's Newton counts.
-    pub newton: Option<NewtonStats>,
-    /// Nodes that left the bobbin during the run.
-    pub descents: usize,
-    /// Wall time of the loop, observers included.
-    pub wall: Duration,
-    /// The final angular-momentum account, with a spacecraft.
-    pub angular_momentum: Option<AngularMomentum>,
-}
-
 /// One simulation: the model, its state and the stepper's workspace.
 #[derive(Debug, Clone)]
 pub struct Simulation<'m> {
@@ -289,7 +66,7 @@ pub struct Simulation<'m> {
     t: Real,
     descended: usize,
     integrator: Stepper,
-    exact_descents: bool,
+    descent_events: DescentEvents,
     bobbin_nodes: BobbinNodes,
     integrator_steps: u64,
     halvings: u64,
@@ -321,7 +98,7 @@ impl<'m> Simulation<'m> {
         Simulation {
             model,
             integrator: Stepper::new(&stepping.method, &state),
-            exact_descents: stepping.exact_descents,
+            descent_events: stepping.descent_events,
             bobbin_nodes: stepping.bobbin_nodes,
             integrator_steps: 0,
             halvings: 0,
@@ -359,7 +136,7 @@ impl<'m> Simulation<'m> {
     pub fn step_to(&mut self, t_next: Real) -> Result<usize, NewtonFailure> {
         let model = self.model;
         let mut left = 0;
-        if self.exact_descents {
+        if self.descent_events == DescentEvents::Exact {
             while let Some(t_event) = self.next_descent_time()
                 && t_event < t_next
             {
@@ -496,7 +273,7 @@ impl<'m> Simulation<'m> {
                 spin_rate: self.state.spin_rate,
                 spin_angle: self.state.spin_angle,
                 spin_rate_eq18: metrics::spin_rate_eq18(model, sc, am.initial, deployed_length),
-                torque: crate::dynamics::spin_acceleration(sc, &link) * sc.inertia,
+                torque: crate::model::dynamics::spin_acceleration(sc, &link) * sc.inertia,
                 angular_momentum: am,
             }),
             _ => None,
@@ -521,15 +298,15 @@ impl<'m> Simulation<'m> {
             state: &self.state,
             diagnostics: &diagnostics,
         };
-        observers.iter_mut().try_for_each(|o| o.on_sample(&sample))
+        observers.iter_mut().try_for_each(|o| o.sample(&sample))
     }
 
-    /// Runs to `plan.end_time`, feeding `observers`; stops at the next step once
-    /// `stop` is raised. A non-finite state ends the run at once as
-    /// [`Termination::Diverged`]; the diverged state is not sampled.
-    ///
-    /// Steps land on `t_start + k·h`, `t_start` the simulation's time when the
-    /// run starts; the last is shortened to land on `plan.end_time`.
+    /// Runs to `plan.end_time`, feeding `observers` with the samples; stops at
+    /// the next step once `stop` is raised. The plan's step control chooses
+    /// each step and may reject it (the step is then taken again from the
+    /// same state); every step is cut at the next sample time, so that the
+    /// samples land on the plan's sample times. A non-finite state ends the
+    /// run at once as [`Termination::Diverged`]; the diverged state is not sampled.
     pub fn run(
         mut self,
         plan: &RunPlan,
@@ -538,9 +315,10 @@ impl<'m> Simulation<'m> {
     ) -> Outcome {
         let started = Instant::now();
         let t_start = self.t;
-        let total = steps_to(plan.end_time - t_start, plan.step);
-        let mut descents = 0;
-        let mut step = 0u64;
+        let mut control = plan.step_control(t_start);
+        let clock = plan.sample_clock(t_start);
+        let (mut descents, mut steps, mut rejected_steps) = (0, 0u64, 0u64);
+        let mut next_sample = 1u64;
         let mut termination = None;
         if let Err(e) = self.notify(0, observers) {
             termination = Some(Termination::ObserverFailed {
@@ -548,24 +326,31 @@ impl<'m> Simulation<'m> {
                 message: e.to_string(),
             });
         }
-        while termination.is_none() && step < total {
+        while termination.is_none() && self.t < plan.end_time {
             if stop.load(Ordering::Relaxed) {
                 termination = Some(Termination::Interrupted { t: self.t });
                 break;
             }
-            step += 1;
-            let t_next = if step == total {
-                plan.end_time
-            } else {
-                t_start + step as Real * plan.step
-            };
-            match self.step_to(t_next) {
-                Ok(left) => descents += left,
+            let t = self.t;
+            let sample_time = clock.time(next_sample);
+            let t_next = control.propose(t).min(sample_time);
+            let before = control.may_reject().then(|| self.snapshot());
+            let left = match self.step_to(t_next) {
+                Ok(left) => left,
                 Err(failure) => {
                     termination = Some(Termination::SolverFailed { t: self.t, failure });
                     break;
                 }
+            };
+            if !control.accept(t, t_next, None) {
+                if let Some(before) = before {
+                    self.restore(before);
+                }
+                rejected_steps += 1;
+                continue;
             }
+            descents += left;
+            steps += 1;
             if let Some(bad) = self.state.first_non_finite() {
                 termination = Some(Termination::Diverged {
                     t: self.t,
@@ -576,13 +361,14 @@ impl<'m> Simulation<'m> {
                 });
                 break;
             }
-            if (step.is_multiple_of(plan.sample_every) || step == total)
-                && let Err(e) = self.notify(step, observers)
-            {
-                termination = Some(Termination::ObserverFailed {
-                    t: self.t,
-                    message: e.to_string(),
-                });
+            if t_next >= sample_time {
+                next_sample += 1;
+                if let Err(e) = self.notify(steps, observers) {
+                    termination = Some(Termination::ObserverFailed {
+                        t: self.t,
+                        message: e.to_string(),
+                    });
+                }
             }
         }
         let termination = termination.unwrap_or(if plan.ends_fully_deployed {
@@ -593,7 +379,8 @@ impl<'m> Simulation<'m> {
         Outcome {
             termination,
             t_end: self.t,
-            steps: step,
+            steps,
+            rejected_steps,
             integrator_steps: self.integrator_steps,
             halvings: self.halvings,
             newton: self.integrator.newton_stats(),
@@ -602,16 +389,29 @@ impl<'m> Simulation<'m> {
             angular_momentum: self.angular_momentum(),
         }
     }
+
+    /// What a rejected step must undo.
+    fn snapshot(&self) -> Snapshot {
+        Snapshot {
+            state: self.state.clone(),
+            t: self.t,
+            descended: self.descended,
+            ledger: self.ledger,
+        }
+    }
+
+    fn restore(&mut self, s: Snapshot) {
+        self.state = s.state;
+        self.t = s.t;
+        self.descended = s.descended;
+        self.ledger = s.ledger;
+    }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::steps_to;
-
-    #[test]
-    fn last_step_lands_on_the_end() {
-        assert_eq!(steps_to(1.0, 0.25), 4);
-        assert_eq!(steps_to(1.0, 0.3), 4);
-        assert_eq!(steps_to(0.1, 0.1), 1);
-    }
+/// The simulation before a step, for a step control that may reject it.
+struct Snapshot {
+    state: State,
+    t: Real,
+    descended: usize,
+    ledger: Option<AngularMomentumLedger>,
 }

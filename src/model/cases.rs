@@ -49,8 +49,8 @@ pub fn heliogyro(length: Real, nodes: usize, stiffness: Real, damping: Real) -> 
 /// §10) at time `t` [s]: node `i` off the bobbin at `(r·(φ − (i−1)·Δφ), 0, r)`
 /// moving at `(r·φ̇, 0, 0)`, the others on the bobbin per (2); with a
 /// spacecraft, the body at its initial spin.
-pub fn free_unwind_state(model: &Model, t: Real) -> crate::dynamics::State {
-    let mut state = crate::dynamics::State::initial(model);
+pub fn free_unwind_state(model: &Model, t: Real) -> crate::model::state::State {
+    let mut state = crate::model::state::State::initial(model);
     let k = model.bobbin.law.kinematics(t);
     let r = model.bobbin.radius;
     for i in 0..model.nodes() {

@@ -1,0 +1,118 @@
+//! The cost of a scenario's right-hand side + method per node per step,
+//! measured from the exact free-unwind state at a chosen deployed fraction.
+//! `unspool bench` runs it on the paper's heliogyro; `unspool plan`
+//! calibrates its estimates with it.
+
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+use crate::batch::Run;
+use crate::math::Real;
+use crate::model::cases;
+use crate::run::Status;
+use crate::scenario::{Scenario, ScenarioFile};
+
+/// Median wall time per node per step [ns] of `repeats` stretches of
+/// `node_steps` node-steps (rounded to whole steps) of `scenario` at its
+/// step, each starting at deployed fraction `deployed` (0 ≤ · < 1) from the
+/// exact free-unwind state. NaN if a stretch does not complete.
+pub fn step_cost(scenario: &Scenario, deployed: Real, node_steps: u64, repeats: usize) -> Real {
+    let model = &scenario.model;
+    let nodes = model.nodes();
+    let h = scenario.plan.step();
+    let end = model
+        .full_deployment_time()
+        .unwrap_or(1.0 / model.bobbin.law.max_rate().max(1e-9));
+    let t0 = ((deployed * end) / h).floor() * h;
+    let steps = (node_steps / nodes as u64).max(1);
+    let never = AtomicBool::new(false);
+    let mut samples: Vec<Real> = (0..repeats.max(1))
+        .map(|_| {
+            let state = cases::free_unwind_state(model, t0);
+            let report = Run::new(scenario)
+                .from_state(t0, state)
+                .until(t0 + steps as Real * h)
+                .execute(&mut [], &never);
+            if report.summary.status != Status::Completed {
+                return Real::NAN;
+            }
+            let o = &report.outcome;
+            o.wall.as_secs_f64() * 1e9 / (o.steps as Real * nodes as Real)
+        })
+        .collect();
+    samples.sort_by(Real::total_cmp);
+    samples[samples.len() / 2]
+}
+
+/// What `unspool bench` measures.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BenchCase {
+    /// With the spinning body (the paper's heliogyro), or the same blade in a fixed frame.
+    pub spinning: bool,
+    /// `None`: RK4 at its auto step; `Some(h)`: sdirk2 (its defaults: exact
+    /// descents, the law on the bobbin) at `h` [s].
+    pub sdirk2_step: Option<Real>,
+}
+
+/// The paper's blade (Table IV.1, c = 1e7 N/m, d = 1e−3 N·s/m) with `nodes`
+/// nodes, as `case` asks.
+pub fn paper_scenario(case: BenchCase, nodes: usize) -> Scenario {
+    let spacecraft = if case.spinning {
+        "[spacecraft]\ninertia = 0.004\nspin_rate = 6.0\nhub_offset = 0.05\n"
+    } else {
+        ""
+    };
+    let integrator = match case.sdirk2_step {
+        None => "method = \"rk4\"\nstep = \"auto\"".to_string(),
+        Some(h) => format!("method = \"sdirk2\"\nstep = {h:e}"),
+    };
+    let text = format!(
+        "name = \"bench\"\n[thread]\nlength = 5.0\nlinear_density = 0.000735\ntip_mass = 0.0005\n\
+         nodes = {nodes}\nstiffness = 1e7\ndamping = 1e-3\n[bobbin]\nradius = 0.01\nrate = 3.5\n\
+         {spacecraft}[integrator]\n{integrator}\n"
+    );
+    ScenarioFile::parse(Path::new("bench"), &text, &[])
+        .and_then(|f| f.expand())
+        .map(|mut runs| runs.remove(0))
+        .expect("the benchmark's scenario is valid for any node count >= 2 and step > 0")
+}
+
+/// [`step_cost`] on [`paper_scenario`].
+pub fn paper_step_cost(
+    case: BenchCase,
+    nodes: usize,
+    deployed: Real,
+    node_steps: u64,
+    repeats: usize,
+) -> Real {
+    step_cost(&paper_scenario(case, nodes), deployed, node_steps, repeats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_benchmark_scenario_is_the_papers_heliogyro() {
+        let paper = cases::paper_heliogyro(20, 1e7, 1e-3);
+        let s = paper_scenario(
+            BenchCase {
+                spinning: true,
+                sdirk2_step: None,
+            },
+            20,
+        );
+        assert_eq!(s.model.thread, paper.thread);
+        assert_eq!(s.model.bobbin, paper.bobbin);
+        assert_eq!(s.model.spacecraft, paper.spacecraft);
+        let fixed = paper_scenario(
+            BenchCase {
+                spinning: false,
+                sdirk2_step: Some(1e-3),
+            },
+            20,
+        );
+        assert!(fixed.model.spacecraft.is_none());
+        assert_eq!(fixed.plan.step(), 1e-3);
+    }
+}

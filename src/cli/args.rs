@@ -1,0 +1,193 @@
+//! The command line: every subcommand and option, with its help.
+
+use std::num::NonZeroUsize;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use clap::{Parser, Subcommand, ValueEnum};
+
+#[derive(Parser)]
+#[command(
+    name = "unspool",
+    version,
+    about = "Simulate a thread unwinding from a bobbin (MODEL.md)"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum ProgressArg {
+    Auto,
+    Always,
+    Never,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum FormatArg {
+    Svg,
+    Png,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub enum KeysArg {
+    Scenario,
+    Summary,
+    Timeseries,
+    Tradeoff,
+}
+
+/// The longest heartbeat interval [s] (a day).
+const MAX_HEARTBEAT_S: f64 = 86_400.0;
+
+/// `--heartbeat`: seconds, more than 0 and at most a day.
+fn heartbeat(text: &str) -> Result<Duration, String> {
+    let seconds: f64 = text
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{text}` is not a number of seconds"))?;
+    if seconds > 0.0 && seconds <= MAX_HEARTBEAT_S {
+        Ok(Duration::from_secs_f64(seconds))
+    } else {
+        Err(format!(
+            "must be more than 0 and at most {MAX_HEARTBEAT_S} s, got {text}"
+        ))
+    }
+}
+
+/// A step in seconds: a finite number more than 0.
+fn seconds(text: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(h) if h.is_finite() && h > 0.0 => Ok(h),
+        _ => Err(format!(
+            "must be a number of seconds more than 0, got {text}"
+        )),
+    }
+}
+
+#[derive(Subcommand)]
+pub enum Command {
+    /// Run a scenario and every point of its [sweep] grid.
+    Run {
+        /// The scenario file (TOML).
+        scenario: PathBuf,
+        /// Output directory [default: out/<name>].
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override a key, e.g. --set thread.nodes=40 or --set 'sweep.thread.damping=[1e-6, 1]'.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Worker threads, at least 1 [default: all cores].
+        #[arg(long)]
+        jobs: Option<NonZeroUsize>,
+        /// Progress display: a bar on a terminal (auto), always a bar, or plain lines.
+        #[arg(long, value_enum, default_value = "auto")]
+        progress: ProgressArg,
+        /// Seconds between heartbeat lines when progress is plain lines (more than 0, at most a day).
+        #[arg(long, default_value = "60", value_parser = heartbeat)]
+        heartbeat: Duration,
+        /// Rerun runs that are already complete in the output directory.
+        #[arg(long)]
+        force: bool,
+        /// Rerun runs that diverged or failed (completed runs are still skipped).
+        #[arg(long)]
+        retry_failed: bool,
+        /// Run only the runs with hash(run_id) mod COUNT == INDEX [default: from
+        /// SLURM_ARRAY_TASK_ID or JOB_COMPLETION_INDEX, see the README].
+        #[arg(long, requires = "shard_count")]
+        shard_index: Option<u64>,
+        /// Number of shards the grid is split into.
+        #[arg(long, requires = "shard_index")]
+        shard_count: Option<u64>,
+    },
+    /// Print what a grid will cost: runs, steps, CPU time (calibrated here), output, wall time.
+    Plan {
+        /// The scenario file (TOML).
+        scenario: PathBuf,
+        /// Override a key, as for `run`.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Worker threads the estimate is for, at least 1 [default: all cores].
+        #[arg(long)]
+        jobs: Option<NonZeroUsize>,
+    },
+    /// (Re)build DIR/summary.parquet from DIR/runs/* and check that no run is missing.
+    Merge {
+        /// An output directory of `unspool run`.
+        dir: PathBuf,
+    },
+    /// Validate a scenario and print its resolved parameters and derived quantities.
+    Check {
+        /// The scenario file (TOML).
+        scenario: PathBuf,
+        /// Override a key, as for `run`.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// List the scenario keys, or the Parquet columns, with units.
+    Keys {
+        /// What to list.
+        #[arg(value_enum, default_value = "scenario")]
+        what: KeysArg,
+    },
+    /// Draw the paper's figures from an output directory (summary + time series).
+    Plot {
+        /// An output directory of `unspool run`.
+        dir: PathBuf,
+        /// Where the figures go [default: DIR/figures].
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Image format.
+        #[arg(long, value_enum, default_value = "png")]
+        format: FormatArg,
+        /// Only runs with this value in a summary column, e.g. --select damping=0.001.
+        #[arg(long, value_name = "KEY=VALUE")]
+        select: Vec<String>,
+    },
+    /// Run a ladder of settings against a reference run and report CPU time
+    /// against the error of dv(t), Omega_final, the oscillation amplitude and H drift.
+    Tradeoff {
+        /// The scenario file (TOML).
+        scenario: PathBuf,
+        /// A knob and its values, e.g. --vary integrator.step=1e-3,4e-3 (repeat for
+        /// several: the ladder is their cartesian product).
+        #[arg(long, value_name = "KEY=V1,V2,...", required = true)]
+        vary: Vec<String>,
+        /// The reference's value of a key [default: integrator.method = rk4 with
+        /// step = auto when the method is varied, else the smallest step listed;
+        /// the largest stiffness and node count listed; exact descents off].
+        #[arg(long = "reference", value_name = "KEY=VALUE")]
+        reference: Vec<String>,
+        /// Override a key of the scenario for every run.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Output directory [default: out/<name>-tradeoff].
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Worker threads, at least 1 [default: all cores].
+        #[arg(long)]
+        jobs: Option<NonZeroUsize>,
+    },
+    /// Print the JSON Schema of the scenario format.
+    Schema,
+    /// Measure the cost per node per step of the heliogyro RHS + RK4.
+    Bench {
+        /// Node counts, each at least 2.
+        #[arg(long, value_delimiter = ',', default_value = "20,100,400",
+              value_parser = clap::value_parser!(u64).range(2..=1_000_000))]
+        nodes: Vec<u64>,
+        /// Node-steps timed per measurement.
+        #[arg(long, default_value_t = 40_000_000)]
+        node_steps: u64,
+        /// Repeats (the median is reported).
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+        /// The blade in a fixed frame (no spacecraft): what the spacecraft terms cost.
+        #[arg(long)]
+        fixed_frame: bool,
+        /// Measure sdirk2 at this step [s] (more than 0) instead of RK4 at its auto step.
+        #[arg(long, value_name = "SECONDS", value_parser = seconds)]
+        sdirk2_step: Option<f64>,
+    },
+}

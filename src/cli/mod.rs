@@ -1,0 +1,4 @@
+//! The command line of `unspool`: its definition and what it prints.
+
+pub mod args;
+pub mod print;

@@ -1,0 +1,286 @@
+//! What the commands print on standard output: the tables of runs, of a
+//! study's settings, of a plan, of a checked scenario, of the benchmark and
+//! of a merge.
+
+use std::path::Path;
+
+use unspool::batch::plan::GridEstimate;
+use unspool::batch::sweep::MergeReport;
+use unspool::batch::tradeoff::Rung;
+use unspool::run::record::Summary;
+use unspool::scenario::{Scenario, ScenarioFile, StepChoice};
+
+/// The swept keys and values of a grid point, `-` for none.
+pub fn point_text(s: &Scenario) -> String {
+    let point = s
+        .sweep_point
+        .iter()
+        .map(|(k, v)| format!("{}={v}", k.rsplit('.').next().unwrap_or(k)))
+        .collect::<Vec<_>>()
+        .join(" ");
+    if point.is_empty() { "-".into() } else { point }
+}
+
+fn cell(x: Option<f64>, precision: usize) -> String {
+    x.map_or("-".into(), |v| format!("{v:.precision$}"))
+}
+
+fn exponent(x: Option<f64>) -> String {
+    x.map_or("-".into(), |v| format!("{v:.1e}"))
+}
+
+/// One line per run that ran.
+pub fn runs(runs: &[(&Scenario, &str, &Summary)]) {
+    if runs.is_empty() {
+        return;
+    }
+    println!(
+        "{:<12} {:<28} {:<10} {:>9} {:>10} {:>10} {:>9} {:>9} {:>9} {:>8}",
+        "run_id",
+        "point",
+        "status",
+        "t_end s",
+        "Omega",
+        "Omega_18",
+        "dv_mean",
+        "dv_amp",
+        "H drift",
+        "wall s"
+    );
+    for (scenario, run_id, s) in runs {
+        println!(
+            "{:<12} {:<28} {:<10} {:>9.3} {:>10} {:>10} {:>9} {:>9} {:>9} {:>8.1}",
+            run_id,
+            point_text(scenario),
+            s.status,
+            s.t_end,
+            cell(s.spin_rate_final, 6),
+            cell(s.spin_rate_final_eq18, 6),
+            cell(s.dv_mean_deg, 3),
+            cell(s.dv_amp_rel, 4),
+            exponent(s.angmom_drift_max),
+            s.wall_s
+        );
+    }
+}
+
+/// One line per setting of a study, the Pareto front marked `*`.
+pub fn tradeoff(rungs: &[Rung]) {
+    println!(
+        "{:<44} {:<7} {:>9} {:>8} {:>5} {:<10} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8} {:>8} P",
+        "point",
+        "method",
+        "step s",
+        "c N/m",
+        "n",
+        "status",
+        "wall s",
+        "speedup",
+        "dv rms°",
+        "dv max°",
+        "Omega err",
+        "amp err°",
+        "H drift"
+    );
+    for r in rungs {
+        let e = r.error;
+        let point = if r.reference {
+            "reference".to_string()
+        } else {
+            r.scenario
+                .sweep_point
+                .iter()
+                .map(|(k, v)| format!("{}={v}", k.rsplit('.').next().unwrap_or(k)))
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
+        println!(
+            "{:<44} {:<7} {:>9.3e} {:>8.1e} {:>5} {:<10} {:>8.2} {:>8} {:>8} {:>8} {:>9} {:>8} {:>8} {}",
+            point,
+            r.scenario.stepping.method.kind().name(),
+            r.scenario.plan.step(),
+            r.scenario.model.thread.stiffness,
+            r.scenario.model.nodes(),
+            r.summary.status,
+            r.summary.wall_s,
+            cell(r.speedup, 1),
+            e.map_or("-".into(), |e| format!("{:.4}", e.dv_rms_deg)),
+            e.map_or("-".into(), |e| format!("{:.4}", e.dv_max_deg)),
+            exponent(e.and_then(|e| e.spin_rate_final_rel)),
+            e.and_then(|e| e.dv_amp_max_deg)
+                .map_or("-".into(), |v| format!("{v:.4}")),
+            exponent(r.summary.angmom_drift_max),
+            if r.pareto { "*" } else { "" }
+        );
+    }
+}
+
+/// The estimate of a grid, run by run, and its warnings.
+pub fn plan(scenarios: &[Scenario], estimate: &GridEstimate) {
+    println!(
+        "{} run(s), in grid order (they start longest first):",
+        scenarios.len()
+    );
+    println!(
+        "{:<12} {:<34} {:>12} {:>14} {:>9} {:>10} {:>10}",
+        "run_id", "point", "steps", "node-steps", "ns/n-s", "CPU s", "output MB"
+    );
+    for (s, r) in scenarios.iter().zip(&estimate.runs) {
+        println!(
+            "{:<12} {:<34} {:>12} {:>14} {:>9.1} {:>10.1} {:>10.1}",
+            r.run_id,
+            point_text(s),
+            r.steps,
+            r.node_steps,
+            r.ns_per_node_step,
+            r.cpu_s,
+            r.output_bytes / 1e6
+        );
+    }
+    println!(
+        "total: {:.3e} node-steps, {:.0} s CPU, {:.1} MB; wall on {} worker(s): {:.0} s ({:.2} h)",
+        estimate
+            .runs
+            .iter()
+            .map(|r| r.node_steps as f64)
+            .sum::<f64>(),
+        estimate.cpu_s,
+        estimate.output_bytes / 1e6,
+        estimate.jobs,
+        estimate.wall_s,
+        estimate.wall_s / 3600.0
+    );
+    for w in &estimate.warnings {
+        println!("warning: {w}");
+    }
+}
+
+/// A checked scenario: the resolved first point, each point's derived
+/// quantities, and the first point's masses, bounds and sampling.
+pub fn check(path: &Path, file: &ScenarioFile, scenarios: &[Scenario]) {
+    let swept: Vec<&str> = file.swept_keys().collect();
+    println!("{}: valid; {} run(s)", path.display(), scenarios.len());
+    if !swept.is_empty() {
+        println!("swept keys (last varies fastest): {}", swept.join(", "));
+    }
+    let first = &scenarios[0];
+    println!(
+        "\nresolved scenario (first point):\n{}",
+        first.resolved_toml()
+    );
+    println!("per point:");
+    println!(
+        "{:<12} {:<28} {:>11} {:>11} {:>11} {:>12} {:>12} {:>10} {:>14}",
+        "run_id",
+        "point",
+        "l0 m",
+        "dphi rad",
+        "m_min kg",
+        "step bound s",
+        "step s",
+        "end s",
+        "steps"
+    );
+    let mut node_steps = 0u128;
+    for s in scenarios {
+        let m = &s.model;
+        let steps = s.plan.expected_steps(0.0);
+        node_steps += steps as u128 * m.nodes() as u128;
+        println!(
+            "{:<12} {:<28} {:>11.4e} {:>11.4e} {:>11.4e} {:>12.4e} {:>12.4e}{} {:>10.4} {:>14}",
+            s.run_id(),
+            point_text(s),
+            m.l0,
+            m.delta_phi,
+            s.bounds.m_min,
+            s.bounds.rk4_step,
+            s.plan.step(),
+            if matches!(s.step_choice, StepChoice::Auto) {
+                "a"
+            } else {
+                " "
+            },
+            s.plan.end_time,
+            steps
+        );
+    }
+    let m = &first.model;
+    let n = m.nodes();
+    println!("\nfirst point, derived:");
+    println!(
+        "  node masses: tip m_1 = {:.6e} kg, interior = {:.6e} kg, root m_n = {:.6e} kg",
+        m.mass[0],
+        if n > 2 { m.mass[1] } else { f64::NAN },
+        m.mass[n - 1]
+    );
+    let b = &first.bounds;
+    println!(
+        "  stability: omega_max = {:.4e} rad/s; RK4 bound {:.4e} s; MODEL.md rules 2.8/omega = {:.4e} s, 2.7 m/(4d) = {:.4e} s",
+        b.omega_max, b.rk4_step, b.rule_of_thumb_spring, b.rule_of_thumb_damping
+    );
+    println!(
+        "  end: {} at t = {:.6} s; a sample every {:.6} s",
+        if first.plan.ends_fully_deployed {
+            "full deployment"
+        } else {
+            "given end time"
+        },
+        first.plan.end_time,
+        first.plan.sample_interval()
+    );
+    println!("total node-steps: {:.3e}", node_steps as f64);
+    println!(
+        "(a = step picked by step = \"auto\": {} x the bound, fitted to the sample interval)",
+        unspool::model::stability::AUTO_SAFETY
+    );
+}
+
+/// The benchmark's heading.
+pub fn bench_heading(fixed_frame: bool, sdirk2_step: Option<f64>, repeats: usize) {
+    println!(
+        "{} (Table IV.1, c = 1e7 N/m, d = 1e-3 N*s/m), RHS + {}, ns per node-step (median of {repeats}):",
+        if fixed_frame {
+            "the blade in a fixed frame"
+        } else {
+            "heliogyro"
+        },
+        sdirk2_step.map_or("RK4 at its auto step".to_string(), |h| format!(
+            "sdirk2 at {h} s"
+        ))
+    );
+    println!(
+        "{:>6} {:>14} {:>14} {:>14}",
+        "nodes", "deployed 0%", "deployed 50%", "deployed 95%"
+    );
+}
+
+/// One line of the benchmark: the costs at 0, 50 and 95 % deployed.
+pub fn bench_row(nodes: u64, costs: [f64; 3]) {
+    println!(
+        "{nodes:>6} {:>14.1} {:>14.1} {:>14.1}",
+        costs[0], costs[1], costs[2]
+    );
+}
+
+/// What `merge` found.
+pub fn merge(dir: &Path, report: &MergeReport) {
+    for id in &report.missing {
+        println!("missing: run {id} has no completion marker");
+    }
+    for id in &report.mismatched {
+        println!("mismatched: runs/{id}/complete.toml names another run");
+    }
+    for id in &report.extra {
+        println!("not in the grid (ignored): runs/{id}");
+    }
+    for id in &report.failed {
+        println!("failed: run {id} did not complete (see its status)");
+    }
+    if report.written {
+        println!(
+            "{}: {} runs",
+            dir.join("summary.parquet").display(),
+            report.complete
+        );
+    }
+}

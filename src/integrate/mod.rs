@@ -1,0 +1,239 @@
+//! The methods that step the whole state (MODEL.md §7): the paper's classic
+//! RK4 and a stiff-capable SDIRK, with the groups frozen during a step; how
+//! descent events are timed and the nodes on the bobbin moved; and the step
+//! control the runner asks for the next step.
+
+mod chain_solve;
+mod rk4;
+mod sdirk;
+
+pub use rk4::Rk4;
+pub use sdirk::{NewtonFailure, NewtonSettings, NewtonStats, Sdirk2};
+
+use crate::math::Real;
+use crate::model::Model;
+use crate::model::state::State;
+use crate::names::named_enum;
+
+named_enum! {
+    /// The integration methods, by their scenario names (`integrator.method`).
+    pub enum MethodKind {
+        /// Classic RK4, explicit; stable while `h` is under the chain's bound (∝ 1/√c).
+        Rk4 = "rk4",
+        /// Two-stage L-stable SDIRK of order 2 with Newton's method on the
+        /// block-tridiagonal chain; no stability bound on `h`.
+        Sdirk2 = "sdirk2",
+    }
+}
+
+/// The integration method of a run, with its settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Method {
+    Rk4,
+    Sdirk2(NewtonSettings),
+}
+
+impl Method {
+    /// Which method this is.
+    pub fn kind(&self) -> MethodKind {
+        match self {
+            Method::Rk4 => MethodKind::Rk4,
+            Method::Sdirk2(_) => MethodKind::Sdirk2,
+        }
+    }
+}
+
+named_enum! {
+    /// When the groups are re-decided (MODEL.md §7).
+    pub enum DescentEvents {
+        /// At the end of each step (the reference).
+        EndOfStep = "end_of_step",
+        /// A step is split at each node's descent time `φ(t*) = (i − 1)·Δφ`.
+        Exact = "exact",
+    }
+}
+
+named_enum! {
+    /// How the nodes on the bobbin move (MODEL.md §5, (2)).
+    pub enum BobbinNodes {
+        /// Their accelerations (2) are integrated like any others (MODEL.md as
+        /// written). The method's error on the circle then accumulates until the
+        /// node leaves: negligible with RK4, a phase lag of O(h²) over the run with
+        /// a second-order method, which the stiff boundary link turns into a kick
+        /// at the descent.
+        Integrated = "integrated",
+        /// Integrated, then set to the law's position and velocity (2) at the end
+        /// of every step: exact while `φ(t)` is prescribed.
+        Law = "law",
+    }
+}
+
+/// How a run integrates: the method, how descent events are timed, and how
+/// the nodes on the bobbin move.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stepping {
+    pub method: Method,
+    pub descent_events: DescentEvents,
+    pub bobbin_nodes: BobbinNodes,
+}
+
+impl Stepping {
+    /// The paper's reference: RK4, groups decided at the end of each step,
+    /// the nodes on the bobbin integrated.
+    pub const REFERENCE: Stepping = Stepping {
+        method: Method::Rk4,
+        descent_events: DescentEvents::EndOfStep,
+        bobbin_nodes: BobbinNodes::Integrated,
+    };
+}
+
+/// A method's workspace.
+#[derive(Debug, Clone)]
+pub enum Stepper {
+    Rk4(Rk4),
+    Sdirk2(Box<Sdirk2>),
+}
+
+impl Stepper {
+    /// The workspace of `method` for states shaped like `like`.
+    pub fn new(method: &Method, like: &State) -> Stepper {
+        match method {
+            Method::Rk4 => Stepper::Rk4(Rk4::new(like)),
+            Method::Sdirk2(settings) => Stepper::Sdirk2(Box::new(Sdirk2::new(like, *settings))),
+        }
+    }
+
+    /// Advances `state` from `t` to `t + h` [s] with `descended` nodes off the
+    /// bobbin. Only an implicit method can fail (its iteration did not converge).
+    #[inline]
+    pub fn step(
+        &mut self,
+        model: &Model,
+        t: Real,
+        h: Real,
+        descended: usize,
+        state: &mut State,
+    ) -> Result<(), NewtonFailure> {
+        match (self, model.spacecraft.is_some()) {
+            (Stepper::Rk4(s), true) => {
+                s.step::<true>(model, t, h, descended, state);
+                Ok(())
+            }
+            (Stepper::Rk4(s), false) => {
+                s.step::<false>(model, t, h, descended, state);
+                Ok(())
+            }
+            (Stepper::Sdirk2(s), true) => s.step::<true>(model, t, h, descended, state),
+            (Stepper::Sdirk2(s), false) => s.step::<false>(model, t, h, descended, state),
+        }
+    }
+
+    /// The Newton counts, for an implicit method.
+    pub fn newton_stats(&self) -> Option<NewtonStats> {
+        match self {
+            Stepper::Rk4(_) => None,
+            Stepper::Sdirk2(s) => Some(s.stats()),
+        }
+    }
+}
+
+/// What the runner asks of a step control: where the next step should end,
+/// and whether the step it took is kept. The runner cuts every step at the
+/// next sample time and at the end of the run, so a control need not know
+/// either; a rejected step is taken again from the same state.
+pub trait StepControl {
+    /// The time [s] the next step from `t` should reach (beyond `t`).
+    fn propose(&mut self, t: Real) -> Real;
+    /// The step from `t` to `t_next` [s] was integrated; `error` is the
+    /// method's local error estimate, where it has one (1 = at tolerance).
+    /// Whether the step is kept.
+    fn accept(&mut self, t: Real, t_next: Real, error: Option<Real>) -> bool;
+    /// Whether [`accept`](Self::accept) can ever refuse (the runner then
+    /// keeps a copy of the state before each step).
+    fn may_reject(&self) -> bool;
+}
+
+/// A fixed step `h`: steps end on `t_start + k·h` (computed from `k`, not
+/// accumulated), the last shortened to land on `end`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FixedSteps {
+    t_start: Real,
+    step: Real,
+    end: Real,
+    total: u64,
+    taken: u64,
+}
+
+impl FixedSteps {
+    /// Steps of `step` [s] from `t_start` to `end` [s].
+    pub fn new(t_start: Real, step: Real, end: Real) -> FixedSteps {
+        FixedSteps {
+            t_start,
+            step,
+            end,
+            total: steps_to(end - t_start, step),
+            taken: 0,
+        }
+    }
+
+    /// The number of steps from `t_start` to `end`.
+    pub fn total(&self) -> u64 {
+        self.total
+    }
+
+    /// The end [s] of step `k` (1-based) of the grid.
+    pub fn time_of_step(&self, k: u64) -> Real {
+        if k >= self.total {
+            self.end
+        } else {
+            self.t_start + k as Real * self.step
+        }
+    }
+}
+
+impl StepControl for FixedSteps {
+    fn propose(&mut self, _t: Real) -> Real {
+        self.time_of_step(self.taken + 1)
+    }
+
+    fn accept(&mut self, _t: Real, t_next: Real, _error: Option<Real>) -> bool {
+        if t_next >= self.time_of_step(self.taken + 1) {
+            self.taken += 1;
+        }
+        true
+    }
+
+    fn may_reject(&self) -> bool {
+        false
+    }
+}
+
+/// Number of steps of size `h` to reach `end`, the last shortened to land on it;
+/// a remainder below `1e−9·h` is dropped.
+pub fn steps_to(end: Real, h: Real) -> u64 {
+    let whole = (end / h).floor();
+    let rest = end - whole * h;
+    whole as u64 + u64::from(rest > 1e-9 * h)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn last_step_lands_on_the_end() {
+        assert_eq!(steps_to(1.0, 0.25), 4);
+        assert_eq!(steps_to(1.0, 0.3), 4);
+        assert_eq!(steps_to(0.1, 0.1), 1);
+        let mut fixed = FixedSteps::new(0.5, 0.3, 1.5);
+        let mut t = 0.5;
+        let mut ends = Vec::new();
+        while t < 1.5 {
+            let next = fixed.propose(t);
+            assert!(fixed.accept(t, next, None));
+            ends.push(next);
+            t = next;
+        }
+        assert_eq!(ends, [0.5 + 0.3, 0.5 + 2.0 * 0.3, 0.5 + 3.0 * 0.3, 1.5]);
+    }
+}

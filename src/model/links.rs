@@ -1,0 +1,274 @@
+//! The spring-damper links of the thread (MODEL.md §5, (3), (4)), each force
+//! with its Jacobian beside it, and the boundary node's link: its far end,
+//! velocity and rest length built in one place ([`boundary_geometry`]) for
+//! the force, the Jacobian and the implicit methods' update bounds.
+
+use crate::math::{Mat3, Real, Vec3};
+use crate::model::{Boundary, Links, Model, Thread};
+
+/// Where a link's direction is undefined: below `length` [m] the unit
+/// vector `direction` is used instead.
+#[derive(Debug, Clone, Copy)]
+struct Degenerate {
+    length: Real,
+    direction: Vec3,
+}
+
+/// An inner link is degenerate only at zero length; it then carries no force
+/// along an undefined direction.
+const INNER_DEGENERATE: Degenerate = Degenerate {
+    length: Real::MIN_POSITIVE,
+    direction: Vec3::new(0.0, 0.0, 0.0),
+};
+
+/// The force on end `a` [N] of the spring-damper link `a → b` (3), (4), and its
+/// axial tension [N] (positive when the link pulls `a` towards `b`). Each end is
+/// `(position, velocity)`.
+#[inline(always)]
+fn link(
+    thread: &Thread,
+    rest_length: Real,
+    (ra, va): (&Vec3, &Vec3),
+    (rb, vb): (&Vec3, &Vec3),
+    degenerate: Degenerate,
+) -> (Vec3, Real) {
+    let (stiffness, damping) = (thread.stiffness, thread.damping);
+    let dr = rb - ra;
+    let length = dr.norm();
+    // one division per link: the reciprocal, then three products
+    let direction = if length < degenerate.length {
+        degenerate.direction
+    } else {
+        dr * length.recip()
+    };
+    let tension = stiffness * (length - rest_length) + damping * (vb - va).dot(&direction);
+    if thread.links == Links::TensionOnly && tension < 0.0 {
+        return (Vec3::zeros(), 0.0);
+    }
+    (direction * tension, tension)
+}
+
+/// The derivatives of a link's force on end `a` (see [`link`]) with respect to
+/// the relative position `r_b − r_a` and velocity `v_b − v_a`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinkJacobian {
+    /// `∂F_a/∂(r_b − r_a)` [N/m].
+    pub wrt_position: Mat3,
+    /// `∂F_a/∂(v_b − v_a)` [N·s/m].
+    pub wrt_velocity: Mat3,
+}
+
+impl LinkJacobian {
+    pub const ZERO: LinkJacobian = LinkJacobian {
+        wrt_position: Mat3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        wrt_velocity: Mat3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    };
+}
+
+/// The Jacobian of [`link`]: with `e` the direction, `ℓ` the length, `P = I − e·eᵀ`
+/// and `w = v_b − v_a`,
+/// `∂F/∂Δr = c·(e·eᵀ + (1 − l0/ℓ)·P) + (d/ℓ)·((w·e)·P + e·(P·w)ᵀ)` and
+/// `∂F/∂Δv = d·e·eᵀ`. Where the direction is fixed (degenerate), `P` is dropped.
+#[inline(always)]
+fn link_jacobian(
+    thread: &Thread,
+    rest_length: Real,
+    (ra, va): (&Vec3, &Vec3),
+    (rb, vb): (&Vec3, &Vec3),
+    degenerate: Degenerate,
+) -> LinkJacobian {
+    let (stiffness, damping) = (thread.stiffness, thread.damping);
+    let dr = rb - ra;
+    let length = dr.norm();
+    if thread.links == Links::TensionOnly {
+        let (_, tension) = link(thread, rest_length, (ra, va), (rb, vb), degenerate);
+        if tension == 0.0 {
+            return LinkJacobian::ZERO;
+        }
+    }
+    if length < degenerate.length {
+        let e = degenerate.direction;
+        let axial = e * e.transpose();
+        return LinkJacobian {
+            wrt_position: axial * stiffness,
+            wrt_velocity: axial * damping,
+        };
+    }
+    let e = dr * length.recip();
+    let relative_velocity = vb - va;
+    let axial = e * e.transpose();
+    let transverse = Mat3::identity() - axial;
+    let along = relative_velocity.dot(&e);
+    let sideways = transverse * relative_velocity;
+    LinkJacobian {
+        wrt_position: axial * stiffness
+            + transverse
+                * (stiffness * (1.0 - rest_length / length).max(0.0) + damping * along / length)
+            + e * sideways.transpose() * (damping / length),
+        wrt_velocity: axial * damping,
+    }
+}
+
+/// The force [N] on node `i` (0-based) of the inner link from `i` to `i + 1`.
+#[inline(always)]
+pub fn inner_link_force(model: &Model, i: usize, pos: &[Vec3], vel: &[Vec3]) -> Vec3 {
+    link(
+        &model.thread,
+        model.l0,
+        (&pos[i], &vel[i]),
+        (&pos[i + 1], &vel[i + 1]),
+        INNER_DEGENERATE,
+    )
+    .0
+}
+
+/// The tension [N] of the link from node `i` to `i + 1` (0-based), as the
+/// right-hand side computes it (0 when a tension-only link is slack).
+pub fn link_tension(model: &Model, i: usize, pos: &[Vec3], vel: &[Vec3]) -> Real {
+    link(
+        &model.thread,
+        model.l0,
+        (&pos[i], &vel[i]),
+        (&pos[i + 1], &vel[i + 1]),
+        INNER_DEGENERATE,
+    )
+    .1
+}
+
+/// The Jacobian of the inner link from node `i` to `i + 1` (0-based).
+#[inline(always)]
+pub fn inner_link_jacobian(model: &Model, i: usize, pos: &[Vec3], vel: &[Vec3]) -> LinkJacobian {
+    link_jacobian(
+        &model.thread,
+        model.l0,
+        (&pos[i], &vel[i]),
+        (&pos[i + 1], &vel[i + 1]),
+        INNER_DEGENERATE,
+    )
+}
+
+/// The boundary node's link to the thread on the bobbin (MODEL.md §5), as
+/// geometry: its far end, how that end moves, and its rest length.
+#[derive(Debug, Clone, Copy)]
+pub struct BoundaryGeometry {
+    /// The far end [m]: `Q` for the tangent link, node `D+1` for the chord link.
+    pub anchor: Vec3,
+    /// The far end's velocity [m/s] (by the bobbin law; not a state of the link).
+    pub anchor_velocity: Vec3,
+    /// Rest length [m]: `l0(t) = r·(φ − (φ_D)_desc)` (10), or `l0` for the chord.
+    pub rest_length: Real,
+    degenerate: Degenerate,
+}
+
+/// The boundary link's geometry with `descended` nodes (D ≥ 1) at bobbin angle
+/// and rate `phi`, `phi_dot`; `None` once the thread is released (no link).
+#[inline(always)]
+pub fn boundary_geometry(
+    model: &Model,
+    descended: usize,
+    phi: Real,
+    phi_dot: Real,
+    pos: &[Vec3],
+    vel: &[Vec3],
+) -> Option<BoundaryGeometry> {
+    if model.is_released(descended) {
+        return None;
+    }
+    let b = descended - 1;
+    Some(match model.thread.boundary {
+        Boundary::Tangent => {
+            let r = model.bobbin.radius;
+            BoundaryGeometry {
+                anchor: Vec3::new(0.0, 0.0, r),
+                anchor_velocity: Vec3::new(r * phi_dot, 0.0, 0.0),
+                rest_length: r * (phi - model.descent_angle(b)),
+                degenerate: Degenerate {
+                    length: model.thread.epsilon,
+                    direction: Vec3::new(-1.0, 0.0, 0.0),
+                },
+            }
+        }
+        Boundary::Chord => BoundaryGeometry {
+            anchor: pos[b + 1],
+            anchor_velocity: vel[b + 1],
+            rest_length: model.l0,
+            degenerate: INNER_DEGENERATE,
+        },
+    })
+}
+
+/// The boundary link's force on the boundary node and its reaction on the bobbin.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoundaryLink {
+    /// Force on the boundary node [N].
+    pub force: Vec3,
+    /// Axial tension [N], positive when the link pulls.
+    pub tension: Real,
+    /// Where the reaction `−force` acts on the bobbin [m]: `Q` for the tangent
+    /// link, node `D+1` for the chord link (`Q`, with no force, once released).
+    pub anchor: Vec3,
+    /// Rest length [m]: `l0(t) = r·(φ − (φ_D)_desc)` (10), or `l0` for the chord.
+    pub rest_length: Real,
+}
+
+/// The boundary node's link at bobbin angle / rate `phi`, `phi_dot` with
+/// `descended` nodes (D ≥ 1).
+#[inline(always)]
+pub fn boundary_link(
+    model: &Model,
+    descended: usize,
+    phi: Real,
+    phi_dot: Real,
+    pos: &[Vec3],
+    vel: &[Vec3],
+) -> BoundaryLink {
+    let Some(g) = boundary_geometry(model, descended, phi, phi_dot, pos, vel) else {
+        return BoundaryLink {
+            force: Vec3::zeros(),
+            tension: 0.0,
+            anchor: model.tangent_point(),
+            rest_length: 0.0,
+        };
+    };
+    let b = descended - 1;
+    let (force, tension) = link(
+        &model.thread,
+        g.rest_length,
+        (&pos[b], &vel[b]),
+        (&g.anchor, &g.anchor_velocity),
+        g.degenerate,
+    );
+    BoundaryLink {
+        force,
+        tension,
+        anchor: g.anchor,
+        rest_length: g.rest_length,
+    }
+}
+
+/// The Jacobian of the boundary link's force on the boundary node (its far
+/// end moves by the bobbin law, so it is a function of the boundary node
+/// alone), and the far end [m] where its reaction acts on the body (`Q`
+/// with a zero Jacobian once the thread is released).
+#[inline(always)]
+pub fn boundary_link_jacobian(
+    model: &Model,
+    descended: usize,
+    phi: Real,
+    phi_dot: Real,
+    pos: &[Vec3],
+    vel: &[Vec3],
+) -> (LinkJacobian, Vec3) {
+    let Some(g) = boundary_geometry(model, descended, phi, phi_dot, pos, vel) else {
+        return (LinkJacobian::ZERO, model.tangent_point());
+    };
+    let b = descended - 1;
+    let jacobian = link_jacobian(
+        &model.thread,
+        g.rest_length,
+        (&pos[b], &vel[b]),
+        (&g.anchor, &g.anchor_velocity),
+        g.degenerate,
+    );
+    (jacobian, g.anchor)
+}

@@ -1,0 +1,123 @@
+//! One simulation: the loop that steps the model, times the descent events
+//! and the velocity turn, samples, and ends the run ([`simulation`]); what it
+//! is planned to do ([`plan`]); the protocol of the observers it feeds
+//! ([`observer`]); how it ended ([`Termination`], [`Status`]); and the record
+//! a run keeps of itself and its summary ([`record`]).
+//!
+//! Observers (writers, progress, metric recorders) only see samples; they
+//! never reach into the physics, and nothing here knows a file format.
+
+pub mod observer;
+pub mod plan;
+pub mod record;
+pub mod simulation;
+
+pub use observer::{Diagnostics, Observer, ObserverError, RunEnd, Sample, SpinDiagnostics};
+pub use plan::{RunPlan, SampleClock, StepPlan};
+pub use simulation::{AngularMomentum, MAX_HALVINGS, Simulation};
+
+use std::time::Duration;
+
+use crate::integrate::{NewtonFailure, NewtonStats};
+use crate::math::Real;
+use crate::names::named_enum;
+
+named_enum! {
+    /// How a run ended, in one word: the `status` of every output.
+    pub enum Status {
+        /// Ran to its end (full deployment or the end time): the results hold.
+        Completed = "completed",
+        /// The state went non-finite, or the implicit iteration failed.
+        Diverged = "diverged",
+        /// Stopped by a signal; a rerun runs it again.
+        Interrupted = "interrupted",
+        /// An output failed, or the simulator panicked.
+        Error = "error",
+    }
+}
+
+/// Why a run stopped.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Termination {
+    /// The thread is fully paid out, `φ ≥ (n − 1)·Δφ`.
+    FullyDeployed,
+    /// The given end time was reached first.
+    EndTime,
+    /// The state went non-finite after the step ending at `t` [s]; `node` is the
+    /// first bad node (1-based), `None` for the body.
+    Diverged { t: Real, node: Option<usize> },
+    /// The implicit integrator's Newton iteration did not converge in the
+    /// step from `t` [s].
+    SolverFailed { t: Real, failure: NewtonFailure },
+    /// The stop flag was raised; the run ended at `t` [s].
+    Interrupted { t: Real },
+    /// An observer failed (e.g. a write error).
+    ObserverFailed { t: Real, message: String },
+    /// The run panicked (a defect of the simulator, isolated to this run).
+    Panicked { message: String },
+}
+
+impl Termination {
+    /// The status this termination gives the run.
+    pub fn status(&self) -> Status {
+        match self {
+            Termination::FullyDeployed | Termination::EndTime => Status::Completed,
+            Termination::Diverged { .. } | Termination::SolverFailed { .. } => Status::Diverged,
+            Termination::Interrupted { .. } => Status::Interrupted,
+            Termination::ObserverFailed { .. } | Termination::Panicked { .. } => Status::Error,
+        }
+    }
+
+    /// A human-readable message.
+    pub fn message(&self) -> String {
+        match self {
+            Termination::FullyDeployed => "fully deployed".into(),
+            Termination::EndTime => "end time reached".into(),
+            Termination::Diverged {
+                t,
+                node: Some(node),
+            } => {
+                format!("state of node {node} went non-finite in the step ending at t = {t:.9} s")
+            }
+            Termination::Diverged { t, node: None } => {
+                format!("body spin went non-finite in the step ending at t = {t:.9} s")
+            }
+            Termination::SolverFailed { t, failure } => format!(
+                "Newton iteration of stage {} did not converge in the step from t = {t:.9} s, \
+                 halved {MAX_HALVINGS} times ({} iterations, last update {:e} m); use a smaller \
+                 integrator.step or a larger integrator.newton_tolerance",
+                failure.stage, failure.iterations, failure.last_update
+            ),
+            Termination::Interrupted { t } => format!("interrupted at t = {t:.6} s"),
+            Termination::ObserverFailed { t, message } => {
+                format!("output failed at t = {t:.6} s: {message}")
+            }
+            Termination::Panicked { message } => format!("internal error (panic): {message}"),
+        }
+    }
+}
+
+/// How a run ended and what it cost.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outcome {
+    pub termination: Termination,
+    /// Time reached [s].
+    pub t_end: Real,
+    /// Steps taken (accepted).
+    pub steps: u64,
+    /// Steps the step control rejected and had taken again.
+    pub rejected_steps: u64,
+    /// Integrator steps taken: `steps` plus the splits at descent times and
+    /// the halves of failed implicit steps.
+    pub integrator_steps: u64,
+    /// Implicit steps whose iteration failed and were halved.
+    pub halvings: u64,
+    /// The implicit integrator's Newton counts.
+    pub newton: Option<NewtonStats>,
+    /// Nodes that left the bobbin during the run.
+    pub descents: usize,
+    /// Wall time of the loop, observers included.
+    pub wall: Duration,
+    /// The final angular-momentum account, with a spacecraft.
+    pub angular_momentum: Option<AngularMomentum>,
+}

@@ -1,0 +1,193 @@
+//! `[bobbin]`: the winding radius and the rotation law `φ(t)` (MODEL.md §1).
+
+use super::keys::{Default, Key, NON_NEGATIVE, POSITIVE, ValueKind, choice, scenario_table};
+use super::{Checker, ScenarioError};
+use crate::math::Real;
+use crate::model::expression::Expression;
+use crate::model::{BobbinLaw, LawKind, PhiLaw, RateProfile};
+
+scenario_table! {
+    /// `[bobbin]`.
+    RawBobbin = "bobbin" {
+        radius: f64 => Key::new(POSITIVE, "m", Default::Required, "winding radius r");
+        law: LawKind => Key::new(
+            choice::<LawKind>(),
+            "-",
+            Default::Name("constant"),
+            "the bobbin law phi(t): constant (phi = rate*t), ramp (rate rising linearly over ramp_time, then constant), profile (rate interpolated in a table, phi its exact integral), expression (phi given, phi' and phi'' by exmex's symbolic derivative); it must be non-decreasing",
+        );
+        rate: f64 => Key::new(
+            NON_NEGATIVE,
+            "rad/s",
+            Default::RequiredWhen("for constant and ramp"),
+            "constant: the rate; ramp: the top rate",
+        )
+        .no_column();
+        ramp_time: f64 => Key::new(
+            POSITIVE,
+            "s",
+            Default::RequiredWhen("for ramp"),
+            "ramp: time for the rate to rise from 0 to bobbin.rate",
+        );
+        profile: Vec<[f64; 2]> => Key::new(
+            ValueKind::Pairs,
+            "s, rad/s",
+            Default::RequiredWhen("for profile"),
+            "profile: [[t, rate], ...] from t = 0, times increasing, rates >= 0; the last rate holds after the last time",
+        )
+        .fixed();
+        phi: String => Key::new(
+            ValueKind::Text,
+            "rad",
+            Default::RequiredWhen("for expression"),
+            "expression: phi(t) in t and the [constants], phi(0) = 0, checked non-decreasing over the run",
+        )
+        .fixed();
+    }
+}
+
+/// Points of the law's φ̇ sampled to check that it never reverses.
+const LAW_SAMPLES: usize = 10_000;
+
+/// The bobbin law of `bb`, checked: `φ(0) = 0`, finite, non-decreasing up to the
+/// end (`end_time`, or the full deployment at `full_angle` [rad]).
+pub(super) fn law(
+    ck: &Checker<'_>,
+    bb: &mut RawBobbin,
+    constants: &[(String, Real)],
+    full_angle: Real,
+    end_time: Option<Real>,
+) -> Result<BobbinLaw, ScenarioError> {
+    let kind = ck.choice(&RawBobbin::law, &mut bb.law)?;
+    let why = format!("bobbin.law = \"{kind}\"");
+    ck.unused(
+        RawBobbin::rate.path,
+        bb.rate.is_some() && !matches!(kind, LawKind::Constant | LawKind::Ramp),
+        &why,
+    )?;
+    ck.unused(
+        RawBobbin::ramp_time.path,
+        bb.ramp_time.is_some() && kind != LawKind::Ramp,
+        &why,
+    )?;
+    ck.unused(
+        RawBobbin::profile.path,
+        bb.profile.is_some() && kind != LawKind::Profile,
+        &why,
+    )?;
+    ck.unused(
+        RawBobbin::phi.path,
+        bb.phi.is_some() && kind != LawKind::Expression,
+        &why,
+    )?;
+    match kind {
+        LawKind::Constant => Ok(BobbinLaw::Constant {
+            rate: ck.number(&RawBobbin::rate, &mut bb.rate)?,
+        }),
+        LawKind::Ramp => Ok(BobbinLaw::Ramp {
+            rate: ck.number(&RawBobbin::rate, &mut bb.rate)?,
+            ramp_time: ck.number(&RawBobbin::ramp_time, &mut bb.ramp_time)?,
+        }),
+        LawKind::Profile => {
+            let points = ck.required(&RawBobbin::profile, &bb.profile)?;
+            if points.is_empty() {
+                return Err(ck.fail("bobbin.profile", "needs at least one [t, rate] point"));
+            }
+            for (k, &[t, rate]) in points.iter().enumerate() {
+                let key = format!("bobbin.profile[{k}]");
+                ck.in_range(NON_NEGATIVE, &key, t)?;
+                if rate < 0.0 || !rate.is_finite() {
+                    return Err(ck.fail(
+                        &key,
+                        format!(
+                            "rate {rate} rad/s: the bobbin cannot reverse (rates must be >= 0)"
+                        ),
+                    ));
+                }
+                if k == 0 && t != 0.0 {
+                    return Err(ck.fail(&key, format!("must start at t = 0, got {t}")));
+                }
+                if k > 0 && t <= points[k - 1][0] {
+                    return Err(ck.fail(
+                        &key,
+                        format!("times must increase, got {t} after {}", points[k - 1][0]),
+                    ));
+                }
+            }
+            Ok(BobbinLaw::Profile(RateProfile::new(
+                points.iter().map(|p| p[0]).collect(),
+                points.iter().map(|p| p[1]).collect(),
+            )))
+        }
+        LawKind::Expression => {
+            let text = ck.required(&RawBobbin::phi, &bb.phi)?;
+            let inputs = ["t"];
+            let parse = |text: &str| Expression::parse(text, &inputs, constants);
+            let phi = parse(&text).map_err(|e| ck.fail("bobbin.phi", e))?;
+            let phi_dot = phi
+                .derivative(0, &inputs)
+                .map_err(|e| ck.fail("bobbin.phi", e))?;
+            let phi_ddot = phi_dot
+                .derivative(0, &inputs)
+                .map_err(|e| ck.fail("bobbin.phi", e))?;
+            let at_zero = phi.eval(&[0.0]);
+            let starts_at_zero = at_zero.abs() <= 1e-12;
+            if !starts_at_zero {
+                return Err(ck.fail(
+                    "bobbin.phi",
+                    format!("`{text}` is {at_zero} at t = 0; the law starts at phi(0) = 0"),
+                ));
+            }
+            let mut law = PhiLaw {
+                phi,
+                phi_dot,
+                phi_ddot,
+                max_rate: Real::INFINITY,
+            };
+            let horizon = match end_time {
+                Some(e) => e,
+                None => BobbinLaw::Expression(Box::new(law.clone()))
+                    .time_of_angle(full_angle)
+                    .ok_or_else(|| {
+                        ck.fail(
+                            "bobbin.phi",
+                            format!(
+                                "`{text}` never reaches full deployment ({full_angle} rad); give a run.end_time"
+                            ),
+                        )
+                    })?,
+            };
+            let mut max_rate: Real = 0.0;
+            let mut min_rate = (Real::INFINITY, 0.0);
+            for k in 0..=LAW_SAMPLES {
+                let t = horizon * k as Real / LAW_SAMPLES as Real;
+                let (p, v, a) = (
+                    law.phi.eval(&[t]),
+                    law.phi_dot.eval(&[t]),
+                    law.phi_ddot.eval(&[t]),
+                );
+                if !(p.is_finite() && v.is_finite() && a.is_finite()) {
+                    return Err(ck.fail(
+                        "bobbin.phi",
+                        format!("`{text}` or its derivatives are not finite at t = {t} s (phi = {p}, phi' = {v}, phi'' = {a})"),
+                    ));
+                }
+                max_rate = max_rate.max(v);
+                if v < min_rate.0 {
+                    min_rate = (v, t);
+                }
+            }
+            if min_rate.0 < -1e-9 * max_rate.max(Real::MIN_POSITIVE) {
+                return Err(ck.fail(
+                    "bobbin.phi",
+                    format!(
+                        "`{text}` reverses: phi' = {} rad/s at t = {} s; the bobbin law must be non-decreasing",
+                        min_rate.0, min_rate.1
+                    ),
+                ));
+            }
+            law.max_rate = max_rate;
+            Ok(BobbinLaw::Expression(Box::new(law)))
+        }
+    }
+}

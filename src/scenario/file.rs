@@ -1,0 +1,261 @@
+//! A scenario file: TOML text → the base table with the `--set` overrides
+//! applied and the `[sweep]` axes taken out → one raw form per grid point,
+//! each validated into a [`Scenario`].
+
+use std::path::{Path, PathBuf};
+
+use toml::{Table, Value};
+
+use super::{RawScenario, Scenario, ScenarioError, keys, validate};
+
+/// A scenario file parsed, with its overrides applied, ready to expand.
+#[derive(Debug, Clone)]
+pub struct ScenarioFile {
+    pub path: PathBuf,
+    base: Table,
+    axes: Vec<Axis>,
+}
+
+/// One dimension of the grid: a plain sweep key, or a `[[sweep.zip]]` group
+/// whose keys take their k-th values together.
+#[derive(Debug, Clone)]
+struct Axis {
+    keys: Vec<String>,
+    /// `rows[k][j]`: the k-th value of `keys[j]`.
+    rows: Vec<Vec<Value>>,
+}
+
+fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, column)
+}
+
+/// Sets `path` (dotted) in `table`, creating tables on the way.
+fn set_path(table: &mut Table, path: &str, value: Value) -> Result<(), String> {
+    let mut parts = path.split('.').peekable();
+    let mut current = table;
+    while let Some(part) = parts.next() {
+        if part.is_empty() {
+            return Err(format!("`{path}` is not a key path"));
+        }
+        if parts.peek().is_none() {
+            current.insert(part.to_string(), value);
+            return Ok(());
+        }
+        let entry = current
+            .entry(part.to_string())
+            .or_insert_with(|| Value::Table(Table::new()));
+        current = match entry {
+            Value::Table(t) => t,
+            _ => return Err(format!("`{part}` in `{path}` is a value, not a table")),
+        };
+    }
+    Err(format!("`{path}` is not a key path"))
+}
+
+/// Parses a `--set` value as a TOML value; a bare word is taken as a string.
+fn parse_value(text: &str) -> Value {
+    toml::from_str::<Table>(&format!("v = {text}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| Value::String(text.to_string()))
+}
+
+impl ScenarioFile {
+    /// Reads and parses `path`, then applies `overrides` (`KEY=VALUE`; a key
+    /// `sweep.K` sets the sweep list of `K`).
+    pub fn load(path: &Path, overrides: &[String]) -> Result<ScenarioFile, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
+            file: path.to_path_buf(),
+            source,
+        })?;
+        ScenarioFile::parse(path, &text, overrides)
+    }
+
+    /// Parses scenario `text` (read from `path`) and applies `overrides`.
+    pub fn parse(
+        path: &Path,
+        text: &str,
+        overrides: &[String],
+    ) -> Result<ScenarioFile, ScenarioError> {
+        let mut base: Table = toml::from_str(text).map_err(|e: toml::de::Error| {
+            let (line, column) = e.span().map_or((0, 0), |s| line_column(text, s.start));
+            ScenarioError::Syntax {
+                file: path.to_path_buf(),
+                line,
+                column,
+                message: e.message().trim().to_string(),
+            }
+        })?;
+        let invalid = |key: &str, reason: String| ScenarioError::Invalid {
+            file: path.to_path_buf(),
+            key: key.to_string(),
+            reason,
+        };
+        let mut sweep_table = match base.remove("sweep") {
+            None => Table::new(),
+            Some(Value::Table(t)) => t,
+            Some(_) => return Err(invalid("sweep", "must be a table of key = [values]".into())),
+        };
+        let mut zips: Vec<Table> = match sweep_table.remove("zip") {
+            None => Vec::new(),
+            Some(Value::Array(groups)) => groups
+                .into_iter()
+                .map(|g| match g {
+                    Value::Table(t) => Ok(t),
+                    _ => Err(invalid(
+                        "sweep.zip",
+                        "must be an array of tables ([[sweep.zip]])".into(),
+                    )),
+                })
+                .collect::<Result<_, _>>()?,
+            Some(_) => {
+                return Err(invalid(
+                    "sweep.zip",
+                    "must be an array of tables ([[sweep.zip]])".into(),
+                ));
+            }
+        };
+        for argument in overrides {
+            let override_error = |reason: String| ScenarioError::Override {
+                argument: format!("--set {argument}"),
+                reason,
+            };
+            let (key, value) = argument
+                .split_once('=')
+                .ok_or_else(|| override_error("expected KEY=VALUE".into()))?;
+            let (key, value) = (key.trim(), parse_value(value.trim()));
+            if let Some(swept) = key.strip_prefix("sweep.") {
+                let swept = swept.trim_matches('"');
+                for group in &mut zips {
+                    group.remove(swept);
+                }
+                sweep_table.insert(swept.to_string(), value);
+            } else {
+                // a key set on the command line is no longer swept
+                sweep_table.remove(key);
+                for group in &mut zips {
+                    group.remove(key);
+                }
+                set_path(&mut base, key, value).map_err(override_error)?;
+            }
+        }
+        let list =
+            |sweep_key: &str, key: &str, values: Value| -> Result<Vec<Value>, ScenarioError> {
+                if !keys::find(key).is_some_and(|k| k.sweepable) {
+                    return Err(invalid(
+                        sweep_key,
+                        format!("`{key}` is not a scenario parameter (see `unspool keys`)"),
+                    ));
+                }
+                match values {
+                    Value::Array(v) if !v.is_empty() => Ok(v),
+                    _ => Err(invalid(
+                        sweep_key,
+                        "must be a non-empty array of values".into(),
+                    )),
+                }
+            };
+        let mut axes = Vec::new();
+        for (key, values) in sweep_table {
+            let values = list(&format!("sweep.\"{key}\""), &key, values)?;
+            axes.push(Axis {
+                rows: values.into_iter().map(|v| vec![v]).collect(),
+                keys: vec![key],
+            });
+        }
+        for (g, group) in zips.into_iter().enumerate().filter(|(_, g)| !g.is_empty()) {
+            let mut keys = Vec::new();
+            let mut columns: Vec<Vec<Value>> = Vec::new();
+            for (key, values) in group {
+                let values = list(&format!("sweep.zip[{g}].\"{key}\""), &key, values)?;
+                if let Some(first) = columns.first()
+                    && first.len() != values.len()
+                {
+                    return Err(invalid(
+                        &format!("sweep.zip[{g}].\"{key}\""),
+                        format!(
+                            "has {} values where `{}` has {}: keys zipped together need lists of one length",
+                            values.len(),
+                            keys[0],
+                            first.len()
+                        ),
+                    ));
+                }
+                keys.push(key);
+                columns.push(values);
+            }
+            let rows = (0..columns[0].len())
+                .map(|k| columns.iter().map(|c| c[k].clone()).collect())
+                .collect();
+            axes.push(Axis { keys, rows });
+        }
+        Ok(ScenarioFile {
+            path: path.to_path_buf(),
+            base,
+            axes,
+        })
+    }
+
+    /// Number of grid points.
+    pub fn grid_size(&self) -> usize {
+        self.axes.iter().map(|a| a.rows.len()).product()
+    }
+
+    /// The swept keys, in expansion order (the last varies fastest; keys of one
+    /// `[[sweep.zip]]` group vary together).
+    pub fn swept_keys(&self) -> impl Iterator<Item = &str> {
+        self.axes
+            .iter()
+            .flat_map(|a| a.keys.iter().map(String::as_str))
+    }
+
+    /// Every grid point, validated, in a deterministic order: the cartesian
+    /// product of the axes — the plain `[sweep]` keys in sorted order, then the
+    /// `[[sweep.zip]]` groups in file order — the last axis varying fastest.
+    /// Fails on the first invalid point.
+    pub fn expand(&self) -> Result<Vec<Scenario>, ScenarioError> {
+        (0..self.grid_size()).map(|i| self.point(i)).collect()
+    }
+
+    fn point(&self, mut index: usize) -> Result<Scenario, ScenarioError> {
+        let mut table = self.base.clone();
+        let mut chosen = Vec::with_capacity(self.axes.len());
+        for axis in self.axes.iter().rev() {
+            chosen.push(&axis.rows[index % axis.rows.len()]);
+            index /= axis.rows.len();
+        }
+        chosen.reverse();
+        let mut point = Vec::new();
+        for (axis, values) in self.axes.iter().zip(chosen) {
+            for (key, value) in axis.keys.iter().zip(values) {
+                set_path(&mut table, key, value.clone()).map_err(|reason| {
+                    ScenarioError::Invalid {
+                        file: self.path.clone(),
+                        key: key.clone(),
+                        reason,
+                    }
+                })?;
+                point.push((key.clone(), value.clone()));
+            }
+        }
+        let raw: RawScenario = serde_path_to_error::deserialize(table).map_err(
+            |e: serde_path_to_error::Error<toml::de::Error>| {
+                let path = e.path().to_string();
+                let inner = e.into_inner();
+                ScenarioError::Invalid {
+                    file: self.path.clone(),
+                    key: if path == "." {
+                        "(top level)".into()
+                    } else {
+                        path
+                    },
+                    reason: inner.message().trim().to_string(),
+                }
+            },
+        )?;
+        validate(&self.path, raw, point)
+    }
+}

@@ -1,0 +1,262 @@
+//! `[integrator]`: the method, its step and how the descent events and the
+//! nodes on the bobbin are treated (MODEL.md §7).
+
+use serde::de::{self, Deserializer, Visitor};
+use serde::{Deserialize, Serialize};
+
+use super::keys::{Default, Key, POSITIVE, ValueKind, choice, scenario_table};
+use super::{Checker, ScenarioError};
+use crate::integrate::{BobbinNodes, DescentEvents, Method, MethodKind, NewtonSettings, Stepping};
+use crate::math::Real;
+use crate::model::stability::{StabilityBounds, fit_to_interval};
+use crate::model::{Boundary, Model};
+use crate::run::StepPlan;
+
+/// `integrator.newton_tolerance` by default. The straight free thread of
+/// MODEL.md §10 carries no tension, and a compressed linear link buckles: at
+/// 1e-12 a stage's residual stretch (1e-12·L ≈ 5e-12 m, 0.05 N at c = 1e10 N/m)
+/// was enough to move the paper's free-unwinding blade 3.8e-4 m off its line
+/// over the deployment; at 1e-14 it stays within 5e-10 m, for the same
+/// iteration count (Newton converges quadratically: 2.006 vs 2.008 a stage).
+pub const DEFAULT_NEWTON_TOLERANCE: Real = 1e-14;
+
+/// `step = "auto"` with `sdirk2`: the step turns the bobbin (or the body) by
+/// this angle [rad] at most.
+pub const SDIRK_AUTO_TURN: Real = 0.05;
+
+/// `step = "auto"` with `sdirk2`: the step pays out at most this fraction of `l0`.
+pub const SDIRK_AUTO_PAYOUT: Real = 0.01;
+
+scenario_table! {
+    /// `[integrator]`.
+    RawIntegrator = "integrator" {
+        method: MethodKind => Key::new(
+            choice::<MethodKind>(),
+            "-",
+            Default::Name("rk4"),
+            "rk4: the paper's classic RK4, stable only under a step bound that shrinks with sqrt(c); sdirk2: two-stage L-stable SDIRK (order 2), Newton on the block-tridiagonal chain, no stability bound",
+        );
+        step: RawStep => Key::new(
+            ValueKind::SecondsOrAuto,
+            "s",
+            Default::Name("auto"),
+            "fixed step, or \"auto\": rk4, 0.8 x its stability bound; sdirk2, the smaller of 0.05 rad of bobbin or body turn and 1 % of l0 paid out per step; either fitted to the sample interval",
+        );
+        allow_unstable: bool => Key::new(
+            ValueKind::Boolean,
+            "-",
+            Default::Bool(false),
+            "run a step above the RK4 stability bound instead of refusing it",
+        );
+        descent_events: DescentEvents => Key::new(
+            choice::<DescentEvents>(),
+            "-",
+            Default::Derived("rk4: \"end_of_step\"; sdirk2: \"exact\""),
+            "end_of_step: the groups are decided at the end of each step (the reference); exact: a step is split at each node's descent time",
+        );
+        bobbin_nodes: BobbinNodes => Key::new(
+            choice::<BobbinNodes>(),
+            "-",
+            Default::Derived("rk4: \"integrated\"; sdirk2: \"law\""),
+            "integrated: the on-bobbin accelerations (2) are integrated like any others (MODEL.md); law: also reset to the law's position and velocity after each step (a 2nd-order method's phase lag on the circle otherwise kicks each node as it leaves)",
+        );
+        newton_tolerance: f64 => Key::new(
+            POSITIVE,
+            "1",
+            Default::Number(DEFAULT_NEWTON_TOLERANCE),
+            "sdirk2: a stage has converged when Newton's last update moved no node by more than this x L",
+        );
+        newton_max_iterations: i64 => Key::new(
+            ValueKind::Integer { min: 1, max: 100 },
+            "-",
+            Default::Integer(20),
+            "sdirk2: Newton iterations per stage before the step is retried as two halves (10 times at most; then the run ends as diverged)",
+        );
+    }
+}
+
+/// `integrator.step`: seconds, or the string `"auto"`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RawStep {
+    Auto,
+    Seconds(f64),
+}
+
+impl Serialize for RawStep {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            RawStep::Auto => s.serialize_str("auto"),
+            RawStep::Seconds(v) => s.serialize_f64(*v),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for RawStep {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct StepVisitor;
+        impl Visitor<'_> for StepVisitor {
+            type Value = RawStep;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a step in seconds or \"auto\"")
+            }
+            fn visit_f64<E: de::Error>(self, v: f64) -> Result<RawStep, E> {
+                Ok(RawStep::Seconds(v))
+            }
+            fn visit_i64<E: de::Error>(self, v: i64) -> Result<RawStep, E> {
+                Ok(RawStep::Seconds(v as f64))
+            }
+            fn visit_u64<E: de::Error>(self, v: u64) -> Result<RawStep, E> {
+                Ok(RawStep::Seconds(v as f64))
+            }
+            fn visit_str<E: de::Error>(self, v: &str) -> Result<RawStep, E> {
+                if v == "auto" {
+                    Ok(RawStep::Auto)
+                } else {
+                    Err(E::invalid_value(de::Unexpected::Str(v), &self))
+                }
+            }
+        }
+        d.deserialize_any(StepVisitor)
+    }
+}
+
+/// How `integrator.step` was given.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StepChoice {
+    /// Picked by the method's rule.
+    Auto,
+    /// Given [s].
+    Seconds(Real),
+}
+
+/// What `[integrator]` decides.
+pub(super) struct Integration {
+    pub stepping: Stepping,
+    pub choice: StepChoice,
+    pub allow_unstable: bool,
+    pub steps: StepPlan,
+}
+
+/// The `sdirk2` step for `step = "auto"` [s], before fitting to the sample
+/// interval: accuracy-bound, not stability-bound. On the paper's case it is
+/// 5 ms (the turn rule at Ω0 = 6 rad/s), measured at 0.0015° RMS from RK4 at c = 1e9.
+fn sdirk_auto_step(model: &Model, sample_interval: Real) -> Real {
+    let rate = model.bobbin.law.max_rate();
+    let fastest_turn = rate.max(model.spacecraft.as_ref().map_or(0.0, |s| s.spin_rate.abs()));
+    let mut h = sample_interval;
+    if fastest_turn > 0.0 {
+        h = h.min(SDIRK_AUTO_TURN / fastest_turn);
+    }
+    let payout_speed = model.bobbin.radius * rate;
+    if payout_speed > 0.0 {
+        h = h.min(SDIRK_AUTO_PAYOUT * model.l0 / payout_speed);
+    }
+    h
+}
+
+/// The method of `[integrator]` (its Newton settings for `sdirk2`; the
+/// Newton keys are dropped from the resolved form for `rk4`, which has none).
+fn method(ck: &Checker<'_>, raw: &mut RawIntegrator) -> Result<Method, ScenarioError> {
+    Ok(match ck.choice(&RawIntegrator::method, &mut raw.method)? {
+        MethodKind::Rk4 => {
+            raw.newton_tolerance = None;
+            raw.newton_max_iterations = None;
+            Method::Rk4
+        }
+        MethodKind::Sdirk2 => {
+            let max_iterations = ck.integer(
+                &RawIntegrator::newton_max_iterations,
+                &mut raw.newton_max_iterations,
+            )?;
+            let tolerance =
+                ck.number(&RawIntegrator::newton_tolerance, &mut raw.newton_tolerance)?;
+            if tolerance < 1e-15 {
+                return Err(ck.fail(
+                    RawIntegrator::newton_tolerance.path,
+                    format!(
+                        "{tolerance:e} is below the round-off of the positions (1e-15 x L); \
+                         the iteration could never meet it"
+                    ),
+                ));
+            }
+            Method::Sdirk2(NewtonSettings {
+                tolerance,
+                max_iterations: max_iterations as u32,
+            })
+        }
+    })
+}
+
+/// The integration of `model` (stability `bounds`) sampled every `sample_interval` [s].
+pub(super) fn validate(
+    ck: &Checker<'_>,
+    raw: &mut RawIntegrator,
+    model: &Model,
+    bounds: &StabilityBounds,
+    sample_interval: Real,
+) -> Result<Integration, ScenarioError> {
+    let method = method(ck, raw)?;
+    let kind = method.kind();
+    if kind == MethodKind::Sdirk2 && model.thread.boundary == Boundary::Chord {
+        return Err(ck.fail(
+            "thread.boundary",
+            format!(
+                "\"chord\" with integrator.method = \"sdirk2\": the chord link starts at \
+                 2r*sin(dphi/2) = {:e} m against its rest length l0 = {:e} m, a stage equation \
+                 sdirk2's Newton iteration cannot solve; use integrator.method = \"rk4\"",
+                2.0 * model.bobbin.radius * (0.5 * model.delta_phi).sin().abs(),
+                model.l0
+            ),
+        ));
+    }
+    let descent_events = *raw.descent_events.get_or_insert(match kind {
+        MethodKind::Rk4 => DescentEvents::EndOfStep,
+        MethodKind::Sdirk2 => DescentEvents::Exact,
+    });
+    let bobbin_nodes = *raw.bobbin_nodes.get_or_insert(match kind {
+        MethodKind::Rk4 => BobbinNodes::Integrated,
+        MethodKind::Sdirk2 => BobbinNodes::Law,
+    });
+    let allow_unstable = ck.flag(&RawIntegrator::allow_unstable, &mut raw.allow_unstable)?;
+    let choice = match raw.step.unwrap_or(RawStep::Auto) {
+        RawStep::Auto => StepChoice::Auto,
+        RawStep::Seconds(h) => {
+            StepChoice::Seconds(ck.in_range(POSITIVE, RawIntegrator::step.path, h)?)
+        }
+    };
+    let step = match (choice, kind) {
+        (StepChoice::Auto, MethodKind::Rk4) => bounds.auto_step(sample_interval),
+        (StepChoice::Auto, MethodKind::Sdirk2) => {
+            fit_to_interval(sdirk_auto_step(model, sample_interval), sample_interval)
+        }
+        (StepChoice::Seconds(h), MethodKind::Rk4) => {
+            if h > bounds.rk4_step && !allow_unstable {
+                return Err(ck.fail(
+                    RawIntegrator::step.path,
+                    format!(
+                        "{h:e} s exceeds the RK4 stability bound {:e} s (c = {:e} N/m, \
+                         d = {:e} N*s/m, m_min = {:e} kg); use step = \"auto\", a smaller step, \
+                         integrator.method = \"sdirk2\", or integrator.allow_unstable = true",
+                        bounds.rk4_step, model.thread.stiffness, model.thread.damping, bounds.m_min
+                    ),
+                ));
+            }
+            h
+        }
+        (StepChoice::Seconds(h), MethodKind::Sdirk2) => h,
+    };
+    raw.step = Some(RawStep::Seconds(step));
+    Ok(Integration {
+        stepping: Stepping {
+            method,
+            descent_events,
+            bobbin_nodes,
+        },
+        choice,
+        allow_unstable,
+        steps: StepPlan::Fixed {
+            step,
+            sample_every: ((sample_interval / step).round() as u64).max(1),
+        },
+    })
+}

@@ -1,0 +1,93 @@
+//! `[run]`: when a run ends and what it may cost.
+
+use super::keys::{Default, Key, POSITIVE, ValueKind, scenario_table};
+use super::{Checker, ScenarioError};
+use crate::math::Real;
+use crate::model::Model;
+use crate::run::RunPlan;
+
+/// `run.max_node_steps` by default: about 6 CPU-days at 50 ns per node-step.
+pub const DEFAULT_MAX_NODE_STEPS: Real = 1e13;
+
+scenario_table! {
+    /// `[run]`.
+    RawRun = "run" {
+        end_time: f64 => Key::new(
+            POSITIVE,
+            "s",
+            Default::Derived("full deployment"),
+            "end time; the run also ends at full deployment",
+        );
+        max_node_steps: f64 => Key::new(
+            POSITIVE,
+            "-",
+            Default::Number(DEFAULT_MAX_NODE_STEPS),
+            "a run planned for more steps x nodes is refused (1e13 is about 6 CPU-days at 50 ns per node-step)",
+        );
+        release: bool => Key::new(
+            ValueKind::Boolean,
+            "-",
+            Default::Bool(false),
+            "the root node leaves at full deployment and the thread flies free (needs run.end_time)",
+        );
+    }
+}
+
+/// `run.release`, which needs an end time.
+pub(super) fn release(
+    ck: &Checker<'_>,
+    raw: &mut RawRun,
+    end_time: Option<Real>,
+) -> Result<bool, ScenarioError> {
+    let release = ck.flag(&RawRun::release, &mut raw.release)?;
+    if release && end_time.is_none() {
+        return Err(ck.fail(
+            RawRun::release.path,
+            "needs a run.end_time: the released thread flies on after full deployment",
+        ));
+    }
+    Ok(release)
+}
+
+/// When the run ends [s], and whether that is the full deployment; the
+/// reason why not, when it would never end.
+pub(super) fn end(
+    model: &Model,
+    end_time: Option<Real>,
+    release: bool,
+) -> Result<(Real, bool), &'static str> {
+    match (model.full_deployment_time(), end_time) {
+        (_, Some(e)) if release => Ok((e, false)),
+        (Some(f), Some(e)) if f <= e => Ok((f, true)),
+        (_, Some(e)) => Ok((e, false)),
+        (Some(f), None) => Ok((f, true)),
+        (None, None) => Err("is required when the bobbin never pays the whole thread out"),
+    }
+}
+
+/// `run.max_node_steps`, and the refusal of a run planned past it.
+pub(super) fn node_step_limit(
+    ck: &Checker<'_>,
+    raw: &mut RawRun,
+    plan: &RunPlan,
+    nodes: usize,
+) -> Result<Real, ScenarioError> {
+    let limit = ck.number(&RawRun::max_node_steps, &mut raw.max_node_steps)?;
+    let steps = plan.expected_steps(0.0);
+    let node_steps = steps as Real * nodes as Real;
+    if node_steps > limit {
+        return Err(ck.fail(
+            RawRun::max_node_steps.path,
+            format!(
+                "the run is {steps} steps of {:e} s over {:e} s with {nodes} nodes: {node_steps:.2e} \
+                 node-steps, over the limit {limit:e} (about {:.0} CPU-hours at 50 ns per \
+                 node-step); use integrator.method = \"sdirk2\", a lower thread.stiffness, a \
+                 run.end_time, or raise run.max_node_steps",
+                plan.step(),
+                plan.end_time,
+                node_steps * 50e-9 / 3600.0
+            ),
+        ));
+    }
+    Ok(limit)
+}

@@ -1,0 +1,48 @@
+//! `[spacecraft]`: the spinning two-blade body of MODEL.md §8 (leave the
+//! table out for a fixed frame).
+
+use super::keys::{ANY, Default, Key, NON_NEGATIVE, POSITIVE, ValueKind, scenario_table};
+use super::{Checker, ScenarioError};
+use crate::model::{FrameTerms, Spacecraft};
+
+scenario_table! {
+    /// `[spacecraft]`.
+    RawSpacecraft = "spacecraft" {
+        inertia: f64 => Key::new(POSITIVE, "kg*m^2", Default::Required, "body moment of inertia J_KA about the spin axis");
+        spin_rate: f64 => Key::new(ANY, "rad/s", Default::Required, "initial spin rate Omega0");
+        hub_offset: f64 => Key::new(NON_NEGATIVE, "m", Default::Required, "spin axis to bobbin axis L0");
+        blades: i64 => Key::new(
+            ValueKind::Integer { min: 1, max: 64 },
+            "-",
+            Default::Integer(2),
+            "number of blades deploying symmetrically",
+        );
+        centrifugal: bool => Key::new(
+            ValueKind::Boolean,
+            "-",
+            Default::Bool(true),
+            "the centrifugal term of (14) on the descended nodes (off only to study its share)",
+        );
+        coriolis: bool => Key::new(ValueKind::Boolean, "-", Default::Bool(true), "the Coriolis term of (14)");
+        euler: bool => Key::new(ValueKind::Boolean, "-", Default::Bool(true), "the Euler term of (14)");
+    }
+}
+
+/// The spacecraft of `[spacecraft]`.
+pub(super) fn validate(
+    ck: &Checker<'_>,
+    raw: &mut RawSpacecraft,
+) -> Result<Spacecraft, ScenarioError> {
+    let blades = ck.integer(&RawSpacecraft::blades, &mut raw.blades)? as u32;
+    Ok(Spacecraft {
+        inertia: ck.number(&RawSpacecraft::inertia, &mut raw.inertia)?,
+        spin_rate: ck.number(&RawSpacecraft::spin_rate, &mut raw.spin_rate)?,
+        hub_offset: ck.number(&RawSpacecraft::hub_offset, &mut raw.hub_offset)?,
+        blades,
+        terms: FrameTerms {
+            centrifugal: ck.flag(&RawSpacecraft::centrifugal, &mut raw.centrifugal)?,
+            coriolis: ck.flag(&RawSpacecraft::coriolis, &mut raw.coriolis)?,
+            euler: ck.flag(&RawSpacecraft::euler, &mut raw.euler)?,
+        },
+    })
+}
