@@ -3,6 +3,7 @@
 //! with its type, unit and meaning, next to the code that fills it; the
 //! documentation under `schemas/` is generated from these declarations.
 
+use std::borrow::Cow;
 use std::path::Path;
 use std::sync::Arc;
 
@@ -19,7 +20,8 @@ use super::{AtomicFile, OutputError};
 use crate::batch::tradeoff::Rung;
 use crate::run::record::{Row, Summary};
 use crate::run::{Observer, ObserverError, RunEnd, Sample};
-use crate::scenario::{MODEL_VERSION, Scenario};
+use crate::scenario::keys::{Key, ValueKind};
+use crate::scenario::{MODEL_VERSION, Scenario, StepChoice};
 
 /// A column's Parquet/Arrow type.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -62,30 +64,66 @@ pub enum Cell {
     I64(Option<i64>),
     Str(String),
     Bool(bool),
+    /// A string that may be null.
+    Text(Option<String>),
+    /// A boolean that may be null.
+    Flag(Option<bool>),
 }
 
-/// A column of a table of `R`s.
+/// A column of a table of `R`s: its name, type, unit and meaning, and how a
+/// row's value is read.
 pub struct Column<R> {
     pub name: &'static str,
     pub kind: Kind,
     pub unit: &'static str,
-    pub doc: &'static str,
-    pub get: fn(&R) -> Cell,
+    pub doc: Cow<'static, str>,
+    /// Whether the column may hold nulls (numbers always may).
+    pub nullable: bool,
+    get: Box<dyn Fn(&R) -> Cell>,
 }
 
-fn float<R>(
+impl<R: 'static> Column<R> {
+    /// A column whose value `get` reads from a row.
+    pub fn new(
+        name: &'static str,
+        kind: Kind,
+        unit: &'static str,
+        doc: impl Into<Cow<'static, str>>,
+        get: impl Fn(&R) -> Cell + 'static,
+    ) -> Column<R> {
+        Column {
+            name,
+            kind,
+            unit,
+            doc: doc.into(),
+            nullable: matches!(kind, Kind::Float64 | Kind::Int64),
+            get: Box::new(get),
+        }
+    }
+
+    /// The same column, nullable whatever its type.
+    fn nullable(self) -> Column<R> {
+        Column {
+            nullable: true,
+            ..self
+        }
+    }
+}
+
+impl<R> Column<R> {
+    /// The value of this column in `row`.
+    pub fn value(&self, row: &R) -> Cell {
+        (self.get)(row)
+    }
+}
+
+fn float<R: 'static>(
     name: &'static str,
     unit: &'static str,
     doc: &'static str,
     get: fn(&R) -> Cell,
 ) -> Column<R> {
-    Column {
-        name,
-        kind: Kind::Float64,
-        unit,
-        doc,
-        get,
-    }
+    Column::new(name, Kind::Float64, unit, doc, get)
 }
 
 /// A run in `summary.parquet`: its id, its resolved scenario and its results.
@@ -108,228 +146,100 @@ fn int(x: u64) -> Cell {
     Cell::I64(Some(x as i64))
 }
 
-fn spacecraft<T>(r: &SummaryRecord, get: impl Fn(&crate::model::Spacecraft) -> T) -> Option<T> {
-    r.scenario.model.spacecraft.as_ref().map(get)
+/// The summary column of a scenario key: named by the key's last part, its
+/// meaning and unit from the key's definition, its value the resolved one
+/// (null where the key does not apply: a table that is not there, an option
+/// the run does not use).
+fn parameter_column(key: &'static Key) -> Column<SummaryRecord> {
+    let kind = match key.kind {
+        ValueKind::Number { .. } | ValueKind::SecondsOrAuto => Kind::Float64,
+        ValueKind::Integer { .. } => Kind::Int64,
+        ValueKind::Choice(_) | ValueKind::Text => Kind::Utf8,
+        ValueKind::Boolean => Kind::Boolean,
+        ValueKind::Vector | ValueKind::Pairs => {
+            unreachable!("{}: a list is not a summary column", key.path)
+        }
+    };
+    let doc = format!("{}: {}", key.path, key.doc);
+    Column::new(key.leaf(), kind, key.unit, doc, move |r: &SummaryRecord| {
+        let value = r.scenario.value_of(key);
+        match kind {
+            Kind::Float64 => Cell::F64(value.and_then(|v| match v {
+                toml::Value::Float(x) => Some(x),
+                toml::Value::Integer(i) => Some(i as f64),
+                _ => None,
+            })),
+            Kind::Int64 => Cell::I64(value.and_then(|v| v.as_integer())),
+            Kind::Utf8 => Cell::Text(value.and_then(|v| v.as_str().map(String::from))),
+            Kind::Boolean => Cell::Flag(value.and_then(|v| v.as_bool())),
+        }
+    })
+    .nullable()
 }
 
 /// The columns of `summary.parquet`.
 pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
     type R = SummaryRecord;
-    vec![
-        Column {
-            name: "run_id",
-            kind: Kind::Utf8,
-            unit: "-",
-            doc: "stable hash of the resolved parameters and the model version",
-            get: |r: &R| Cell::Str(r.run_id.to_string()),
-        },
-        Column {
-            name: "scenario",
-            kind: Kind::Utf8,
-            unit: "-",
-            doc: "scenario name",
-            get: |r: &R| Cell::Str(r.scenario.name.clone()),
-        },
-        Column {
-            name: "status",
-            kind: Kind::Utf8,
-            unit: "-",
-            doc: "completed | diverged | interrupted | error",
-            get: |r: &R| Cell::Str(r.summary.status.name().into()),
-        },
-        Column {
-            name: "message",
-            kind: Kind::Utf8,
-            unit: "-",
-            doc: "how the run ended (time and node for a divergence)",
-            get: |r: &R| Cell::Str(r.summary.message.clone()),
-        },
-        // resolved parameters, under their key path's last name
-        float("length", "m", "thread.length", |r: &R| {
-            f(r.scenario.model.thread.length)
-        }),
-        float(
-            "linear_density",
-            "kg/m",
-            "thread.linear_density",
-            |r: &R| f(r.scenario.model.thread.linear_density),
+    let mut columns = vec![
+        Column::new(
+            "run_id",
+            Kind::Utf8,
+            "-",
+            "stable hash of the resolved parameters and the model version",
+            |r: &R| Cell::Str(r.run_id.to_string()),
         ),
-        float("tip_mass", "kg", "thread.tip_mass", |r: &R| {
-            f(r.scenario.model.thread.tip_mass)
+        Column::new("scenario", Kind::Utf8, "-", "scenario name", |r: &R| {
+            Cell::Str(r.scenario.name.clone())
         }),
-        Column {
-            name: "nodes",
-            kind: Kind::Int64,
-            unit: "-",
-            doc: "thread.nodes",
-            get: |r: &R| int(r.scenario.model.nodes() as u64),
-        },
-        float("stiffness", "N/m", "thread.stiffness", |r: &R| {
-            f(r.scenario.model.thread.stiffness)
-        }),
-        float("damping", "N*s/m", "thread.damping", |r: &R| {
-            f(r.scenario.model.thread.damping)
-        }),
-        Column {
-            name: "boundary",
-            kind: Kind::Utf8,
-            unit: "-",
-            doc: "thread.boundary",
-            get: |r: &R| Cell::Str(r.scenario.model.thread.boundary.name().into()),
-        },
-        Column {
-            name: "velocity_turn",
-            kind: Kind::Utf8,
-            unit: "-",
-            doc: "thread.velocity_turn",
-            get: |r: &R| Cell::Str(r.scenario.model.thread.velocity_turn.name().into()),
-        },
-        float("epsilon", "m", "thread.epsilon", |r: &R| {
-            f(r.scenario.model.thread.epsilon)
-        }),
-        float("radius", "m", "bobbin.radius", |r: &R| {
-            f(r.scenario.model.bobbin.radius)
-        }),
-        Column {
-            name: "law",
-            kind: Kind::Utf8,
-            unit: "-",
-            doc: "bobbin.law: constant | ramp | profile | expression",
-            get: |r: &R| Cell::Str(r.scenario.model.bobbin.law.kind().name().into()),
-        },
+        Column::new(
+            "status",
+            Kind::Utf8,
+            "-",
+            "completed | diverged | interrupted | error",
+            |r: &R| Cell::Str(r.summary.status.name().into()),
+        ),
+        Column::new(
+            "message",
+            Kind::Utf8,
+            "-",
+            "how the run ended (time and node for a divergence)",
+            |r: &R| Cell::Str(r.summary.message.clone()),
+        ),
+    ];
+    // the resolved parameters: every key with a column, in key order
+    columns.extend(
+        crate::scenario::all_keys()
+            .filter(|k| k.summary)
+            .map(parameter_column),
+    );
+    // parameters derived from them
+    columns.extend([
         float(
             "rate",
             "rad/s",
-            "bobbin.rate for a constant law; the largest rate of the others",
+            "the largest bobbin rate of the law (bobbin.rate for a constant law)",
             |r: &R| f(r.scenario.model.bobbin.law.max_rate()),
         ),
-        Column {
-            name: "forces",
-            kind: Kind::Utf8,
-            unit: "-",
-            doc: "the [[forces]] kinds, comma-separated (\"\" for none)",
-            get: |r: &R| Cell::Str(r.scenario.force_kinds()),
-        },
-        Column {
-            name: "links",
-            kind: Kind::Utf8,
-            unit: "-",
-            doc: "thread.links: linear | tension_only",
-            get: |r: &R| Cell::Str(r.scenario.model.thread.links.name().into()),
-        },
-        Column {
-            name: "release",
-            kind: Kind::Boolean,
-            unit: "-",
-            doc: "run.release",
-            get: |r: &R| Cell::Bool(r.scenario.model.release),
-        },
-        float(
-            "inertia",
-            "kg*m^2",
-            "spacecraft.inertia (null without a spacecraft)",
-            |r: &R| opt(spacecraft(r, |s| s.inertia)),
+        Column::new(
+            "forces",
+            Kind::Utf8,
+            "-",
+            "the [[forces]] kinds, comma-separated (\"\" for none)",
+            |r: &R| Cell::Str(r.scenario.force_kinds()),
         ),
-        float(
-            "spin_rate",
-            "rad/s",
-            "spacecraft.spin_rate, the initial spin rate (null without a spacecraft)",
-            |r: &R| opt(spacecraft(r, |s| s.spin_rate)),
+        Column::new(
+            "step_auto",
+            Kind::Boolean,
+            "-",
+            "whether the step was picked by step = \"auto\"",
+            |r: &R| Cell::Bool(r.scenario.step_choice == StepChoice::Auto),
         ),
-        float(
-            "hub_offset",
-            "m",
-            "spacecraft.hub_offset (null without a spacecraft)",
-            |r: &R| opt(spacecraft(r, |s| s.hub_offset)),
-        ),
-        Column {
-            name: "blades",
-            kind: Kind::Int64,
-            unit: "-",
-            doc: "spacecraft.blades (null without a spacecraft)",
-            get: |r: &R| Cell::I64(spacecraft(r, |s| s.blades as i64)),
-        },
-        Column {
-            name: "method",
-            kind: Kind::Utf8,
-            unit: "-",
-            doc: "integrator.method",
-            get: |r: &R| Cell::Str(r.scenario.stepping.method.kind().name().into()),
-        },
-        Column {
-            name: "bobbin_nodes",
-            kind: Kind::Utf8,
-            unit: "-",
-            doc: "integrator.bobbin_nodes",
-            get: |r: &R| Cell::Str(r.scenario.stepping.bobbin_nodes.name().into()),
-        },
-        Column {
-            name: "descent_events",
-            kind: Kind::Utf8,
-            unit: "-",
-            doc: "integrator.descent_events",
-            get: |r: &R| Cell::Str(r.scenario.stepping.descent_events.name().into()),
-        },
-        float("step", "s", "integrator.step as used", |r: &R| {
-            f(r.scenario.plan.step())
-        }),
-        Column {
-            name: "step_auto",
-            kind: Kind::Boolean,
-            unit: "-",
-            doc: "whether the step was picked by step = \"auto\"",
-            get: |r: &R| {
-                Cell::Bool(matches!(
-                    r.scenario.step_choice,
-                    crate::scenario::StepChoice::Auto
-                ))
-            },
-        },
-        Column {
-            name: "allow_unstable",
-            kind: Kind::Boolean,
-            unit: "-",
-            doc: "integrator.allow_unstable",
-            get: |r: &R| Cell::Bool(r.scenario.allow_unstable),
-        },
         float(
             "step_bound",
             "s",
             "largest stable RK4 step of the linearised chain",
             |r: &R| f(r.scenario.bounds.rk4_step),
         ),
-        float(
-            "end_time",
-            "s",
-            "run.end_time as given (null: full deployment)",
-            |r: &R| opt(r.scenario.end_time),
-        ),
-        float("sample_interval", "s", "output.sample_interval", |r: &R| {
-            f(r.scenario.sample_interval)
-        }),
-        Column {
-            name: "mcap",
-            kind: Kind::Boolean,
-            unit: "-",
-            doc: "output.mcap",
-            get: |r: &R| Cell::Bool(r.scenario.mcap),
-        },
-        Column {
-            name: "node",
-            kind: Kind::Int64,
-            unit: "-",
-            doc: "metrics.node (1 = the tip)",
-            get: |r: &R| int(r.scenario.metrics.node as u64),
-        },
-        float(
-            "amplitude_window",
-            "s",
-            "metrics.amplitude_window",
-            |r: &R| f(r.scenario.metrics.amplitude_window),
-        ),
-        float("transient", "s", "metrics.transient", |r: &R| {
-            f(r.scenario.metrics.transient)
-        }),
         float(
             "l0",
             "m",
@@ -342,56 +252,58 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
             "node spacing on the bobbin L/(r(n-1)) (derived)",
             |r: &R| f(r.scenario.model.delta_phi),
         ),
+    ]);
+    columns.extend([
         // results
         float("t_end", "s", "time reached", |r: &R| f(r.summary.t_end)),
-        Column {
-            name: "steps",
-            kind: Kind::Int64,
-            unit: "-",
-            doc: "steps of integrator.step taken",
-            get: |r: &R| int(r.summary.steps),
-        },
-        Column {
-            name: "integrator_steps",
-            kind: Kind::Int64,
-            unit: "-",
-            doc: "integrator steps: steps plus the splits at exact descent times and the halves of failed implicit steps",
-            get: |r: &R| int(r.summary.integrator_steps),
-        },
+        Column::new(
+            "steps",
+            Kind::Int64,
+            "-",
+            "steps of integrator.step taken",
+            |r: &R| int(r.summary.steps),
+        ),
+        Column::new(
+            "integrator_steps",
+            Kind::Int64,
+            "-",
+            "integrator steps: steps plus the splits at exact descent times and the halves of failed implicit steps",
+            |r: &R| int(r.summary.integrator_steps),
+        ),
         float(
             "newton_iterations_mean",
             "-",
             "sdirk2: mean Newton iterations per stage (null for rk4)",
             |r: &R| opt(r.summary.newton_iterations_mean),
         ),
-        Column {
-            name: "newton_iterations_max",
-            kind: Kind::Int64,
-            unit: "-",
-            doc: "sdirk2: most Newton iterations of one stage (null for rk4)",
-            get: |r: &R| Cell::I64(r.summary.newton_iterations_max.map(i64::from)),
-        },
-        Column {
-            name: "newton_refactorisations",
-            kind: Kind::Int64,
-            unit: "-",
-            doc: "sdirk2: matrix factorisations beyond one per step, for slow contraction (null for rk4)",
-            get: |r: &R| Cell::I64(r.summary.newton_refactorisations.map(|n| n as i64)),
-        },
-        Column {
-            name: "halvings",
-            kind: Kind::Int64,
-            unit: "-",
-            doc: "sdirk2: steps retried as two halves after their Newton iteration failed",
-            get: |r: &R| int(r.summary.halvings),
-        },
-        Column {
-            name: "descents",
-            kind: Kind::Int64,
-            unit: "-",
-            doc: "nodes that left the bobbin during the run",
-            get: |r: &R| int(r.summary.descents as u64),
-        },
+        Column::new(
+            "newton_iterations_max",
+            Kind::Int64,
+            "-",
+            "sdirk2: most Newton iterations of one stage (null for rk4)",
+            |r: &R| Cell::I64(r.summary.newton_iterations_max.map(i64::from)),
+        ),
+        Column::new(
+            "newton_refactorisations",
+            Kind::Int64,
+            "-",
+            "sdirk2: matrix factorisations beyond one per step, for slow contraction (null for rk4)",
+            |r: &R| Cell::I64(r.summary.newton_refactorisations.map(|n| n as i64)),
+        ),
+        Column::new(
+            "halvings",
+            Kind::Int64,
+            "-",
+            "sdirk2: steps retried as two halves after their Newton iteration failed",
+            |r: &R| int(r.summary.halvings),
+        ),
+        Column::new(
+            "descents",
+            Kind::Int64,
+            "-",
+            "nodes that left the bobbin during the run",
+            |r: &R| int(r.summary.descents as u64),
+        ),
         float(
             "spin_rate_final",
             "rad/s",
@@ -467,117 +379,112 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
             "wall time per node per integrator step",
             |r: &R| f(r.summary.ns_per_node_step),
         ),
-    ]
+    ]);
+    columns
+}
+
+/// A sample of a run as written to `timeseries.parquet`: the run's id and the row.
+pub struct Sampled {
+    pub run_id: Arc<str>,
+    pub row: Row,
 }
 
 /// The columns of `timeseries.parquet`.
-/// A sample of a run as written to `timeseries.parquet`.
-pub struct Sampled<'a> {
-    pub run_id: &'a str,
-    pub row: &'a Row,
-}
-
-pub fn timeseries_columns<'a>() -> Vec<Column<Sampled<'a>>> {
+pub fn timeseries_columns() -> Vec<Column<Sampled>> {
     vec![
-        Column {
-            name: "run_id",
-            kind: Kind::Utf8,
-            unit: "-",
-            doc: "the run (as in summary.parquet), for joins over a directory of runs",
-            get: |s: &Sampled<'_>| Cell::Str(s.run_id.to_string()),
-        },
-        float("t", "s", "simulated time", |s: &Sampled<'_>| f(s.row.t)),
-        Column {
-            name: "step",
-            kind: Kind::Int64,
-            unit: "-",
-            doc: "RK4 steps taken",
-            get: |s: &Sampled<'_>| int(s.row.step),
-        },
-        float("phi", "rad", "bobbin angle phi", |s: &Sampled<'_>| {
-            f(s.row.phi)
-        }),
-        float("deployed_length", "m", "r*phi", |s: &Sampled<'_>| {
+        Column::new(
+            "run_id",
+            Kind::Utf8,
+            "-",
+            "the run (as in summary.parquet), for joins over a directory of runs",
+            |s: &Sampled| Cell::Str(s.run_id.to_string()),
+        ),
+        float("t", "s", "simulated time", |s: &Sampled| f(s.row.t)),
+        Column::new(
+            "step",
+            Kind::Int64,
+            "-",
+            "RK4 steps taken",
+            |s: &Sampled| int(s.row.step),
+        ),
+        float("phi", "rad", "bobbin angle phi", |s: &Sampled| f(s.row.phi)),
+        float("deployed_length", "m", "r*phi", |s: &Sampled| {
             f(s.row.deployed_length)
         }),
-        Column {
-            name: "descended",
-            kind: Kind::Int64,
-            unit: "-",
-            doc: "number of nodes off the bobbin D (free + boundary)",
-            get: |s: &Sampled<'_>| int(s.row.descended as u64),
-        },
+        Column::new(
+            "descended",
+            Kind::Int64,
+            "-",
+            "number of nodes off the bobbin D (free + boundary)",
+            |s: &Sampled| int(s.row.descended as u64),
+        ),
         float(
             "spin_rate",
             "rad/s",
             "body spin rate Omega (null without a spacecraft)",
-            |s: &Sampled<'_>| opt(s.row.spin_rate),
+            |s: &Sampled| opt(s.row.spin_rate),
         ),
         float(
             "spin_rate_eq18",
             "rad/s",
             "Omega_18(r*phi) of MODEL.md (18) (null without a spacecraft)",
-            |s: &Sampled<'_>| opt(s.row.spin_rate_eq18),
+            |s: &Sampled| opt(s.row.spin_rate_eq18),
         ),
         float(
             "spin_angle",
             "rad",
             "body spin angle psi (null without a spacecraft)",
-            |s: &Sampled<'_>| opt(s.row.spin_angle),
+            |s: &Sampled| opt(s.row.spin_angle),
         ),
         float(
             "torque",
             "N*m",
             "torque of the blades on the body (15) (null without a spacecraft)",
-            |s: &Sampled<'_>| opt(s.row.torque),
+            |s: &Sampled| opt(s.row.torque),
         ),
         float(
             "dv_deg",
             "deg",
             "angle dv (19) of the chosen node at Q from +X1 (null while that node is on the bobbin)",
-            |s: &Sampled<'_>| opt(s.row.dv_deg),
+            |s: &Sampled| opt(s.row.dv_deg),
         ),
         float(
             "lag_deg",
             "deg",
             "signed in-plane lag atan2(-y, x) of the chosen node (null while it is on the bobbin)",
-            |s: &Sampled<'_>| opt(s.row.lag_deg),
+            |s: &Sampled| opt(s.row.lag_deg),
         ),
         float(
             "angmom",
             "kg*m^2/s",
             "angular momentum H about the spin axis, inertial (null without a spacecraft)",
-            |s: &Sampled<'_>| opt(s.row.angmom),
+            |s: &Sampled| opt(s.row.angmom),
         ),
         float(
             "angmom_drift",
             "1",
             "(H - H(0) - sum of event jumps so far) / |H(0)| (null without a spacecraft)",
-            |s: &Sampled<'_>| opt(s.row.angmom_drift),
+            |s: &Sampled| opt(s.row.angmom_drift),
         ),
         float(
             "tip_x",
             "m",
             "x of node 1 (the tip) in the bobbin frame",
-            |s: &Sampled<'_>| f(s.row.tip[0]),
+            |s: &Sampled| f(s.row.tip[0]),
         ),
-        float("tip_y", "m", "y of node 1", |s: &Sampled<'_>| {
-            f(s.row.tip[1])
-        }),
-        float("tip_z", "m", "z of node 1", |s: &Sampled<'_>| {
-            f(s.row.tip[2])
-        }),
+        float("tip_y", "m", "y of node 1", |s: &Sampled| f(s.row.tip[1])),
+        float("tip_z", "m", "z of node 1", |s: &Sampled| f(s.row.tip[2])),
         float(
             "boundary_tension",
             "N",
             "axial force of the boundary node's link, positive in tension",
-            |s: &Sampled<'_>| f(s.row.boundary_tension),
+            |s: &Sampled| f(s.row.boundary_tension),
         ),
         float(
             "max_offline",
             "m",
             "largest distance of a descended node from the line y = 0, z = r",
-            |s: &Sampled<'_>| f(s.row.max_offline),
+            |s: &Sampled| f(s.row.max_offline),
         ),
     ]
 }
@@ -586,19 +493,13 @@ fn schema_of<R>(columns: &[Column<R>]) -> Arc<Schema> {
     Arc::new(Schema::new(
         columns
             .iter()
-            .map(|c| {
-                Field::new(
-                    c.name,
-                    c.kind.data_type(),
-                    !matches!(c.kind, Kind::Utf8 | Kind::Boolean),
-                )
-            })
+            .map(|c| Field::new(c.name, c.kind.data_type(), c.nullable))
             .collect::<Vec<_>>(),
     ))
 }
 
 fn array_of<R>(column: &Column<R>, rows: &[R]) -> ArrayRef {
-    let cells = rows.iter().map(|r| (column.get)(r));
+    let cells = rows.iter().map(|r| column.value(r));
     let mismatch = |c: Cell| -> ! {
         panic!(
             "column {} declared {:?} but filled with {c:?}",
@@ -626,6 +527,7 @@ fn array_of<R>(column: &Column<R>, rows: &[R]) -> ArrayRef {
             cells
                 .map(|c| match c {
                     Cell::Str(v) => Some(v),
+                    Cell::Text(v) => v,
                     other => mismatch(other),
                 })
                 .collect::<StringArray>(),
@@ -634,6 +536,7 @@ fn array_of<R>(column: &Column<R>, rows: &[R]) -> ArrayRef {
             cells
                 .map(|c| match c {
                     Cell::Bool(v) => Some(v),
+                    Cell::Flag(v) => v,
                     other => mismatch(other),
                 })
                 .collect::<BooleanArray>(),
@@ -644,19 +547,19 @@ fn array_of<R>(column: &Column<R>, rows: &[R]) -> ArrayRef {
 /// The columns of `tradeoff.parquet`: one row per rung of the ladder.
 pub fn tradeoff_columns() -> Vec<Column<Rung>> {
     vec![
-        Column {
-            name: "run_id",
-            kind: Kind::Utf8,
-            unit: "-",
-            doc: "hash of the resolved scenario (as in summary.parquet)",
-            get: |r: &Rung| Cell::Str(r.run_id.clone()),
-        },
-        Column {
-            name: "point",
-            kind: Kind::Utf8,
-            unit: "-",
-            doc: "the varied keys and their values at this rung (\"reference\" for the reference run when it is not a rung)",
-            get: |r: &Rung| {
+        Column::new(
+            "run_id",
+            Kind::Utf8,
+            "-",
+            "hash of the resolved scenario (as in summary.parquet)",
+            |r: &Rung| Cell::Str(r.run_id.clone()),
+        ),
+        Column::new(
+            "point",
+            Kind::Utf8,
+            "-",
+            "the varied keys and their values at this rung (\"reference\" for the reference run when it is not a rung)",
+            |r: &Rung| {
                 Cell::Str(if r.scenario.sweep_point.is_empty() {
                     "reference".into()
                 } else {
@@ -668,68 +571,64 @@ pub fn tradeoff_columns() -> Vec<Column<Rung>> {
                         .join(" ")
                 })
             },
-        },
-        Column {
-            name: "reference",
-            kind: Kind::Boolean,
-            unit: "-",
-            doc: "whether this is the reference run",
-            get: |r: &Rung| Cell::Bool(r.reference),
-        },
-        Column {
-            name: "method",
-            kind: Kind::Utf8,
-            unit: "-",
-            doc: "integrator.method",
-            get: |r: &Rung| Cell::Str(r.scenario.stepping.method.kind().name().into()),
-        },
-        Column {
-            name: "descent_events",
-            kind: Kind::Utf8,
-            unit: "-",
-            doc: "integrator.descent_events",
-            get: |r: &Rung| Cell::Str(r.scenario.stepping.descent_events.name().into()),
-        },
+        ),
+        Column::new(
+            "reference",
+            Kind::Boolean,
+            "-",
+            "whether this is the reference run",
+            |r: &Rung| Cell::Bool(r.reference),
+        ),
+        Column::new(
+            "method",
+            Kind::Utf8,
+            "-",
+            "integrator.method",
+            |r: &Rung| Cell::Str(r.scenario.stepping.method.kind().name().into()),
+        ),
+        Column::new(
+            "descent_events",
+            Kind::Utf8,
+            "-",
+            "integrator.descent_events",
+            |r: &Rung| Cell::Str(r.scenario.stepping.descent_events.name().into()),
+        ),
         float("step", "s", "integrator.step as used", |r: &Rung| {
             f(r.scenario.plan.step())
         }),
         float("stiffness", "N/m", "thread.stiffness", |r: &Rung| {
             f(r.scenario.model.thread.stiffness)
         }),
-        Column {
-            name: "nodes",
-            kind: Kind::Int64,
-            unit: "-",
-            doc: "thread.nodes",
-            get: |r: &Rung| int(r.scenario.model.nodes() as u64),
-        },
-        Column {
-            name: "status",
-            kind: Kind::Utf8,
-            unit: "-",
-            doc: "completed | diverged | interrupted | error",
-            get: |r: &Rung| Cell::Str(r.summary.status.name().into()),
-        },
-        Column {
-            name: "message",
-            kind: Kind::Utf8,
-            unit: "-",
-            doc: "how the run ended",
-            get: |r: &Rung| Cell::Str(r.summary.message.clone()),
-        },
+        Column::new("nodes", Kind::Int64, "-", "thread.nodes", |r: &Rung| {
+            int(r.scenario.model.nodes() as u64)
+        }),
+        Column::new(
+            "status",
+            Kind::Utf8,
+            "-",
+            "completed | diverged | interrupted | error",
+            |r: &Rung| Cell::Str(r.summary.status.name().into()),
+        ),
+        Column::new(
+            "message",
+            Kind::Utf8,
+            "-",
+            "how the run ended",
+            |r: &Rung| Cell::Str(r.summary.message.clone()),
+        ),
         float(
             "wall_s",
             "s",
             "wall time of the run, on one core",
             |r: &Rung| f(r.summary.wall_s),
         ),
-        Column {
-            name: "node_steps",
-            kind: Kind::Int64,
-            unit: "-",
-            doc: "integrator steps x nodes",
-            get: |r: &Rung| int(r.summary.integrator_steps * r.scenario.model.nodes() as u64),
-        },
+        Column::new(
+            "node_steps",
+            Kind::Int64,
+            "-",
+            "integrator steps x nodes",
+            |r: &Rung| int(r.summary.integrator_steps * r.scenario.model.nodes() as u64),
+        ),
         float(
             "newton_iterations_mean",
             "-",
@@ -784,13 +683,13 @@ pub fn tradeoff_columns() -> Vec<Column<Rung>> {
             "max relative angular-momentum drift between events (as in summary.parquet)",
             |r: &Rung| opt(r.summary.angmom_drift_max),
         ),
-        Column {
-            name: "pareto",
-            kind: Kind::Boolean,
-            unit: "-",
-            doc: "on the (wall_s, dv_rms_err_deg) Pareto front: no other run is as fast and as accurate and better in one",
-            get: |r: &Rung| Cell::Bool(r.pareto),
-        },
+        Column::new(
+            "pareto",
+            Kind::Boolean,
+            "-",
+            "on the (wall_s, dv_rms_err_deg) Pareto front: no other run is as fast and as accurate and better in one",
+            |r: &Rung| Cell::Bool(r.pareto),
+        ),
     ]
 }
 
@@ -877,9 +776,9 @@ pub fn read_batches(path: &Path) -> Result<(Arc<Schema>, Vec<RecordBatch>), Outp
 /// ended (`completed`, or why the samples stop early) in its metadata.
 pub struct TimeseriesWriter {
     path: std::path::PathBuf,
-    run_id: String,
+    run_id: Arc<str>,
     resolved: String,
-    rows: Vec<Row>,
+    rows: Vec<Sampled>,
     written: bool,
 }
 
@@ -888,7 +787,7 @@ impl TimeseriesWriter {
     pub fn new(path: &Path, scenario: &Scenario, run_id: &str) -> TimeseriesWriter {
         TimeseriesWriter {
             path: path.to_path_buf(),
-            run_id: run_id.to_string(),
+            run_id: run_id.into(),
             resolved: scenario.resolved_toml(),
             rows: Vec::new(),
             written: false,
@@ -898,7 +797,10 @@ impl TimeseriesWriter {
 
 impl Observer for TimeseriesWriter {
     fn sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
-        self.rows.push(Row::of(s));
+        self.rows.push(Sampled {
+            run_id: self.run_id.clone(),
+            row: Row::of(s),
+        });
         Ok(())
     }
 
@@ -906,18 +808,12 @@ impl Observer for TimeseriesWriter {
         if std::mem::replace(&mut self.written, true) {
             return Ok(());
         }
-        let run_id = self.run_id.as_str();
-        let sampled: Vec<Sampled<'_>> = self
-            .rows
-            .iter()
-            .map(|row| Sampled { run_id, row })
-            .collect();
         write_table(
             &self.path,
             &timeseries_columns(),
-            &sampled,
+            &self.rows,
             vec![
-                ("unspool.run_id".into(), run_id.to_string()),
+                ("unspool.run_id".into(), self.run_id.to_string()),
                 ("unspool.status".into(), end.status.name().to_string()),
                 ("unspool.scenario".into(), self.resolved.clone()),
             ],
