@@ -246,63 +246,14 @@ fn run(sweep: &Sweep<'_>) -> anyhow::Result<ExitCode> {
     );
     install_stop_handler()?;
     let report = sweep::execute(sweep, &STOP)?;
-    let ran: Vec<_> = sweep
-        .scenarios
-        .iter()
-        .zip(&report.runs)
-        .filter_map(|(s, (id, fate))| match fate {
-            RunFate::Ran(summary) => Some((s, id.as_str(), summary.as_ref())),
-            _ => None,
-        })
-        .collect();
-    print::runs(&ran);
-    let skipped: Vec<Status> = report
-        .runs
-        .iter()
-        .filter_map(|(_, fate)| match fate {
-            RunFate::Skipped(m) => Some(m.status),
-            _ => None,
-        })
-        .collect();
-    if !skipped.is_empty() {
-        println!(
-            "skipped {} run(s) already done in {} (--force reruns them{})",
-            skipped.len(),
-            sweep.out_dir.display(),
-            if skipped.iter().any(|&s| s != Status::Completed) {
-                ", --retry-failed the failed ones"
-            } else {
-                ""
-            }
-        );
-    }
-    let merge = &report.merge;
-    if merge.written {
-        println!(
-            "results: {}",
-            sweep.out_dir.join("summary.parquet").display()
-        );
-    } else {
-        println!(
-            "{} of {} runs of the grid are done; `unspool merge {}` builds summary.parquet once all shards have run",
-            merge.complete,
-            merge.complete + merge.missing.len(),
-            sweep.out_dir.display()
-        );
-    }
-    if STOP.load(Ordering::SeqCst) {
-        let pending = report
-            .runs
-            .iter()
-            .filter(|(_, fate)| matches!(fate, RunFate::NotStarted))
-            .count();
-        eprintln!(
-            "stopped: {pending} run(s) not started; rerun the same command to complete the grid"
-        );
-    }
-    Ok(exit_code_after(
-        ran.iter().map(|(_, _, s)| s.status).chain(skipped),
-    ))
+    print::sweep(sweep, &report, STOP.load(Ordering::SeqCst));
+    Ok(exit_code_after(report.runs.iter().filter_map(
+        |(_, fate)| match fate {
+            RunFate::Ran(summary) => Some(summary.status),
+            RunFate::Skipped(marker) => Some(marker.status),
+            RunFate::OtherShard | RunFate::NotStarted => None,
+        },
+    )))
 }
 
 fn study(

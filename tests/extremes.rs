@@ -1,4 +1,4 @@
-//! Numerical stability at the corners of the parameter space (issue 5): every
+//! Numerical stability at the corners of the parameter space: every
 //! corner, with either method at its automatic step, is refused at validation
 //! with a message naming the key, or completes with its invariants holding:
 //! a finite state at every sample, the angular-momentum account (with a

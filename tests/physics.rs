@@ -8,7 +8,7 @@ use unspool::math::{Real, Vec3};
 use unspool::model::cases;
 use unspool::model::stability::StabilityBounds;
 use unspool::model::state::State;
-use unspool::model::{Bobbin, BobbinLaw, Boundary, Links, Model, Thread, VelocityTurn};
+use unspool::model::{Bobbin, BobbinLaw, Boundary, Model, Thread};
 use unspool::run::record::RunRecord;
 use unspool::run::{
     Observer, ObserverError, Outcome, RunPlan, Sample, Simulation, StepPlan, Termination,
@@ -114,18 +114,7 @@ fn several_nodes_leaving_in_one_step_still_join_the_line() {
     // turned in order to follow the one before, so the free thread is still the
     // exact solution within the frozen-group bound.
     let model = Model::new(
-        Thread {
-            length: 0.01,
-            linear_density: 0.000735,
-            tip_mass: 0.0,
-            nodes: 101,
-            stiffness: 1e-3,
-            damping: 0.0,
-            boundary: Boundary::Tangent,
-            velocity_turn: VelocityTurn::Follow,
-            links: Links::Linear,
-            epsilon: cases::default_epsilon(0.01, 101),
-        },
+        Thread::new(0.01, 0.000735, 101, 1e-3),
         Bobbin {
             radius: 0.01,
             law: BobbinLaw::Constant { rate: 3.5 },
@@ -200,16 +189,8 @@ fn nodes_on_the_bobbin_stay_on_the_circle_at_their_angle() {
     // Δφ = 333 rad: nodes 2 and 3 ride the bobbin for 53 turns, ~4e6 steps.
     let model = Model::new(
         Thread {
-            length: 10.0,
-            linear_density: 0.000735,
-            tip_mass: 0.0,
-            nodes: 3,
-            stiffness: 1e6,
-            damping: 0.0,
-            boundary: Boundary::Tangent,
-            velocity_turn: VelocityTurn::Follow,
-            links: Links::Linear,
             epsilon: 1e-9,
+            ..Thread::new(10.0, 0.000735, 3, 1e6)
         },
         Bobbin {
             radius: 0.01,
@@ -396,7 +377,7 @@ fn mean_tip_angle(model: &Model) -> (Real, Real) {
         model,
         2_000,
         &mut FnObserver(|s: &Sample<'_>| {
-            angles.push((s.t, s.diagnostics.dv.unwrap().to_degrees()))
+            angles.push((s.t, s.diagnostics.delta_upsilon.unwrap().to_degrees()))
         }),
     );
     assert_eq!(outcome.termination, Termination::FullyDeployed);

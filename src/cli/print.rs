@@ -5,8 +5,9 @@
 use std::path::Path;
 
 use unspool::batch::plan::GridEstimate;
-use unspool::batch::sweep::MergeReport;
+use unspool::batch::sweep::{MergeReport, RunFate, Sweep, SweepReport};
 use unspool::batch::tradeoff::Rung;
+use unspool::run::Status;
 use unspool::run::record::Summary;
 use unspool::scenario::{Scenario, ScenarioFile, StepChoice};
 
@@ -30,7 +31,7 @@ fn exponent(x: Option<f64>) -> String {
 }
 
 /// One line per run that ran.
-pub fn runs(runs: &[(&Scenario, &str, &Summary)]) {
+fn runs(runs: &[(&Scenario, &str, &Summary)]) {
     if runs.is_empty() {
         return;
     }
@@ -60,6 +61,65 @@ pub fn runs(runs: &[(&Scenario, &str, &Summary)]) {
             cell(s.dv_amp_rel, 4),
             exponent(s.angmom_drift_max),
             s.wall_s
+        );
+    }
+}
+
+/// What a sweep did: a line per run that ran, the runs skipped, where the
+/// summary is (or what is missing), and what a stop left.
+pub fn sweep(sweep: &Sweep<'_>, report: &SweepReport, stopped: bool) {
+    let ran: Vec<_> = sweep
+        .scenarios
+        .iter()
+        .zip(&report.runs)
+        .filter_map(|(s, (id, fate))| match fate {
+            RunFate::Ran(summary) => Some((s, id.as_str(), summary.as_ref())),
+            _ => None,
+        })
+        .collect();
+    runs(&ran);
+    let skipped: Vec<Status> = report
+        .runs
+        .iter()
+        .filter_map(|(_, fate)| match fate {
+            RunFate::Skipped(m) => Some(m.status),
+            _ => None,
+        })
+        .collect();
+    if !skipped.is_empty() {
+        println!(
+            "skipped {} run(s) already done in {} (--force reruns them{})",
+            skipped.len(),
+            sweep.out_dir.display(),
+            if skipped.iter().any(|&s| s != Status::Completed) {
+                ", --retry-failed the failed ones"
+            } else {
+                ""
+            }
+        );
+    }
+    let merge = &report.merge;
+    if merge.written {
+        println!(
+            "results: {}",
+            sweep.out_dir.join("summary.parquet").display()
+        );
+    } else {
+        println!(
+            "{} of {} runs of the grid are done; `unspool merge {}` builds summary.parquet once all shards have run",
+            merge.complete,
+            merge.complete + merge.missing.len(),
+            sweep.out_dir.display()
+        );
+    }
+    if stopped {
+        let pending = report
+            .runs
+            .iter()
+            .filter(|(_, fate)| matches!(fate, RunFate::NotStarted))
+            .count();
+        eprintln!(
+            "stopped: {pending} run(s) not started; rerun the same command to complete the grid"
         );
     }
 }

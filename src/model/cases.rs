@@ -1,15 +1,9 @@
 //! Reference cases with known answers, shared by the tests, the benchmark and
 //! the bundled scenarios' documentation.
 
-use crate::math::Real;
-use crate::model::{
-    Bobbin, BobbinLaw, Boundary, FrameTerms, Links, Model, Spacecraft, Thread, VelocityTurn,
-};
-
-/// The default `ε` of MODEL.md §5: `1e−9·l0` [m].
-pub fn default_epsilon(length: Real, nodes: usize) -> Real {
-    1e-9 * length / (nodes as Real - 1.0)
-}
+use crate::math::{Real, Vec3};
+use crate::model::state::State;
+use crate::model::{Bobbin, BobbinLaw, Boundary, FrameTerms, Model, Spacecraft, Thread};
 
 /// The paper's heliogyro (Table IV.1) with `nodes`, stiffness `c` [N/m] and damping `d` [N·s/m].
 pub fn paper_heliogyro(nodes: usize, stiffness: Real, damping: Real) -> Model {
@@ -20,16 +14,9 @@ pub fn paper_heliogyro(nodes: usize, stiffness: Real, damping: Real) -> Model {
 pub fn heliogyro(length: Real, nodes: usize, stiffness: Real, damping: Real) -> Model {
     Model::new(
         Thread {
-            length,
-            linear_density: 0.000735,
             tip_mass: 0.0005,
-            nodes,
-            stiffness,
             damping,
-            boundary: Boundary::Tangent,
-            velocity_turn: VelocityTurn::Follow,
-            links: Links::Linear,
-            epsilon: default_epsilon(length, nodes),
+            ..Thread::new(length, 0.000735, nodes, stiffness)
         },
         Bobbin {
             radius: 0.01,
@@ -49,15 +36,15 @@ pub fn heliogyro(length: Real, nodes: usize, stiffness: Real, damping: Real) -> 
 /// §10) at time `t` [s]: node `i` off the bobbin at `(r·(φ − (i−1)·Δφ), 0, r)`
 /// moving at `(r·φ̇, 0, 0)`, the others on the bobbin per (2); with a
 /// spacecraft, the body at its initial spin.
-pub fn free_unwind_state(model: &Model, t: Real) -> crate::model::state::State {
-    let mut state = crate::model::state::State::initial(model);
+pub fn free_unwind_state(model: &Model, t: Real) -> State {
+    let mut state = State::initial(model);
     let k = model.bobbin.law.kinematics(t);
     let r = model.bobbin.radius;
     for i in 0..model.nodes() {
         let (p, v) = if i < model.descended_at(k.phi) {
             (
-                crate::math::Vec3::new(r * (k.phi - model.descent_angle(i)), 0.0, r),
-                crate::math::Vec3::new(r * k.phi_dot, 0.0, 0.0),
+                Vec3::new(r * (k.phi - model.descent_angle(i)), 0.0, r),
+                Vec3::new(r * k.phi_dot, 0.0, 0.0),
             )
         } else {
             model.on_bobbin(i, t)
@@ -73,16 +60,9 @@ pub fn free_unwind_state(model: &Model, t: Real) -> crate::model::state::State {
 pub fn free_unwind(length: Real, nodes: usize, boundary: Boundary) -> Model {
     Model::new(
         Thread {
-            length,
-            linear_density: 0.000735,
-            tip_mass: 0.0,
-            nodes,
-            stiffness: 1e4,
             damping: 1e-4,
             boundary,
-            velocity_turn: VelocityTurn::Follow,
-            links: Links::Linear,
-            epsilon: default_epsilon(length, nodes),
+            ..Thread::new(length, 0.000735, nodes, 1e4)
         },
         Bobbin {
             radius: 0.01,

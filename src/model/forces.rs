@@ -235,6 +235,112 @@ pub fn add_external_forces(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::math::Mat3;
+
+    /// `∂F_i/∂x_j` and `∂F_i/∂v_j` of one term by central differences, at a
+    /// bent three-node chain (node 1 the boundary node, anchored at `Q`).
+    fn differentiated(force: &Force) -> [[[Mat3; 3]; 2]; 3] {
+        let pos = [
+            Vec3::new(0.3, 0.05, 0.02),
+            Vec3::new(0.2, 0.01, 0.015),
+            Vec3::new(0.1, 0.0, 0.01),
+        ];
+        let vel = [
+            Vec3::new(0.1, 0.2, -0.1),
+            Vec3::new(0.05, 0.1, 0.0),
+            Vec3::new(0.03, 0.0, 0.01),
+        ];
+        let (share, mass) = ([0.05, 0.1, 0.1], [1e-3, 2e-3, 2e-3]);
+        let anchor = Some(Vec3::new(0.0, 0.0, 0.01));
+        let forces = std::slice::from_ref(force);
+        let total = |pos: &[Vec3], vel: &[Vec3]| {
+            let mut out = [Vec3::zeros(); 3];
+            add_external_forces(forces, 0.5, 3, pos, vel, &share, &mass, anchor, &mut out);
+            out
+        };
+        let delta = 1e-6;
+        let mut d = [[[Mat3::zeros(); 3]; 2]; 3];
+        for j in 0..3 {
+            for axis in 0..3 {
+                for (wrt, state) in [(0, &pos), (1, &vel)] {
+                    let (mut plus, mut minus) = (*state, *state);
+                    plus[j][axis] += delta;
+                    minus[j][axis] -= delta;
+                    let (fp, fm) = if wrt == 0 {
+                        (total(&plus, &vel), total(&minus, &vel))
+                    } else {
+                        (total(&pos, &plus), total(&pos, &minus))
+                    };
+                    for i in 0..3 {
+                        let column = (fp[i] - fm[i]) / (2.0 * delta);
+                        d[i][wrt][j].set_column(axis, &column);
+                    }
+                }
+            }
+        }
+        d
+    }
+
+    #[test]
+    fn each_force_states_its_jacobian_and_the_state_agrees() {
+        let constants = vec![("k".to_string(), 0.3)];
+        let expression =
+            |text: &str| Component::of(Expression::parse(text, &FORCE_INPUTS, &constants).unwrap());
+        let terms = [
+            Force::Uniform {
+                per_length: Vec3::new(0.1, -0.2, 0.3),
+            },
+            Force::Gravity {
+                acceleration: Vec3::new(9.81, 0.0, 1.0),
+            },
+            Force::LinearDrag { coefficient: 0.7 },
+            Force::SolarPressure {
+                width: 0.3,
+                reflectivity: 0.5,
+                sun: Vec3::new(0.0, 0.6, 0.8),
+                pressure: 1.0,
+            },
+            Force::Expression(Box::new([
+                expression("k"),
+                expression("2*k"),
+                expression("0"),
+            ])),
+            Force::Expression(Box::new([
+                expression("-k*vy"),
+                expression("x*t"),
+                expression("0"),
+            ])),
+        ];
+        let share = [0.05, 0.1, 0.1];
+        for force in &terms {
+            let d = differentiated(force);
+            let largest = d
+                .iter()
+                .flatten()
+                .flatten()
+                .map(|v| v.amax())
+                .fold(0.0, f64::max);
+            match force.jacobian() {
+                ForceJacobian::Zero => assert_eq!(largest, 0.0, "{force:?}"),
+                ForceJacobian::Damping { per_length } => {
+                    for (i, [by_position, by_velocity]) in d.iter().enumerate() {
+                        for (j, (wrt_x, wrt_v)) in by_position.iter().zip(by_velocity).enumerate() {
+                            let expected = if i == j {
+                                Mat3::identity() * (-per_length * share[i])
+                            } else {
+                                Mat3::zeros()
+                            };
+                            assert!((wrt_v - expected).amax() < 1e-9, "{force:?}");
+                            assert!(wrt_x.amax() < 1e-9, "{force:?}");
+                        }
+                    }
+                }
+                // left out of the Newton matrix, and so only where the force
+                // does depend on the state
+                ForceJacobian::Omitted { why } => assert!(largest > 1e-3, "{force:?}: {why}"),
+            }
+        }
+    }
 
     #[test]
     fn a_blade_facing_the_sun_feels_p_times_one_plus_rho() {

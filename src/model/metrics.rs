@@ -16,8 +16,8 @@ pub fn delta_upsilon(model: &Model, p: &Vec3) -> (Real, Real) {
     if distance < model.thread.epsilon {
         return (0.0, 0.0);
     }
-    let dv = (p.x / distance).clamp(-1.0, 1.0).acos();
-    (dv, (-p.y).atan2(p.x))
+    let angle = (p.x / distance).clamp(-1.0, 1.0).acos();
+    (angle, (-p.y).atan2(p.x))
 }
 
 /// The model's angular momentum about the spin axis, inertial (MODEL.md §9)

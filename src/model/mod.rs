@@ -77,6 +77,33 @@ pub struct Thread {
     pub epsilon: Real,
 }
 
+impl Thread {
+    /// A thread of `length` [m], `linear_density` [kg/m], `nodes` nodes and
+    /// link stiffness `stiffness` [N/m], with MODEL.md's defaults for the
+    /// rest (the scenario keys' defaults; a test holds them equal): no tip
+    /// mass, no damping, the tangent boundary, the velocity turn, linear
+    /// links, `ε = 1e−9·l0`.
+    pub fn new(length: Real, linear_density: Real, nodes: usize, stiffness: Real) -> Thread {
+        Thread {
+            length,
+            linear_density,
+            tip_mass: 0.0,
+            nodes,
+            stiffness,
+            damping: 0.0,
+            boundary: Boundary::Tangent,
+            velocity_turn: VelocityTurn::Follow,
+            links: Links::Linear,
+            epsilon: Thread::default_epsilon(length, nodes),
+        }
+    }
+
+    /// The default `ε` of MODEL.md §5: `1e−9·l0` [m].
+    pub fn default_epsilon(length: Real, nodes: usize) -> Real {
+        1e-9 * length / (nodes as Real - 1.0)
+    }
+}
+
 /// The bobbin: radius and rotation law `φ(t)`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Bobbin {

@@ -408,7 +408,7 @@ impl Observer for McapRecorder {
                 Value::Double(s.t),
                 Value::Double(d.deployed_length),
                 Value::Uint32(s.descended as u32),
-                Value::OptionalDouble(d.dv.map(f64::to_degrees)),
+                Value::OptionalDouble(d.delta_upsilon.map(f64::to_degrees)),
                 Value::OptionalDouble(d.lag.map(f64::to_degrees)),
                 Value::Double(d.boundary_tension),
                 Value::Double(d.max_offline),

@@ -32,7 +32,7 @@ pub struct Diagnostics {
     /// Deployed length `r·φ` [m].
     pub deployed_length: Real,
     /// `Δυ` of the chosen node [rad], `None` while it is on the bobbin.
-    pub dv: Option<Real>,
+    pub delta_upsilon: Option<Real>,
     /// Signed lag of the chosen node [rad], `None` while it is on the bobbin.
     pub lag: Option<Real>,
     /// Axial tension of the boundary link [N].

@@ -59,7 +59,7 @@ impl Row {
             spin_rate_eq18: spin.map(|x| x.spin_rate_eq18),
             spin_angle: spin.map(|x| x.spin_angle),
             torque: spin.map(|x| x.torque),
-            dv_deg: d.dv.map(Real::to_degrees),
+            dv_deg: d.delta_upsilon.map(Real::to_degrees),
             lag_deg: d.lag.map(Real::to_degrees),
             angmom: spin.map(|x| x.angular_momentum.current),
             angmom_drift: spin.map(|x| x.angular_momentum.relative_drift()),
@@ -88,8 +88,8 @@ pub struct RunRecord {
 impl Observer for RunRecord {
     fn sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
         let d = s.diagnostics;
-        if let Some(dv) = d.dv {
-            self.dv_deg.push((s.t, dv.to_degrees()));
+        if let Some(angle) = d.delta_upsilon {
+            self.dv_deg.push((s.t, angle.to_degrees()));
         }
         self.last = Some((s.t, s.step));
         self.last_spin = d.spin.map(|x| (x.spin_rate, x.spin_rate_eq18));

@@ -11,7 +11,8 @@ use crate::model::metrics;
 use crate::model::state::{NonFinite, State};
 use crate::model::{Model, VelocityTurn};
 use crate::run::{
-    Diagnostics, Observer, ObserverError, Outcome, RunPlan, Sample, SpinDiagnostics, Termination,
+    Diagnostics, Observer, ObserverError, Outcome, RunPlan, Sample, SampleClock, SpinDiagnostics,
+    Termination,
 };
 
 /// How many times a failing implicit step is halved before the run fails.
@@ -253,9 +254,9 @@ impl<'m> Simulation<'m> {
     pub fn diagnostics(&self) -> Diagnostics {
         let model = self.model;
         let k = model.bobbin.law.kinematics(self.t);
-        let (dv, lag) = if self.metrics_node < self.descended {
-            let (dv, lag) = metrics::delta_upsilon(model, &self.state.pos[self.metrics_node]);
-            (Some(dv), Some(lag))
+        let (delta_upsilon, lag) = if self.metrics_node < self.descended {
+            let (angle, lag) = metrics::delta_upsilon(model, &self.state.pos[self.metrics_node]);
+            (Some(angle), Some(lag))
         } else {
             (None, None)
         };
@@ -280,7 +281,7 @@ impl<'m> Simulation<'m> {
         };
         Diagnostics {
             deployed_length,
-            dv,
+            delta_upsilon,
             lag,
             boundary_tension: link.tension,
             max_offline: metrics::max_offline(model, &self.state, self.descended),
@@ -308,15 +309,32 @@ impl<'m> Simulation<'m> {
     /// samples land on the plan's sample times. A non-finite state ends the
     /// run at once as [`Termination::Diverged`]; the diverged state is not sampled.
     pub fn run(
+        self,
+        plan: &RunPlan,
+        observers: &mut [&mut dyn Observer],
+        stop: &AtomicBool,
+    ) -> Outcome {
+        let t_start = self.t;
+        self.drive(
+            &mut plan.step_control(t_start),
+            &plan.sample_clock(t_start),
+            plan,
+            observers,
+            stop,
+        )
+    }
+
+    /// [`run`](Self::run) with the step control and sample clock given.
+    fn drive(
         mut self,
+        control: &mut dyn StepControl,
+        clock: &SampleClock,
         plan: &RunPlan,
         observers: &mut [&mut dyn Observer],
         stop: &AtomicBool,
     ) -> Outcome {
         let started = Instant::now();
         let t_start = self.t;
-        let mut control = plan.step_control(t_start);
-        let clock = plan.sample_clock(t_start);
         let (mut descents, mut steps, mut rejected_steps) = (0, 0u64, 0u64);
         let mut next_sample = 1u64;
         let mut termination = None;
@@ -414,4 +432,127 @@ struct Snapshot {
     t: Real,
     descended: usize,
     ledger: Option<AngularMomentumLedger>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::Boundary;
+    use crate::model::cases;
+    use crate::model::stability::StabilityBounds;
+    use crate::run::StepPlan;
+
+    /// Steps of `h`, `h/2`, `h/4` in turn; every third step it is asked
+    /// about is rejected. Logs the ends of the steps it keeps.
+    struct Varying {
+        h: Real,
+        asked: u32,
+        kept: Vec<Real>,
+    }
+
+    impl StepControl for Varying {
+        fn propose(&mut self, t: Real) -> Real {
+            t + self.h / [1.0, 2.0, 4.0][(self.asked % 3) as usize]
+        }
+        fn accept(&mut self, _t: Real, t_next: Real, _error: Option<Real>) -> bool {
+            self.asked += 1;
+            let keep = !self.asked.is_multiple_of(3);
+            if keep {
+                self.kept.push(t_next);
+            }
+            keep
+        }
+        fn may_reject(&self) -> bool {
+            true
+        }
+    }
+
+    /// Steps to the given ends, in order, keeping every one.
+    struct Replay(std::vec::IntoIter<Real>);
+
+    impl StepControl for Replay {
+        fn propose(&mut self, _t: Real) -> Real {
+            self.0.next().expect("as many steps as logged")
+        }
+        fn accept(&mut self, _t: Real, _t_next: Real, _error: Option<Real>) -> bool {
+            true
+        }
+        fn may_reject(&self) -> bool {
+            false
+        }
+    }
+
+    #[derive(Default)]
+    struct Times(Vec<Real>, Option<State>);
+
+    impl Observer for Times {
+        fn sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
+            self.0.push(s.t);
+            self.1 = Some(s.state.clone());
+            Ok(())
+        }
+    }
+
+    /// Runs `model` to 2 s under [`Varying`], checks its samples, then
+    /// replays its kept steps without rejections: the two runs must agree
+    /// bitwise (state and angular-momentum account).
+    fn varying_then_replayed(model: &Model) {
+        let h = StabilityBounds::of(model).auto_step(0.01);
+        let plan = RunPlan {
+            steps: StepPlan::Fixed {
+                step: h,
+                sample_every: 40,
+            },
+            end_time: 2.0,
+            ends_fully_deployed: false,
+        };
+        let never = AtomicBool::new(false);
+        let clock = plan.sample_clock(0.0);
+        let mut varying = Varying {
+            h: 0.7 * h,
+            asked: 0,
+            kept: Vec::new(),
+        };
+        let mut times = Times::default();
+        let outcome = Simulation::new(model, Stepping::REFERENCE, 0).drive(
+            &mut varying,
+            &clock,
+            &plan,
+            &mut [&mut times],
+            &never,
+        );
+        assert_eq!(outcome.termination, Termination::EndTime);
+        assert!(outcome.rejected_steps > 100, "{}", outcome.rejected_steps);
+        assert_eq!(outcome.steps as usize, varying.kept.len());
+        // 2 s at 3.5 rad/s pay out 7 rad: a descent every Δφ
+        let descents = (7.0 / model.delta_phi).floor() as usize;
+        assert_eq!(outcome.descents, descents.min(model.nodes() - 2));
+        // every sample on its time exactly: t = 0, each clock time, the end
+        let expected: Vec<Real> = std::iter::once(0.0)
+            .chain((1..).map(|k| clock.time(k)).take_while(|&t| t < 2.0))
+            .chain(std::iter::once(2.0))
+            .collect();
+        assert_eq!(times.0, expected);
+
+        let mut replayed = Times::default();
+        let replay = Simulation::new(model, Stepping::REFERENCE, 0).drive(
+            &mut Replay(varying.kept.clone().into_iter()),
+            &clock,
+            &plan,
+            &mut [&mut replayed],
+            &never,
+        );
+        assert_eq!(replayed.0, times.0);
+        assert_eq!(replayed.1, times.1);
+        assert_eq!(replay.angular_momentum, outcome.angular_momentum);
+    }
+
+    #[test]
+    fn a_varying_step_control_lands_on_every_sample_and_its_rejections_leave_no_trace() {
+        // Descents at the end of the step: the step sizes matter (a node
+        // leaves up to a step late), so any state a rejection failed to undo
+        // would show; with a spacecraft, so would the angular-momentum account.
+        varying_then_replayed(&cases::free_unwind(0.2, 30, Boundary::Tangent));
+        varying_then_replayed(&cases::heliogyro(0.2, 30, 1e4, 1e-4));
+    }
 }

@@ -2,7 +2,6 @@
 
 use super::keys::{Default, Key, NON_NEGATIVE, POSITIVE, ValueKind, choice, scenario_table};
 use super::{Checker, ScenarioError};
-use crate::model::cases::default_epsilon;
 use crate::model::{Boundary, Links, Thread, VelocityTurn};
 
 scenario_table! {
@@ -57,7 +56,7 @@ pub(super) fn validate(ck: &Checker<'_>, raw: &mut RawThread) -> Result<Thread, 
     let epsilon = ck.number_or(
         &RawThread::epsilon,
         &mut raw.epsilon,
-        default_epsilon(length, nodes),
+        Thread::default_epsilon(length, nodes),
     )?;
     Ok(Thread {
         length,
@@ -71,4 +70,23 @@ pub(super) fn validate(ck: &Checker<'_>, raw: &mut RawThread) -> Result<Thread, 
         links: ck.choice(&RawThread::links, &mut raw.links)?,
         epsilon,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use crate::model::Thread;
+    use crate::scenario::ScenarioFile;
+
+    #[test]
+    fn the_keys_defaults_are_the_models() {
+        let text = "[thread]\nlength = 2.0\nlinear_density = 1e-3\nnodes = 5\nstiffness = 1e3\n\
+                    [bobbin]\nradius = 0.01\nrate = 1.0\n";
+        let scenario = ScenarioFile::parse(Path::new("t.toml"), text, &[])
+            .and_then(|f| f.expand())
+            .unwrap()
+            .remove(0);
+        assert_eq!(scenario.model.thread, Thread::new(2.0, 1e-3, 5, 1e3));
+    }
 }
