@@ -88,106 +88,123 @@ pub(super) fn law(
             rate: ck.number(&RawBobbin::rate, &mut bb.rate)?,
             ramp_time: ck.number(&RawBobbin::ramp_time, &mut bb.ramp_time)?,
         }),
-        LawKind::Profile => {
-            let points = ck.required(&RawBobbin::profile, &bb.profile)?;
-            if points.is_empty() {
-                return Err(ck.fail("bobbin.profile", "needs at least one [t, rate] point"));
-            }
-            for (k, &[t, rate]) in points.iter().enumerate() {
-                let key = format!("bobbin.profile[{k}]");
-                ck.in_range(NON_NEGATIVE, &key, t)?;
-                if rate < 0.0 || !rate.is_finite() {
-                    return Err(ck.fail(
-                        &key,
-                        format!(
-                            "rate {rate} rad/s: the bobbin cannot reverse (rates must be >= 0)"
-                        ),
-                    ));
-                }
-                if k == 0 && t != 0.0 {
-                    return Err(ck.fail(&key, format!("must start at t = 0, got {t}")));
-                }
-                if k > 0 && t <= points[k - 1][0] {
-                    return Err(ck.fail(
-                        &key,
-                        format!("times must increase, got {t} after {}", points[k - 1][0]),
-                    ));
-                }
-            }
-            Ok(BobbinLaw::Profile(RateProfile::new(
-                points.iter().map(|p| p[0]).collect(),
-                points.iter().map(|p| p[1]).collect(),
-            )))
+        LawKind::Profile => profile(ck, &ck.required(&RawBobbin::profile, &bb.profile)?),
+        LawKind::Expression => expression(
+            ck,
+            &ck.required(&RawBobbin::phi, &bb.phi)?,
+            constants,
+            full_angle,
+            end_time,
+        ),
+    }
+}
+
+/// A `"profile"` law through `points` (`[t, rate]`), checked: from t = 0,
+/// times increasing, rates finite and >= 0.
+fn profile(ck: &Checker<'_>, points: &[[f64; 2]]) -> Result<BobbinLaw, ScenarioError> {
+    if points.is_empty() {
+        return Err(ck.fail("bobbin.profile", "needs at least one [t, rate] point"));
+    }
+    for (k, &[t, rate]) in points.iter().enumerate() {
+        let key = format!("bobbin.profile[{k}]");
+        ck.in_range(NON_NEGATIVE, &key, t)?;
+        if rate < 0.0 || !rate.is_finite() {
+            return Err(ck.fail(
+                &key,
+                format!("rate {rate} rad/s: the bobbin cannot reverse (rates must be >= 0)"),
+            ));
         }
-        LawKind::Expression => {
-            let text = ck.required(&RawBobbin::phi, &bb.phi)?;
-            let inputs = ["t"];
-            let parse = |text: &str| Expression::parse(text, &inputs, constants);
-            let phi = parse(&text).map_err(|e| ck.fail("bobbin.phi", e))?;
-            let phi_dot = phi
-                .derivative(0, &inputs)
-                .map_err(|e| ck.fail("bobbin.phi", e))?;
-            let phi_ddot = phi_dot
-                .derivative(0, &inputs)
-                .map_err(|e| ck.fail("bobbin.phi", e))?;
-            let at_zero = phi.eval(&[0.0]);
-            let starts_at_zero = at_zero.abs() <= 1e-12;
-            if !starts_at_zero {
-                return Err(ck.fail(
-                    "bobbin.phi",
-                    format!("`{text}` is {at_zero} at t = 0; the law starts at phi(0) = 0"),
-                ));
-            }
-            let mut law = PhiLaw {
-                phi,
-                phi_dot,
-                phi_ddot,
-                max_rate: Real::INFINITY,
-            };
-            let horizon = match end_time {
-                Some(e) => e,
-                None => BobbinLaw::Expression(Box::new(law.clone()))
-                    .time_of_angle(full_angle)
-                    .ok_or_else(|| {
-                        ck.fail(
-                            "bobbin.phi",
-                            format!(
-                                "`{text}` never reaches full deployment ({full_angle} rad); give a run.end_time"
-                            ),
-                        )
-                    })?,
-            };
-            let mut max_rate: Real = 0.0;
-            let mut min_rate = (Real::INFINITY, 0.0);
-            for k in 0..=LAW_SAMPLES {
-                let t = horizon * k as Real / LAW_SAMPLES as Real;
-                let (p, v, a) = (
-                    law.phi.eval(&[t]),
-                    law.phi_dot.eval(&[t]),
-                    law.phi_ddot.eval(&[t]),
-                );
-                if !(p.is_finite() && v.is_finite() && a.is_finite()) {
-                    return Err(ck.fail(
-                        "bobbin.phi",
-                        format!("`{text}` or its derivatives are not finite at t = {t} s (phi = {p}, phi' = {v}, phi'' = {a})"),
-                    ));
-                }
-                max_rate = max_rate.max(v);
-                if v < min_rate.0 {
-                    min_rate = (v, t);
-                }
-            }
-            if min_rate.0 < -1e-9 * max_rate.max(Real::MIN_POSITIVE) {
-                return Err(ck.fail(
-                    "bobbin.phi",
-                    format!(
-                        "`{text}` reverses: phi' = {} rad/s at t = {} s; the bobbin law must be non-decreasing",
-                        min_rate.0, min_rate.1
-                    ),
-                ));
-            }
-            law.max_rate = max_rate;
-            Ok(BobbinLaw::Expression(Box::new(law)))
+        if k == 0 && t != 0.0 {
+            return Err(ck.fail(&key, format!("must start at t = 0, got {t}")));
+        }
+        if k > 0 && t <= points[k - 1][0] {
+            return Err(ck.fail(
+                &key,
+                format!("times must increase, got {t} after {}", points[k - 1][0]),
+            ));
         }
     }
+    Ok(BobbinLaw::Profile(RateProfile::new(
+        points.iter().map(|p| p[0]).collect(),
+        points.iter().map(|p| p[1]).collect(),
+    )))
+}
+
+/// An `"expression"` law `φ(t) = text`, checked from 0 to the end
+/// (`end_time`, or the full deployment at `full_angle` [rad]): `φ(0) = 0`,
+/// finite with its derivatives, never reversing.
+fn expression(
+    ck: &Checker<'_>,
+    text: &str,
+    constants: &[(String, Real)],
+    full_angle: Real,
+    end_time: Option<Real>,
+) -> Result<BobbinLaw, ScenarioError> {
+    let inputs = ["t"];
+    let parse = |text: &str| Expression::parse(text, &inputs, constants);
+    let phi = parse(text).map_err(|e| ck.fail("bobbin.phi", e))?;
+    let phi_dot = phi
+        .derivative(0, &inputs)
+        .map_err(|e| ck.fail("bobbin.phi", e))?;
+    let phi_ddot = phi_dot
+        .derivative(0, &inputs)
+        .map_err(|e| ck.fail("bobbin.phi", e))?;
+    let at_zero = phi.eval(&[0.0]);
+    let starts_at_zero = at_zero.abs() <= 1e-12;
+    if !starts_at_zero {
+        return Err(ck.fail(
+            "bobbin.phi",
+            format!("`{text}` is {at_zero} at t = 0; the law starts at phi(0) = 0"),
+        ));
+    }
+    let mut law = PhiLaw {
+        phi,
+        phi_dot,
+        phi_ddot,
+        max_rate: Real::INFINITY,
+    };
+    let horizon = match end_time {
+        Some(e) => e,
+        None => BobbinLaw::Expression(Box::new(law.clone()))
+            .time_of_angle(full_angle)
+            .ok_or_else(|| {
+                ck.fail(
+                    "bobbin.phi",
+                    format!(
+                        "`{text}` never reaches full deployment ({full_angle} rad); give a run.end_time"
+                    ),
+                )
+            })?,
+    };
+    let mut max_rate: Real = 0.0;
+    let mut min_rate = (Real::INFINITY, 0.0);
+    for k in 0..=LAW_SAMPLES {
+        let t = horizon * k as Real / LAW_SAMPLES as Real;
+        let (p, v, a) = (
+            law.phi.eval(&[t]),
+            law.phi_dot.eval(&[t]),
+            law.phi_ddot.eval(&[t]),
+        );
+        if !(p.is_finite() && v.is_finite() && a.is_finite()) {
+            return Err(ck.fail(
+                "bobbin.phi",
+                format!("`{text}` or its derivatives are not finite at t = {t} s (phi = {p}, phi' = {v}, phi'' = {a})"),
+            ));
+        }
+        max_rate = max_rate.max(v);
+        if v < min_rate.0 {
+            min_rate = (v, t);
+        }
+    }
+    if min_rate.0 < -1e-9 * max_rate.max(Real::MIN_POSITIVE) {
+        return Err(ck.fail(
+            "bobbin.phi",
+            format!(
+                "`{text}` reverses: phi' = {} rad/s at t = {} s; the bobbin law must be non-decreasing",
+                min_rate.0, min_rate.1
+            ),
+        ));
+    }
+    law.max_rate = max_rate;
+    Ok(BobbinLaw::Expression(Box::new(law)))
 }
