@@ -217,8 +217,11 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             };
             print::bench_heading(fixed_frame, sdirk2_step, repeats);
             for n in nodes {
-                let cost = |f| paper_step_cost(case, n as usize, f, node_steps, repeats);
-                print::bench_row(n, [cost(0.0), cost(0.5), cost(0.95)]);
+                let costs: Vec<_> = print::BENCH_FRACTIONS
+                    .iter()
+                    .map(|&f| paper_step_cost(case, n as usize, f, node_steps, repeats))
+                    .collect();
+                print::bench_row(n, &costs);
             }
             Ok(ExitCode::Success)
         }

@@ -18,3 +18,34 @@ pub type Mat3 = nalgebra::Matrix3<Real>;
 pub fn cross_z(a: &Vec3, b: &Vec3) -> Real {
     a.x * b.y - a.y * b.x
 }
+
+/// The vector instructions the hot loops are compiled for. Each kernel is
+/// compiled twice — for the x86-64 baseline (SSE2, two `f64` lanes) and
+/// with AVX (four lanes) — and [`Isa::best`] picks, once, the widest the
+/// machine has. Both give bitwise the same results: the same IEEE additions,
+/// multiplications, divisions and square roots, lane by lane, and no fused
+/// multiply-add (Rust never contracts `a*b + c`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Isa {
+    avx: bool,
+}
+
+impl Isa {
+    /// The baseline of the target: what any machine the binary runs on has.
+    pub const BASELINE: Isa = Isa { avx: false };
+
+    /// The widest this machine has.
+    pub fn best() -> Isa {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx") {
+            return Isa { avx: true };
+        }
+        Isa::BASELINE
+    }
+
+    /// Whether AVX is in use (only ever true where the machine has it).
+    #[inline(always)]
+    pub fn avx(self) -> bool {
+        self.avx
+    }
+}

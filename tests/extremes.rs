@@ -178,7 +178,7 @@ impl Observer for Invariants {
             let am = s.diagnostics.spin.unwrap().angular_momentum;
             self.worst_drift = self.worst_drift.max(am.relative_drift().abs());
         } else {
-            for p in &s.state.pos[..s.descended] {
+            for p in s.state.pos.iter().take(s.descended) {
                 let off = p.y.hypot(p.z - self.radius);
                 self.worst_line = self.worst_line.max(off);
             }

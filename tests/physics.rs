@@ -4,7 +4,7 @@
 use std::sync::atomic::AtomicBool;
 
 use unspool::integrate::{BobbinNodes, DescentEvents, Method, NewtonSettings, Stepping};
-use unspool::math::{Real, Vec3};
+use unspool::math::Real;
 use unspool::model::cases;
 use unspool::model::stability::StabilityBounds;
 use unspool::model::state::State;
@@ -70,7 +70,7 @@ fn free_unwind_deviation_with(model: &Model, stepping: Stepping, h: Real) -> (Ou
         1,
         &mut FnObserver(|s: &Sample<'_>| {
             for i in 0..s.descended {
-                let p = s.state.pos[i];
+                let p = s.state.pos.get(i);
                 let exact_x = r * (s.phi - model.descent_angle(i));
                 worst[0] = worst[0].max((p.x - exact_x).abs());
                 worst[1] = worst[1].max(p.y.abs());
@@ -144,7 +144,7 @@ fn several_nodes_leaving_in_one_step_still_join_the_line() {
             max_left = max_left.max(s.descended - last);
             last = s.descended;
             for i in 0..s.descended {
-                let p = s.state.pos[i];
+                let p = s.state.pos.get(i);
                 dz = dz.max((p.z - r).abs());
                 dx = dx.max((p.x - r * (s.phi - model.descent_angle(i))).abs());
             }
@@ -209,7 +209,7 @@ fn nodes_on_the_bobbin_stay_on_the_circle_at_their_angle() {
         if k % 1000 == 0 || k == steps {
             for i in sim.descended()..model.nodes() {
                 let (exact, _) = model.on_bobbin(i, sim.time());
-                let p = sim.state().pos[i];
+                let p = sim.state().pos.get(i);
                 worst_position = worst_position.max((p - exact).norm());
                 worst_radius = worst_radius.max((p.x.hypot(p.z) - 0.01).abs());
                 let angle = p.x.atan2(p.z);
@@ -266,8 +266,8 @@ fn distance(a: &State, b: &State) -> Real {
     let nodes = a
         .pos
         .iter()
-        .zip(&b.pos)
-        .chain(a.vel.iter().zip(&b.vel))
+        .zip(b.pos.iter())
+        .chain(a.vel.iter().zip(b.vel.iter()))
         .map(|(p, q)| (p - q).norm());
     let body = [
         (a.spin_rate - b.spin_rate).abs(),
@@ -484,7 +484,7 @@ fn auto_step_runs_stay_finite_at_the_corners() {
         let outcome = Simulation::new(&model, Stepping::REFERENCE, 0).run(
             &plan,
             &mut [&mut FnObserver(|s: &Sample<'_>| {
-                largest = largest.max(s.state.vel.iter().map(Vec3::norm).fold(0.0, Real::max));
+                largest = largest.max(s.state.vel.iter().map(|v| v.norm()).fold(0.0, Real::max));
             })],
             &AtomicBool::new(false),
         );

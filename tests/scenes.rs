@@ -6,10 +6,10 @@ use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
 use unspool::batch::Run;
-use unspool::math::{Real, Vec3};
-use unspool::model::dynamics::accelerations;
+use unspool::math::{Isa, Real, Vec3};
+use unspool::model::dynamics::{Accelerations, BobbinPhase, accelerations};
 use unspool::model::links::link_tension;
-use unspool::model::state::{Rates, State};
+use unspool::model::state::State;
 use unspool::run::record::Row;
 use unspool::run::{Observer, ObserverError, Outcome, Sample, Status};
 use unspool::scenario::{Scenario, ScenarioFile};
@@ -164,9 +164,11 @@ fn a_taut_thread_under_a_sideways_load_settles_on_the_string_solution() {
     );
     let state = last.unwrap();
     assert_eq!(descended, 20, "the root and node 20 stay");
-    let speed = state.vel[..descended]
+    let speed = state
+        .vel
         .iter()
-        .map(Vec3::norm)
+        .take(descended)
+        .map(|v| v.norm())
         .fold(0.0, Real::max);
     assert!(speed < 1e-9, "not settled: {speed} m/s");
 
@@ -193,7 +195,7 @@ fn a_taut_thread_under_a_sideways_load_settles_on_the_string_solution() {
         total -= load(k);
     }
     for (k, (p, e)) in state.pos.iter().zip(&exact).enumerate() {
-        let off = (p - e).norm();
+        let off = (p - *e).norm();
         assert!(
             off < 1e-9,
             "node {}: {off:e} m from the chain's equilibrium",
@@ -206,7 +208,7 @@ fn a_taut_thread_under_a_sideways_load_settles_on_the_string_solution() {
     // T·y' = 0 at the free end give T(x)·y'(x) = q·(ℓ − x), so
     // y(x) = (q/(g·ρ_L))·[u − (m_k/ρ_L)·ln(m_k + ρ_L·u)] from u = ℓ − x to ℓ.
     let (rho, mk) = (m.thread.linear_density, m.thread.tip_mass);
-    let tip = state.pos[0];
+    let tip = state.pos.get(0);
     let ell = tip.x;
     let primitive = |u: Real| u - (mk / rho) * (mk + rho * u).ln();
     let string_y = |x: Real| q / (g * rho) * (primitive(ell) - primitive(ell - x));
@@ -214,7 +216,7 @@ fn a_taut_thread_under_a_sideways_load_settles_on_the_string_solution() {
     // tension, O(slope²) = (q·ℓ/(m_k·g))² ≈ 1e-4, and the chain differs from
     // the continuum by O((l0/ℓ)²) = 2.5e-3 in the deflection; 1 % bounds both.
     for k in 0..descended {
-        let p = state.pos[k];
+        let p = state.pos.get(k);
         let y = string_y(p.x);
         assert!(
             (p.y - y).abs() <= 0.01 * string_y(ell),
@@ -253,12 +255,18 @@ sun = [0.0, 0.0, 2.0]
     let state = unspool::model::cases::free_unwind_state(m, t);
     let descended = m.descended_at(m.bobbin.law.kinematics(t).phi);
     assert!(descended > 5);
-    let (mut a, mut b) = (Rates::new(m.nodes()), Rates::new(m.nodes()));
-    accelerations::<false>(m, t, descended, &state.pos, &state.vel, 0.0, &mut a);
-    accelerations::<false>(&bare, t, descended, &state.pos, &state.vel, 0.0, &mut b);
+    let (mut a, mut b) = (Accelerations::new(m.nodes()), Accelerations::new(m.nodes()));
+    let phase = BobbinPhase::at(m, t);
+    let isa = Isa::best();
+    accelerations::<false>(
+        isa, m, t, &phase, descended, &state.pos, &state.vel, 0.0, &mut a,
+    );
+    accelerations::<false>(
+        isa, &bare, t, &phase, descended, &state.pos, &state.vel, 0.0, &mut b,
+    );
     let p = unspool::model::forces::SOLAR_PRESSURE_1AU;
     for i in 0..descended {
-        let force = (a.acc[i] - b.acc[i]) * m.mass[i];
+        let force = (a.acc.get(i) - b.acc.get(i)) * m.mass[i];
         let expected = Vec3::new(0.0, 0.0, -p * (1.0 + 0.9) * 0.3 * m.share[i]);
         assert!(
             (force - expected).norm() <= 1e-9 * expected.norm(),
@@ -267,7 +275,11 @@ sun = [0.0, 0.0, 2.0]
         );
     }
     for i in descended..m.nodes() {
-        assert_eq!(a.acc[i], b.acc[i], "nodes on the bobbin feel nothing");
+        assert_eq!(
+            a.acc.get(i),
+            b.acc.get(i),
+            "nodes on the bobbin feel nothing"
+        );
     }
 }
 
@@ -404,7 +416,7 @@ fn a_released_thread_keeps_its_linear_momentum() {
         &mut FnObserver(|sample: &Sample<'_>| {
             if sample.descended == m.nodes() {
                 let p: Vec3 = (0..m.nodes())
-                    .map(|i| sample.state.vel[i] * m.mass[i])
+                    .map(|i| sample.state.vel.get(i) * m.mass[i])
                     .sum();
                 momenta.push((sample.t, p));
             }

@@ -12,21 +12,35 @@ use crate::model::cases;
 use crate::run::Status;
 use crate::scenario::{Scenario, ScenarioFile};
 
-/// Median wall time per node per step [ns] of `repeats` stretches of
-/// `node_steps` node-steps (rounded to whole steps) of `scenario` at its
-/// step, each starting at deployed fraction `deployed` (0 ≤ · < 1) from the
-/// exact free-unwind state. NaN if a stretch does not complete.
-pub fn step_cost(scenario: &Scenario, deployed: Real, node_steps: u64, repeats: usize) -> Real {
+/// The cost of a node-step [ns]: CPU time of the thread, and wall time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Cost {
+    pub cpu_ns: Real,
+    pub wall_ns: Real,
+}
+
+/// The cost per node per step of `repeats` stretches of `node_steps`
+/// node-steps (rounded to whole steps) of `scenario` at its step, each
+/// starting at deployed fraction `deployed` (0 ≤ · < 1) from the exact
+/// free-unwind state, or for `deployed = 1` ending at the full deployment
+/// (the thread fully paid out: every node but the root off the bobbin, when
+/// the stretch is shorter than a node's pay-out): the stretch of median CPU
+/// time. NaN if a stretch does not complete.
+pub fn step_cost(scenario: &Scenario, deployed: Real, node_steps: u64, repeats: usize) -> Cost {
     let model = &scenario.model;
     let nodes = model.nodes();
     let h = scenario.plan.step();
     let end = model
         .full_deployment_time()
         .unwrap_or(1.0 / model.bobbin.law.max_rate().max(1e-9));
-    let t0 = ((deployed * end) / h).floor() * h;
     let steps = (node_steps / nodes as u64).max(1);
+    let t0 = if deployed >= 1.0 {
+        (((end / h).floor() - steps as Real) * h).max(0.0)
+    } else {
+        ((deployed * end) / h).floor() * h
+    };
     let never = AtomicBool::new(false);
-    let mut samples: Vec<Real> = (0..repeats.max(1))
+    let mut samples: Vec<Cost> = (0..repeats.max(1))
         .map(|_| {
             let state = cases::free_unwind_state(model, t0);
             let report = Run::new(scenario)
@@ -34,13 +48,20 @@ pub fn step_cost(scenario: &Scenario, deployed: Real, node_steps: u64, repeats: 
                 .until(t0 + steps as Real * h)
                 .execute(&mut [], &never);
             if report.summary.status != Status::Completed {
-                return Real::NAN;
+                return Cost {
+                    cpu_ns: Real::NAN,
+                    wall_ns: Real::NAN,
+                };
             }
             let o = &report.outcome;
-            o.wall.as_secs_f64() * 1e9 / (o.steps as Real * nodes as Real)
+            let node_steps = o.steps as Real * nodes as Real;
+            Cost {
+                cpu_ns: o.cpu.as_secs_f64() * 1e9 / node_steps,
+                wall_ns: o.wall.as_secs_f64() * 1e9 / node_steps,
+            }
         })
         .collect();
-    samples.sort_by(Real::total_cmp);
+    samples.sort_by(|a, b| a.cpu_ns.total_cmp(&b.cpu_ns));
     samples[samples.len() / 2]
 }
 
@@ -84,7 +105,7 @@ pub fn paper_step_cost(
     deployed: Real,
     node_steps: u64,
     repeats: usize,
-) -> Real {
+) -> Cost {
     step_cost(&paper_scenario(case, nodes), deployed, node_steps, repeats)
 }
 

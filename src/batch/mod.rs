@@ -175,6 +175,7 @@ fn not_run(termination: Termination) -> Outcome {
         newton: None,
         descents: 0,
         wall: Duration::ZERO,
+        cpu: Duration::ZERO,
         angular_momentum: None,
     }
 }

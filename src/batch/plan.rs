@@ -67,7 +67,7 @@ pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
                 None => {
                     let ns = [0.1, 0.5, 0.9]
                         .iter()
-                        .map(|&f| step_cost(s, f, 3_000_000, 1))
+                        .map(|&f| step_cost(s, f, 3_000_000, 1).cpu_ns)
                         .sum::<Real>()
                         / 3.0;
                     calibrated.push((key, ns));

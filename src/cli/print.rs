@@ -4,6 +4,7 @@
 
 use std::path::Path;
 
+use unspool::batch::bench::Cost;
 use unspool::batch::plan::GridEstimate;
 use unspool::batch::sweep::{MergeReport, RunFate, Sweep, SweepReport};
 use unspool::batch::tradeoff::Rung;
@@ -295,10 +296,14 @@ pub fn check(path: &Path, file: &ScenarioFile, scenarios: &[Scenario]) {
     );
 }
 
+/// The deployed fractions the benchmark measures at.
+pub const BENCH_FRACTIONS: [f64; 4] = [0.0, 0.5, 0.95, 1.0];
+
 /// The benchmark's heading.
 pub fn bench_heading(fixed_frame: bool, sdirk2_step: Option<f64>, repeats: usize) {
     println!(
-        "{} (Table IV.1, c = 1e7 N/m, d = 1e-3 N*s/m), RHS + {}, ns per node-step (median of {repeats}):",
+        "{} (Table IV.1, c = 1e7 N/m, d = 1e-3 N*s/m), RHS + {}, ns per node-step \
+         (thread CPU time / wall time, the median of {repeats} by CPU):",
         if fixed_frame {
             "the blade in a fixed frame"
         } else {
@@ -308,18 +313,20 @@ pub fn bench_heading(fixed_frame: bool, sdirk2_step: Option<f64>, repeats: usize
             "sdirk2 at {h} s"
         ))
     );
-    println!(
-        "{:>6} {:>14} {:>14} {:>14}",
-        "nodes", "deployed 0%", "deployed 50%", "deployed 95%"
-    );
+    print!("{:>6}", "nodes");
+    for f in BENCH_FRACTIONS {
+        print!(" {:>17}", format!("deployed {:.0}%", 100.0 * f));
+    }
+    println!();
 }
 
-/// One line of the benchmark: the costs at 0, 50 and 95 % deployed.
-pub fn bench_row(nodes: u64, costs: [f64; 3]) {
-    println!(
-        "{nodes:>6} {:>14.1} {:>14.1} {:>14.1}",
-        costs[0], costs[1], costs[2]
-    );
+/// One line of the benchmark: the costs at [`BENCH_FRACTIONS`].
+pub fn bench_row(nodes: u64, costs: &[Cost]) {
+    print!("{nodes:>6}");
+    for c in costs {
+        print!(" {:>17}", format!("{:.1} / {:.1}", c.cpu_ns, c.wall_ns));
+    }
+    println!();
 }
 
 /// What `merge` found.

@@ -90,7 +90,7 @@ impl Stepping {
 /// A method's workspace.
 #[derive(Debug, Clone)]
 pub enum Stepper {
-    Rk4(Rk4),
+    Rk4(Box<Rk4>),
     Sdirk2(Box<Sdirk2>),
 }
 
@@ -98,7 +98,7 @@ impl Stepper {
     /// The workspace of `method` for states shaped like `like`.
     pub fn new(method: &Method, like: &State) -> Stepper {
         match method {
-            Method::Rk4 => Stepper::Rk4(Rk4::new(like)),
+            Method::Rk4 => Stepper::Rk4(Box::new(Rk4::new(like))),
             Method::Sdirk2(settings) => Stepper::Sdirk2(Box::new(Sdirk2::new(like, *settings))),
         }
     }

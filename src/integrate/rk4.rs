@@ -1,35 +1,73 @@
 //! Classic fourth-order Runge–Kutta with a fixed step (MODEL.md §7), written for
 //! the second-order system `ẋ = v, v̇ = a(t, x, v)` so that no position
 //! derivative is ever copied. The groups are frozen during a step.
+//!
+//! The stages are held component by component ([`Components`]), the layout
+//! of the state and the one the right-hand side streams: every loop runs
+//! over contiguous arrays without a branch. The bobbin's phase is evaluated once per
+//! distinct time (three per step: the two middle stages share one).
 
-use crate::math::{Real, Vec3};
+use crate::math::{Isa, Real};
 use crate::model::Model;
-use crate::model::dynamics::accelerations;
-use crate::model::state::{Rates, State};
+use crate::model::dynamics::{Accelerations, BobbinPhase, accelerations};
+use crate::model::state::{Components, State};
 
 /// Preallocated workspace of the RK4 stepper; one per run.
 #[derive(Debug, Clone)]
 pub struct Rk4 {
-    stage: State,
-    rates: Rates,
-    sum_vel: Vec<Vec3>,
-    sum_acc: Vec<Vec3>,
+    /// The stage being evaluated.
+    stage_pos: Components,
+    stage_vel: Components,
+    stage_spin_rate: Real,
+    /// The weighted sums of the stages' velocities and accelerations.
+    sum_vel: Components,
+    sum_acc: Components,
     sum_spin_rate: Real,
     sum_spin_accel: Real,
+    rates: Accelerations,
+    isa: Isa,
+}
+
+/// `sum ← v` (the first stage) or `sum ← sum + weight·v`; the next stage
+/// `next = start + dt·v`, over every component of every node at once.
+#[inline(always)]
+fn absorb<const FIRST: bool>(
+    sum: &mut [Real],
+    next: &mut [Real],
+    start: &[Real],
+    value: &[Real],
+    weight: Real,
+    dt: Real,
+) {
+    let n = sum.len();
+    let (next, start, value) = (&mut next[..n], &start[..n], &value[..n]);
+    for i in 0..n {
+        let v = value[i];
+        sum[i] = if FIRST { v } else { sum[i] + weight * v };
+        next[i] = start[i] + dt * v;
+    }
 }
 
 impl Rk4 {
     /// A workspace for states shaped like `like`.
     pub fn new(like: &State) -> Rk4 {
-        let n = like.pos.len();
+        let n = like.nodes();
         Rk4 {
-            stage: like.zeros_like(),
-            rates: Rates::new(n),
-            sum_vel: vec![Vec3::zeros(); n],
-            sum_acc: vec![Vec3::zeros(); n],
+            stage_pos: Components::zeros(n),
+            stage_vel: Components::zeros(n),
+            stage_spin_rate: 0.0,
+            sum_vel: Components::zeros(n),
+            sum_acc: Components::zeros(n),
             sum_spin_rate: 0.0,
             sum_spin_accel: 0.0,
+            rates: Accelerations::new(n),
+            isa: Isa::best(),
         }
+    }
+
+    /// The same workspace, its loops run with the instructions of `isa`.
+    pub fn with_isa(self, isa: Isa) -> Rk4 {
+        Rk4 { isa, ..self }
     }
 
     /// Advances `state` from `t` to `t + h` [s] with `descended` nodes off the bobbin.
@@ -43,10 +81,50 @@ impl Rk4 {
         descended: usize,
         state: &mut State,
     ) {
+        #[cfg(target_arch = "x86_64")]
+        if self.isa.avx() {
+            // SAFETY: an `Isa` with AVX is only made where the machine has it.
+            unsafe { self.step_avx::<SPINNING>(model, t, h, descended, state) };
+            return;
+        }
+        self.step_with::<SPINNING>(model, t, h, descended, state);
+    }
+
+    /// [`step`](Self::step) compiled with AVX.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    fn step_avx<const SPINNING: bool>(
+        &mut self,
+        model: &Model,
+        t: Real,
+        h: Real,
+        descended: usize,
+        state: &mut State,
+    ) {
+        self.step_with::<SPINNING>(model, t, h, descended, state);
+    }
+
+    /// The body of [`step`](Self::step), inlined into each instruction set's copy.
+    #[inline(always)]
+    fn step_with<const SPINNING: bool>(
+        &mut self,
+        model: &Model,
+        t: Real,
+        h: Real,
+        descended: usize,
+        state: &mut State,
+    ) {
         let half = 0.5 * h;
+        let phases = [
+            BobbinPhase::at(model, t),
+            BobbinPhase::at(model, t + half),
+            BobbinPhase::at(model, t + h),
+        ];
         accelerations::<SPINNING>(
+            self.isa,
             model,
             t,
+            &phases[0],
             descended,
             &state.pos,
             &state.vel,
@@ -54,66 +132,83 @@ impl Rk4 {
             &mut self.rates,
         );
         self.absorb::<true>(state, 1.0, half);
-        for (weight, dt, t_stage) in [(2.0, half, t + half), (2.0, h, t + half)] {
+        for (weight, dt) in [(2.0, half), (2.0, h)] {
             accelerations::<SPINNING>(
+                self.isa,
                 model,
-                t_stage,
+                t + half,
+                &phases[1],
                 descended,
-                &self.stage.pos,
-                &self.stage.vel,
-                self.stage.spin_rate,
+                &self.stage_pos,
+                &self.stage_vel,
+                self.stage_spin_rate,
                 &mut self.rates,
             );
             self.absorb::<false>(state, weight, dt);
         }
         accelerations::<SPINNING>(
+            self.isa,
             model,
             t + h,
+            &phases[2],
             descended,
-            &self.stage.pos,
-            &self.stage.vel,
-            self.stage.spin_rate,
+            &self.stage_pos,
+            &self.stage_vel,
+            self.stage_spin_rate,
             &mut self.rates,
         );
         let sixth = h / 6.0;
-        let stage_vel = &self.stage.vel;
-        let acc = &self.rates.acc;
-        for i in 0..state.pos.len() {
-            state.pos[i] += sixth * (self.sum_vel[i] + stage_vel[i]);
-            state.vel[i] += sixth * (self.sum_acc[i] + acc[i]);
+        for (out, sum, last) in [
+            (
+                state.pos.all_mut(),
+                self.sum_vel.all(),
+                self.stage_vel.all(),
+            ),
+            (
+                state.vel.all_mut(),
+                self.sum_acc.all(),
+                self.rates.acc.all(),
+            ),
+        ] {
+            let n = out.len();
+            let (sum, last) = (&sum[..n], &last[..n]);
+            for i in 0..n {
+                out[i] += sixth * (sum[i] + last[i]);
+            }
         }
-        state.spin_angle += sixth * (self.sum_spin_rate + self.stage.spin_rate);
+        state.spin_angle += sixth * (self.sum_spin_rate + self.stage_spin_rate);
         state.spin_rate += sixth * (self.sum_spin_accel + self.rates.spin_accel);
     }
 
-    /// Adds the stage just evaluated (velocity: `state`'s on the first stage,
-    /// the stage's afterwards; acceleration: `self.rates`) to the weighted sums
-    /// with `weight`, and forms the next stage at `state + dt·(that stage)`.
+    /// Adds the stage just evaluated (velocity: the step's start on the first
+    /// stage, the stage's afterwards; acceleration: `self.rates`) to the
+    /// weighted sums with `weight`, and forms the next stage at
+    /// `start + dt·(that stage)`.
     #[inline(always)]
     fn absorb<const FIRST: bool>(&mut self, state: &State, weight: Real, dt: Real) {
-        let n = state.pos.len();
-        let stage = &mut self.stage;
-        let acc = &self.rates.acc[..n];
-        let (sum_vel, sum_acc) = (&mut self.sum_vel[..n], &mut self.sum_acc[..n]);
-        let (x, v) = (&state.pos[..n], &state.vel[..n]);
-        let (stage_pos, stage_vel) = (&mut stage.pos[..n], &mut stage.vel[..n]);
-        for i in 0..n {
-            let sv = if FIRST { v[i] } else { stage_vel[i] };
-            let a = acc[i];
-            if FIRST {
-                sum_vel[i] = sv;
-                sum_acc[i] = a;
-            } else {
-                sum_vel[i] += weight * sv;
-                sum_acc[i] += weight * a;
-            }
-            stage_pos[i] = x[i] + dt * sv;
-            stage_vel[i] = v[i] + dt * a;
-        }
+        // the positions first: they need this stage's velocities, which the
+        // velocity update overwrites
+        let velocity = if FIRST { &state.vel } else { &self.stage_vel };
+        absorb::<FIRST>(
+            self.sum_vel.all_mut(),
+            self.stage_pos.all_mut(),
+            state.pos.all(),
+            velocity.all(),
+            weight,
+            dt,
+        );
+        absorb::<FIRST>(
+            self.sum_acc.all_mut(),
+            self.stage_vel.all_mut(),
+            state.vel.all(),
+            self.rates.acc.all(),
+            weight,
+            dt,
+        );
         let spin_rate = if FIRST {
             state.spin_rate
         } else {
-            stage.spin_rate
+            self.stage_spin_rate
         };
         let spin_accel = self.rates.spin_accel;
         if FIRST {
@@ -123,7 +218,59 @@ impl Rk4 {
             self.sum_spin_rate += weight * spin_rate;
             self.sum_spin_accel += weight * spin_accel;
         }
-        stage.spin_angle = state.spin_angle + dt * spin_rate;
-        stage.spin_rate = state.spin_rate + dt * spin_accel;
+        self.stage_spin_rate = state.spin_rate + dt * spin_accel;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::cases;
+    use crate::model::stability::StabilityBounds;
+
+    /// `steps` RK4 steps of `model` from its free-unwind state at `t0`, with
+    /// the loops compiled for `isa`.
+    fn stepped(model: &Model, isa: Isa, t0: Real, steps: u32) -> State {
+        let h = StabilityBounds::of(model).auto_step(0.01);
+        let mut state = cases::free_unwind_state(model, t0);
+        let descended = model.descended_at(model.bobbin.law.kinematics(t0).phi);
+        let mut rk4 = Rk4::new(&state).with_isa(isa);
+        for k in 0..steps {
+            let t = t0 + Real::from(k) * h;
+            if model.spacecraft.is_some() {
+                rk4.step::<true>(model, t, h, descended, &mut state);
+            } else {
+                rk4.step::<false>(model, t, h, descended, &mut state);
+            }
+        }
+        state
+    }
+
+    #[test]
+    fn every_instruction_set_gives_the_same_steps_bitwise() {
+        let best = Isa::best();
+        if best == Isa::BASELINE {
+            eprintln!(
+                "this machine has no wider instructions than the baseline: nothing to compare"
+            );
+        }
+        for nodes in [2, 3, 7, 20, 41] {
+            let mut model = cases::heliogyro(1.0, nodes, 1e5, 1e-3);
+            let t0 = 0.6 * model.full_deployment_time().unwrap();
+            let spinning = stepped(&model, best, t0, 500);
+            assert_eq!(
+                spinning,
+                stepped(&model, Isa::BASELINE, t0, 500),
+                "n = {nodes}"
+            );
+            model.spacecraft = None;
+            let fixed = stepped(&model, best, t0, 500);
+            assert_eq!(
+                fixed,
+                stepped(&model, Isa::BASELINE, t0, 500),
+                "n = {nodes}, fixed frame"
+            );
+            assert!(fixed.first_non_finite().is_none());
+        }
     }
 }

@@ -30,10 +30,9 @@ use crate::integrate::chain_solve::ChainFactor;
 use crate::math::{Mat3, Real, Vec3};
 use crate::model::Model;
 use crate::model::dynamics::{
-    accelerations, chain_jacobian, inertial_jacobian, inertial_spin_derivatives,
-    spin_acceleration_row,
+    VectorRhs, chain_jacobian, inertial_jacobian, inertial_spin_derivatives, spin_acceleration_row,
 };
-use crate::model::links::{LinkJacobian, boundary_geometry};
+use crate::model::links::{BoundaryEnds, LinkJacobian, boundary_geometry};
 use crate::model::state::{Rates, State};
 
 /// `γ = 1 − 1/√2`.
@@ -86,7 +85,7 @@ pub struct NewtonStats {
 pub struct Sdirk2 {
     settings: NewtonSettings,
     /// The stage being solved (positions, velocities, spin rate).
-    stage: State,
+    stage: StageState,
     /// Known part of the stage: positions, velocities.
     known_pos: Vec<Vec3>,
     known_vel: Vec<Vec3>,
@@ -96,6 +95,7 @@ pub struct Sdirk2 {
     start_acc: Vec<Vec3>,
     first_vel: Vec<Vec3>,
     rates: Rates,
+    rhs: VectorRhs,
     links: Vec<LinkJacobian>,
     factor: ChainFactor,
     /// Right-hand sides / solutions of the two solves of an iteration.
@@ -109,17 +109,22 @@ pub struct Sdirk2 {
 impl Sdirk2 {
     /// A workspace for states shaped like `like`.
     pub fn new(like: &State, settings: NewtonSettings) -> Sdirk2 {
-        let n = like.pos.len();
+        let n = like.nodes();
         let zeros = vec![Vec3::zeros(); n];
         Sdirk2 {
             settings,
-            stage: like.zeros_like(),
+            stage: StageState {
+                pos: zeros.clone(),
+                vel: zeros.clone(),
+                spin_rate: 0.0,
+            },
             known_pos: zeros.clone(),
             known_vel: zeros.clone(),
             acc: zeros.clone(),
             start_acc: zeros.clone(),
             first_vel: zeros.clone(),
             rates: Rates::new(n),
+            rhs: VectorRhs::new(n),
             links: vec![LinkJacobian::ZERO; n],
             factor: ChainFactor::new(n),
             residual: zeros.clone(),
@@ -146,12 +151,12 @@ impl Sdirk2 {
         descended: usize,
         state: &mut State,
     ) -> Result<(), NewtonFailure> {
-        let n = state.pos.len();
+        let n = state.nodes();
         let hg = GAMMA * h;
         // Stage 1: the known part is the state; the guess is the last stage's
         // accelerations (the acceleration at this state, to the tolerance).
-        self.known_pos.copy_from_slice(&state.pos);
-        self.known_vel.copy_from_slice(&state.vel);
+        state.pos.store(&mut self.known_pos);
+        state.vel.store(&mut self.known_vel);
         self.start_acc.copy_from_slice(&self.acc);
         let guess = self.rates.spin_accel;
         self.factor::<SPINNING>(model, t + hg, hg, descended, state.spin_rate, guess);
@@ -174,8 +179,8 @@ impl Sdirk2 {
         let extrapolate = 1.0 / GAMMA;
         for i in 0..n {
             let a1 = self.acc[i];
-            self.known_pos[i] = state.pos[i] + w * self.first_vel[i];
-            self.known_vel[i] = state.vel[i] + w * a1;
+            self.known_pos[i] = state.pos.get(i) + w * self.first_vel[i];
+            self.known_vel[i] = state.vel.get(i) + w * a1;
             self.acc[i] = self.start_acc[i] + (a1 - self.start_acc[i]) * extrapolate;
         }
         let spin_guess = guess + (spin_accel_1 - guess) * extrapolate;
@@ -198,8 +203,8 @@ impl Sdirk2 {
             .solve_stage::<SPINNING>(model, &stage_2, spin_guess)
             .inspect_err(|_| self.restore_guess(guess))?;
         // Stiffly accurate: the new state is the second stage.
-        state.pos.copy_from_slice(&self.stage.pos);
-        state.vel.copy_from_slice(&self.stage.vel);
+        state.pos.load(&self.stage.pos);
+        state.vel.load(&self.stage.vel);
         let spin_rate_2 = stage_2.spin_rate_known + hg * spin_accel_2;
         state.spin_angle += w * spin_rate_1 + hg * spin_rate_2;
         state.spin_rate = spin_rate_2;
@@ -285,7 +290,8 @@ impl Sdirk2 {
         let hg2 = hg * hg;
         let pos = &self.stage.pos;
         let k = model.bobbin.law.kinematics(t_stage);
-        let anchor = boundary_geometry(model, b + 1, k.phi, k.phi_dot, pos, &self.stage.vel)
+        let ends = BoundaryEnds::of(b + 1, pos, &self.stage.vel);
+        let anchor = boundary_geometry(model, b + 1, k.phi, k.phi_dot, &ends)
             .map_or(Vec3::repeat(Real::INFINITY), |g| g.anchor);
         let mut damping: Real = 1.0;
         let mut previous_link = Real::INFINITY;
@@ -336,7 +342,7 @@ impl Sdirk2 {
             }
             previous_update = last_update;
             self.form_stage(hg, stage.spin_rate_known, spin_accel);
-            accelerations::<SPINNING>(
+            self.rhs.evaluate::<SPINNING>(
                 model,
                 stage.t,
                 stage.descended,
@@ -416,6 +422,15 @@ impl Sdirk2 {
             last_update,
         })
     }
+}
+
+/// A stage's positions, velocities and spin rate, one vector per node (the
+/// layout of the chain's 3×3 blocks).
+#[derive(Debug, Clone)]
+struct StageState {
+    pos: Vec<Vec3>,
+    vel: Vec<Vec3>,
+    spin_rate: Real,
 }
 
 /// One stage's fixed data.

@@ -49,8 +49,8 @@ pub fn free_unwind_state(model: &Model, t: Real) -> State {
         } else {
             model.on_bobbin(i, t)
         };
-        state.pos[i] = p;
-        state.vel[i] = v;
+        state.pos.set(i, p);
+        state.vel.set(i, v);
     }
     state
 }

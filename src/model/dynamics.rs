@@ -3,13 +3,13 @@
 //! and beside it the parts of its Jacobian that the implicit methods need.
 //! No allocation, no I/O, no logging.
 
-use crate::math::{Mat3, Real, Vec3, cross_z};
+use crate::math::{Isa, Mat3, Real, Vec3, cross_z};
 use crate::model::links::{
-    BoundaryLink, LinkJacobian, boundary_link, boundary_link_jacobian, inner_link_force,
-    inner_link_jacobian,
+    BoundaryEnds, BoundaryLink, LinkJacobian, boundary_link, boundary_link_jacobian,
+    inner_link_forces, inner_link_jacobian,
 };
-use crate::model::state::Rates;
-use crate::model::{Model, Spacecraft};
+use crate::model::state::{Components, Rates};
+use crate::model::{BobbinKinematics, Model, Spacecraft};
 
 /// Position [m] of a point relative to the spin axis, `ρ = (x + L0, y, z)`.
 #[inline(always)]
@@ -24,98 +24,375 @@ pub fn spin_acceleration(sc: &Spacecraft, link: &BoundaryLink) -> Real {
     torque / sc.inertia
 }
 
-/// Writes the accelerations of every node and of the body at time `t`, with the
-/// groups frozen at `descended` nodes off the bobbin (MODEL.md §4).
+/// What the right-hand side needs of the bobbin law at one time: `φ`, `φ̇`,
+/// `φ̈` and `sin φ`, `cos φ` (RK4's two middle stages share one).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BobbinPhase {
+    pub kinematics: BobbinKinematics,
+    pub sin_phi: Real,
+    pub cos_phi: Real,
+}
+
+impl BobbinPhase {
+    /// The phase of `model`'s bobbin at time `t` [s].
+    #[inline]
+    pub fn at(model: &Model, t: Real) -> BobbinPhase {
+        let kinematics = model.bobbin.law.kinematics(t);
+        let (sin_phi, cos_phi) = kinematics.phi.sin_cos();
+        BobbinPhase {
+            kinematics,
+            sin_phi,
+            cos_phi,
+        }
+    }
+}
+
+/// The node accelerations [m/s²] relative to the bobbin (body) frame,
+/// component by component, the body's `Ω̇` [rad/s²], and the right-hand
+/// side's scratch.
+#[derive(Debug, Clone)]
+pub struct Accelerations {
+    pub acc: Components,
+    pub spin_accel: Real,
+    /// The inner links' forces [N] on their first node.
+    link_force: Components,
+}
+
+impl Accelerations {
+    /// Zeroed accelerations for `nodes` nodes.
+    pub fn new(nodes: usize) -> Accelerations {
+        Accelerations {
+            acc: Components::zeros(nodes),
+            spin_accel: 0.0,
+            link_force: Components::zeros(nodes),
+        }
+    }
+}
+
+/// Writes the accelerations of every node and of the body at time `t` (the
+/// bobbin at `phase`), with the groups frozen at `descended` nodes off the
+/// bobbin (MODEL.md §4), from positions and velocities stored component by
+/// component.
 ///
 /// `SPINNING` selects the rotating body frame of §8 (inertial forces (14) and the
 /// body equation (16)); it must be `model.spacecraft.is_some()`. As a const
 /// parameter it removes the spacecraft terms from the fixed-frame loop entirely.
-#[inline(always)]
-#[allow(clippy::needless_range_loop)] // each loop reads several per-node arrays by index
+/// Each group is a loop of its own over its range of nodes: no branch on the
+/// group inside a loop.
+///
+/// Compiled for each instruction set of [`Isa`]; `isa` chooses.
+#[allow(clippy::too_many_arguments)]
+#[inline]
 pub fn accelerations<const SPINNING: bool>(
+    isa: Isa,
     model: &Model,
     t: Real,
+    phase: &BobbinPhase,
     descended: usize,
-    pos: &[Vec3],
-    vel: &[Vec3],
+    pos: &Components,
+    vel: &Components,
     spin_rate: Real,
-    out: &mut Rates,
+    out: &mut Accelerations,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if isa.avx() {
+        // SAFETY: an `Isa` with AVX is only made where the machine has it.
+        unsafe {
+            accelerations_avx::<SPINNING>(model, t, phase, descended, pos, vel, spin_rate, out)
+        };
+        return;
+    }
+    let _ = isa;
+    rhs::<SPINNING>(model, t, phase, descended, pos, vel, spin_rate, out);
+}
+
+/// [`accelerations`] compiled with AVX (call it through [`accelerations`],
+/// which does so only where the machine has AVX).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+#[allow(clippy::too_many_arguments)]
+fn accelerations_avx<const SPINNING: bool>(
+    model: &Model,
+    t: Real,
+    phase: &BobbinPhase,
+    descended: usize,
+    pos: &Components,
+    vel: &Components,
+    spin_rate: Real,
+    out: &mut Accelerations,
+) {
+    rhs::<SPINNING>(model, t, phase, descended, pos, vel, spin_rate, out);
+}
+
+/// The body of [`accelerations`], inlined into each instruction set's copy.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn rhs<const SPINNING: bool>(
+    model: &Model,
+    t: Real,
+    phase: &BobbinPhase,
+    descended: usize,
+    pos: &Components,
+    vel: &Components,
+    spin_rate: Real,
+    out: &mut Accelerations,
 ) {
     let n = model.nodes();
-    let k = model.bobbin.law.kinematics(t);
+    let k = &phase.kinematics;
     let r = model.bobbin.radius;
-    let acc = &mut out.acc[..n];
-    let (pos, vel) = (&pos[..n], &vel[..n]);
-
+    let acc = &mut out.acc;
     // On the bobbin (2): θ_i = φ − (i−1)·Δφ, by the angle-difference identity so
-    // that only one sin/cos is evaluated per call.
-    let (s_phi, c_phi) = k.phi.sin_cos();
+    // that only one sin/cos is evaluated per time.
+    let (s_phi, c_phi) = (phase.sin_phi, phase.cos_phi);
     let centripetal = k.phi_dot * k.phi_dot;
+    let (descent_cos, descent_sin) = (&model.descent_cos[..n], &model.descent_sin[..n]);
+    let (ax, ay, az) = acc.xyz_mut();
     for i in descended..n {
-        let (cd, sd) = (model.descent_cos[i], model.descent_sin[i]);
+        let (cd, sd) = (descent_cos[i], descent_sin[i]);
         let cos_theta = c_phi * cd + s_phi * sd;
         let sin_theta = s_phi * cd - c_phi * sd;
-        acc[i] = Vec3::new(
-            r * (k.phi_ddot * cos_theta - centripetal * sin_theta),
-            0.0,
-            r * (-k.phi_ddot * sin_theta - centripetal * cos_theta),
-        );
+        ax[i] = r * (k.phi_ddot * cos_theta - centripetal * sin_theta);
+        ay[i] = 0.0;
+        az[i] = r * (-k.phi_ddot * sin_theta - centripetal * cos_theta);
     }
 
-    // Links between descended nodes (3), (4): each computed once, applied to both ends.
+    // The boundary link and the body's Ω̇ first: the frame's terms wait on
+    // them, and their latency (two divisions and a square root in a chain)
+    // then overlaps the links' loop. Links between descended nodes (3), (4):
+    // each computed once, applied to both ends (node i gets −f_{i−1} + f_i,
+    // summed from zero in that order).
     let b = descended - 1;
-    for a in &mut acc[..=b] {
-        *a = Vec3::zeros();
+    let ends = BoundaryEnds::of_components(descended, pos, vel);
+    let boundary = boundary_link(model, descended, k.phi, k.phi_dot, &ends);
+    let spin_accel = match &model.spacecraft {
+        Some(sc) if SPINNING => spin_acceleration(sc, &boundary),
+        _ => 0.0,
+    };
+    inner_link_forces(model, b, pos, vel, &mut out.link_force);
+    let f = &out.link_force;
+    let from_links = |i: usize| {
+        let after = if i < b { f.get(i) } else { boundary.force };
+        let before = if i > 0 {
+            let previous = f.get(i - 1);
+            Vec3::new(0.0 - previous.x, 0.0 - previous.y, 0.0 - previous.z)
+        } else {
+            Vec3::zeros()
+        };
+        before + after
+    };
+    out.spin_accel = spin_accel;
+    let inertia = Inertia::of::<SPINNING>(model, spin_rate, spin_accel);
+    let inv_mass = &model.inv_mass[..descended];
+    if model.forces.is_empty() {
+        // the interior of the chain in one pass per component: the links'
+        // sum, over the mass, plus the frame's term; its two ends (the tip,
+        // the boundary node) as the sum above
+        if b > 1 {
+            interior::<SPINNING>(b, f, pos, vel, inv_mass, &inertia, acc);
+        }
+        for i in [0, b] {
+            let sum = from_links(i);
+            let (ix, iy, iz) =
+                inertia.per_mass::<SPINNING>(pos.x()[i], pos.y()[i], vel.x()[i], vel.y()[i]);
+            acc.set(
+                i,
+                Vec3::new(
+                    inertia.scaled::<SPINNING>(sum.x, inv_mass[i], ix),
+                    inertia.scaled::<SPINNING>(sum.y, inv_mass[i], iy),
+                    inertia.scaled::<SPINNING>(sum.z, inv_mass[i], iz),
+                ),
+            );
+        }
+        return;
     }
-    for i in 0..b {
-        let f = inner_link_force(model, i, pos, vel);
-        acc[i] += f;
-        acc[i + 1] -= f;
+    for i in 0..descended {
+        acc.set(i, from_links(i));
     }
-    let boundary = boundary_link(model, descended, k.phi, k.phi_dot, pos, vel);
-    acc[b] += boundary.force;
-    if !model.forces.is_empty() {
-        let anchor = (!model.is_released(descended)).then_some(boundary.anchor);
-        crate::model::forces::add_external_forces(
-            &model.forces,
-            t,
-            descended,
-            pos,
-            vel,
-            &model.share,
-            &model.mass,
-            anchor,
-            acc,
-        );
+    let anchor = (!model.is_released(descended)).then_some(boundary.anchor);
+    crate::model::forces::add_external_forces(
+        &model.forces,
+        t,
+        descended,
+        pos,
+        vel,
+        &model.share,
+        &model.mass,
+        anchor,
+        acc,
+    );
+    let (ax, ay, az) = acc.xyz_mut();
+    for i in 0..descended {
+        let (ix, iy, iz) =
+            inertia.per_mass::<SPINNING>(pos.x()[i], pos.y()[i], vel.x()[i], vel.y()[i]);
+        ax[i] = inertia.scaled::<SPINNING>(ax[i], inv_mass[i], ix);
+        ay[i] = inertia.scaled::<SPINNING>(ay[i], inv_mass[i], iy);
+        az[i] = inertia.scaled::<SPINNING>(az[i], inv_mass[i], iz);
+    }
+}
+
+/// The accelerations of the chain's interior nodes `1..b`, one component
+/// per pass: `((0 − f_{i−1}) + f_i)/m_i` from the links' forces `f`, plus
+/// the frame's terms when spinning.
+#[inline(always)]
+fn interior<const SPINNING: bool>(
+    b: usize,
+    f: &Components,
+    pos: &Components,
+    vel: &Components,
+    inv_mass: &[Real],
+    inertia: &Inertia,
+    acc: &mut Components,
+) {
+    let inner = 1..b;
+    let (x, y) = (&pos.x()[inner.clone()], &pos.y()[inner.clone()]);
+    let (vx, vy) = (&vel.x()[inner.clone()], &vel.y()[inner.clone()]);
+    let inv_mass = &inv_mass[inner.clone()];
+    let (ax, ay, az) = acc.xyz_mut();
+    component::<SPINNING>(&f.x()[..b], inv_mass, &mut ax[inner.clone()], |j| {
+        inertia.per_mass::<SPINNING>(x[j], y[j], vx[j], vy[j]).0
+    });
+    component::<SPINNING>(&f.y()[..b], inv_mass, &mut ay[inner.clone()], |j| {
+        inertia.per_mass::<SPINNING>(x[j], y[j], vx[j], vy[j]).1
+    });
+    component::<SPINNING>(&f.z()[..b], inv_mass, &mut az[inner], |_| 0.0);
+}
+
+/// One component of [`interior`] (`out[j]` is node `j + 1`'s): the sum
+/// `(0 − f[j]) + f[j + 1]` over the mass, plus `term(j)` when spinning.
+#[inline(always)]
+fn component<const SPINNING: bool>(
+    f: &[Real],
+    inv_mass: &[Real],
+    out: &mut [Real],
+    term: impl Fn(usize) -> Real,
+) {
+    let m = out.len();
+    let (before, after, inv_mass) = (&f[..m], &f[1..=m], &inv_mass[..m]);
+    for j in 0..m {
+        let sum = (0.0 - before[j]) + after[j];
+        out[j] = if SPINNING {
+            sum * inv_mass[j] + term(j)
+        } else {
+            sum * inv_mass[j]
+        };
+    }
+}
+
+/// The rotating-frame terms (14) per unit mass at one time: the same
+/// factors on every descended node, each term switched by the scenario (all
+/// on for the model); nothing in a fixed frame.
+#[derive(Debug, Clone, Copy)]
+struct Inertia {
+    hub_offset: Real,
+    omega2: Real,
+    euler_accel: Real,
+    coriolis_rate: Real,
+}
+
+impl Inertia {
+    #[inline(always)]
+    fn of<const SPINNING: bool>(model: &Model, spin_rate: Real, spin_accel: Real) -> Inertia {
+        match &model.spacecraft {
+            Some(sc) if SPINNING => {
+                let (centrifugal, coriolis, euler) = sc.terms.factors();
+                Inertia {
+                    hub_offset: sc.hub_offset,
+                    omega2: centrifugal * spin_rate * spin_rate,
+                    euler_accel: euler * spin_accel,
+                    coriolis_rate: 2.0 * coriolis * spin_rate,
+                }
+            }
+            _ => Inertia {
+                hub_offset: 0.0,
+                omega2: 0.0,
+                euler_accel: 0.0,
+                coriolis_rate: 0.0,
+            },
+        }
     }
 
-    if SPINNING {
-        let sc = model
-            .spacecraft
-            .as_ref()
-            .expect("SPINNING requires a spacecraft");
-        let spin_accel = spin_acceleration(sc, &boundary);
-        out.spin_accel = spin_accel;
-        // Inertial forces (14) per unit mass on every descended node, each
-        // term switched by the scenario (all on for the model).
-        let (centrifugal, coriolis, euler) = sc.terms.factors();
-        let omega2 = centrifugal * spin_rate * spin_rate;
-        let (euler_accel, coriolis_rate) = (euler * spin_accel, 2.0 * coriolis * spin_rate);
-        for i in 0..=b {
-            let rho = from_spin_axis(sc, &pos[i]);
-            let v = &vel[i];
-            let inertial = Vec3::new(
-                omega2 * rho.x + euler_accel * rho.y + coriolis_rate * v.y,
-                omega2 * rho.y - euler_accel * rho.x - coriolis_rate * v.x,
-                0.0,
-            );
-            acc[i] = acc[i] * model.inv_mass[i] + inertial;
+    /// The terms at a node at `(x, y, ·)` moving at `(vx, vy, ·)`, with
+    /// `ρ = (x + L0, y, z)` the node from the spin axis (z: none).
+    #[inline(always)]
+    fn per_mass<const SPINNING: bool>(
+        &self,
+        x: Real,
+        y: Real,
+        vx: Real,
+        vy: Real,
+    ) -> (Real, Real, Real) {
+        if !SPINNING {
+            return (0.0, 0.0, 0.0);
         }
-    } else {
-        out.spin_accel = 0.0;
-        for i in 0..=b {
-            acc[i] *= model.inv_mass[i];
+        let (rho_x, rho_y) = (x + self.hub_offset, y);
+        (
+            self.omega2 * rho_x + self.euler_accel * rho_y + self.coriolis_rate * vy,
+            self.omega2 * rho_y - self.euler_accel * rho_x - self.coriolis_rate * vx,
+            0.0,
+        )
+    }
+
+    /// A component of a node's acceleration: its force over its mass, plus
+    /// the frame's term when spinning.
+    #[inline(always)]
+    fn scaled<const SPINNING: bool>(&self, force: Real, inv_mass: Real, term: Real) -> Real {
+        if SPINNING {
+            force * inv_mass + term
+        } else {
+            force * inv_mass
         }
+    }
+}
+
+/// The right-hand side for states stored one vector per node (the implicit
+/// methods' layout and the tests'), through component-wise buffers of its own.
+#[derive(Debug, Clone)]
+pub struct VectorRhs {
+    isa: Isa,
+    pos: Components,
+    vel: Components,
+    out: Accelerations,
+}
+
+impl VectorRhs {
+    /// A workspace for `nodes` nodes.
+    pub fn new(nodes: usize) -> VectorRhs {
+        VectorRhs {
+            isa: Isa::best(),
+            pos: Components::zeros(nodes),
+            vel: Components::zeros(nodes),
+            out: Accelerations::new(nodes),
+        }
+    }
+
+    /// [`accelerations`] at time `t` of the nodes at `pos`, `vel`, into `out`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn evaluate<const SPINNING: bool>(
+        &mut self,
+        model: &Model,
+        t: Real,
+        descended: usize,
+        pos: &[Vec3],
+        vel: &[Vec3],
+        spin_rate: Real,
+        out: &mut Rates,
+    ) {
+        self.pos.load(pos);
+        self.vel.load(vel);
+        let phase = BobbinPhase::at(model, t);
+        accelerations::<SPINNING>(
+            self.isa,
+            model,
+            t,
+            &phase,
+            descended,
+            &self.pos,
+            &self.vel,
+            spin_rate,
+            &mut self.out,
+        );
+        self.out.acc.store(&mut out.acc);
+        out.spin_accel = self.out.spin_accel;
     }
 }
 
@@ -138,7 +415,8 @@ pub fn chain_jacobian(
         *jacobian = inner_link_jacobian(model, i, pos, vel);
     }
     let k = model.bobbin.law.kinematics(t);
-    let (boundary, anchor) = boundary_link_jacobian(model, descended, k.phi, k.phi_dot, pos, vel);
+    let ends = BoundaryEnds::of(descended, pos, vel);
+    let (boundary, anchor) = boundary_link_jacobian(model, descended, k.phi, k.phi_dot, &ends);
     out[b] = boundary;
     anchor
 }

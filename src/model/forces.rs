@@ -10,6 +10,7 @@
 
 use crate::math::{Real, Vec3};
 use crate::model::expression::Expression;
+use crate::model::state::Components;
 use crate::names::named_enum;
 
 /// The variables an expression of a force may use, in this order.
@@ -159,38 +160,40 @@ pub fn solar_pressure_per_area(
     (-sun * (1.0 - reflectivity) + away * (2.0 * reflectivity * cos_theta)) * (pressure * cos_theta)
 }
 
-/// Adds the external forces [N] of `forces` at time `t` to `out[i]` for the
-/// descended nodes `0..descended`. `share[i]` is node `i`'s length of thread
-/// [m], `mass[i]` its mass; `anchor` is the far end of the boundary link (for
-/// the local tangent of the boundary node), `None` when the thread is released.
-#[allow(clippy::too_many_arguments)]
+/// Adds the external forces [N] of `forces` at time `t` to `out` for the
+/// descended nodes `0..descended` (positions and velocities component by
+/// component). `share[i]` is node `i`'s length of thread [m], `mass[i]` its
+/// mass; `anchor` is the far end of the boundary link (for the local tangent
+/// of the boundary node), `None` when the thread is released.
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)] // several per-node arrays by index
 #[inline]
 pub fn add_external_forces(
     forces: &[Force],
     t: Real,
     descended: usize,
-    pos: &[Vec3],
-    vel: &[Vec3],
+    pos: &Components,
+    vel: &Components,
     share: &[Real],
     mass: &[Real],
     anchor: Option<Vec3>,
-    out: &mut [Vec3],
+    out: &mut Components,
 ) {
     for force in forces {
         match force {
             Force::Uniform { per_length } => {
                 for i in 0..descended {
-                    out[i] += per_length * share[i];
+                    out.add(i, per_length * share[i]);
                 }
             }
             Force::Gravity { acceleration } => {
                 for i in 0..descended {
-                    out[i] += acceleration * mass[i];
+                    out.add(i, acceleration * mass[i]);
                 }
             }
             Force::LinearDrag { coefficient } => {
                 for i in 0..descended {
-                    out[i] -= vel[i] * (coefficient * share[i]);
+                    let f = vel.get(i) * (coefficient * share[i]);
+                    out.add(i, -f);
                 }
             }
             Force::SolarPressure {
@@ -204,11 +207,11 @@ pub fn add_external_forces(
                     // bobbin axis Y and is taken untwisted: its width is Y
                     // made perpendicular to the local tangent, its normal the
                     // tangent × that width.
-                    let behind = if i > 0 { pos[i - 1] } else { pos[i] };
+                    let behind = pos.get(i.saturating_sub(1));
                     let ahead = if i + 1 < descended {
-                        pos[i + 1]
+                        pos.get(i + 1)
                     } else {
-                        anchor.unwrap_or(pos[i])
+                        anchor.unwrap_or(pos.get(i))
                     };
                     let Some(tangent) = (behind - ahead).try_normalize(0.0) else {
                         continue;
@@ -216,16 +219,19 @@ pub fn add_external_forces(
                     let across = Vec3::y() - tangent * tangent.y;
                     if let Some(normal) = tangent.cross(&across).try_normalize(1e-12) {
                         let f = solar_pressure_per_area(&normal, sun, *pressure, *reflectivity);
-                        out[i] += f * (width * share[i]);
+                        out.add(i, f * (width * share[i]));
                     }
                 }
             }
             Force::Expression(f) => {
                 for i in 0..descended {
-                    let (p, v) = (pos[i], vel[i]);
+                    let (p, v) = (pos.get(i), vel.get(i));
                     let inputs = [p.x, p.y, p.z, v.x, v.y, v.z, t];
-                    out[i] += Vec3::new(f[0].eval(&inputs), f[1].eval(&inputs), f[2].eval(&inputs))
-                        * share[i];
+                    out.add(
+                        i,
+                        Vec3::new(f[0].eval(&inputs), f[1].eval(&inputs), f[2].eval(&inputs))
+                            * share[i],
+                    );
                 }
             }
         }
@@ -254,9 +260,15 @@ mod tests {
         let anchor = Some(Vec3::new(0.0, 0.0, 0.01));
         let forces = std::slice::from_ref(force);
         let total = |pos: &[Vec3], vel: &[Vec3]| {
-            let mut out = [Vec3::zeros(); 3];
-            add_external_forces(forces, 0.5, 3, pos, vel, &share, &mass, anchor, &mut out);
-            out
+            let (mut p, mut v, mut out) = (
+                Components::zeros(3),
+                Components::zeros(3),
+                Components::zeros(3),
+            );
+            p.load(pos);
+            v.load(vel);
+            add_external_forces(forces, 0.5, 3, &p, &v, &share, &mass, anchor, &mut out);
+            [out.get(0), out.get(1), out.get(2)]
         };
         let delta = 1e-6;
         let mut d = [[[Mat3::zeros(); 3]; 2]; 3];

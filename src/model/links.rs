@@ -4,6 +4,7 @@
 //! the force, the Jacobian and the implicit methods' update bounds.
 
 use crate::math::{Mat3, Real, Vec3};
+use crate::model::state::Components;
 use crate::model::{Boundary, Links, Model, Thread};
 
 /// Where a link's direction is undefined: below `length` [m] the unit
@@ -109,27 +110,74 @@ fn link_jacobian(
     }
 }
 
-/// The force [N] on node `i` (0-based) of the inner link from `i` to `i + 1`.
+/// The forces [N] on node `i` of the inner links from `i` to `i + 1`, for
+/// `i < links`, into `out`, from positions and velocities stored component
+/// by component: the arithmetic of [`link`] element by element, without a
+/// branch per link (the slack and the zero-length cases are selections), so
+/// that the loop streams and vectorises. `out` past `links` holds junk.
 #[inline(always)]
-pub fn inner_link_force(model: &Model, i: usize, pos: &[Vec3], vel: &[Vec3]) -> Vec3 {
-    link(
-        &model.thread,
-        model.l0,
-        (&pos[i], &vel[i]),
-        (&pos[i + 1], &vel[i + 1]),
-        INNER_DEGENERATE,
-    )
-    .0
+pub fn inner_link_forces(
+    model: &Model,
+    links: usize,
+    pos: &Components,
+    vel: &Components,
+    out: &mut Components,
+) {
+    match model.thread.links {
+        Links::Linear => inner_link_forces_of::<false>(model, links, pos, vel, out),
+        Links::TensionOnly => inner_link_forces_of::<true>(model, links, pos, vel, out),
+    }
+}
+
+/// [`inner_link_forces`] for linear or tension-only links.
+#[inline(always)]
+fn inner_link_forces_of<const TENSION_ONLY: bool>(
+    model: &Model,
+    links: usize,
+    pos: &Components,
+    vel: &Components,
+    out: &mut Components,
+) {
+    let thread = &model.thread;
+    let (stiffness, damping, rest_length) = (thread.stiffness, thread.damping, model.l0);
+    // in whole vectors: the links past the last (to the padding, or to the
+    // nodes on the bobbin) are computed and not used
+    let links = links.div_ceil(Components::LANES) * Components::LANES;
+    let nodes = links + 1;
+    let ((x, y, z), (vx, vy, vz)) = (pos.padded(), vel.padded());
+    let (x, y, z) = (&x[..nodes], &y[..nodes], &z[..nodes]);
+    let (vx, vy, vz) = (&vx[..nodes], &vy[..nodes], &vz[..nodes]);
+    let (fx, fy, fz) = out.padded_mut();
+    let (fx, fy, fz) = (&mut fx[..links], &mut fy[..links], &mut fz[..links]);
+    for i in 0..links {
+        let (dx, dy, dz) = (x[i + 1] - x[i], y[i + 1] - y[i], z[i + 1] - z[i]);
+        let length = (dx * dx + dy * dy + dz * dz).sqrt();
+        let inverse = length.recip();
+        let degenerate = length < INNER_DEGENERATE.length;
+        let (ex, ey, ez) = if degenerate {
+            (0.0, 0.0, 0.0)
+        } else {
+            (dx * inverse, dy * inverse, dz * inverse)
+        };
+        let along = (vx[i + 1] - vx[i]) * ex + (vy[i + 1] - vy[i]) * ey + (vz[i + 1] - vz[i]) * ez;
+        let tension = stiffness * (length - rest_length) + damping * along;
+        let slack = TENSION_ONLY && tension < 0.0;
+        (fx[i], fy[i], fz[i]) = if slack {
+            (0.0, 0.0, 0.0)
+        } else {
+            (ex * tension, ey * tension, ez * tension)
+        };
+    }
 }
 
 /// The tension [N] of the link from node `i` to `i + 1` (0-based), as the
 /// right-hand side computes it (0 when a tension-only link is slack).
-pub fn link_tension(model: &Model, i: usize, pos: &[Vec3], vel: &[Vec3]) -> Real {
+pub fn link_tension(model: &Model, i: usize, pos: &Components, vel: &Components) -> Real {
     link(
         &model.thread,
         model.l0,
-        (&pos[i], &vel[i]),
-        (&pos[i + 1], &vel[i + 1]),
+        (&pos.get(i), &vel.get(i)),
+        (&pos.get(i + 1), &vel.get(i + 1)),
         INNER_DEGENERATE,
     )
     .1
@@ -160,6 +208,43 @@ pub struct BoundaryGeometry {
     degenerate: Degenerate,
 }
 
+/// The states the boundary link depends on: the boundary node's position and
+/// velocity, and the next node's (on the bobbin: the chord link's far end).
+#[derive(Debug, Clone, Copy)]
+pub struct BoundaryEnds {
+    pub node: (Vec3, Vec3),
+    pub next: (Vec3, Vec3),
+}
+
+impl BoundaryEnds {
+    /// The ends with `descended` nodes off the bobbin, from every node's
+    /// position and velocity (the next node is the boundary node itself
+    /// once the thread is released).
+    #[inline(always)]
+    pub fn of(descended: usize, pos: &[Vec3], vel: &[Vec3]) -> BoundaryEnds {
+        let b = descended - 1;
+        let next = (b + 1).min(pos.len() - 1);
+        BoundaryEnds {
+            node: (pos[b], vel[b]),
+            next: (pos[next], vel[next]),
+        }
+    }
+}
+
+impl BoundaryEnds {
+    /// [`BoundaryEnds::of`] from positions and velocities stored component
+    /// by component.
+    #[inline(always)]
+    pub fn of_components(descended: usize, pos: &Components, vel: &Components) -> BoundaryEnds {
+        let b = descended - 1;
+        let next = (b + 1).min(pos.len() - 1);
+        BoundaryEnds {
+            node: (pos.get(b), vel.get(b)),
+            next: (pos.get(next), vel.get(next)),
+        }
+    }
+}
+
 /// The boundary link's geometry with `descended` nodes (D ≥ 1) at bobbin angle
 /// and rate `phi`, `phi_dot`; `None` once the thread is released (no link).
 #[inline(always)]
@@ -168,8 +253,7 @@ pub fn boundary_geometry(
     descended: usize,
     phi: Real,
     phi_dot: Real,
-    pos: &[Vec3],
-    vel: &[Vec3],
+    ends: &BoundaryEnds,
 ) -> Option<BoundaryGeometry> {
     if model.is_released(descended) {
         return None;
@@ -189,8 +273,8 @@ pub fn boundary_geometry(
             }
         }
         Boundary::Chord => BoundaryGeometry {
-            anchor: pos[b + 1],
-            anchor_velocity: vel[b + 1],
+            anchor: ends.next.0,
+            anchor_velocity: ends.next.1,
             rest_length: model.l0,
             degenerate: INNER_DEGENERATE,
         },
@@ -219,10 +303,9 @@ pub fn boundary_link(
     descended: usize,
     phi: Real,
     phi_dot: Real,
-    pos: &[Vec3],
-    vel: &[Vec3],
+    ends: &BoundaryEnds,
 ) -> BoundaryLink {
-    let Some(g) = boundary_geometry(model, descended, phi, phi_dot, pos, vel) else {
+    let Some(g) = boundary_geometry(model, descended, phi, phi_dot, ends) else {
         return BoundaryLink {
             force: Vec3::zeros(),
             tension: 0.0,
@@ -230,11 +313,10 @@ pub fn boundary_link(
             rest_length: 0.0,
         };
     };
-    let b = descended - 1;
     let (force, tension) = link(
         &model.thread,
         g.rest_length,
-        (&pos[b], &vel[b]),
+        (&ends.node.0, &ends.node.1),
         (&g.anchor, &g.anchor_velocity),
         g.degenerate,
     );
@@ -256,17 +338,15 @@ pub fn boundary_link_jacobian(
     descended: usize,
     phi: Real,
     phi_dot: Real,
-    pos: &[Vec3],
-    vel: &[Vec3],
+    ends: &BoundaryEnds,
 ) -> (LinkJacobian, Vec3) {
-    let Some(g) = boundary_geometry(model, descended, phi, phi_dot, pos, vel) else {
+    let Some(g) = boundary_geometry(model, descended, phi, phi_dot, ends) else {
         return (LinkJacobian::ZERO, model.tangent_point());
     };
-    let b = descended - 1;
     let jacobian = link_jacobian(
         &model.thread,
         g.rest_length,
-        (&pos[b], &vel[b]),
+        (&ends.node.0, &ends.node.1),
         (&g.anchor, &g.anchor_velocity),
         g.degenerate,
     );

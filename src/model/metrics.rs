@@ -26,8 +26,8 @@ pub fn angular_momentum(model: &Model, sc: &Spacecraft, state: &State, descended
     let omega = state.spin_rate;
     let thread: Real = (0..descended)
         .map(|i| {
-            let rho = from_spin_axis(sc, &state.pos[i]);
-            let v = state.vel[i];
+            let rho = from_spin_axis(sc, &state.pos.get(i));
+            let v = state.vel.get(i);
             let inertial_velocity = Vec3::new(v.x - omega * rho.y, v.y + omega * rho.x, v.z);
             model.mass[i] * cross_z(&rho, &inertial_velocity)
         })
@@ -47,9 +47,8 @@ pub fn spin_rate_eq18(model: &Model, sc: &Spacecraft, h0: Real, deployed: Real) 
 /// The largest distance [m] of a descended node from the line `y = 0, z = r`.
 pub fn max_offline(model: &Model, state: &State, descended: usize) -> Real {
     let r = model.bobbin.radius;
-    state.pos[..descended]
-        .iter()
-        .map(|p| p.y.hypot(p.z - r))
+    (0..descended)
+        .map(|i| state.pos.y()[i].hypot(state.pos.z()[i] - r))
         .fold(0.0, Real::max)
 }
 

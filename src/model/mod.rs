@@ -242,7 +242,13 @@ impl Model {
     /// the nodes `1..D` with `φ ≥ (i − 1)·Δφ`, at least 1 and at most
     /// [`max_descended`](Self::max_descended).
     pub fn descended_at(&self, phi: Real) -> usize {
-        let mut descended = 1;
+        self.descended_since(1, phi)
+    }
+
+    /// [`descended_at`](Self::descended_at) when `already` nodes are known to
+    /// have left (the groups only grow): O(nodes that leave), not O(n).
+    pub fn descended_since(&self, already: usize, phi: Real) -> usize {
+        let mut descended = already.max(1);
         while descended < self.max_descended() && phi >= self.descent_angle(descended) {
             descended += 1;
         }

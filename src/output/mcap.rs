@@ -228,7 +228,7 @@ impl McapRecorder {
             cylinders,
             ..Default::default()
         };
-        let thread: Vec<Point3> = s.state.pos.iter().map(point).collect();
+        let thread: Vec<Point3> = s.state.pos.iter().map(|p| point(&p)).collect();
         let colors: Vec<Color> = self.groups.iter().map(|&g| group_color(g)).collect();
         let mut entities = vec![
             entity(
@@ -358,11 +358,11 @@ impl Observer for McapRecorder {
 
     fn sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
         let d = s.diagnostics;
-        let n = s.state.pos.len();
+        let n = s.state.nodes();
         for c in &mut self.xyz {
             c.clear();
         }
-        for (p, v) in s.state.pos.iter().zip(&s.state.vel) {
+        for (p, v) in s.state.pos.iter().zip(s.state.vel.iter()) {
             for (k, value) in [p.x, p.y, p.z, v.x, v.y, v.z].into_iter().enumerate() {
                 self.xyz[k].push(value);
             }

@@ -7,6 +7,7 @@
 //! Observers (writers, progress, metric recorders) only see samples; they
 //! never reach into the physics, and nothing here knows a file format.
 
+pub mod clock;
 pub mod observer;
 pub mod plan;
 pub mod record;
@@ -118,6 +119,8 @@ pub struct Outcome {
     pub descents: usize,
     /// Wall time of the loop, observers included.
     pub wall: Duration,
+    /// CPU time of the loop on its thread, observers included.
+    pub cpu: Duration,
     /// The final angular-momentum account, with a spacecraft.
     pub angular_momentum: Option<AngularMomentum>,
 }

@@ -47,7 +47,7 @@ impl Row {
     /// The row of a sample.
     pub fn of(s: &Sample<'_>) -> Row {
         let d = s.diagnostics;
-        let tip = s.state.pos[0];
+        let tip = s.state.pos.get(0);
         let spin = d.spin;
         Row {
             t: s.t,

@@ -6,10 +6,11 @@ use std::time::Instant;
 
 use crate::integrate::{BobbinNodes, DescentEvents, NewtonFailure, StepControl, Stepper, Stepping};
 use crate::math::Real;
-use crate::model::links::boundary_link;
+use crate::model::links::{BoundaryEnds, boundary_link};
 use crate::model::metrics;
 use crate::model::state::{NonFinite, State};
 use crate::model::{Model, VelocityTurn};
+use crate::run::clock::thread_cpu_time;
 use crate::run::{
     Diagnostics, Observer, ObserverError, Outcome, RunPlan, Sample, SampleClock, SpinDiagnostics,
     Termination,
@@ -144,14 +145,14 @@ impl<'m> Simulation<'m> {
                 self.integrate_to(t_event)?;
                 // φ(t*) may round below the descent angle: the node leaves now.
                 let now = model
-                    .descended_at(model.bobbin.law.kinematics(t_event).phi)
+                    .descended_since(self.descended, model.bobbin.law.kinematics(t_event).phi)
                     .max(self.descended + 1);
                 left += now - self.descended;
                 self.descend(now);
             }
         }
         self.integrate_to(t_next)?;
-        let now = model.descended_at(model.bobbin.law.kinematics(t_next).phi);
+        let now = model.descended_since(self.descended, model.bobbin.law.kinematics(t_next).phi);
         if now > self.descended {
             left += now - self.descended;
             self.descend(now);
@@ -201,8 +202,8 @@ impl<'m> Simulation<'m> {
         if self.bobbin_nodes == BobbinNodes::Law {
             for i in self.descended..self.model.nodes() {
                 let (p, v) = self.model.on_bobbin(i, t1);
-                self.state.pos[i] = p;
-                self.state.vel[i] = v;
+                self.state.pos.set(i, p);
+                self.state.vel.set(i, v);
             }
         }
         Ok(())
@@ -215,11 +216,11 @@ impl<'m> Simulation<'m> {
         let before = self.current_angular_momentum(self.descended);
         if model.thread.velocity_turn == VelocityTurn::Follow {
             for i in self.descended.max(1)..now {
-                let previous = self.state.vel[i - 1];
+                let previous = self.state.vel.get(i - 1);
                 let previous_speed = previous.norm();
                 if previous_speed > 0.0 {
-                    let speed = self.state.vel[i].norm();
-                    self.state.vel[i] = previous * (speed / previous_speed);
+                    let speed = self.state.vel.get(i).norm();
+                    self.state.vel.set(i, previous * (speed / previous_speed));
                 }
             }
         }
@@ -255,7 +256,8 @@ impl<'m> Simulation<'m> {
         let model = self.model;
         let k = model.bobbin.law.kinematics(self.t);
         let (delta_upsilon, lag) = if self.metrics_node < self.descended {
-            let (angle, lag) = metrics::delta_upsilon(model, &self.state.pos[self.metrics_node]);
+            let (angle, lag) =
+                metrics::delta_upsilon(model, &self.state.pos.get(self.metrics_node));
             (Some(angle), Some(lag))
         } else {
             (None, None)
@@ -265,8 +267,7 @@ impl<'m> Simulation<'m> {
             self.descended,
             k.phi,
             k.phi_dot,
-            &self.state.pos,
-            &self.state.vel,
+            &BoundaryEnds::of_components(self.descended, &self.state.pos, &self.state.vel),
         );
         let deployed_length = model.bobbin.radius * k.phi;
         let spin = match (&model.spacecraft, self.angular_momentum()) {
@@ -334,6 +335,7 @@ impl<'m> Simulation<'m> {
         stop: &AtomicBool,
     ) -> Outcome {
         let started = Instant::now();
+        let cpu_started = thread_cpu_time();
         let t_start = self.t;
         let (mut descents, mut steps, mut rejected_steps) = (0, 0u64, 0u64);
         let mut next_sample = 1u64;
@@ -404,6 +406,7 @@ impl<'m> Simulation<'m> {
             newton: self.integrator.newton_stats(),
             descents,
             wall: started.elapsed(),
+            cpu: thread_cpu_time().saturating_sub(cpu_started),
             angular_momentum: self.angular_momentum(),
         }
     }
