@@ -15,6 +15,7 @@ use clap::Parser;
 use cli::args::{Cli, Command, FormatArg, KeysArg, ProgressArg};
 use cli::print;
 use unspool::batch::bench::{BenchCase, paper_step_cost};
+use unspool::batch::directory::DirectoryError;
 use unspool::batch::shard::{Shard, ShardError};
 use unspool::batch::sweep::{self, RunFate, Sweep, SweepError};
 use unspool::batch::tradeoff::{self, Request};
@@ -35,7 +36,7 @@ enum ExitCode {
     InvalidInput = 2,
     /// The command ran, but some runs diverged or failed.
     RunsFailed = 3,
-    /// `merge`: runs of the grid are missing (or a run directory is not its run's).
+    /// `merge`, `verify`: runs of the grid are missing or damaged.
     Incomplete = 4,
     /// Stopped by SIGINT or SIGTERM; what was written is whole, the runs cut
     /// short are `interrupted` and a rerun completes them.
@@ -50,6 +51,10 @@ fn exit_code_of(e: &anyhow::Error) -> ExitCode {
         c.is::<ScenarioError>()
             || c.is::<ShardError>()
             || matches!(c.downcast_ref(), Some(SweepError::DuplicateRun { .. }))
+            || matches!(
+                c.downcast_ref(),
+                Some(DirectoryError::GridDiffers { .. } | DirectoryError::GridUnreadable { .. })
+            )
             || matches!(
                 c.downcast_ref(),
                 Some(PlotError::NoRuns(_) | PlotError::NoMatch(..) | PlotError::BadSelect(_))
@@ -108,6 +113,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             heartbeat,
             force,
             retry_failed,
+            replace_grid,
             shard_index,
             shard_count,
         } => {
@@ -131,6 +137,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                 shard,
                 force,
                 retry_failed,
+                replace_grid,
             };
             run(&sweep)
         }
@@ -178,7 +185,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             let report = sweep::merge(&dir)?;
             print::merge(&dir, &report);
             Ok(
-                if !report.missing.is_empty() || !report.mismatched.is_empty() {
+                if !report.missing.is_empty() || !report.damaged.is_empty() {
                     ExitCode::Incomplete
                 } else if !report.failed.is_empty() {
                     ExitCode::RunsFailed
@@ -186,6 +193,15 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                     ExitCode::Success
                 },
             )
+        }
+        Command::Verify { dir } => {
+            let report = sweep::verify(&dir)?;
+            print::verify(&dir, &report);
+            Ok(if report.damaged.is_empty() && report.missing.is_empty() {
+                ExitCode::Success
+            } else {
+                ExitCode::Incomplete
+            })
         }
         Command::Check { scenario, set } => {
             let (file, scenarios) = load(&scenario, &set)?;
@@ -254,7 +270,7 @@ fn run(sweep: &Sweep<'_>) -> anyhow::Result<ExitCode> {
         |(_, fate)| match fate {
             RunFate::Ran(summary) => Some(summary.status),
             RunFate::Skipped(marker) => Some(marker.status),
-            RunFate::OtherShard | RunFate::NotStarted => None,
+            RunFate::OtherShard | RunFate::Elsewhere | RunFate::NotStarted => None,
         },
     )))
 }

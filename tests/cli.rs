@@ -315,7 +315,7 @@ fn a_run_writes_the_documented_tables_with_metadata() {
         assert_eq!(metadata(&ts, "unspool.run_id"), Some(run_id));
     }
     // nothing left under a temporary name
-    assert_eq!(unspool::output::remove_partials(&case.out()).unwrap(), 0);
+    assert_eq!(common::partials_under(&case.out()), Vec::<PathBuf>::new());
 }
 
 #[test]

@@ -4,7 +4,10 @@
 //!
 //! Per file: the SHA-256 of its bytes, except for the tables that carry wall
 //! times (`summary.parquet`, `tradeoff.parquet`), whose digest covers the
-//! schema, the key-value metadata and every value of every other column.
+//! schema, the key-value metadata and every value of every other column, and
+//! the completion markers, whose digest leaves out the process that wrote
+//! them and the recorded checksum of those tables. The claims (`.claims/`)
+//! name processes and are left out.
 //! `UNSPOOL_BLESS=1 cargo test --release --test outputs` rewrites the digests
 //! after an intended change; the commit that does so says why.
 
@@ -142,6 +145,22 @@ fn table_digest(path: &Path) -> String {
         .collect()
 }
 
+/// The digest of a completion marker without the process that wrote it and
+/// without the checksum of the run's summary table (it holds wall times).
+fn marker_digest(path: &Path) -> String {
+    let mut marker: toml::Table = toml::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    marker.remove("computed_by");
+    if let Some(toml::Value::Array(outputs)) = marker.get_mut("outputs") {
+        for output in outputs.iter_mut().filter_map(toml::Value::as_table_mut) {
+            if output.get("file").and_then(toml::Value::as_str) == Some("summary.parquet") {
+                output.remove("bytes");
+                output.remove("sha256");
+            }
+        }
+    }
+    sha(toml::to_string(&marker).unwrap().as_bytes())
+}
+
 /// Every file under `dir`, relative path → digest.
 fn digests(dir: &Path, prefix: &str, out: &mut BTreeMap<String, String>) {
     let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
@@ -153,7 +172,11 @@ fn digests(dir: &Path, prefix: &str, out: &mut BTreeMap<String, String>) {
         let name = path.file_name().unwrap().to_string_lossy().to_string();
         let key = format!("{prefix}/{name}");
         if path.is_dir() {
-            digests(&path, &key, out);
+            if !name.starts_with('.') {
+                digests(&path, &key, out);
+            }
+        } else if name == "complete.toml" {
+            out.insert(key, format!("marker {}", marker_digest(&path)));
         } else if name == "summary.parquet" || name == "tradeoff.parquet" {
             out.insert(key, format!("table {}", table_digest(&path)));
         } else {

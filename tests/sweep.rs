@@ -46,15 +46,23 @@ fn summary_rows(dir: &Path) -> BTreeMap<String, String> {
         .collect()
 }
 
-/// The bytes of every run's time series and marker, keyed by path under `runs/`.
+/// The bytes of every run's time series and replay, and what its marker says
+/// of the run (not of the process that wrote it), keyed by path under `runs/`.
 fn run_files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
     let mut files = BTreeMap::new();
     for run in std::fs::read_dir(dir.join("runs")).unwrap() {
         let run = run.unwrap().path();
-        for name in ["timeseries.parquet", "states.mcap", "complete.toml"] {
-            let key = format!("{}/{name}", run.file_name().unwrap().to_string_lossy());
-            files.insert(key, std::fs::read(run.join(name)).unwrap());
+        let id = run.file_name().unwrap().to_string_lossy().to_string();
+        for name in ["timeseries.parquet", "states.mcap"] {
+            files.insert(
+                format!("{id}/{name}"),
+                std::fs::read(run.join(name)).unwrap(),
+            );
         }
+        let marker: toml::Table =
+            toml::from_str(&std::fs::read_to_string(run.join("complete.toml")).unwrap()).unwrap();
+        let said = ["run_id", "status", "message"].map(|k| marker[k].to_string());
+        files.insert(format!("{id}/complete.toml"), said.join("\n").into_bytes());
     }
     files
 }
@@ -197,7 +205,7 @@ fn a_killed_sweep_resumes_with_only_the_missing_runs() {
     assert_eq!(summary_rows(&out), summary_rows(&reference));
     assert_eq!(run_files(&out), run_files(&reference));
     // nothing left under a temporary name
-    assert_eq!(unspool::output::remove_partials(&out).unwrap(), 0);
+    assert_eq!(common::partials_under(&out), Vec::<PathBuf>::new());
 }
 
 #[test]

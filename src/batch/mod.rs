@@ -5,6 +5,7 @@
 //! ([`tradeoff`]), cost estimates ([`plan`]) and the benchmark ([`bench`]).
 
 pub mod bench;
+pub mod directory;
 pub mod plan;
 pub mod shard;
 pub mod sweep;

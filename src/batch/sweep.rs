@@ -1,29 +1,27 @@
 //! Runs the points of a scenario grid in parallel (rayon, one run per core,
-//! longest first), each with its observers, into one directory layout that
-//! shards share; skips runs already complete; merges the summaries.
-//!
-//! ```text
-//! DIR/grid.toml                     the grid: scenario, source, run_ids in grid order
-//! DIR/runs/<run_id>/timeseries.parquet
-//! DIR/runs/<run_id>/summary.parquet  the run's row of the summary
-//! DIR/runs/<run_id>/complete.toml    written last: the run is done (status inside)
-//! DIR/summary.parquet               every run's row in grid order, once all are done
-//! ```
+//! longest first), each with its observers, into one directory that any
+//! number of processes share ([`super::directory`]): each run is claimed
+//! before it is computed, skipped where its marker and outputs are whole,
+//! and the summaries merged by whoever finds the grid complete.
 
 use std::num::NonZeroUsize;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 
+use crate::batch::directory::{
+    Check, Claim, Claims, DirectoryError, GridFile, Marker, RunState, establish_grid, read_grid,
+    run_dir, run_state,
+};
 use crate::batch::shard::Shard;
 use crate::batch::{Run, pool, workers};
+use crate::output::atomic::remove_stale_partials;
 use crate::output::tables::{SummaryRecord, read_batches, write_batches, write_summary};
-use crate::output::{AtomicFile, OutputError, remove_partials, run_sinks};
+use crate::output::{OutputError, run_sinks};
 use crate::run::record::Summary;
 use crate::run::{Observer, ObserverError, Sample, Status};
 use crate::scenario::{MODEL_VERSION, Scenario};
@@ -51,8 +49,8 @@ pub enum SweepError {
     Threads { jobs: usize, message: String },
     #[error(transparent)]
     Output(#[from] OutputError),
-    #[error("{path}: {message}")]
-    Layout { path: PathBuf, message: String },
+    #[error(transparent)]
+    Directory(#[from] DirectoryError),
 }
 
 /// The inputs of a sweep.
@@ -73,25 +71,8 @@ pub struct Sweep<'a> {
     pub force: bool,
     /// Rerun runs that diverged or failed.
     pub retry_failed: bool,
-}
-
-/// `DIR/grid.toml`: what the directory is meant to hold.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct GridFile {
-    pub scenario: String,
-    pub model_version: String,
-    pub source: String,
-    pub overrides: Vec<String>,
-    /// Every run of the grid, in grid order.
-    pub runs: Vec<String>,
-}
-
-/// `runs/<run_id>/complete.toml`, written after the run's other files.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Marker {
-    pub run_id: String,
-    pub status: Status,
-    pub message: String,
+    /// Make the directory this grid's even if it holds another's.
+    pub replace_grid: bool,
 }
 
 /// What became of each run of a sweep.
@@ -103,6 +84,8 @@ pub enum RunFate {
     Skipped(Marker),
     /// Another shard's.
     OtherShard,
+    /// Being computed by another process (it holds the run's claim).
+    Elsewhere,
     /// Not started: the sweep was stopped first.
     NotStarted,
 }
@@ -119,60 +102,18 @@ pub struct SweepReport {
 /// The result of merging a directory's runs into `summary.parquet`.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct MergeReport {
-    /// Runs of the grid with a completion marker.
+    /// Runs of the grid that are done (a marker and whole outputs).
     pub complete: usize,
-    /// Runs of the grid without one.
+    /// Runs of the grid without a marker.
     pub missing: Vec<String>,
     /// Run directories with a marker that are not in the grid (another scenario's).
     pub extra: Vec<String>,
-    /// Run directories whose marker names another run_id (a copied directory).
-    pub mismatched: Vec<String>,
+    /// Runs whose marker or outputs are damaged, with what is wrong: not done.
+    pub damaged: Vec<(String, Vec<String>)>,
     /// Runs whose status is not `completed`.
     pub failed: Vec<String>,
     /// Whether `summary.parquet` was written.
     pub written: bool,
-}
-
-fn layout_error(path: &Path, message: impl Into<String>) -> SweepError {
-    SweepError::Layout {
-        path: path.to_path_buf(),
-        message: message.into(),
-    }
-}
-
-fn write_toml<T: Serialize>(path: &Path, value: &T) -> Result<(), SweepError> {
-    let text = toml::to_string(value).map_err(|e| layout_error(path, e.to_string()))?;
-    let mut file = AtomicFile::create(path)?;
-    std::io::Write::write_all(file.writer(), text.as_bytes()).map_err(|source| {
-        OutputError::Io {
-            path: path.to_path_buf(),
-            source,
-        }
-    })?;
-    file.commit()?;
-    Ok(())
-}
-
-fn read_toml<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<Option<T>, SweepError> {
-    match std::fs::read_to_string(path) {
-        Ok(text) => toml::from_str(&text)
-            .map(Some)
-            .map_err(|e| layout_error(path, format!("unreadable: {}", e.message()))),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-        Err(source) => Err(OutputError::Io {
-            path: path.to_path_buf(),
-            source,
-        }
-        .into()),
-    }
-}
-
-fn run_dir(out_dir: &Path, run_id: &str) -> PathBuf {
-    out_dir.join("runs").join(run_id)
-}
-
-fn marker_path(out_dir: &Path, run_id: &str) -> PathBuf {
-    run_dir(out_dir, run_id).join("complete.toml")
 }
 
 /// Advances the progress display at every sample, by simulated time: the
@@ -265,36 +206,88 @@ fn run_one(
     Run::new(scenario).execute(&mut observers, stop).summary
 }
 
-/// Writes the run's summary row and then its completion marker; an
-/// interrupted run gets no marker: it is not done, and a rerun runs it.
+/// Writes the run's summary row and then, if its claim is still the latest,
+/// its completion marker (each output's size and checksum), and ends the
+/// claim. An interrupted run gets no marker: it is not done, and a rerun runs
+/// it.
 fn finish_run(
     sweep: &Sweep<'_>,
     scenario: &Scenario,
     run_id: &str,
     summary: &Summary,
+    claim: Claim,
 ) -> Result<(), SweepError> {
+    let dir = run_dir(sweep.out_dir, run_id);
     let record = SummaryRecord {
         run_id: run_id.to_string(),
         scenario: scenario.clone(),
         summary: summary.clone(),
     };
     write_summary(
-        &run_dir(sweep.out_dir, run_id).join("summary.parquet"),
+        &dir.join("summary.parquet"),
         std::slice::from_ref(&record),
         sweep.source,
         sweep.overrides,
     )?;
-    if summary.status == Status::Interrupted {
+    if summary.status == Status::Interrupted || !claim.is_latest() {
+        claim.release()?;
         return Ok(());
     }
-    write_toml(
-        &marker_path(sweep.out_dir, run_id),
-        &Marker {
-            run_id: run_id.to_string(),
-            status: summary.status,
-            message: summary.message.clone(),
-        },
-    )
+    Marker::of(&dir, run_id, summary.status, &summary.message)?.write(&dir)?;
+    claim.complete()?;
+    Ok(())
+}
+
+/// Whether a run's state means it is done for this sweep (not to be run).
+fn done<'m>(sweep: &Sweep<'_>, state: &'m RunState) -> Option<&'m Marker> {
+    match state {
+        RunState::Done(m)
+            if !sweep.force && (m.status == Status::Completed || !sweep.retry_failed) =>
+        {
+            Some(m)
+        }
+        _ => None,
+    }
+}
+
+/// What a worker does with a run it is handed: claims it, checks once more
+/// that it is not done, clears what a dead writer left, runs it, finishes it.
+fn take(
+    sweep: &Sweep<'_>,
+    claims: &Claims,
+    i: usize,
+    run_id: &str,
+    run: impl FnOnce() -> Summary,
+) -> Result<RunFate, SweepError> {
+    let dir = run_dir(sweep.out_dir, run_id);
+    let Some(claim) = claims.claim(&dir)? else {
+        return Ok(RunFate::Elsewhere);
+    };
+    if let Some(marker) = done(sweep, &run_state(sweep.out_dir, run_id, Check::Sizes)) {
+        let marker = marker.clone();
+        claim.release()?;
+        return Ok(RunFate::Skipped(marker));
+    }
+    // this process holds the run: a temporary here is a dead writer's, and an
+    // old marker goes first, so that a crash leaves the run undone
+    remove_stale_partials(&dir, true).map_err(|source| OutputError::Io {
+        path: dir.clone(),
+        source,
+    })?;
+    let marker = dir.join(super::directory::MARKER);
+    match std::fs::remove_file(&marker) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            return Err(OutputError::Io {
+                path: marker,
+                source: e,
+            }
+            .into());
+        }
+        _ => {}
+    }
+    let summary = run();
+    finish_run(sweep, &sweep.scenarios[i], run_id, &summary, claim)?;
+    Ok(RunFate::Ran(Box::new(summary)))
 }
 
 fn bars(progress: Progress, total_node_steps: u64) -> (MultiProgress, ProgressBar) {
@@ -326,20 +319,19 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
             });
         }
     }
-    remove_partials(sweep.out_dir).map_err(|source| OutputError::Io {
+    let grid = GridFile {
+        scenario: sweep.scenarios[0].name.clone(),
+        model_version: MODEL_VERSION.to_string(),
+        source: sweep.source.to_string(),
+        overrides: sweep.overrides.to_vec(),
+        runs: run_ids.clone(),
+    };
+    establish_grid(sweep.out_dir, &grid, sweep.replace_grid)?;
+    // temporaries of this directory's own files whose writers are gone
+    remove_stale_partials(sweep.out_dir, false).map_err(|source| OutputError::Io {
         path: sweep.out_dir.to_path_buf(),
         source,
     })?;
-    write_toml(
-        &sweep.out_dir.join("grid.toml"),
-        &GridFile {
-            scenario: sweep.scenarios[0].name.clone(),
-            model_version: MODEL_VERSION.to_string(),
-            source: sweep.source.to_string(),
-            overrides: sweep.overrides.to_vec(),
-            runs: run_ids.clone(),
-        },
-    )?;
 
     // What to run: this shard's runs, less those already done.
     let mut fates: Vec<Option<RunFate>> = vec![None; run_ids.len()];
@@ -349,21 +341,8 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
             fates[i] = Some(RunFate::OtherShard);
             continue;
         }
-        let marker: Option<Marker> = read_toml(&marker_path(sweep.out_dir, id))?;
-        match marker {
-            Some(m)
-                if m.run_id == *id
-                    && !sweep.force
-                    && (m.status == Status::Completed || !sweep.retry_failed) =>
-            {
-                fates[i] = Some(RunFate::Skipped(m));
-            }
-            Some(_) => {
-                // rerun: the old marker goes first, so a crash leaves the run undone
-                let path = marker_path(sweep.out_dir, id);
-                std::fs::remove_file(&path).map_err(|source| OutputError::Io { path, source })?;
-                todo.push(i);
-            }
+        match done(sweep, &run_state(sweep.out_dir, id, Check::Sizes)) {
+            Some(marker) => fates[i] = Some(RunFate::Skipped(marker.clone())),
             None => todo.push(i),
         }
     }
@@ -383,53 +362,57 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
         runs_done: AtomicUsize::new(0),
         runs_total: todo.len(),
     };
-    let pool = pool(workers(sweep.jobs))?;
+    let claims = Claims::new();
+    let pool = pool(workers(sweep.jobs).min(todo.len().max(1)))?;
     let total = todo.len();
-    let results: Vec<Option<Result<(usize, Summary), SweepError>>> = pool.install(|| {
-        // par_bridge hands the runs out one at a time in cost order, so the
-        // longest start first (a split range would start one worker mid-list).
-        todo.into_iter()
+    let results: Vec<Option<Result<(usize, RunFate), SweepError>>> =
+        pool.install(|| {
+            // par_bridge hands the runs out one at a time in cost order, so the
+            // longest start first (a split range would start one worker mid-list).
+            todo.into_iter()
             .par_bridge()
             .map(|i| {
                 if stop.load(Ordering::Relaxed) {
                     return None;
                 }
                 let (scenario, id) = (&sweep.scenarios[i], &run_ids[i]);
-                let bar = multi.add(ProgressBar::new_spinner());
-                bar.set_prefix(id.clone());
-                bar.set_style(
-                    ProgressStyle::with_template("  run {prefix} {msg}").expect("a valid template"),
-                );
-                let summary = run_one(
-                    scenario,
-                    id,
-                    sweep.out_dir,
-                    (&overall, &bar),
-                    &heartbeat,
-                    stop,
-                );
-                bar.finish_and_clear();
-                multi.remove(&bar);
-                if let Err(e) = finish_run(sweep, scenario, id, &summary) {
-                    return Some(Err(e));
+                let fate = take(sweep, &claims, i, id, || {
+                    let bar = multi.add(ProgressBar::new_spinner());
+                    bar.set_prefix(id.clone());
+                    bar.set_style(
+                        ProgressStyle::with_template("  run {prefix} {msg}")
+                            .expect("a valid template"),
+                    );
+                    let summary =
+                        run_one(scenario, id, sweep.out_dir, (&overall, &bar), &heartbeat, stop);
+                    bar.finish_and_clear();
+                    multi.remove(&bar);
+                    summary
+                });
+                if let Ok(RunFate::Ran(summary)) = &fate {
+                    let done = heartbeat.runs_done.fetch_add(1, Ordering::Relaxed) + 1;
+                    let line = format!(
+                        "[{done}/{total}] run {id} {}: {} (t = {:.3} s, {} steps, {:.1} s wall)",
+                        summary.status,
+                        summary.message,
+                        summary.t_end,
+                        summary.steps,
+                        summary.wall_s
+                    );
+                    match sweep.progress {
+                        Progress::Bar => overall.println(line),
+                        Progress::Lines(_) => eprintln!("{line}"),
+                    }
                 }
-                let done = heartbeat.runs_done.fetch_add(1, Ordering::Relaxed) + 1;
-                let line = format!(
-                    "[{done}/{total}] run {id} {}: {} (t = {:.3} s, {} steps, {:.1} s wall)",
-                    summary.status, summary.message, summary.t_end, summary.steps, summary.wall_s
-                );
-                match sweep.progress {
-                    Progress::Bar => overall.println(line),
-                    Progress::Lines(_) => eprintln!("{line}"),
-                }
-                Some(Ok((i, summary)))
+                Some(fate.map(|f| (i, f)))
             })
             .collect()
-    });
+        });
+    drop(claims);
     overall.finish_and_clear();
     for result in results.into_iter().flatten() {
-        let (i, summary) = result?;
-        fates[i] = Some(RunFate::Ran(Box::new(summary)));
+        let (i, fate) = result?;
+        fates[i] = Some(fate);
     }
     for fate in &mut fates {
         fate.get_or_insert(RunFate::NotStarted);
@@ -445,49 +428,56 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
 }
 
 /// (Re)builds `DIR/summary.parquet` from `DIR/runs/*` in the order of
-/// `DIR/grid.toml`, when every run of the grid is done; says which are missing,
-/// which do not belong, and which failed.
+/// `DIR/grid.toml`, when every run of the grid is done (its marker and
+/// outputs whole); says which are missing or damaged, which do not belong,
+/// and which failed. A stale summary is removed when the grid is not complete.
 pub fn merge(dir: &Path) -> Result<MergeReport, SweepError> {
-    let grid_path = dir.join("grid.toml");
-    let grid: GridFile = read_toml(&grid_path)?.ok_or_else(|| {
-        layout_error(
-            &grid_path,
-            "not found: is this an `unspool run` output directory?",
-        )
-    })?;
+    let grid = read_grid(dir)?;
     let mut report = MergeReport::default();
     let mut present = Vec::new();
     for id in &grid.runs {
-        match read_toml::<Marker>(&marker_path(dir, id))? {
-            Some(m) if m.run_id == *id => {
+        match run_state(dir, id, Check::Sizes) {
+            RunState::Done(m) => {
                 if m.status != Status::Completed {
                     report.failed.push(id.clone());
                 }
                 present.push(id.clone());
             }
-            Some(_) => report.mismatched.push(id.clone()),
-            None => report.missing.push(id.clone()),
+            RunState::Damaged(why) => report.damaged.push((id.clone(), why)),
+            RunState::Absent => report.missing.push(id.clone()),
         }
     }
-    report.complete = present.len();
     if let Ok(entries) = std::fs::read_dir(dir.join("runs")) {
         let mut extra: Vec<String> = entries
             .filter_map(|e| e.ok())
             .map(|e| e.file_name().to_string_lossy().into_owned())
-            .filter(|name| !grid.runs.contains(name) && marker_path(dir, name).exists())
+            .filter(|name| {
+                !grid.runs.contains(name)
+                    && run_dir(dir, name).join(super::directory::MARKER).exists()
+            })
             .collect();
         extra.sort();
         report.extra = extra;
     }
-    if report.missing.is_empty() && report.mismatched.is_empty() {
-        let mut schema = None;
-        let mut batches = Vec::new();
+    let mut schema = None;
+    let mut batches = Vec::new();
+    report.complete = present.len();
+    if report.missing.is_empty() && report.damaged.is_empty() {
         for id in &present {
-            let (s, b) = read_batches(&run_dir(dir, id).join("summary.parquet"))?;
-            schema.get_or_insert(s);
-            batches.extend(b);
+            match read_batches(&run_dir(dir, id).join("summary.parquet")) {
+                Ok((s, b)) => {
+                    schema.get_or_insert(s);
+                    batches.extend(b);
+                }
+                Err(e) => {
+                    report.complete -= 1;
+                    report.damaged.push((id.clone(), vec![e.to_string()]));
+                }
+            }
         }
-        if let Some(schema) = schema {
+    }
+    match schema {
+        Some(schema) if report.missing.is_empty() && report.damaged.is_empty() => {
             write_batches(
                 &dir.join("summary.parquet"),
                 schema,
@@ -499,14 +489,44 @@ pub fn merge(dir: &Path) -> Result<MergeReport, SweepError> {
             )?;
             report.written = true;
         }
-    } else {
-        // an old summary would describe another grid or a partial one
-        let stale = dir.join("summary.parquet");
-        if stale.exists() {
-            std::fs::remove_file(&stale).map_err(|source| OutputError::Io {
-                path: stale,
-                source,
-            })?;
+        _ => {
+            // an old summary would describe another grid or a partial one
+            let stale = dir.join("summary.parquet");
+            match std::fs::remove_file(&stale) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(OutputError::Io {
+                        path: stale,
+                        source: e,
+                    }
+                    .into());
+                }
+                _ => {}
+            }
+        }
+    }
+    Ok(report)
+}
+
+/// What `unspool verify` found of each run of a directory.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct VerifyReport {
+    /// Runs whose marker and every output match (sizes and checksums).
+    pub whole: Vec<String>,
+    /// Runs with something damaged, and what.
+    pub damaged: Vec<(String, Vec<String>)>,
+    /// Runs without a marker.
+    pub missing: Vec<String>,
+}
+
+/// Checks every run of `dir` against its marker, checksums included.
+pub fn verify(dir: &Path) -> Result<VerifyReport, SweepError> {
+    let grid = read_grid(dir)?;
+    let mut report = VerifyReport::default();
+    for id in grid.runs {
+        match run_state(dir, &id, Check::Checksums) {
+            RunState::Done(_) => report.whole.push(id),
+            RunState::Damaged(why) => report.damaged.push((id, why)),
+            RunState::Absent => report.missing.push(id),
         }
     }
     Ok(report)

@@ -93,6 +93,10 @@ pub enum Command {
         /// Rerun runs that diverged or failed (completed runs are still skipped).
         #[arg(long)]
         retry_failed: bool,
+        /// Make the output directory this grid's even if it holds another grid
+        /// (its runs of other parameters stay, outside the summary).
+        #[arg(long)]
+        replace_grid: bool,
         /// Run only the runs with hash(run_id) mod COUNT == INDEX [default: from
         /// SLURM_ARRAY_TASK_ID or JOB_COMPLETION_INDEX, see the README].
         #[arg(long, requires = "shard_count")]
@@ -114,6 +118,11 @@ pub enum Command {
     },
     /// (Re)build DIR/summary.parquet from DIR/runs/* and check that no run is missing.
     Merge {
+        /// An output directory of `unspool run`.
+        dir: PathBuf,
+    },
+    /// Check every run of DIR against its completion marker (sizes and checksums).
+    Verify {
         /// An output directory of `unspool run`.
         dir: PathBuf,
     },

@@ -6,7 +6,7 @@ use std::path::Path;
 
 use unspool::batch::bench::Cost;
 use unspool::batch::plan::GridEstimate;
-use unspool::batch::sweep::{MergeReport, RunFate, Sweep, SweepReport};
+use unspool::batch::sweep::{MergeReport, RunFate, Sweep, SweepReport, VerifyReport};
 use unspool::batch::tradeoff::Rung;
 use unspool::run::Status;
 use unspool::run::record::Summary;
@@ -97,6 +97,16 @@ pub fn sweep(sweep: &Sweep<'_>, report: &SweepReport, stopped: bool) {
             } else {
                 ""
             }
+        );
+    }
+    let elsewhere = report
+        .runs
+        .iter()
+        .filter(|(_, fate)| matches!(fate, RunFate::Elsewhere))
+        .count();
+    if elsewhere > 0 {
+        println!(
+            "{elsewhere} run(s) being computed by another process (they hold the runs' claims)"
         );
     }
     let merge = &report.merge;
@@ -329,13 +339,32 @@ pub fn bench_row(nodes: u64, costs: &[Cost]) {
     println!();
 }
 
+/// What `verify` found.
+pub fn verify(dir: &Path, report: &VerifyReport) {
+    for (id, why) in &report.damaged {
+        for problem in why {
+            println!("damaged: runs/{id}/{problem}");
+        }
+    }
+    for id in &report.missing {
+        println!("missing: run {id} has no completion marker");
+    }
+    println!(
+        "{}: {} run(s) whole, {} damaged, {} missing",
+        dir.display(),
+        report.whole.len(),
+        report.damaged.len(),
+        report.missing.len()
+    );
+}
+
 /// What `merge` found.
 pub fn merge(dir: &Path, report: &MergeReport) {
     for id in &report.missing {
         println!("missing: run {id} has no completion marker");
     }
-    for id in &report.mismatched {
-        println!("mismatched: runs/{id}/complete.toml names another run");
+    for (id, why) in &report.damaged {
+        println!("damaged: run {id} is not done: {}", why.join("; "));
     }
     for id in &report.extra {
         println!("not in the grid (ignored): runs/{id}");

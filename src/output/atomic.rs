@@ -1,16 +1,128 @@
-//! Files written whole or not at all: under a temporary name that no reader
-//! globs for, synced, then renamed.
+//! Files written whole or not at all, by any number of processes at once:
+//! each file is written under a temporary name of its writer's own (no
+//! reader globs for it, no other process uses it), flushed and synced, then
+//! renamed, and the directory synced after the rename.
+//!
+//! A temporary is `<name>.<token>.partial`, the token naming the process
+//! that writes it ([`Owner`]): a clean-up can tell a dead writer's leftovers
+//! from a live one's ([`remove_stale_partials`]).
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use sha2::{Digest, Sha256};
 
 use super::OutputError;
 
 /// Suffix of files being written; they never match `*.parquet` or `*.mcap`.
 pub const PARTIAL_SUFFIX: &str = ".partial";
 
-/// A file written under `<name>.partial` and renamed to `<name>` by
+/// This process, as its files and claims name it: its host, its pid, when it
+/// started, and a token unique to it (host hash, pid, and a nonce).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Owner {
+    pub host: String,
+    pub pid: u32,
+    /// The process's start [s since 1970].
+    pub started: u64,
+    /// `unspool-<host hash>-<pid>-<nonce>`.
+    pub token: String,
+}
+
+/// The first 8 hex digits of the SHA-256 of `text`.
+fn short_hash(text: &str) -> String {
+    Sha256::digest(text.as_bytes())[..4]
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+impl Owner {
+    /// This process.
+    pub fn this() -> &'static Owner {
+        static THIS: OnceLock<Owner> = OnceLock::new();
+        THIS.get_or_init(|| {
+            let host = hostname();
+            let pid = std::process::id();
+            let now = SystemTime::now()
+                .duration_since(UNIX_EPOCH)
+                .unwrap_or_default();
+            let nonce = short_hash(&format!(
+                "{host} {pid} {} {:?}",
+                now.as_nanos(),
+                std::thread::current().id()
+            ));
+            Owner {
+                token: format!("unspool-{}-{pid}-{nonce}", short_hash(&host)),
+                host,
+                pid,
+                started: now.as_secs(),
+            }
+        })
+    }
+
+    /// Whether the process named by `token` is known to be gone: it ran on
+    /// this host and no process of its pid lives now. (A process on another
+    /// host cannot be asked: it is never known to be gone.)
+    pub fn is_gone(token: &str) -> bool {
+        let mut parts = token.strip_prefix("unspool-").unwrap_or("").split('-');
+        let (Some(host), Some(pid)) = (parts.next(), parts.next().and_then(|p| p.parse().ok()))
+        else {
+            return false;
+        };
+        let me = Owner::this();
+        host == short_hash(&me.host) && pid != me.pid && !process_lives(pid)
+    }
+}
+
+/// This host's name (`uname -n`).
+fn hostname() -> String {
+    let mut buf = [0u8; 256];
+    // SAFETY: `buf` is writable for its length; gethostname writes a
+    // NUL-terminated name into it (truncated if longer).
+    let status = unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len()) };
+    if status != 0 {
+        return "unknown-host".into();
+    }
+    let end = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
+    String::from_utf8_lossy(&buf[..end]).into_owned()
+}
+
+/// Whether a process of this pid lives on this host.
+pub fn process_lives(pid: u32) -> bool {
+    let Ok(pid) = libc::pid_t::try_from(pid) else {
+        return false;
+    };
+    // SAFETY: signal 0 sends nothing; it only asks whether the pid exists.
+    let status = unsafe { libc::kill(pid, 0) };
+    status == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
+}
+
+/// The temporary name of `path` for this process.
+pub fn partial_name(path: &Path) -> PathBuf {
+    let mut partial = path.as_os_str().to_owned();
+    partial.push(".");
+    partial.push(&Owner::this().token);
+    partial.push(PARTIAL_SUFFIX);
+    PathBuf::from(partial)
+}
+
+/// The writer token of a temporary's file name, if it is one of ours.
+fn partial_token(name: &str) -> Option<&str> {
+    let stem = name.strip_suffix(PARTIAL_SUFFIX)?;
+    let token = &stem[stem.rfind(".unspool-")? + 1..];
+    (token.split('-').count() == 4).then_some(token)
+}
+
+/// Syncs the directory `dir` (so that a rename in it is durable).
+pub fn sync_dir(dir: &Path) -> std::io::Result<()> {
+    File::open(dir)?.sync_all()
+}
+
+/// A file written under its temporary name and renamed to its own by
 /// [`AtomicFile::commit`]; dropped uncommitted, the temporary is removed.
 #[derive(Debug)]
 pub struct AtomicFile {
@@ -28,7 +140,7 @@ pub struct PendingRename {
 }
 
 impl AtomicFile {
-    /// Creates `<path>.partial` (and the parent directories).
+    /// Creates the temporary of `path` (and the parent directories).
     pub fn create(path: &Path) -> Result<AtomicFile, OutputError> {
         let io = |source| OutputError::Io {
             path: path.to_path_buf(),
@@ -37,9 +149,7 @@ impl AtomicFile {
         if let Some(dir) = path.parent() {
             std::fs::create_dir_all(dir).map_err(io)?;
         }
-        let mut partial = path.as_os_str().to_owned();
-        partial.push(PARTIAL_SUFFIX);
-        let partial = PathBuf::from(partial);
+        let partial = partial_name(path);
         let file = File::create(&partial).map_err(io)?;
         Ok(AtomicFile {
             writer: BufWriter::new(file),
@@ -74,7 +184,8 @@ impl PendingRename {
         &self.path
     }
 
-    /// Flushes and syncs `writer` (the temporary's), then renames the temporary.
+    /// Flushes and syncs `writer` (the temporary's), renames the temporary,
+    /// and syncs the directory.
     pub fn commit(mut self, mut writer: BufWriter<File>) -> Result<PathBuf, OutputError> {
         let io = |source| OutputError::Io {
             path: self.path.clone(),
@@ -86,6 +197,9 @@ impl PendingRename {
         drop(file);
         std::fs::rename(&self.partial, &self.path).map_err(io)?;
         self.armed = false;
+        if let Some(dir) = self.path.parent() {
+            sync_dir(dir).map_err(io)?;
+        }
         Ok(self.path.clone())
     }
 }
@@ -98,20 +212,72 @@ impl Drop for PendingRename {
     }
 }
 
-/// Removes leftover `*.partial` files under `dir` (from a killed process).
-pub fn remove_partials(dir: &Path) -> std::io::Result<usize> {
-    let mut removed = 0;
+/// The temporaries in `dir` (not below it; symbolic links are not
+/// followed, and only regular files named as this tool names its
+/// temporaries count), with their writers' tokens.
+pub fn partials(dir: &Path) -> Vec<(PathBuf, String)> {
     let Ok(entries) = std::fs::read_dir(dir) else {
-        return Ok(0);
+        return Vec::new();
     };
-    for entry in entries {
-        let path = entry?.path();
-        if path.is_dir() {
-            removed += remove_partials(&path)?;
-        } else if path.to_string_lossy().ends_with(PARTIAL_SUFFIX) {
-            std::fs::remove_file(&path)?;
-            removed += 1;
+    entries
+        .filter_map(Result::ok)
+        .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            partial_token(&name).map(|token| (e.path(), token.to_string()))
+        })
+        .collect()
+}
+
+/// Removes the temporaries in `dir` whose writers are gone (`any_writer`:
+/// all of them — the caller knows no writer lives, e.g. it holds the claim
+/// of the run they belong to). Returns how many were removed.
+pub fn remove_stale_partials(dir: &Path, any_writer: bool) -> std::io::Result<usize> {
+    let mut removed = 0;
+    for (path, token) in partials(dir) {
+        if token != Owner::this().token && (any_writer || Owner::is_gone(&token)) {
+            match std::fs::remove_file(&path) {
+                Ok(()) => removed += 1,
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => return Err(e),
+            }
         }
     }
     Ok(removed)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn temporaries_carry_their_writer_and_only_theirs_are_recognised() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("summary.parquet");
+        let partial = partial_name(&path);
+        let name = partial.file_name().unwrap().to_string_lossy().into_owned();
+        assert_eq!(partial_token(&name), Some(Owner::this().token.as_str()));
+        assert_eq!(partial_token("notes.partial"), None);
+        assert_eq!(partial_token("a.unspool-x.partial"), None);
+        // a dead writer of this host: gone; a live one (this process): not
+        let dead = format!(
+            "unspool-{}-{}-0000",
+            short_hash(&Owner::this().host),
+            u32::MAX - 7
+        );
+        assert!(Owner::is_gone(&dead));
+        assert!(!Owner::is_gone(&Owner::this().token));
+        let elsewhere = format!("unspool-{}-1-0000", short_hash("another-host"));
+        assert!(!Owner::is_gone(&elsewhere));
+        // the clean-up leaves a live writer's file and what is not ours
+        std::fs::write(dir.path().join(format!("grid.toml.{dead}.partial")), "x").unwrap();
+        std::fs::write(
+            dir.path().join(format!("grid.toml.{elsewhere}.partial")),
+            "x",
+        )
+        .unwrap();
+        std::fs::write(dir.path().join("mine.partial"), "x").unwrap();
+        assert_eq!(remove_stale_partials(dir.path(), false).unwrap(), 1);
+        assert_eq!(partials(dir.path()).len(), 1);
+    }
 }

@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use crate::run::Observer;
 use crate::scenario::Scenario;
 
-pub use atomic::{AtomicFile, PARTIAL_SUFFIX, PendingRename, remove_partials};
+pub use atomic::{AtomicFile, PARTIAL_SUFFIX, PendingRename};
 
 /// Why an output could not be written.
 #[derive(Debug, thiserror::Error)]

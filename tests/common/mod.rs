@@ -62,3 +62,20 @@ pub fn small_fixed() -> String {
     let after = &rest[rest.find("\n[").expect("a table follows [spacecraft]")..];
     format!("{before}{after}")
 }
+
+/// The temporaries (`*.partial`) left anywhere under `dir`.
+pub fn partials_under(dir: &Path) -> Vec<std::path::PathBuf> {
+    let mut found = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for entry in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            let path = entry.path();
+            if entry.file_type().is_ok_and(|t| t.is_dir()) {
+                stack.push(path);
+            } else if path.to_string_lossy().ends_with(".partial") {
+                found.push(path);
+            }
+        }
+    }
+    found
+}

@@ -1,0 +1,578 @@
+//! The output directory of a grid, shared by any number of processes — the
+//! shards of a Slurm array or a Kubernetes Indexed Job on several hosts over
+//! NFS, a rerun started by mistake — that start within the same second:
+//!
+//! ```text
+//! DIR/grid.toml                      the grid, created once (exclusive link), then only compared
+//! DIR/summary.parquet                every run's row, written by whoever finds the grid complete
+//! DIR/runs/<run_id>/*.parquet|.mcap  the run's outputs
+//! DIR/runs/<run_id>/complete.toml    written last: status, and each output's size and SHA-256
+//! DIR/runs/<run_id>/.claims/<n>      the n-th claim of the run: who computes it; its mtime the heartbeat
+//! DIR/runs/<run_id>/.claims/<n>.completed | <n>.released
+//! ```
+//!
+//! A run is computed by the holder of its latest claim. Claims are files
+//! created with `link(2)`, which fails if the name exists, also on NFS
+//! (unlike `flock`); a claim whose holder is gone (a dead pid on this host)
+//! or has not beaten its heartbeat for [`STALE_AFTER`] is superseded by the
+//! next generation, created the same way, so that one process wins. Nothing
+//! here follows a symbolic link, and nothing is deleted that the tool did
+//! not make.
+
+use std::collections::BTreeSet;
+use std::fs::File;
+use std::io::{ErrorKind, Read, Write};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, SystemTime};
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use crate::output::atomic::{Owner, partial_name, process_lives, sync_dir};
+use crate::output::{AtomicFile, OutputError, PARTIAL_SUFFIX};
+use crate::run::Status;
+
+/// How often a process beats the heartbeat of the claims it holds.
+pub const HEARTBEAT: Duration = Duration::from_secs(10);
+
+/// A claim whose heartbeat is older than this is taken to be its holder's
+/// no more (hosts sharing a directory are assumed to keep their clocks within
+/// a fraction of it of each other, as NTP does).
+pub const STALE_AFTER: Duration = Duration::from_secs(120);
+
+/// The file names of a run directory.
+pub const MARKER: &str = "complete.toml";
+const CLAIMS: &str = ".claims";
+
+/// Why the directory could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum DirectoryError {
+    #[error(
+        "{path}: the directory holds another grid ({differs}); use a new --out directory, or --replace-grid to make it this one's"
+    )]
+    GridDiffers { path: PathBuf, differs: String },
+    #[error("{path}: unreadable ({message}); use --replace-grid to write this grid's")]
+    GridUnreadable { path: PathBuf, message: String },
+    #[error(transparent)]
+    Output(#[from] OutputError),
+}
+
+fn io_error(path: &Path) -> impl Fn(std::io::Error) -> OutputError + '_ {
+    move |source| OutputError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// `DIR/grid.toml`: what the directory is meant to hold.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GridFile {
+    pub scenario: String,
+    pub model_version: String,
+    pub source: String,
+    pub overrides: Vec<String>,
+    /// Every run of the grid, in grid order.
+    pub runs: Vec<String>,
+}
+
+impl GridFile {
+    /// How `other` differs from this grid as a grid of runs (its model and its
+    /// runs in their order; the text of the scenario may differ in comments),
+    /// in words; `None` when it does not.
+    fn differs(&self, other: &GridFile) -> Option<String> {
+        if self.model_version != other.model_version {
+            return Some(format!(
+                "model version {} there, {} here",
+                self.model_version, other.model_version
+            ));
+        }
+        if self.runs == other.runs {
+            return None;
+        }
+        let (there, here): (BTreeSet<&String>, BTreeSet<&String>) =
+            (self.runs.iter().collect(), other.runs.iter().collect());
+        let missing = there.difference(&here).count();
+        let added = here.difference(&there).count();
+        Some(if missing == 0 && added == 0 {
+            "the same runs in another order".to_string()
+        } else {
+            format!(
+                "scenario `{}` with {} runs there, `{}` with {} here: {added} run(s) not in it, {missing} of its not here",
+                self.scenario,
+                self.runs.len(),
+                other.scenario,
+                other.runs.len()
+            )
+        })
+    }
+}
+
+/// Writes `text` to `path` under a temporary name and returns the temporary
+/// (synced), for a caller that links or renames it.
+fn temporary_with(path: &Path, text: &str) -> Result<PathBuf, OutputError> {
+    let partial = partial_name(path);
+    let write = || -> std::io::Result<()> {
+        let mut file = File::create(&partial)?;
+        file.write_all(text.as_bytes())?;
+        file.sync_all()
+    };
+    write().map_err(io_error(path))?;
+    Ok(partial)
+}
+
+/// Creates `path` holding `text` if it does not exist, atomically (a link of
+/// a whole temporary): `true` if this call created it.
+fn create_exclusive(path: &Path, text: &str) -> Result<bool, OutputError> {
+    let partial = temporary_with(path, text)?;
+    let linked = std::fs::hard_link(&partial, path);
+    // On NFS a link may succeed and still report an error: the temporary's
+    // link count tells.
+    let created = match linked {
+        Ok(()) => true,
+        Err(_) => std::fs::metadata(&partial).is_ok_and(|m| link_count(&m) == 2),
+    };
+    let _ = std::fs::remove_file(&partial);
+    if created {
+        if let Some(dir) = path.parent() {
+            sync_dir(dir).map_err(io_error(path))?;
+        }
+        return Ok(true);
+    }
+    match linked {
+        Err(e) if e.kind() == ErrorKind::AlreadyExists => Ok(false),
+        Err(e) => Err(io_error(path)(e)),
+        Ok(()) => unreachable!("a link that succeeded created the file"),
+    }
+}
+
+#[cfg(unix)]
+fn link_count(m: &std::fs::Metadata) -> u64 {
+    std::os::unix::fs::MetadataExt::nlink(m)
+}
+
+/// Makes `DIR/grid.toml` this grid's: creates it if there is none; else
+/// compares, and refuses a different or unreadable one unless `replace`.
+pub fn establish_grid(dir: &Path, grid: &GridFile, replace: bool) -> Result<(), DirectoryError> {
+    let path = dir.join("grid.toml");
+    std::fs::create_dir_all(dir).map_err(io_error(dir))?;
+    let text = toml::to_string(grid).expect("a grid serialises");
+    if replace {
+        let mut file = AtomicFile::create(&path)?;
+        file.writer()
+            .write_all(text.as_bytes())
+            .map_err(io_error(&path))?;
+        file.commit()?;
+        return Ok(());
+    }
+    if create_exclusive(&path, &text)? {
+        return Ok(());
+    }
+    let there = std::fs::read_to_string(&path)
+        .map_err(|e| e.to_string())
+        .and_then(|t| toml::from_str::<GridFile>(&t).map_err(|e| e.message().to_string()));
+    match there {
+        Ok(existing) => match existing.differs(grid) {
+            None => Ok(()),
+            Some(differs) => Err(DirectoryError::GridDiffers { path, differs }),
+        },
+        Err(message) => Err(DirectoryError::GridUnreadable { path, message }),
+    }
+}
+
+/// Reads `DIR/grid.toml`.
+pub fn read_grid(dir: &Path) -> Result<GridFile, DirectoryError> {
+    let path = dir.join("grid.toml");
+    let text = std::fs::read_to_string(&path).map_err(|e| {
+        let message = if e.kind() == ErrorKind::NotFound {
+            "not found: is this an `unspool run` output directory?".to_string()
+        } else {
+            e.to_string()
+        };
+        DirectoryError::GridUnreadable {
+            path: path.clone(),
+            message,
+        }
+    })?;
+    toml::from_str(&text).map_err(|e| DirectoryError::GridUnreadable {
+        path,
+        message: e.message().to_string(),
+    })
+}
+
+/// The directory of run `run_id`.
+pub fn run_dir(dir: &Path, run_id: &str) -> PathBuf {
+    dir.join("runs").join(run_id)
+}
+
+/// One output of a run, as its marker records it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OutputRecord {
+    pub file: String,
+    pub bytes: u64,
+    pub sha256: String,
+}
+
+/// `runs/<run_id>/complete.toml`, written after the run's other files.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Marker {
+    pub run_id: String,
+    pub status: Status,
+    pub message: String,
+    /// The process that computed the run.
+    pub computed_by: String,
+    /// Every output of the run.
+    pub outputs: Vec<OutputRecord>,
+}
+
+/// The SHA-256 of a file's bytes, and their count.
+fn checksum(path: &Path) -> std::io::Result<(u64, String)> {
+    let mut file = File::open(path)?;
+    let mut hasher = Sha256::new();
+    let mut buf = vec![0u8; 1 << 16];
+    let mut bytes = 0u64;
+    loop {
+        let read = file.read(&mut buf)?;
+        if read == 0 {
+            break;
+        }
+        bytes += read as u64;
+        hasher.update(&buf[..read]);
+    }
+    let digest = hasher
+        .finalize()
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect();
+    Ok((bytes, digest))
+}
+
+/// The outputs of a run directory: its regular files but the marker, the
+/// claims and temporaries.
+fn output_files(run_dir: &Path) -> std::io::Result<Vec<String>> {
+    let mut files: Vec<String> = std::fs::read_dir(run_dir)?
+        .filter_map(Result::ok)
+        .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|name| name != MARKER && !name.starts_with('.') && !name.ends_with(PARTIAL_SUFFIX))
+        .collect();
+    files.sort();
+    Ok(files)
+}
+
+impl Marker {
+    /// The marker of a run whose outputs are in `run_dir`, each recorded with
+    /// its size and checksum as it is on disk.
+    pub fn of(
+        run_dir: &Path,
+        run_id: &str,
+        status: Status,
+        message: &str,
+    ) -> Result<Marker, OutputError> {
+        let outputs = output_files(run_dir)
+            .map_err(io_error(run_dir))?
+            .into_iter()
+            .map(|file| {
+                let path = run_dir.join(&file);
+                let (bytes, sha256) = checksum(&path).map_err(io_error(&path))?;
+                Ok(OutputRecord {
+                    file,
+                    bytes,
+                    sha256,
+                })
+            })
+            .collect::<Result<_, OutputError>>()?;
+        Ok(Marker {
+            run_id: run_id.to_string(),
+            status,
+            message: message.to_string(),
+            computed_by: Owner::this().token.clone(),
+            outputs,
+        })
+    }
+
+    /// Writes the marker, whole, last.
+    pub fn write(&self, run_dir: &Path) -> Result<(), OutputError> {
+        let path = run_dir.join(MARKER);
+        let mut file = AtomicFile::create(&path)?;
+        let text = toml::to_string(self).expect("a marker serialises");
+        file.writer()
+            .write_all(text.as_bytes())
+            .map_err(io_error(&path))?;
+        file.commit()?;
+        Ok(())
+    }
+}
+
+/// How closely a run's files are checked against its marker.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Check {
+    /// Every recorded output is there with its size (cheap: what resume does).
+    Sizes,
+    /// And its checksum (`unspool verify`).
+    Checksums,
+}
+
+/// A run as its directory has it.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RunState {
+    /// Its marker, and every output it records, whole.
+    Done(Marker),
+    /// A marker that is unreadable, names another run, or records an output
+    /// that is missing or damaged: each problem, in words.
+    Damaged(Vec<String>),
+    /// No marker.
+    Absent,
+}
+
+/// The state of run `run_id` in `dir`.
+pub fn run_state(dir: &Path, run_id: &str, check: Check) -> RunState {
+    let run_dir = run_dir(dir, run_id);
+    let path = run_dir.join(MARKER);
+    let text = match std::fs::read_to_string(&path) {
+        Ok(text) => text,
+        Err(e) if e.kind() == ErrorKind::NotFound => return RunState::Absent,
+        Err(e) => return RunState::Damaged(vec![format!("{MARKER}: {e}")]),
+    };
+    let marker: Marker = match toml::from_str(&text) {
+        Ok(marker) => marker,
+        Err(e) => return RunState::Damaged(vec![format!("{MARKER}: unreadable: {}", e.message())]),
+    };
+    if marker.run_id != run_id {
+        return RunState::Damaged(vec![format!(
+            "{MARKER}: names run {}, not this one",
+            marker.run_id
+        )]);
+    }
+    let mut damage = Vec::new();
+    for output in &marker.outputs {
+        let path = run_dir.join(&output.file);
+        match std::fs::symlink_metadata(&path) {
+            Err(e) => damage.push(format!("{}: {e}", output.file)),
+            Ok(m) if !m.is_file() => damage.push(format!("{}: not a regular file", output.file)),
+            Ok(m) if m.len() != output.bytes => damage.push(format!(
+                "{}: {} bytes, {} recorded",
+                output.file,
+                m.len(),
+                output.bytes
+            )),
+            Ok(_) if check == Check::Checksums => match checksum(&path) {
+                Ok((_, sha)) if sha == output.sha256 => {}
+                Ok(_) => damage.push(format!(
+                    "{}: checksum differs from the recorded",
+                    output.file
+                )),
+                Err(e) => damage.push(format!("{}: {e}", output.file)),
+            },
+            Ok(_) => {}
+        }
+    }
+    if damage.is_empty() {
+        RunState::Done(marker)
+    } else {
+        RunState::Damaged(damage)
+    }
+}
+
+/// The claims a process holds, and the thread that beats their heartbeat.
+pub struct Claims {
+    held: Arc<Mutex<BTreeSet<PathBuf>>>,
+    stop: Arc<AtomicBool>,
+    beater: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Claims {
+    /// No claims yet; the heartbeat thread started.
+    pub fn new() -> Claims {
+        let held: Arc<Mutex<BTreeSet<PathBuf>>> = Arc::default();
+        let stop = Arc::new(AtomicBool::new(false));
+        let (h, s) = (held.clone(), stop.clone());
+        let beater = std::thread::Builder::new()
+            .name("unspool-heartbeat".into())
+            .spawn(move || {
+                let tick = Duration::from_millis(200);
+                let mut since = Duration::ZERO;
+                while !s.load(Ordering::Relaxed) {
+                    std::thread::sleep(tick);
+                    since += tick;
+                    if since >= HEARTBEAT {
+                        since = Duration::ZERO;
+                        let paths: Vec<PathBuf> = h
+                            .lock()
+                            .map(|h| h.iter().cloned().collect())
+                            .unwrap_or_default();
+                        for path in paths {
+                            let _ = beat(&path);
+                        }
+                    }
+                }
+            })
+            .ok();
+        Claims { held, stop, beater }
+    }
+
+    /// Tries to claim the run in `run_dir`: `None` if another live process
+    /// holds it.
+    pub fn claim(&self, run_dir: &Path) -> Result<Option<Claim>, OutputError> {
+        let claims = run_dir.join(CLAIMS);
+        std::fs::create_dir_all(&claims).map_err(io_error(&claims))?;
+        loop {
+            let latest = latest_generation(&claims).map_err(io_error(&claims))?;
+            if let Some(n) = latest
+                && is_live(&claims, n)
+            {
+                return Ok(None);
+            }
+            let next = latest.map_or(1, |n| n + 1);
+            let path = claims.join(next.to_string());
+            let me = Owner::this();
+            let text = format!(
+                "host = {:?}\npid = {}\nstarted = {}\ntoken = {:?}\n",
+                me.host, me.pid, me.started, me.token
+            );
+            if create_exclusive(&path, &text)? {
+                self.held
+                    .lock()
+                    .map_err(|_| io_error(&path)(std::io::Error::other("claims lock poisoned")))?
+                    .insert(path.clone());
+                return Ok(Some(Claim {
+                    claims,
+                    generation: next,
+                    held: self.held.clone(),
+                }));
+            }
+            // another process took that generation first: look again
+        }
+    }
+}
+
+impl Default for Claims {
+    fn default() -> Claims {
+        Claims::new()
+    }
+}
+
+impl Drop for Claims {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(beater) = self.beater.take() {
+            let _ = beater.join();
+        }
+    }
+}
+
+/// Sets a claim's mtime to now.
+fn beat(path: &Path) -> std::io::Result<()> {
+    File::options()
+        .write(true)
+        .open(path)?
+        .set_modified(SystemTime::now())
+}
+
+/// The latest claim generation in `claims`, if any.
+fn latest_generation(claims: &Path) -> std::io::Result<Option<u64>> {
+    Ok(std::fs::read_dir(claims)?
+        .filter_map(Result::ok)
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if name.ends_with(PARTIAL_SUFFIX) {
+                return None;
+            }
+            name.split('.').next().and_then(|n| n.parse::<u64>().ok())
+        })
+        .max())
+}
+
+/// Whether claim `n` in `claims` is held by a live process: not completed
+/// or released, its heartbeat fresh, and its holder not known to be gone.
+fn is_live(claims: &Path, n: u64) -> bool {
+    let path = claims.join(n.to_string());
+    if claims.join(format!("{n}.completed")).exists()
+        || claims.join(format!("{n}.released")).exists()
+    {
+        return false;
+    }
+    let Ok(meta) = std::fs::symlink_metadata(&path) else {
+        // only a suffix: a claim that ended
+        return false;
+    };
+    let age = meta
+        .modified()
+        .ok()
+        .and_then(|m| SystemTime::now().duration_since(m).ok())
+        .unwrap_or_default();
+    if age > STALE_AFTER {
+        return false;
+    }
+    let holder = std::fs::read_to_string(&path)
+        .ok()
+        .and_then(|t| toml::from_str::<toml::Table>(&t).ok());
+    let same_host_dead = holder.as_ref().is_some_and(|h| {
+        let host = h.get("host").and_then(|v| v.as_str());
+        let pid = h.get("pid").and_then(|v| v.as_integer());
+        let me = Owner::this();
+        host == Some(me.host.as_str())
+            && pid.is_some_and(|p| u32::try_from(p).is_ok_and(|p| p != me.pid && !process_lives(p)))
+    });
+    !same_host_dead
+}
+
+/// A claim this process holds on a run; ended by [`Claim::complete`] or
+/// [`Claim::release`] (dropped, it is released).
+pub struct Claim {
+    claims: PathBuf,
+    generation: u64,
+    held: Arc<Mutex<BTreeSet<PathBuf>>>,
+}
+
+impl Claim {
+    /// Whether this is still the run's latest claim (a holder that stopped
+    /// beating for [`STALE_AFTER`] may have been superseded).
+    pub fn is_latest(&self) -> bool {
+        latest_generation(&self.claims).is_ok_and(|n| n == Some(self.generation))
+    }
+
+    fn end(&self, how: &str) -> Result<(), OutputError> {
+        let path = self.claims.join(self.generation.to_string());
+        if let Ok(mut held) = self.held.lock() {
+            held.remove(&path);
+        }
+        let ended = self.claims.join(format!("{}.{how}", self.generation));
+        File::create(&ended).map_err(io_error(&ended))?;
+        sync_dir(&self.claims).map_err(io_error(&self.claims))
+    }
+
+    /// The run was computed to completion under this claim.
+    pub fn complete(self) -> Result<(), OutputError> {
+        let ended = self.end("completed");
+        std::mem::forget(self);
+        ended
+    }
+
+    /// The run was not completed; another process may take it.
+    pub fn release(self) -> Result<(), OutputError> {
+        let ended = self.end("released");
+        std::mem::forget(self);
+        ended
+    }
+}
+
+impl Drop for Claim {
+    fn drop(&mut self) {
+        let _ = self.end("released");
+    }
+}
+
+/// How many times each run of `dir` was computed to completion, from the
+/// claims (for the concurrency tests and for `verify`).
+pub fn completions(dir: &Path, run_id: &str) -> usize {
+    std::fs::read_dir(run_dir(dir, run_id).join(CLAIMS))
+        .map(|entries| {
+            entries
+                .filter_map(Result::ok)
+                .filter(|e| e.file_name().to_string_lossy().ends_with(".completed"))
+                .count()
+        })
+        .unwrap_or(0)
+}
