@@ -402,13 +402,15 @@ impl Sdirk2 {
             // sideways move.
             let damping = self.update_damping(model, stage.t, hg, b);
             for i in 0..=b {
-                let u = self.residual[i] * damping;
-                update = update.max(u.amax());
-                self.acc[i] += u;
+                update = update.max(self.residual[i].amax());
+                self.acc[i] += self.residual[i] * damping;
             }
             spin_accel += spin_update * damping;
+            // converged when the full Newton step (not the damped one: a
+            // damped step is short because the iterate is far) moves no node
+            // by more than the tolerance
             last_update = hg * hg * update;
-            if last_update <= self.settings.tolerance * model.thread.length {
+            if damping == 1.0 && last_update <= self.settings.tolerance * model.thread.length {
                 self.stats.stages += 1;
                 self.stats.iterations += u64::from(iteration);
                 self.stats.max_iterations = self.stats.max_iterations.max(iteration);
