@@ -95,6 +95,13 @@ fn install_stop_handler() -> anyhow::Result<()> {
 }
 
 fn main() -> std::process::ExitCode {
+    // A closed standard output (`unspool keys | head`) ends the process
+    // quietly, as for any Unix filter, instead of a panic on the write.
+    // SAFETY: restoring a signal's default disposition at start-up, before
+    // any other thread exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let code = dispatch(Cli::parse()).unwrap_or_else(|e| {
         eprintln!("error: {e:#}");
         exit_code_of(&e)

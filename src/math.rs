@@ -19,6 +19,16 @@ pub fn cross_z(a: &Vec3, b: &Vec3) -> Real {
     a.x * b.y - a.y * b.x
 }
 
+/// `|v|` without overflow or underflow in the squares (`v` scaled by its
+/// largest component first).
+pub fn stable_norm(v: &Vec3) -> Real {
+    let largest = v.amax();
+    if largest == 0.0 || !largest.is_finite() {
+        return largest;
+    }
+    largest * (v / largest).norm()
+}
+
 /// The vector instructions the hot loops are compiled for. Each kernel is
 /// compiled twice — for the x86-64 baseline (SSE2, two `f64` lanes) and
 /// with AVX (four lanes) — and [`Isa::best`] picks, once, the widest the

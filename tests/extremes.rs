@@ -142,6 +142,31 @@ fn corners() -> Vec<Corner> {
             rk4: Completes,
             sdirk2: Refused("thread.boundary"),
         },
+        // c·ulp(L + r) = 0.89 N of round-off in each link force against the
+        // blade's 0.43 N of spin tension: the run would integrate noise
+        Corner {
+            label: "c = 1e15",
+            base: Spinning,
+            set: &["thread.stiffness=1e15"],
+            rk4: Refused("thread.stiffness"),
+            sdirk2: Refused("thread.stiffness"),
+        },
+        // 2e197 N stretching 1e4 N/m links: positions of 1e194 m cannot resolve r
+        Corner {
+            label: "a field of 1e200 m/s^2",
+            base: Fixed,
+            set: &["forces=[{kind = \"gravity\", acceleration = [1e200, 0.0, 0.0]}]"],
+            rk4: Refused("forces[0]"),
+            sdirk2: Refused("forces[0]"),
+        },
+        // one step of 1 s asked, 1 ms to run: the step is cut to the end
+        Corner {
+            label: "a step beyond the end time",
+            base: Spinning,
+            set: &["run.end_time=1e-3", "integrator.step=1.0"],
+            rk4: Refused("integrator.step"),
+            sdirk2: Completes,
+        },
         // 1e3 m in 999 links of 1 m at c = 1e10: RK4 needs 3e-7 s steps over the
         // 2.9e4 s of the deployment: 9e13 node-steps, refused; sdirk2 is not bounded by c.
         Corner {

@@ -24,11 +24,15 @@ use crate::run::{
 };
 use crate::scenario::Scenario;
 
-/// The worker threads of a batch: as many as asked, else one per core.
+/// The most worker threads per core a batch starts (a run is CPU-bound:
+/// more only share the cores, and tens of thousands abort the process).
+pub const MAX_WORKERS_PER_CORE: usize = 4;
+
+/// The worker threads of a batch: as many as asked, at most
+/// [`MAX_WORKERS_PER_CORE`] per core; else one per core.
 pub fn workers(requested: Option<NonZeroUsize>) -> usize {
-    requested
-        .or_else(|| std::thread::available_parallelism().ok())
-        .map_or(1, NonZeroUsize::get)
+    let cores = std::thread::available_parallelism().map_or(1, NonZeroUsize::get);
+    requested.map_or(cores, |r| r.get().min(MAX_WORKERS_PER_CORE * cores))
 }
 
 /// A pool of `workers` threads.

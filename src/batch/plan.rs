@@ -2,8 +2,17 @@
 //! node-steps per run, CPU time from a short calibration on this machine,
 //! output size, and the wall time on `jobs` workers.
 
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+use crate::batch::Run;
 use crate::batch::bench::step_cost;
 use crate::math::Real;
+use crate::model::cases;
+use crate::model::state::State;
+use crate::output::atomic::Owner;
+use crate::output::run_sinks;
+use crate::output::tables::{SummaryRecord, write_summary};
 use crate::scenario::Scenario;
 
 /// A grid that would run longer than this [s] on the chosen workers is warned
@@ -13,13 +22,8 @@ pub const WALL_LIMIT_S: Real = 12.0 * 3600.0;
 /// A grid that would write more than this [bytes] is warned about: 50 GB.
 pub const OUTPUT_LIMIT_BYTES: Real = 50e9;
 
-/// Bytes per `timeseries.parquet` row, measured on the bundled scenarios
-/// (1 665 375 B for 14 287 rows, zstd): an estimate, the real size depends
-/// on how well the columns compress.
-pub const BYTES_PER_SAMPLE: Real = 120.0;
-
-/// Bytes per run besides its samples (its summary row, marker, Parquet footers).
-pub const BYTES_PER_RUN: Real = 20e3;
+/// The samples of the two short recordings [`output_bytes`] measures.
+const RECORDED_SAMPLES: [u64; 2] = [20, 120];
 
 /// The estimate of one run.
 #[derive(Debug, Clone, PartialEq)]
@@ -49,11 +53,77 @@ pub struct GridEstimate {
     pub warnings: Vec<String>,
 }
 
-/// Calibrates the cost per node-step once per node count and frame (the cost
-/// depends on both, and on the deployed fraction: it is averaged over 10 %,
-/// 50 % and 90 %), then estimates every run.
+/// The bytes [B] of every file one run of `scenario` writes, fixed part and
+/// per sample: measured on this machine by recording two stretches of its
+/// samples (from the exact free-unwind state at half its deployment) with its
+/// own sinks, and writing its summary row, into a scratch directory.
+fn output_bytes(scenario: &Scenario) -> std::io::Result<(Real, Real)> {
+    let scratch = std::env::temp_dir().join(format!("unspool-plan-{}", Owner::this().token));
+    let model = &scenario.model;
+    let half = 0.5 * scenario.plan.end_time;
+    let t0 = (half / scenario.plan.step()).floor() * scenario.plan.step();
+    let never = AtomicBool::new(false);
+    let mut sizes = Vec::new();
+    for samples in RECORDED_SAMPLES {
+        let dir = scratch.join(samples.to_string());
+        let mut sinks = run_sinks(scenario, "plan", &dir);
+        let mut observers: Vec<&mut dyn crate::run::Observer> = sinks
+            .iter_mut()
+            .map(|s| &mut **s as &mut dyn crate::run::Observer)
+            .collect();
+        let report = Run::new(scenario)
+            .from_state(t0, roughened(cases::free_unwind_state(model, t0)))
+            .until(t0 + samples as Real * scenario.plan.sample_interval())
+            .execute(&mut observers, &never);
+        let record = SummaryRecord {
+            run_id: "plan".into(),
+            scenario: scenario.clone(),
+            summary: report.summary,
+        };
+        write_summary(&dir.join("summary.parquet"), &[record], "", &[])
+            .map_err(|e| std::io::Error::other(e.to_string()))?;
+        sizes.push(bytes_under(&dir)?);
+    }
+    std::fs::remove_dir_all(&scratch)?;
+    let [few, many] = [sizes[0], sizes[1]];
+    let per_sample = (many - few) / (RECORDED_SAMPLES[1] - RECORDED_SAMPLES[0]) as Real;
+    Ok((few - per_sample * RECORDED_SAMPLES[0] as Real, per_sample))
+}
+
+/// `state` with its coordinates' last digits made noisy (a relative 1e-9,
+/// from a fixed sequence): an integrated state's low bits are round-off, and
+/// compress as little as that, where the exact solution's compress far better.
+fn roughened(mut state: State) -> State {
+    let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
+    for x in state.pos.all_mut().iter_mut().chain(state.vel.all_mut()) {
+        seed = seed
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        let unit = (seed >> 11) as Real / (1u64 << 53) as Real - 0.5;
+        *x *= 1.0 + 1e-9 * unit;
+    }
+    state
+}
+
+/// The bytes of the files in `dir`.
+fn bytes_under(dir: &Path) -> std::io::Result<Real> {
+    let mut total = 0.0;
+    for entry in std::fs::read_dir(dir)? {
+        total += entry?.metadata()?.len() as Real;
+    }
+    Ok(total)
+}
+
+/// Calibrates the cost per node-step once per node count, frame and method
+/// (the cost depends on these, and on the deployed fraction: it is averaged
+/// over 10 %, 50 % and 90 %), and the bytes per run and per sample once per
+/// node count, frame and recording; then estimates every run.
 pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
-    let mut calibrated: Vec<((usize, bool, &str), Real)> = Vec::new();
+    // keyed by (nodes, spinning, method) and (nodes, spinning, MCAP)
+    type Calibrated<'a> = Vec<((usize, bool, &'a str), Real)>;
+    type Recorded = Vec<((usize, bool, bool), (Real, Real))>;
+    let mut calibrated: Calibrated = Vec::new();
+    let mut recorded: Recorded = Vec::new();
     let runs: Vec<RunEstimate> = scenarios
         .iter()
         .map(|s| {
@@ -77,13 +147,22 @@ pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
             let steps = s.plan.expected_steps(0.0);
             let node_steps = steps * s.model.nodes() as u64;
             let samples = (s.plan.end_time / s.plan.sample_interval()).floor() + 2.0;
+            let key = (s.model.nodes(), s.model.spacecraft.is_some(), s.mcap);
+            let (fixed, per_sample) = match recorded.iter().find(|(k, _)| *k == key) {
+                Some(&(_, bytes)) => bytes,
+                None => {
+                    let bytes = output_bytes(s).unwrap_or((Real::NAN, Real::NAN));
+                    recorded.push((key, bytes));
+                    bytes
+                }
+            };
             RunEstimate {
                 run_id: s.run_id(),
                 steps,
                 node_steps,
                 ns_per_node_step: ns,
                 cpu_s: node_steps as Real * ns * 1e-9,
-                output_bytes: samples * BYTES_PER_SAMPLE + BYTES_PER_RUN,
+                output_bytes: fixed + samples * per_sample,
             }
         })
         .collect();

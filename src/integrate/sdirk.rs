@@ -406,11 +406,23 @@ impl Sdirk2 {
                 self.acc[i] += self.residual[i] * damping;
             }
             spin_accel += spin_update * damping;
-            // converged when the full Newton step (not the damped one: a
+            // Converged when the full Newton step (not the damped one: a
             // damped step is short because the iterate is far) moves no node
-            // by more than the tolerance
+            // by more than the tolerance, and, after the first, when the
+            // steps' contraction θ says what is left, θ/(1 − θ) of the last
+            // (Hairer & Wanner II, IV.8), is within it too: a stagnating
+            // iteration (θ near or over 1, e.g. on round-off) is not converged.
             last_update = hg * hg * update;
-            if damping == 1.0 && last_update <= self.settings.tolerance * model.thread.length {
+            let tolerance = self.settings.tolerance * model.thread.length;
+            let theta = last_update / previous_update;
+            let left = if iteration == 1 || last_update == 0.0 {
+                last_update
+            } else if theta < 1.0 {
+                last_update.max(theta / (1.0 - theta) * last_update)
+            } else {
+                Real::INFINITY
+            };
+            if damping == 1.0 && left <= tolerance {
                 self.stats.stages += 1;
                 self.stats.iterations += u64::from(iteration);
                 self.stats.max_iterations = self.stats.max_iterations.max(iteration);

@@ -1,21 +1,144 @@
 //! User expressions (a force component, the bobbin law) parsed and checked
 //! once at load with `exmex`, then evaluated from a fixed-size slot array:
 //! no allocation in the right-hand side.
+//!
+//! Numbers may be written in scientific notation (`1e-3`, `2.5E+2`). An
+//! expression is bounded in length, nesting and operators (exmex parses and
+//! differentiates recursively: a sum of about 100 products, or some 40
+//! nested calls, overflowed the stack), and each refusal says where.
 
-use exmex::Differentiate;
 use exmex::prelude::*;
+use exmex::{Differentiate, FloatOpsFactory, MatchLiteral};
 
 use crate::math::Real;
 
 /// The most variables (inputs and constants) one expression may name.
 const MAX_VARIABLES: usize = 32;
 
+/// The longest expression [characters].
+pub const MAX_LENGTH: usize = 1024;
+
+/// The deepest nesting of parentheses (a call's included).
+pub const MAX_DEPTH: usize = 16;
+
+/// The most operators (`+ - * / ^`).
+pub const MAX_OPERATORS: usize = 128;
+
+/// The stack the parser and the symbolic derivative run on [bytes]: at the
+/// limits above they need a few MB; this leaves room whatever thread loads.
+const PARSER_STACK: usize = 64 << 20;
+
+/// Numeric literals: digits with an optional fraction and an optional
+/// exponent (`3`, `.5`, `2.`, `1e-3`, `2.5E+2`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Number;
+
+impl MatchLiteral for Number {
+    fn is_literal(text: &str) -> Option<&str> {
+        let bytes = text.as_bytes();
+        let digits = |from: usize| {
+            bytes[from..]
+                .iter()
+                .take_while(|b| b.is_ascii_digit())
+                .count()
+        };
+        let whole = digits(0);
+        let mut end = whole;
+        let mut fraction = 0;
+        if bytes.get(end) == Some(&b'.') {
+            fraction = digits(end + 1);
+            end += 1 + fraction;
+        }
+        if whole + fraction == 0 {
+            return None;
+        }
+        if matches!(bytes.get(end), Some(b'e' | b'E')) {
+            let sign = usize::from(matches!(bytes.get(end + 1), Some(b'+' | b'-')));
+            let exponent = digits(end + 1 + sign);
+            if exponent > 0 {
+                end += 1 + sign + exponent;
+            }
+        }
+        Some(&text[..end])
+    }
+}
+
+/// The parsed form of an expression.
+type Flat = FlatEx<Real, FloatOpsFactory<Real>, Number>;
+
+/// Runs `work` on a thread with [`PARSER_STACK`] of stack.
+fn on_parser_stack<T: Send>(work: impl FnOnce() -> T + Send) -> T {
+    std::thread::scope(|scope| {
+        std::thread::Builder::new()
+            .name("unspool-expression".into())
+            .stack_size(PARSER_STACK)
+            .spawn_scoped(scope, work)
+            .expect("a thread for the expression parser")
+            .join()
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+    })
+}
+
+/// Refuses what the parser should not see: characters it does not take,
+/// unbalanced parentheses, and expressions past the limits, each with where.
+fn check_shape(text: &str) -> Result<(), String> {
+    let length = text.chars().count();
+    if length > MAX_LENGTH {
+        return Err(format!(
+            "`{}…` is {length} characters long; at most {MAX_LENGTH}",
+            text.chars().take(40).collect::<String>()
+        ));
+    }
+    if text.trim().is_empty() {
+        return Err("is empty: give an expression, e.g. `0`".into());
+    }
+    let (mut depth, mut deepest, mut operators) = (0usize, 0usize, 0usize);
+    let mut open = Vec::new();
+    for (k, c) in text.chars().enumerate() {
+        let at = |what: &str| format!("`{text}`: {what} at character {} (`{c}`)", k + 1);
+        match c {
+            '(' => {
+                open.push(k);
+                depth += 1;
+                deepest = deepest.max(depth);
+            }
+            ')' => {
+                if depth == 0 {
+                    return Err(at("a closing parenthesis without its opening one"));
+                }
+                open.pop();
+                depth -= 1;
+            }
+            '+' | '-' | '*' | '/' | '^' => operators += 1,
+            c if c.is_alphanumeric() || c == '_' || c == '.' || c == ',' || c.is_whitespace() => {}
+            _ => return Err(at("a character an expression cannot hold")),
+        }
+    }
+    if let Some(&k) = open.last() {
+        return Err(format!(
+            "`{text}`: the parenthesis at character {} is never closed",
+            k + 1
+        ));
+    }
+    if deepest > MAX_DEPTH {
+        return Err(format!(
+            "`{text}` nests parentheses {deepest} deep; at most {MAX_DEPTH}"
+        ));
+    }
+    if operators > MAX_OPERATORS {
+        return Err(format!(
+            "`{text}` has {operators} operators; at most {MAX_OPERATORS}"
+        ));
+    }
+    Ok(())
+}
+
 /// An expression parsed and checked at load: its variables mapped, in
 /// `exmex`'s (alphabetical) order, to an input slot or a constant.
 #[derive(Debug, Clone)]
 pub struct Expression {
     text: String,
-    flat: FlatEx<Real>,
+    flat: Flat,
     sources: Vec<Source>,
 }
 
@@ -39,13 +162,15 @@ impl Expression {
         inputs: &[&str],
         constants: &[(String, Real)],
     ) -> Result<Expression, String> {
-        let flat = FlatEx::<Real>::parse(text).map_err(|e| format!("`{text}`: {e}"))?;
+        check_shape(text)?;
+        let flat = on_parser_stack(|| Flat::parse(text))
+            .map_err(|e| format!("`{text}` cannot be read as an expression ({e})"))?;
         Expression::from_flat(text, flat, inputs, constants)
     }
 
     fn from_flat(
         text: &str,
-        flat: FlatEx<Real>,
+        flat: Flat,
         inputs: &[&str],
         constants: &[(String, Real)],
     ) -> Result<Expression, String> {
@@ -116,10 +241,7 @@ impl Expression {
         let Some(index) = self.sources.iter().position(|s| *s == Source::Input(input)) else {
             return Expression::parse("0", inputs, &[]);
         };
-        let flat = self
-            .flat
-            .clone()
-            .partial(index)
+        let flat = on_parser_stack(|| self.flat.clone().partial(index))
             .map_err(|e| format!("`{}`: no derivative: {e}", self.text))?;
         let constants: Vec<(String, Real)> = self
             .flat

@@ -8,7 +8,8 @@
 //! contribution to the implicit methods' Jacobian beside its force
 //! ([`Force::jacobian`]).
 
-use crate::math::{Real, Vec3};
+use crate::math::{Real, Vec3, stable_norm};
+use crate::model::Model;
 use crate::model::expression::Expression;
 use crate::model::state::Components;
 use crate::names::named_enum;
@@ -110,6 +111,43 @@ pub enum ForceJacobian {
     /// The force depends on the state, and its derivative is left out of the
     /// Newton matrix, for the reason given.
     Omitted { why: &'static str },
+}
+
+impl Force {
+    /// A bound [N] of this term's resultant over the whole thread (length
+    /// `L`, mass `total_mass` with the tip, paid out at `speed` m/s at most),
+    /// for the scene's force scale: its largest magnitude at any state for
+    /// the fields, at normal incidence for sunlight, at the pay-out speed for
+    /// a drag, and the larger at [`states_a_run_passes`] for an expression.
+    pub fn bound(&self, model: &Model, end_time: Option<Real>) -> Real {
+        let length = model.thread.length;
+        match self {
+            Force::Uniform { per_length } => stable_norm(per_length) * length,
+            Force::Gravity { acceleration } => stable_norm(acceleration) * model.total_mass(),
+            Force::SolarPressure {
+                width,
+                reflectivity,
+                pressure,
+                ..
+            } => pressure * width * length * (1.0 + reflectivity),
+            Force::LinearDrag { coefficient } => {
+                coefficient * model.bobbin.radius * model.bobbin.law.max_rate() * length
+            }
+            Force::Expression(f) => {
+                states_a_run_passes(model, end_time)
+                    .iter()
+                    .map(|(_, inputs)| {
+                        stable_norm(&Vec3::new(
+                            f[0].eval(inputs),
+                            f[1].eval(inputs),
+                            f[2].eval(inputs),
+                        ))
+                    })
+                    .fold(0.0, Real::max)
+                    * length
+            }
+        }
+    }
 }
 
 /// One component of an expression force: folded to its value at load when it
@@ -236,6 +274,30 @@ pub fn add_external_forces(
             }
         }
     }
+}
+
+/// Two states of the tip a run passes through, as the inputs of an
+/// expression (`x, y, z, vx, vy, vz, t`): at `Q` at t = 0, and on the
+/// free-unwinding line at half the run (ending at `end_time`, or at the full
+/// deployment).
+pub fn states_a_run_passes(
+    model: &Model,
+    end_time: Option<Real>,
+) -> [(&'static str, [Real; 7]); 2] {
+    let r = model.bobbin.radius;
+    let start = model.bobbin.law.kinematics(0.0);
+    let half = 0.5 * end_time.or(model.full_deployment_time()).unwrap_or(1.0);
+    let k = model.bobbin.law.kinematics(half);
+    [
+        (
+            "the tip at Q at t = 0",
+            [0.0, 0.0, r, r * start.phi_dot, 0.0, 0.0, 0.0],
+        ),
+        (
+            "the tip of the free-unwinding line at half the run",
+            [r * k.phi, 0.0, r, r * k.phi_dot, 0.0, 0.0, half],
+        ),
+    ]
 }
 
 #[cfg(test)]

@@ -314,6 +314,27 @@ impl Model {
             .sum()
     }
 
+    /// The scene's force scale [N]: the largest of the tension that holds
+    /// a straight blade spinning at `Ω0`, the bobbin's pull on a node as it
+    /// turns at its fastest, and the external forces' bounds over the thread
+    /// ([`Force::bound`]; `end_time` [s] the run's, if given). What the links'
+    /// round-off is measured against.
+    pub fn force_scale(&self, end_time: Option<Real>) -> Real {
+        let th = &self.thread;
+        let spin = self.spacecraft.as_ref().map_or(0.0, |sc| {
+            let outer = sc.hub_offset + th.length;
+            sc.spin_rate.powi(2)
+                * (th.tip_mass * outer
+                    + th.linear_density * (outer.powi(2) - sc.hub_offset.powi(2)) / 2.0)
+        });
+        let node = self.mass.iter().copied().fold(0.0, Real::max);
+        let bobbin = node * self.bobbin.radius * self.bobbin.law.max_rate().powi(2);
+        self.forces
+            .iter()
+            .map(|f| f.bound(self, end_time))
+            .fold(spin.max(bobbin), Real::max)
+    }
+
     /// Total thread mass `ρ_L·L` plus the tip mass [kg].
     pub fn total_mass(&self) -> Real {
         self.mass.iter().sum()

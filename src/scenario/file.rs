@@ -25,6 +25,21 @@ struct Axis {
     rows: Vec<Vec<Value>>,
 }
 
+/// A type error of the raw form, with its key path.
+fn raw_error(path: &Path, e: serde_path_to_error::Error<toml::de::Error>) -> ScenarioError {
+    let key = e.path().to_string();
+    let inner = e.into_inner();
+    ScenarioError::Invalid {
+        file: path.to_path_buf(),
+        key: if key == "." {
+            "(top level)".into()
+        } else {
+            key
+        },
+        reason: inner.message().trim().to_string(),
+    }
+}
+
 fn line_column(text: &str, offset: usize) -> (usize, usize) {
     let before = &text[..offset.min(text.len())];
     let line = before.matches('\n').count() + 1;
@@ -158,6 +173,11 @@ impl ScenarioFile {
                     )),
                 }
             };
+        // The base values are replaced at every grid point by the swept ones,
+        // so that a wrong type there would never be seen: check the types of
+        // the whole base now.
+        serde_path_to_error::deserialize::<_, RawScenario>(base.clone())
+            .map_err(|e| raw_error(path, e))?;
         let mut axes = Vec::new();
         for (key, values) in sweep_table {
             let values = list(&format!("sweep.\"{key}\""), &key, values)?;
@@ -241,21 +261,8 @@ impl ScenarioFile {
                 point.push((key.clone(), value.clone()));
             }
         }
-        let raw: RawScenario = serde_path_to_error::deserialize(table).map_err(
-            |e: serde_path_to_error::Error<toml::de::Error>| {
-                let path = e.path().to_string();
-                let inner = e.into_inner();
-                ScenarioError::Invalid {
-                    file: self.path.clone(),
-                    key: if path == "." {
-                        "(top level)".into()
-                    } else {
-                        path
-                    },
-                    reason: inner.message().trim().to_string(),
-                }
-            },
-        )?;
+        let raw: RawScenario =
+            serde_path_to_error::deserialize(table).map_err(|e| raw_error(&self.path, e))?;
         validate(&self.path, raw, point)
     }
 }

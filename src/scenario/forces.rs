@@ -11,7 +11,9 @@ use super::{Checker, ScenarioError};
 use crate::math::{Real, Vec3};
 use crate::model::Model;
 use crate::model::expression::Expression;
-use crate::model::forces::{Component, FORCE_INPUTS, Force, ForceKind, SOLAR_PRESSURE_1AU};
+use crate::model::forces::{
+    Component, FORCE_INPUTS, Force, ForceKind, SOLAR_PRESSURE_1AU, states_a_run_passes,
+};
 
 scenario_table! {
     /// One `[[forces]]` entry; which fields apply depends on `kind`.
@@ -99,10 +101,17 @@ pub(super) fn constants(
         .iter()
         .flatten()
         .map(|(name, &value)| {
-            Ok((
-                name.clone(),
-                ck.in_range(CONSTANT.kind, &format!("constants.{name}"), value)?,
-            ))
+            let key = format!("constants.{name}");
+            if FORCE_INPUTS.contains(&name.as_str()) {
+                return Err(ck.fail(
+                    &key,
+                    format!(
+                        "`{name}` is the name of an input of the expressions ({}): a constant cannot take it",
+                        FORCE_INPUTS.join(", ")
+                    ),
+                ));
+            }
+            Ok((name.clone(), ck.in_range(CONSTANT.kind, &key, value)?))
         })
         .collect::<Result<Vec<_>, ScenarioError>>()?;
     if constants.is_empty() {
@@ -222,7 +231,7 @@ pub(super) fn validate(
                     let text = text.get_or_insert_with(|| "0".into()).clone();
                     let e = Expression::parse(&text, &FORCE_INPUTS, constants)
                         .map_err(|e| ck.fail(&path(field), e))?;
-                    for (label, inputs) in expression_test_points(model, end_time) {
+                    for (label, inputs) in states_a_run_passes(model, end_time) {
                         let v = e.eval(&inputs);
                         if !v.is_finite() {
                             return Err(ck.fail(
@@ -243,22 +252,4 @@ pub(super) fn validate(
         *raw = None;
     }
     Ok(forces)
-}
-
-/// Two states a run passes through, for checking expressions at load.
-fn expression_test_points(model: &Model, end_time: Option<Real>) -> [(&'static str, [Real; 7]); 2] {
-    let r = model.bobbin.radius;
-    let start = model.bobbin.law.kinematics(0.0);
-    let half = 0.5 * end_time.or(model.full_deployment_time()).unwrap_or(1.0);
-    let k = model.bobbin.law.kinematics(half);
-    [
-        (
-            "the tip at Q at t = 0",
-            [0.0, 0.0, r, r * start.phi_dot, 0.0, 0.0, 0.0],
-        ),
-        (
-            "the tip of the free-unwinding line at half the run",
-            [r * k.phi, 0.0, r, r * k.phi_dot, 0.0, 0.0, half],
-        ),
-    ]
 }

@@ -320,6 +320,83 @@ impl Checker<'_> {
     }
 }
 
+/// The longest name of a file or directory on the usual file systems [bytes].
+const MAX_NAME_BYTES: usize = 255;
+
+/// The spacing of `f64` values at `x`.
+fn ulp(x: Real) -> Real {
+    let x = x.abs();
+    x.next_up() - x
+}
+
+/// Of the bobbin's radius and the links' rest length, the fraction that
+/// positions must still resolve.
+const RESOLUTION: Real = 1e-6;
+
+/// Refuses a scene that `f64` cannot resolve: the model holds, its
+/// arithmetic does not, and a run would end "completed" with noise.
+/// - A link's force is `c·(ℓ − l0)` with `ℓ` from coordinates of size up to
+///   `L + r`: its round-off `c·ulp(L + r)` above the scene's force scale
+///   ([`Model::force_scale`]) leaves the forces the run integrates as noise
+///   (sdirk2 on free unwinding at c = 1e13: 6 cm off the exact line, where
+///   1e9 is 7e-10 m off).
+/// - Forces that stretch the thread by `n·F/c` so far that its coordinates
+///   no longer resolve the bobbin (`ulp` above [`RESOLUTION`] of `min(r, l0)`):
+///   under a field of 1e200 m/s² the tip moved by less than its position's
+///   spacing and stayed put.
+fn conditioning(
+    ck: &Checker<'_>,
+    model: &Model,
+    end_time: Option<Real>,
+) -> Result<(), ScenarioError> {
+    let (c, r) = (model.thread.stiffness, model.bobbin.radius);
+    let extent = model.thread.length + r;
+    let scale = model.force_scale(end_time);
+    if !scale.is_finite() {
+        return Err(ck.fail(
+            "forces",
+            format!("the scene's forces are {scale} N over the thread: beyond f64"),
+        ));
+    }
+    let roundoff = c * ulp(extent);
+    if roundoff > scale {
+        return Err(ck.fail(
+            RawThread::stiffness.path,
+            format!(
+                "c = {c:e} N/m: the links' force round-off c*ulp(L + r) = {roundoff:.2e} N exceeds \
+                 the largest force of the scene, {scale:.2e} N (spin, the bobbin's pull, the \
+                 [[forces]]): in f64 the run would integrate noise; use a stiffness below {:.1e} N/m",
+                scale / ulp(extent)
+            ),
+        ));
+    }
+    let stretch = model.nodes() as Real * scale / c;
+    let finest = r.min(model.l0);
+    if ulp(extent + stretch) > RESOLUTION * finest {
+        let strongest = model
+            .forces
+            .iter()
+            .enumerate()
+            .map(|(k, f)| (k, f.bound(model, end_time)))
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .filter(|&(_, bound)| bound >= scale);
+        let key = match strongest {
+            Some((k, _)) => format!("forces[{k}]"),
+            None => RawThread::stiffness.path.to_string(),
+        };
+        return Err(ck.fail(
+            &key,
+            format!(
+                "the scene's forces ({scale:.2e} N) stretch the thread by up to n*F/c = {stretch:.2e} m: \
+                 at that size f64 positions are {:.2e} m apart, coarser than {RESOLUTION:e} of the \
+                 bobbin's radius or a link ({finest:.2e} m); the run could not resolve its geometry",
+                ulp(extent + stretch)
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Validates one grid point's raw form (`sweep_point`: its swept keys and values).
 fn validate(
     file: &Path,
@@ -336,6 +413,21 @@ fn validate(
         .clone();
     if name.is_empty() || name.contains(['/', '\\']) || name == "." || name == ".." {
         return Err(ck.fail("name", format!("`{name}` cannot name an output directory")));
+    }
+    if let Some(c) = name.chars().find(|c| c.is_control()) {
+        return Err(ck.fail(
+            "name",
+            format!("{name:?} holds a control character ({c:?}); a directory name cannot"),
+        ));
+    }
+    if name.len() > MAX_NAME_BYTES {
+        return Err(ck.fail(
+            "name",
+            format!(
+                "is {} bytes long; a file name holds at most {MAX_NAME_BYTES}",
+                name.len()
+            ),
+        ));
     }
     let description = raw.description.get_or_insert_with(String::new).clone();
     let th = raw
@@ -361,6 +453,7 @@ fn validate(
     let mut model = Model::new(thread, Bobbin { radius, law }, spacecraft);
     model.release = release;
     model.forces = forces::validate(&ck, &mut raw.forces, &constants, &model, end_time)?;
+    conditioning(&ck, &model, end_time)?;
 
     let (end, ends_fully_deployed) = run::end(&model, end_time, release)
         .map_err(|reason| ck.fail(RawRun::end_time.path, reason))?;

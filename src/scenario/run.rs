@@ -74,6 +74,29 @@ pub(super) fn node_step_limit(
 ) -> Result<Real, ScenarioError> {
     let limit = ck.number(&RawRun::max_node_steps, &mut raw.max_node_steps)?;
     let steps = plan.expected_steps(0.0);
+    let step = plan.step();
+    if steps == 0 {
+        return Err(ck.fail(
+            RawRun::end_time.path,
+            format!(
+                "the run would end at {:e} s, before its first step of {step:e} s is a billionth done",
+                plan.end_time
+            ),
+        ));
+    }
+    // a step below the spacing of f64 times at the end would not advance the
+    // time: the run would never end
+    let spacing = plan.end_time.next_up() - plan.end_time;
+    if step < 16.0 * spacing {
+        return Err(ck.fail(
+            "integrator.step",
+            format!(
+                "{step:e} s is below what f64 times resolve at the end of the run ({spacing:e} s at \
+                 {:e} s): the run would never end",
+                plan.end_time
+            ),
+        ));
+    }
     let node_steps = steps as Real * nodes as Real;
     if node_steps > limit {
         return Err(ck.fail(
