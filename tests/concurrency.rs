@@ -1,0 +1,178 @@
+//! Many processes on one output directory, started within milliseconds of
+//! each other, some killed (SIGKILL) at random moments, then a rerun: no file
+//! under its final name is corrupt (each opens in the Parquet and MCAP
+//! readers), no run is lost, and each run was computed to completion once
+//! (counted from its claims).
+//!
+//! `UNSPOOL_STRESS_TRIALS` sets the number of trials (default 3; the closing
+//! note of the work that added it ran 50).
+
+use std::fs::File;
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use parquet::file::reader::{FileReader, SerializedFileReader};
+
+mod common;
+
+/// 8 runs of the small case, 0.1–0.3 s each.
+fn grid() -> String {
+    format!(
+        "{}\n[sweep]\n\"thread.damping\" = [1e-4, 1e-3, 1e-2, 1e-1]\n\"thread.nodes\" = [6, 9]\n",
+        common::SMALL
+            .replace("name = \"small\"", "name = \"stress\"")
+            .replace("stiffness = 1e3", "stiffness = 1e5")
+    )
+}
+
+fn start(scenario: &Path, out: &Path) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_unspool"))
+        .args(["run", &scenario.display().to_string()])
+        .args(["--out", &out.display().to_string()])
+        .args(["--progress", "never", "--jobs", "1"])
+        .env_remove("SLURM_ARRAY_TASK_ID")
+        .env_remove("JOB_COMPLETION_INDEX")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// A small deterministic generator (no dependency for a test's dice).
+struct Dice(u64);
+
+impl Dice {
+    fn below(&mut self, n: u64) -> u64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        (self.0 >> 33) % n
+    }
+}
+
+/// Every file with a final name under `dir` opens in its reader.
+fn every_file_opens(dir: &Path) -> Result<usize, String> {
+    let mut checked = 0;
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for entry in std::fs::read_dir(&d).unwrap().flatten() {
+            let path = entry.path();
+            let name = path.to_string_lossy().to_string();
+            if entry.file_type().unwrap().is_dir() {
+                stack.push(path);
+            } else if name.ends_with(".parquet") {
+                let reader = SerializedFileReader::new(File::open(&path).unwrap())
+                    .map_err(|e| format!("{name}: {e}"))?;
+                for row in reader.get_row_iter(None).map_err(|e| format!("{name}: {e}"))? {
+                    row.map_err(|e| format!("{name}: {e}"))?;
+                }
+                checked += 1;
+            } else if name.ends_with(".mcap") {
+                let bytes = std::fs::read(&path).unwrap();
+                let summary = mcap::Summary::read(&bytes)
+                    .map_err(|e| format!("{name}: {e}"))?
+                    .ok_or(format!("{name}: no summary"))?;
+                let messages = mcap::MessageStream::new(&bytes)
+                    .map_err(|e| format!("{name}: {e}"))?
+                    .try_fold(0u64, |n, m| m.map(|_| n + 1))
+                    .map_err(|e| format!("{name}: {e}"))?;
+                let counted = summary.stats.map_or(0, |s| s.message_count);
+                if messages != counted {
+                    return Err(format!("{name}: {messages} messages, {counted} counted"));
+                }
+                checked += 1;
+            } else if name.ends_with(".toml") {
+                toml::from_str::<toml::Table>(&std::fs::read_to_string(&path).unwrap())
+                    .map_err(|e| format!("{name}: {e}"))?;
+                checked += 1;
+            }
+        }
+    }
+    Ok(checked)
+}
+
+/// How many times each run was computed to completion, from its claims.
+fn completions(dir: &Path) -> Vec<usize> {
+    std::fs::read_dir(dir.join("runs"))
+        .unwrap()
+        .map(|run| {
+            std::fs::read_dir(run.unwrap().path().join(".claims"))
+                .map(|claims| {
+                    claims
+                        .flatten()
+                        .filter(|c| c.file_name().to_string_lossy().ends_with(".completed"))
+                        .count()
+                })
+                .unwrap_or(0)
+        })
+        .collect()
+}
+
+#[test]
+fn many_processes_on_one_directory_lose_nothing() {
+    let trials: u64 = std::env::var("UNSPOOL_STRESS_TRIALS")
+        .ok()
+        .and_then(|t| t.parse().ok())
+        .unwrap_or(3);
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("stress.toml");
+    std::fs::write(&scenario, grid()).unwrap();
+    let mut dice = Dice(0x5eed);
+    let (mut killed, mut corrupt, mut lost, mut twice) = (0, 0, 0, 0);
+    for trial in 0..trials {
+        let out = dir.path().join(format!("trial{trial}"));
+        let mut children: Vec<Child> = (0..4).map(|_| start(&scenario, &out)).collect();
+        // two of the four are killed at random moments of the first second
+        let deadlines: Vec<(usize, Duration)> = (0..2)
+            .map(|k| (k, Duration::from_millis(dice.below(1000))))
+            .collect();
+        let started = Instant::now();
+        for (k, at) in deadlines {
+            while started.elapsed() < at {
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            if children[k].try_wait().unwrap().is_none() {
+                children[k].kill().unwrap();
+                killed += 1;
+            }
+        }
+        for child in &mut children {
+            child.wait().unwrap();
+        }
+        if let Err(e) = every_file_opens(&out) {
+            corrupt += 1;
+            eprintln!("trial {trial}, before the rerun: {e}");
+        }
+        let rerun = common::run_into(&scenario, &out, &["--jobs", "2"], &[]);
+        assert!(
+            rerun.status.success(),
+            "trial {trial}: {}",
+            String::from_utf8_lossy(&rerun.stderr)
+        );
+        if let Err(e) = every_file_opens(&out) {
+            corrupt += 1;
+            eprintln!("trial {trial}, after the rerun: {e}");
+        }
+        let verified = common::unspool(&["verify", &out.display().to_string()], &[]);
+        if !verified.status.success() {
+            lost += 1;
+            eprintln!("trial {trial}: {}", String::from_utf8_lossy(&verified.stdout));
+        }
+        let counts = completions(&out);
+        assert_eq!(counts.len(), 8, "trial {trial}: run directories");
+        twice += counts.iter().filter(|&&c| c != 1).count();
+        assert!(out.join("summary.parquet").exists(), "trial {trial}");
+        assert_eq!(
+            common::partials_under(&out),
+            Vec::<std::path::PathBuf>::new(),
+            "trial {trial}: temporaries left"
+        );
+    }
+    eprintln!(
+        "{trials} trials of 4 processes on one directory, {killed} killed: {corrupt} with a corrupt \
+         file, {lost} with a lost or damaged run, {twice} runs computed other than once"
+    );
+    assert_eq!((corrupt, lost, twice), (0, 0, 0));
+}
