@@ -47,14 +47,19 @@ enum ExitCode {
 /// scenario, a command-line value, the shard environment, a grid whose points
 /// coincide, a plot request that selects nothing) is 2; anything else is 1.
 fn exit_code_of(e: &anyhow::Error) -> ExitCode {
+    let other_grid = |d: &DirectoryError| {
+        matches!(
+            d,
+            DirectoryError::GridDiffers { .. } | DirectoryError::GridUnreadable { .. }
+        )
+    };
+    // (a transparent variant is its inner error in the chain: both are matched)
     let refused = e.chain().any(|c| {
         c.is::<ScenarioError>()
             || c.is::<ShardError>()
             || matches!(c.downcast_ref(), Some(SweepError::DuplicateRun { .. }))
-            || matches!(
-                c.downcast_ref(),
-                Some(DirectoryError::GridDiffers { .. } | DirectoryError::GridUnreadable { .. })
-            )
+            || c.downcast_ref::<DirectoryError>().is_some_and(other_grid)
+            || matches!(c.downcast_ref(), Some(SweepError::Directory(d)) if other_grid(d))
             || matches!(
                 c.downcast_ref(),
                 Some(PlotError::NoRuns(_) | PlotError::NoMatch(..) | PlotError::BadSelect(_))

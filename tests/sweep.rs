@@ -319,3 +319,38 @@ fn markers_in(out: &Path) -> usize {
         })
         .unwrap_or(0)
 }
+
+#[test]
+fn another_grid_into_a_directory_is_refused_unless_replaced() {
+    let (dir, scenario) = setup(common::SMALL);
+    let out = dir.path().join("out");
+    assert!(run_into(&scenario, &out, &[], &[]).status.success());
+    let grid = std::fs::read(out.join("grid.toml")).unwrap();
+    let summary = std::fs::read(out.join("summary.parquet")).unwrap();
+
+    let other = run_into(&scenario, &out, &["--set", "thread.length=0.6"], &[]);
+    let stderr = String::from_utf8_lossy(&other.stderr);
+    assert_eq!(other.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("another grid"), "{stderr}");
+    assert_eq!(std::fs::read(out.join("grid.toml")).unwrap(), grid);
+    assert_eq!(std::fs::read(out.join("summary.parquet")).unwrap(), summary);
+    assert_eq!(std::fs::read_dir(out.join("runs")).unwrap().count(), 1);
+
+    let replaced = run_into(
+        &scenario,
+        &out,
+        &["--set", "thread.length=0.6", "--replace-grid"],
+        &[],
+    );
+    assert!(
+        replaced.status.success(),
+        "{}",
+        String::from_utf8_lossy(&replaced.stderr)
+    );
+    assert_ne!(std::fs::read(out.join("grid.toml")).unwrap(), grid);
+    assert_eq!(
+        summary_rows(&out).len(),
+        1,
+        "the summary holds the new grid alone"
+    );
+}
