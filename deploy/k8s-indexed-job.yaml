@@ -1,7 +1,12 @@
 # A Kubernetes Indexed Job that runs a scenario's grid in 8 shards into one
 # shared volume. unspool reads JOB_COMPLETION_INDEX and takes the shard count
 # from UNSPOOL_SHARD_COUNT, which must equal .spec.completions.
-# After the Job: run `unspool merge /out/paper-heliogyro` once (any pod or a Job).
+# The pods may start in the same second: each run is taken by one process
+# through a claim under /out/paper-heliogyro/.claims (atomic on NFS too), and
+# the pod that finds the grid complete writes summary.parquet. A retried pod
+# skips the finished runs and reruns those whose owner died (its claim goes
+# stale 120 s after its last heartbeat). `unspool verify /out/paper-heliogyro`
+# (exit 0: every output intact) checks the result from any pod.
 apiVersion: batch/v1
 kind: Job
 metadata:
