@@ -65,7 +65,10 @@ fn every_file_opens(dir: &Path) -> Result<usize, String> {
             } else if name.ends_with(".parquet") {
                 let reader = SerializedFileReader::new(File::open(&path).unwrap())
                     .map_err(|e| format!("{name}: {e}"))?;
-                for row in reader.get_row_iter(None).map_err(|e| format!("{name}: {e}"))? {
+                for row in reader
+                    .get_row_iter(None)
+                    .map_err(|e| format!("{name}: {e}"))?
+                {
                     row.map_err(|e| format!("{name}: {e}"))?;
                 }
                 checked += 1;
@@ -158,7 +161,10 @@ fn many_processes_on_one_directory_lose_nothing() {
         let verified = common::unspool(&["verify", &out.display().to_string()], &[]);
         if !verified.status.success() {
             lost += 1;
-            eprintln!("trial {trial}: {}", String::from_utf8_lossy(&verified.stdout));
+            eprintln!(
+                "trial {trial}: {}",
+                String::from_utf8_lossy(&verified.stdout)
+            );
         }
         let counts = completions(&out);
         assert_eq!(counts.len(), 8, "trial {trial}: run directories");
