@@ -109,14 +109,27 @@ impl GridFile {
     }
 }
 
+/// Whether a file must survive a crash of its host once written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Durability {
+    /// Synced, and its directory after it (`grid.toml`).
+    Synced,
+    /// Not synced: a claim, which matters only while its holder lives (a
+    /// crash that loses it loses a claim that was stale anyway).
+    WhileHolderLives,
+}
+
 /// Writes `text` to `path` under a temporary name and returns the temporary
-/// (synced), for a caller that links or renames it.
-fn temporary_with(path: &Path, text: &str) -> Result<PathBuf, OutputError> {
+/// (synced if `durability` asks), for a caller that links or renames it.
+fn temporary_with(path: &Path, text: &str, durability: Durability) -> Result<PathBuf, OutputError> {
     let partial = partial_name(path);
     let write = || -> std::io::Result<()> {
         let mut file = File::create(&partial)?;
         file.write_all(text.as_bytes())?;
-        file.sync_all()
+        if durability == Durability::Synced {
+            file.sync_all()?;
+        }
+        Ok(())
     };
     write().map_err(io_error(path))?;
     Ok(partial)
@@ -124,8 +137,8 @@ fn temporary_with(path: &Path, text: &str) -> Result<PathBuf, OutputError> {
 
 /// Creates `path` holding `text` if it does not exist, atomically (a link of
 /// a whole temporary): `true` if this call created it.
-fn create_exclusive(path: &Path, text: &str) -> Result<bool, OutputError> {
-    let partial = temporary_with(path, text)?;
+fn create_exclusive(path: &Path, text: &str, durability: Durability) -> Result<bool, OutputError> {
+    let partial = temporary_with(path, text, durability)?;
     let linked = std::fs::hard_link(&partial, path);
     // On NFS a link may succeed and still report an error: the temporary's
     // link count tells.
@@ -135,7 +148,9 @@ fn create_exclusive(path: &Path, text: &str) -> Result<bool, OutputError> {
     };
     let _ = std::fs::remove_file(&partial);
     if created {
-        if let Some(dir) = path.parent() {
+        if durability == Durability::Synced
+            && let Some(dir) = path.parent()
+        {
             sync_dir(dir).map_err(io_error(path))?;
         }
         return Ok(true);
@@ -166,7 +181,7 @@ pub fn establish_grid(dir: &Path, grid: &GridFile, replace: bool) -> Result<(), 
         file.commit()?;
         return Ok(());
     }
-    if create_exclusive(&path, &text)? {
+    if create_exclusive(&path, &text, Durability::Synced)? {
         return Ok(());
     }
     let there = std::fs::read_to_string(&path)
@@ -431,7 +446,7 @@ impl Claims {
                 "host = {:?}\npid = {}\nstarted = {}\ntoken = {:?}\n",
                 me.host, me.pid, me.started, me.token
             );
-            if create_exclusive(&path, &text)? {
+            if create_exclusive(&path, &text, Durability::WhileHolderLives)? {
                 self.held
                     .lock()
                     .map_err(|_| io_error(&path)(std::io::Error::other("claims lock poisoned")))?
@@ -538,9 +553,10 @@ impl Claim {
         if let Ok(mut held) = self.held.lock() {
             held.remove(&path);
         }
+        // not synced: the run's marker, not its claim, says whether it is done
         let ended = self.claims.join(format!("{}.{how}", self.generation));
         File::create(&ended).map_err(io_error(&ended))?;
-        sync_dir(&self.claims).map_err(io_error(&self.claims))
+        Ok(())
     }
 
     /// The run was computed to completion under this claim.
