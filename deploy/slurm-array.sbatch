@@ -5,7 +5,7 @@
 # (SCENARIO, OUT and UNSPOOL, the binary, may be set in the environment.)
 #
 # The tasks may start in the same second on several hosts: each run is taken by
-# one process through a claim under OUT/.claims (atomic on NFS too), and the
+# one process through a claim under OUT/runs/<run_id>/.claims (atomic on NFS too), and the
 # task that finds the grid complete writes OUT/summary.parquet. A requeued or
 # repeated task skips the finished runs and reruns those whose owner died (its
 # claim goes stale 120 s after its last heartbeat). Check the result with

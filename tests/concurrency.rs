@@ -4,8 +4,8 @@
 //! readers), no run is lost, and each run was computed to completion once
 //! (counted from its claims).
 //!
-//! `UNSPOOL_STRESS_TRIALS` sets the number of trials (default 3; the closing
-//! note of the work that added it ran 50).
+//! `UNSPOOL_STRESS_TRIALS` sets the number of trials (default 3; 50 take
+//! about 100 s on a 2-core machine).
 
 use std::fs::File;
 use std::path::Path;
