@@ -5,7 +5,7 @@
 //! (counted from its claims).
 //!
 //! `UNSPOOL_STRESS_TRIALS` sets the number of trials (default 3; 50 take
-//! about 100 s on a 2-core machine).
+//! 100–300 s on a 2-core machine).
 
 use std::fs::File;
 use std::path::Path;
