@@ -354,3 +354,66 @@ fn another_grid_into_a_directory_is_refused_unless_replaced() {
         "the summary holds the new grid alone"
     );
 }
+
+/// A file system of `size` mounted at `at` (tmpfs), or why not (not root, no
+/// mount(8)).
+fn mount_tmpfs(at: &Path, size: &str) -> Result<(), String> {
+    let mounted = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+        .arg(at)
+        .output()
+        .map_err(|e| e.to_string())?;
+    if mounted.status.success() {
+        Ok(())
+    } else {
+        Err(String::from_utf8_lossy(&mounted.stderr).trim().to_string())
+    }
+}
+
+#[test]
+fn a_full_disk_is_named_and_a_rerun_with_space_completes_the_grid() {
+    let (dir, scenario) = setup(&grid());
+    let disk = dir.path().join("disk");
+    std::fs::create_dir(&disk).unwrap();
+    // 8 runs write ~1 MB each: 300 kB fills during the first runs
+    if let Err(why) = mount_tmpfs(&disk, "300k") {
+        eprintln!("skipped: cannot mount a small tmpfs ({why})");
+        return;
+    }
+    let out = disk.join("out");
+    let full = run_into(&scenario, &out, &["--jobs", "1"], &[]);
+    let said =
+        String::from_utf8_lossy(&full.stdout).to_string() + &String::from_utf8_lossy(&full.stderr);
+    let remounted = Command::new("mount")
+        .args(["-o", "remount,size=64m"])
+        .arg(&disk)
+        .status();
+    let rerun = run_into(&scenario, &out, &[], &[]);
+    let verified = unspool(&["verify", &out.display().to_string()], &[]);
+    let rows = out
+        .join("summary.parquet")
+        .exists()
+        .then(|| summary_rows(&out));
+    let _ = Command::new("umount").arg(&disk).status();
+    assert_ne!(full.status.code(), Some(0), "{said}");
+    assert!(said.contains("No space left on device"), "{said}");
+    assert!(
+        said.contains(&out.join("runs").display().to_string()),
+        "{said}"
+    );
+    assert!(remounted.unwrap().success());
+    // every run the full disk cut short was run again, none skipped as done
+    assert_eq!(
+        rerun.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&rerun.stderr)
+    );
+    assert_eq!(verified.status.code(), Some(0));
+    let rows = rows.expect("the rerun wrote summary.parquet");
+    assert_eq!(rows.len(), 8);
+    assert!(
+        rows.values().all(|r| r.contains("status=\"completed\"")),
+        "{rows:#?}"
+    );
+}

@@ -69,7 +69,7 @@ pub struct Sweep<'a> {
     pub shard: Option<Shard>,
     /// Rerun runs that are already complete.
     pub force: bool,
-    /// Rerun runs that diverged or failed.
+    /// Rerun runs that diverged (runs in error have no marker and are rerun anyway).
     pub retry_failed: bool,
     /// Make the directory this grid's even if it holds another's.
     pub replace_grid: bool,
@@ -209,7 +209,9 @@ fn run_one(
 /// Writes the run's summary row and then, if its claim is still the latest,
 /// its completion marker (each output's size and checksum), and ends the
 /// claim. An interrupted run gets no marker: it is not done, and a rerun runs
-/// it.
+/// it; nor does a run in `error` (an output that could not be written, a full
+/// disk, or an internal error): its outputs are not all there, and a rerun
+/// runs it once the cause is gone.
 fn finish_run(
     sweep: &Sweep<'_>,
     scenario: &Scenario,
@@ -229,7 +231,7 @@ fn finish_run(
         sweep.source,
         sweep.overrides,
     )?;
-    if summary.status == Status::Interrupted || !claim.is_latest() {
+    if matches!(summary.status, Status::Interrupted | Status::Error) || !claim.is_latest() {
         claim.release()?;
         return Ok(());
     }

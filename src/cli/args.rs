@@ -90,7 +90,7 @@ pub enum Command {
         /// Rerun runs that are already complete in the output directory.
         #[arg(long)]
         force: bool,
-        /// Rerun runs that diverged or failed (completed runs are still skipped).
+        /// Rerun runs that diverged (completed runs are still skipped; runs in error, whose outputs could not be written, are always rerun).
         #[arg(long)]
         retry_failed: bool,
         /// Make the output directory this grid's even if it holds another grid

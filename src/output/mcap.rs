@@ -59,10 +59,21 @@ struct OpenFile {
     sequence: u32,
 }
 
+/// An MCAP error as an error of the file at `path`, with its causes (the OS
+/// error of a full disk is the source of the crate's I/O error).
 fn mcap_error(path: &Path) -> impl Fn(mcap::McapError) -> OutputError + '_ {
-    move |e| OutputError::Mcap {
-        path: path.to_path_buf(),
-        message: e.to_string(),
+    move |e| {
+        let mut message = e.to_string();
+        let mut cause = std::error::Error::source(&e);
+        while let Some(c) = cause {
+            message.push_str(": ");
+            message.push_str(&c.to_string());
+            cause = c.source();
+        }
+        OutputError::Mcap {
+            path: path.to_path_buf(),
+            message,
+        }
     }
 }
 
@@ -171,19 +182,28 @@ impl McapRecorder {
         })
     }
 
-    /// Writes `buf` as a message of `channel` at simulated time `t` [s].
-    fn write(open: &mut OpenFile, buf: &[u8], channel: u16, t: f64) -> Result<(), mcap::McapError> {
+    /// Writes `buf` as a message of `channel` at simulated time `t` [s] into
+    /// the file that will be `path`.
+    fn write(
+        open: &mut OpenFile,
+        path: &Path,
+        buf: &[u8],
+        channel: u16,
+        t: f64,
+    ) -> Result<(), OutputError> {
         let time = (t * 1e9).round().max(0.0) as u64;
         open.sequence += 1;
-        open.writer.write_to_known_channel(
-            &mcap::records::MessageHeader {
-                channel_id: channel,
-                sequence: open.sequence,
-                log_time: time,
-                publish_time: time,
-            },
-            buf,
-        )
+        open.writer
+            .write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: channel,
+                    sequence: open.sequence,
+                    log_time: time,
+                    publish_time: time,
+                },
+                buf,
+            )
+            .map_err(mcap_error(path))
     }
 
     /// The scene: the thread as a line strip coloured by group, the bobbin as
@@ -399,7 +419,7 @@ impl Observer for McapRecorder {
             ],
             &mut self.buf,
         );
-        Self::write(open, &self.buf, open.channels.nodes, s.t)?;
+        Self::write(open, &self.path, &self.buf, open.channels.nodes, s.t)?;
 
         self.buf.clear();
         proto::encode(
@@ -415,7 +435,7 @@ impl Observer for McapRecorder {
             ],
             &mut self.buf,
         );
-        Self::write(open, &self.buf, open.channels.metrics, s.t)?;
+        Self::write(open, &self.path, &self.buf, open.channels.metrics, s.t)?;
 
         if let (Some(channel), Some(spin)) = (open.channels.spacecraft, d.spin) {
             let am = spin.angular_momentum;
@@ -433,15 +453,15 @@ impl Observer for McapRecorder {
                 ],
                 &mut self.buf,
             );
-            Self::write(open, &self.buf, channel, s.t)?;
+            Self::write(open, &self.path, &self.buf, channel, s.t)?;
         }
 
         self.buf.clear();
         scene.encode(&mut self.buf)?;
-        Self::write(open, &self.buf, open.channels.scene, s.t)?;
+        Self::write(open, &self.path, &self.buf, open.channels.scene, s.t)?;
         self.buf.clear();
         transforms.encode(&mut self.buf)?;
-        Self::write(open, &self.buf, open.channels.tf, s.t)?;
+        Self::write(open, &self.path, &self.buf, open.channels.tf, s.t)?;
         Ok(())
     }
 
