@@ -125,6 +125,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             heartbeat,
             force,
             retry_failed,
+            verify,
             replace_grid,
             shard_index,
             shard_count,
@@ -149,6 +150,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                 shard,
                 force,
                 retry_failed,
+                verify,
                 replace_grid,
             };
             run(&sweep)

@@ -417,3 +417,38 @@ fn a_full_disk_is_named_and_a_rerun_with_space_completes_the_grid() {
         "{rows:#?}"
     );
 }
+
+#[test]
+fn a_flipped_byte_is_found_by_verify_and_rerun_by_run_verify() {
+    let (dir, scenario) = setup(&grid());
+    let out = dir.path().join("out");
+    assert!(run_into(&scenario, &out, &[], &[]).status.success());
+    let run = std::fs::read_dir(out.join("runs"))
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let series = run.join("timeseries.parquet");
+    let mut bytes = std::fs::read(&series).unwrap();
+    let middle = bytes.len() / 2;
+    bytes[middle] ^= 0x5a;
+    std::fs::write(&series, &bytes).unwrap();
+    let out_arg = out.display().to_string();
+    // the size is right: a plain rerun takes the run as done
+    let plain = run_into(&scenario, &out, &[], &[]);
+    assert!(String::from_utf8_lossy(&plain.stdout).contains("skipped 8 run(s)"));
+    let found = unspool(&["verify", &out_arg], &[]);
+    let said = String::from_utf8_lossy(&found.stdout);
+    assert_eq!(found.status.code(), Some(4), "{said}");
+    let id = run.file_name().unwrap().to_string_lossy();
+    assert!(
+        said.contains(&format!("damaged: runs/{id}/timeseries.parquet")),
+        "{said}"
+    );
+    let checked = run_into(&scenario, &out, &["--verify"], &[]);
+    let checked_out = String::from_utf8_lossy(&checked.stdout);
+    assert!(checked.status.success(), "{checked_out}");
+    assert!(checked_out.contains("skipped 7 run(s)"), "{checked_out}");
+    assert_eq!(unspool(&["verify", &out_arg], &[]).status.code(), Some(0));
+}

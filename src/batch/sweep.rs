@@ -71,8 +71,21 @@ pub struct Sweep<'a> {
     pub force: bool,
     /// Rerun runs that diverged (runs in error have no marker and are rerun anyway).
     pub retry_failed: bool,
+    /// Check done runs against their outputs' checksums, not only their sizes.
+    pub verify: bool,
     /// Make the directory this grid's even if it holds another's.
     pub replace_grid: bool,
+}
+
+impl Sweep<'_> {
+    /// How a run found done is checked before it is skipped.
+    fn resume_check(&self) -> Check {
+        if self.verify {
+            Check::Checksums
+        } else {
+            Check::Sizes
+        }
+    }
 }
 
 /// What became of each run of a sweep.
@@ -265,7 +278,10 @@ fn take(
     let Some(claim) = claims.claim(&dir)? else {
         return Ok(RunFate::Elsewhere);
     };
-    if let Some(marker) = done(sweep, &run_state(sweep.out_dir, run_id, Check::Sizes)) {
+    if let Some(marker) = done(
+        sweep,
+        &run_state(sweep.out_dir, run_id, sweep.resume_check()),
+    ) {
         let marker = marker.clone();
         claim.release()?;
         return Ok(RunFate::Skipped(marker));
@@ -343,7 +359,7 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
             fates[i] = Some(RunFate::OtherShard);
             continue;
         }
-        match done(sweep, &run_state(sweep.out_dir, id, Check::Sizes)) {
+        match done(sweep, &run_state(sweep.out_dir, id, sweep.resume_check())) {
             Some(marker) => fates[i] = Some(RunFate::Skipped(marker.clone())),
             None => todo.push(i),
         }

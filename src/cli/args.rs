@@ -93,6 +93,10 @@ pub enum Command {
         /// Rerun runs that diverged (completed runs are still skipped; runs in error, whose outputs could not be written, are always rerun).
         #[arg(long)]
         retry_failed: bool,
+        /// Check each done run's outputs against their checksums, not only
+        /// their sizes, and rerun the damaged (reads every output once).
+        #[arg(long)]
+        verify: bool,
         /// Make the output directory this grid's even if it holds another grid
         /// (its runs of other parameters stay, outside the summary).
         #[arg(long)]
