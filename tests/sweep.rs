@@ -396,9 +396,12 @@ fn a_full_disk_is_named_and_a_rerun_with_space_completes_the_grid() {
         .then(|| summary_rows(&out));
     let _ = Command::new("umount").arg(&disk).status();
     assert_ne!(full.status.code(), Some(0), "{said}");
-    assert!(said.contains("No space left on device"), "{said}");
+    // the run's own message names its file under runs/ and the OS error
+    // (summary.parquet's error, outside runs/, would carry the OS error alone)
+    let runs = out.join("runs").display().to_string();
     assert!(
-        said.contains(&out.join("runs").display().to_string()),
+        said.lines()
+            .any(|l| l.contains(&runs) && l.contains("No space left on device")),
         "{said}"
     );
     assert!(remounted.unwrap().success());
