@@ -154,7 +154,7 @@ fn marker_digest(path: &Path) -> String {
         for output in outputs.iter_mut().filter_map(toml::Value::as_table_mut) {
             if output.get("file").and_then(toml::Value::as_str) == Some("summary.parquet") {
                 output.remove("bytes");
-                output.remove("sha256");
+                output.remove("blake3");
             }
         }
     }

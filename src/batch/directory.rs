@@ -221,12 +221,38 @@ pub fn run_dir(dir: &Path, run_id: &str) -> PathBuf {
     dir.join("runs").join(run_id)
 }
 
-/// One output of a run, as its marker records it.
+/// One output of a run, as its marker records it: its size and checksum.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct OutputRecord {
     pub file: String,
     pub bytes: u64,
-    pub sha256: String,
+    /// BLAKE3 of the bytes (hex; `b3sum` prints it), as written since the
+    /// recording's cost was measured: SHA-256 without the CPU's SHA
+    /// instructions took a third of an sdirk2 run (README, "Recording").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub blake3: Option<String>,
+    /// SHA-256 of the bytes (hex), as markers of earlier versions record it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sha256: Option<String>,
+}
+
+/// How a file's bytes are checksummed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Checksum {
+    Blake3,
+    Sha256,
+}
+
+impl OutputRecord {
+    /// The checksum the marker records and how it was taken (BLAKE3 where
+    /// both are there).
+    fn recorded(&self) -> Option<(Checksum, &str)> {
+        match (&self.blake3, &self.sha256) {
+            (Some(b), _) => Some((Checksum::Blake3, b)),
+            (None, Some(s)) => Some((Checksum::Sha256, s)),
+            (None, None) => None,
+        }
+    }
 }
 
 /// `runs/<run_id>/complete.toml`, written after the run's other files.
@@ -241,10 +267,11 @@ pub struct Marker {
     pub outputs: Vec<OutputRecord>,
 }
 
-/// The SHA-256 of a file's bytes, and their count.
-fn checksum(path: &Path) -> std::io::Result<(u64, String)> {
+/// The checksum of a file's bytes (hex), and their count.
+fn checksum(path: &Path, how: Checksum) -> std::io::Result<(u64, String)> {
     let mut file = File::open(path)?;
-    let mut hasher = Sha256::new();
+    let mut blake3 = blake3::Hasher::new();
+    let mut sha256 = Sha256::new();
     let mut buf = vec![0u8; 1 << 16];
     let mut bytes = 0u64;
     loop {
@@ -253,13 +280,21 @@ fn checksum(path: &Path) -> std::io::Result<(u64, String)> {
             break;
         }
         bytes += read as u64;
-        hasher.update(&buf[..read]);
+        match how {
+            Checksum::Blake3 => {
+                blake3.update(&buf[..read]);
+            }
+            Checksum::Sha256 => sha256.update(&buf[..read]),
+        }
     }
-    let digest = hasher
-        .finalize()
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect();
+    let digest = match how {
+        Checksum::Blake3 => blake3.finalize().to_hex().to_string(),
+        Checksum::Sha256 => sha256
+            .finalize()
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect(),
+    };
     Ok((bytes, digest))
 }
 
@@ -290,11 +325,12 @@ impl Marker {
             .into_iter()
             .map(|file| {
                 let path = run_dir.join(&file);
-                let (bytes, sha256) = checksum(&path).map_err(io_error(&path))?;
+                let (bytes, blake3) = checksum(&path, Checksum::Blake3).map_err(io_error(&path))?;
                 Ok(OutputRecord {
                     file,
                     bytes,
-                    sha256,
+                    blake3: Some(blake3),
+                    sha256: None,
                 })
             })
             .collect::<Result<_, OutputError>>()?;
@@ -372,13 +408,16 @@ pub fn run_state(dir: &Path, run_id: &str, check: Check) -> RunState {
                 m.len(),
                 output.bytes
             )),
-            Ok(_) if check == Check::Checksums => match checksum(&path) {
-                Ok((_, sha)) if sha == output.sha256 => {}
-                Ok(_) => damage.push(format!(
-                    "{}: checksum differs from the recorded",
-                    output.file
-                )),
-                Err(e) => damage.push(format!("{}: {e}", output.file)),
+            Ok(_) if check == Check::Checksums => match output.recorded() {
+                None => damage.push(format!("{}: no checksum recorded", output.file)),
+                Some((how, recorded)) => match checksum(&path, how) {
+                    Ok((_, digest)) if digest == recorded => {}
+                    Ok(_) => damage.push(format!(
+                        "{}: checksum differs from the recorded",
+                        output.file
+                    )),
+                    Err(e) => damage.push(format!("{}: {e}", output.file)),
+                },
             },
             Ok(_) => {}
         }

@@ -13,7 +13,7 @@ use crate::model::state::State;
 use crate::output::atomic::Owner;
 use crate::output::run_sinks;
 use crate::output::tables::{SummaryRecord, write_summary};
-use crate::scenario::Scenario;
+use crate::scenario::{McapSettings, Scenario};
 
 /// A grid that would run longer than this [s] on the chosen workers is warned
 /// about: 12 h, one night.
@@ -119,9 +119,9 @@ fn bytes_under(dir: &Path) -> std::io::Result<Real> {
 /// over 10 %, 50 % and 90 %), and the bytes per run and per sample once per
 /// node count, frame and recording; then estimates every run.
 pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
-    // keyed by (nodes, spinning, method) and (nodes, spinning, MCAP)
+    // keyed by (nodes, spinning, method) and (nodes, spinning, MCAP settings)
     type Calibrated<'a> = Vec<((usize, bool, &'a str), Real)>;
-    type Recorded = Vec<((usize, bool, bool), (Real, Real))>;
+    type Recorded = Vec<((usize, bool, Option<McapSettings>), (Real, Real))>;
     let mut calibrated: Calibrated = Vec::new();
     let mut recorded: Recorded = Vec::new();
     let runs: Vec<RunEstimate> = scenarios

@@ -1,13 +1,23 @@
 //! Per-run MCAP recording for Foxglove-style replay: an observer that writes
 //! every sample to `runs/<run_id>/states.mcap` (log time = simulated time in
-//! ns), one writer per run, zstd chunks, no compression threads.
+//! ns), one writer per run, chunks compressed as `output.mcap_compression`
+//! says, no compression threads.
 //!
-//! Channels: `/thread/nodes` (`unspool.ThreadNodes`), `/thread/scene`
-//! (`foxglove.SceneUpdate`), `/tf` (`foxglove.FrameTransforms`), `/metrics`
+//! Channels, each sample: `/thread/nodes` (`unspool.ThreadNodes`),
+//! `/thread/scene` (`foxglove.SceneUpdate`: the thread), `/metrics`
 //! (`unspool.Metrics`) and, with a spacecraft, `/spacecraft`
-//! (`unspool.Spacecraft`). Frames: `world` (inertial, origin on the spin axis)
-//! → `body` (turned by ψ about z) → `bobbin` (MODEL.md's frame, at `(L0, 0, 0)`
-//! in `body`); without a spacecraft `world` → `bobbin` is the identity.
+//! (`unspool.Spacecraft`) and `/tf` (`foxglove.FrameTransforms`: the body's
+//! turn). Once, at the first sample, as nothing in them changes during a
+//! run: `/bobbin/scene` (the bobbins and the hub, frame-locked) and
+//! `/tf_static` (the fixed frames). A player that seeks fills each topic in
+//! with its last message before the seek, so the once-sent ones stay drawn.
+//! Frames: `world` (inertial, origin on the spin axis) → `body` (turned by ψ
+//! about z) → `bobbin` (MODEL.md's frame, at `(L0, 0, 0)` in `body`) and
+//! `bobbin_2` (the second blade's: `bobbin` turned by π about the spin
+//! axis); without a spacecraft `world` → `bobbin` is the identity.
+//!
+//! The messages of a sample are refilled in place and encoded into one
+//! buffer, so recording allocates nothing per sample once the first is written.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -17,22 +27,29 @@ use std::path::{Path, PathBuf};
 use foxglove::Encode;
 use foxglove::messages::{
     Color, CylinderPrimitive, FrameTransform, FrameTransforms, LinePrimitive, Point3, Pose,
-    Quaternion, SceneEntity, SceneUpdate, Timestamp, Vector3, line_primitive,
+    Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, Timestamp, Vector3, line_primitive,
 };
 
 use super::proto::{self, Value};
 use super::{AtomicFile, OutputError, PendingRename};
 use crate::math::Vec3;
 use crate::run::{Observer, ObserverError, RunEnd, Sample};
-use crate::scenario::{MODEL_VERSION, Scenario};
+use crate::scenario::{MODEL_VERSION, McapCodec, McapSettings, Scenario};
+
+/// The error of a sample written before the file was created.
+const NOT_STARTED: &str = "the MCAP file was not started";
 
 /// Points of the drawn bobbin circle.
 const CIRCLE_POINTS: usize = 48;
 
+#[derive(Clone, Copy)]
 struct Channels {
     nodes: u16,
     scene: u16,
-    tf: u16,
+    bobbin_scene: u16,
+    /// With a spacecraft (without one, no frame moves).
+    tf: Option<u16>,
+    tf_static: u16,
     metrics: u16,
     spacecraft: Option<u16>,
 }
@@ -43,12 +60,21 @@ pub struct McapRecorder {
     path: PathBuf,
     run_id: String,
     resolved: String,
-    radius: f64,
-    hub_offset: Option<f64>,
+    settings: McapSettings,
     open: Option<OpenFile>,
     buf: Vec<u8>,
     xyz: [Vec<f64>; 6],
     groups: Vec<i32>,
+    /// The thread (and with a spacecraft its mirror on the second blade),
+    /// refilled each sample.
+    thread: SceneUpdate,
+    /// `world` → `body`, refilled each sample (with a spacecraft).
+    turn: Option<FrameTransforms>,
+    /// The bobbin's radius [m] and, with a spacecraft, its distance from the spin axis [m].
+    radius: f64,
+    hub_offset: Option<f64>,
+    /// Whether the bobbins, the hub and the fixed frames have been sent.
+    fixed_sent: bool,
 }
 
 /// The file being written.
@@ -90,17 +116,45 @@ fn point(p: &Vec3) -> Point3 {
     }
 }
 
+/// `p` rounded to the nearest `f32` in each coordinate: what a drawing
+/// resolves (1e-7 relative), whose zero low bits compress to nothing.
+fn drawn(p: &Vec3) -> Point3 {
+    Point3 {
+        x: f64::from(p.x as f32),
+        y: f64::from(p.y as f32),
+        z: f64::from(p.z as f32),
+    }
+}
+
+fn vector(x: f64, y: f64, z: f64) -> Vector3 {
+    Vector3 { x, y, z }
+}
+
 fn color(r: f64, g: f64, b: f64) -> Color {
     Color { r, g, b, a: 1.0 }
 }
 
-fn group_color(group: i32) -> Color {
-    match group {
-        0 => color(0.55, 0.55, 0.55), // on the bobbin
-        1 => color(0.9, 0.1, 0.1),    // the boundary node
-        _ => color(0.1, 0.4, 0.95),   // free
-    }
-}
+/// The nodes off the bobbin, up to the boundary node.
+const FREE_COLOR: Color = Color {
+    r: 0.1,
+    g: 0.4,
+    b: 0.95,
+    a: 1.0,
+};
+/// The nodes on the bobbin, from the boundary node.
+const WOUND_COLOR: Color = Color {
+    r: 0.55,
+    g: 0.55,
+    b: 0.55,
+    a: 1.0,
+};
+/// The boundary node.
+const BOUNDARY_COLOR: Color = Color {
+    r: 0.9,
+    g: 0.1,
+    b: 0.1,
+    a: 1.0,
+};
 
 fn identity() -> Quaternion {
     Quaternion {
@@ -111,20 +165,189 @@ fn identity() -> Quaternion {
     }
 }
 
+/// A turn by `angle` [rad] about z.
+fn about_z(angle: f64) -> Quaternion {
+    let half = 0.5 * angle;
+    Quaternion {
+        x: 0.0,
+        y: 0.0,
+        z: half.sin(),
+        w: half.cos(),
+    }
+}
+
+fn pose(position: Vector3) -> Option<Pose> {
+    Some(Pose {
+        position: Some(position),
+        orientation: Some(identity()),
+    })
+}
+
+/// A line strip through `points`, of one colour.
+fn strip(points: Vec<Point3>, color: Color, thickness: f64) -> LinePrimitive {
+    LinePrimitive {
+        r#type: line_primitive::Type::LineStrip as i32,
+        pose: pose(vector(0.0, 0.0, 0.0)),
+        thickness,
+        scale_invariant: true,
+        points,
+        color: Some(color),
+        colors: Vec::new(),
+        indices: Vec::new(),
+    }
+}
+
+fn entity(frame: &str, id: &str) -> SceneEntity {
+    SceneEntity {
+        frame_id: frame.to_string(),
+        id: id.to_string(),
+        ..Default::default()
+    }
+}
+
+fn transform(
+    parent: &str,
+    child: &str,
+    translation: Vector3,
+    rotation: Quaternion,
+) -> FrameTransform {
+    FrameTransform {
+        timestamp: None,
+        parent_frame_id: parent.to_string(),
+        child_frame_id: child.to_string(),
+        translation: Some(translation),
+        rotation: Some(rotation),
+    }
+}
+
+/// The thread's entity in `frame`: the strip of the nodes off the bobbin
+/// (to the boundary node), the strip of those on it (from the boundary
+/// node), and the boundary node as a sphere of diameter `r/2`.
+fn thread_entity(frame: &str, id: &str, r: f64) -> SceneEntity {
+    SceneEntity {
+        lines: vec![
+            strip(Vec::new(), FREE_COLOR, 3.0),
+            strip(Vec::new(), WOUND_COLOR, 3.0),
+        ],
+        spheres: vec![SpherePrimitive {
+            pose: pose(vector(0.0, 0.0, 0.0)),
+            size: Some(vector(0.5 * r, 0.5 * r, 0.5 * r)),
+            color: Some(BOUNDARY_COLOR),
+        }],
+        ..entity(frame, id)
+    }
+}
+
+/// The bobbins and the hub, and the fixed frames, of a bobbin of radius `r`
+/// [m] (at `hub_offset` [m] from the spin axis with a spacecraft), stamped at `t` [s].
+fn fixed_geometry(r: f64, hub_offset: Option<f64>, t: f64) -> (SceneUpdate, FrameTransforms) {
+    let circle = || -> Vec<Point3> {
+        (0..=CIRCLE_POINTS)
+            .map(|k| {
+                let a = 2.0 * std::f64::consts::PI * k as f64 / CIRCLE_POINTS as f64;
+                point(&Vec3::new(r * a.sin(), 0.0, r * a.cos()))
+            })
+            .collect()
+    };
+    let bobbin = |frame: &str, id: &str| SceneEntity {
+        lines: vec![strip(circle(), color(0.3, 0.3, 0.3), 1.5)],
+        ..entity(frame, id)
+    };
+    let mut entities = vec![bobbin("bobbin", "bobbin")];
+    let transforms = match hub_offset {
+        Some(hub_offset) => {
+            entities.push(bobbin("bobbin_2", "bobbin_2"));
+            entities.push(SceneEntity {
+                cylinders: vec![CylinderPrimitive {
+                    pose: pose(vector(0.0, 0.0, r)),
+                    size: Some(vector(hub_offset, hub_offset, 2.0 * r)),
+                    bottom_scale: 1.0,
+                    top_scale: 1.0,
+                    color: Some(Color {
+                        r: 0.8,
+                        g: 0.7,
+                        b: 0.2,
+                        a: 0.6,
+                    }),
+                }],
+                ..entity("body", "hub")
+            });
+            // blade 2 is blade 1 turned by π about the spin axis: (x, y, z) in
+            // `bobbin_2` is (−x − L0, −y, z) in `body`
+            vec![
+                transform("body", "bobbin", vector(hub_offset, 0.0, 0.0), identity()),
+                transform(
+                    "body",
+                    "bobbin_2",
+                    vector(-hub_offset, 0.0, 0.0),
+                    about_z(std::f64::consts::PI),
+                ),
+            ]
+        }
+        None => vec![transform(
+            "world",
+            "bobbin",
+            vector(0.0, 0.0, 0.0),
+            identity(),
+        )],
+    };
+    let stamp = Some(timestamp(t));
+    for e in &mut entities {
+        e.timestamp = stamp;
+        e.frame_locked = true;
+    }
+    let mut transforms = FrameTransforms { transforms };
+    for tf in &mut transforms.transforms {
+        tf.timestamp = stamp;
+    }
+    (
+        SceneUpdate {
+            deletions: Vec::new(),
+            entities,
+        },
+        transforms,
+    )
+}
+
 impl McapRecorder {
-    /// The recorder of `scenario`'s run `run_id` into `path`.
-    pub fn new(path: &Path, scenario: &Scenario, run_id: &str) -> McapRecorder {
+    /// The recorder of `scenario`'s run `run_id` into `path`, as `settings` say.
+    pub fn new(
+        path: &Path,
+        scenario: &Scenario,
+        settings: McapSettings,
+        run_id: &str,
+    ) -> McapRecorder {
         let n = scenario.model.nodes();
+        let r = scenario.model.bobbin.radius;
+        let hub_offset = scenario.model.spacecraft.as_ref().map(|s| s.hub_offset);
+        let mut entities = vec![thread_entity("bobbin", "thread", r)];
+        if hub_offset.is_some() {
+            entities.push(thread_entity("bobbin_2", "thread_2", r));
+        }
         McapRecorder {
             path: path.to_path_buf(),
             run_id: run_id.to_string(),
             resolved: scenario.resolved_toml(),
-            radius: scenario.model.bobbin.radius,
-            hub_offset: scenario.model.spacecraft.as_ref().map(|s| s.hub_offset),
+            settings,
             open: None,
             buf: Vec::new(),
             xyz: std::array::from_fn(|_| Vec::with_capacity(n)),
             groups: Vec::with_capacity(n),
+            thread: SceneUpdate {
+                deletions: Vec::new(),
+                entities,
+            },
+            turn: hub_offset.map(|_| FrameTransforms {
+                transforms: vec![transform(
+                    "world",
+                    "body",
+                    vector(0.0, 0.0, 0.0),
+                    identity(),
+                )],
+            }),
+            radius: r,
+            hub_offset,
+            fixed_sent: false,
         }
     }
 
@@ -133,8 +356,14 @@ impl McapRecorder {
         let path = &self.path;
         let (file, pending) = AtomicFile::create(path)?.into_parts();
         let err = mcap_error(path);
+        let (compression, level) = match self.settings.codec {
+            McapCodec::Zstd => (Some(mcap::Compression::Zstd), self.settings.zstd_level),
+            McapCodec::Lz4 => (Some(mcap::Compression::Lz4), 0),
+            McapCodec::None => (None, 0),
+        };
         let mut writer = mcap::WriteOptions::new()
-            .compression(Some(mcap::Compression::Zstd))
+            .compression(compression)
+            .compression_level(level)
             .compression_threads(0)
             .profile("")
             .library(format!("unspool {}", env!("CARGO_PKG_VERSION")))
@@ -152,7 +381,7 @@ impl McapRecorder {
         };
         let nodes = own(&proto::THREAD_NODES, "/thread/nodes")?;
         let metrics = own(&proto::METRICS, "/metrics")?;
-        let spacecraft = match self.hub_offset {
+        let spacecraft = match self.turn {
             Some(_) => Some(own(&proto::SPACECRAFT, "/spacecraft")?),
             None => None,
         };
@@ -167,14 +396,21 @@ impl McapRecorder {
                     .map_err(&err)
             };
         let scene = foxglove(SceneUpdate::get_schema(), "/thread/scene")?;
-        let tf = foxglove(FrameTransforms::get_schema(), "/tf")?;
+        let bobbin_scene = foxglove(SceneUpdate::get_schema(), "/bobbin/scene")?;
+        let tf = match self.turn {
+            Some(_) => Some(foxglove(FrameTransforms::get_schema(), "/tf")?),
+            None => None,
+        };
+        let tf_static = foxglove(FrameTransforms::get_schema(), "/tf_static")?;
         Ok(OpenFile {
             writer,
             pending,
             channels: Channels {
                 nodes,
                 scene,
+                bobbin_scene,
                 tf,
+                tf_static,
                 metrics,
                 spacecraft,
             },
@@ -206,167 +442,58 @@ impl McapRecorder {
             .map_err(mcap_error(path))
     }
 
-    /// The scene: the thread as a line strip coloured by group, the bobbin as
-    /// a circle (both in `bobbin`), and with a spacecraft the second blade and
-    /// bobbin by symmetry and the hub (in `body`).
-    fn scene(&self, s: &Sample<'_>) -> SceneUpdate {
-        let stamp = Some(timestamp(s.t));
-        let r = self.radius;
-        let circle = |centre: Vec3| -> Vec<Point3> {
-            (0..=CIRCLE_POINTS)
-                .map(|k| {
-                    let a = 2.0 * std::f64::consts::PI * k as f64 / CIRCLE_POINTS as f64;
-                    point(&(centre + Vec3::new(r * a.sin(), 0.0, r * a.cos())))
-                })
-                .collect()
-        };
-        let line = |points: Vec<Point3>, colors: Vec<Color>, thickness: f64| LinePrimitive {
-            r#type: line_primitive::Type::LineStrip as i32,
-            pose: Some(Pose {
-                position: Some(Vector3 {
-                    x: 0.0,
-                    y: 0.0,
-                    z: 0.0,
-                }),
-                orientation: Some(identity()),
-            }),
-            thickness,
-            scale_invariant: true,
-            points,
-            color: Some(color(0.3, 0.3, 0.3)),
-            colors,
-            indices: Vec::new(),
-        };
-        let entity = |frame: &str,
-                      id: &str,
-                      lines: Vec<LinePrimitive>,
-                      cylinders: Vec<CylinderPrimitive>| SceneEntity {
-            timestamp: stamp,
-            frame_id: frame.to_string(),
-            id: id.to_string(),
-            lines,
-            cylinders,
-            ..Default::default()
-        };
-        let thread: Vec<Point3> = s.state.pos.iter().map(|p| point(&p)).collect();
-        let colors: Vec<Color> = self.groups.iter().map(|&g| group_color(g)).collect();
-        let mut entities = vec![
-            entity(
-                "bobbin",
-                "thread",
-                vec![line(thread, colors.clone(), 3.0)],
-                vec![],
-            ),
-            entity(
-                "bobbin",
-                "bobbin",
-                vec![line(circle(Vec3::zeros()), vec![], 1.5)],
-                vec![],
-            ),
-        ];
-        if let Some(hub_offset) = self.hub_offset {
-            // blade 2 is blade 1 turned by π about the spin axis: (x, y, z) in
-            // `bobbin` is (x + L0, y, z) in `body`, and turns to (−x − L0, −y, z)
-            let mirrored: Vec<Point3> = s
-                .state
-                .pos
-                .iter()
-                .map(|p| Point3 {
-                    x: -p.x - hub_offset,
-                    y: -p.y,
-                    z: p.z,
-                })
-                .collect();
-            let bobbin_2 = circle(Vec3::new(-hub_offset, 0.0, 0.0));
-            entities.push(entity(
-                "body",
-                "thread_2",
-                vec![line(mirrored, colors, 3.0)],
-                vec![],
-            ));
-            entities.push(entity(
-                "body",
-                "bobbin_2",
-                vec![line(bobbin_2, vec![], 1.5)],
-                vec![],
-            ));
-            let hub = CylinderPrimitive {
-                pose: Some(Pose {
-                    position: Some(Vector3 {
-                        x: 0.0,
-                        y: 0.0,
-                        z: r,
-                    }),
-                    orientation: Some(identity()),
-                }),
-                size: Some(Vector3 {
-                    x: hub_offset,
-                    y: hub_offset,
-                    z: 2.0 * r,
-                }),
-                bottom_scale: 1.0,
-                top_scale: 1.0,
-                color: Some(Color {
-                    r: 0.8,
-                    g: 0.7,
-                    b: 0.2,
-                    a: 0.6,
-                }),
-            };
-            entities.push(entity("body", "hub", vec![], vec![hub]));
-        }
-        SceneUpdate {
-            deletions: Vec::new(),
-            entities,
-        }
+    /// Encodes `message` into the buffer and writes it on `channel` at `t` [s].
+    fn send<M>(&mut self, message: &M, channel: u16, t: f64) -> Result<(), ObserverError>
+    where
+        M: Encode,
+        M::Error: std::error::Error + Send + Sync + 'static,
+    {
+        let open = self.open.as_mut().ok_or(NOT_STARTED)?;
+        self.buf.clear();
+        message.encode(&mut self.buf)?;
+        Self::write(open, &self.path, &self.buf, channel, t)?;
+        Ok(())
     }
 
-    fn transforms(&self, s: &Sample<'_>) -> FrameTransforms {
+    /// Refills the thread's scene with the nodes of sample `s`, the first
+    /// `boundary` off the bobbin (`boundary = n`: every node off, no boundary node).
+    fn refill_thread(&mut self, s: &Sample<'_>, boundary: usize) {
         let stamp = Some(timestamp(s.t));
-        let transform = |parent: &str, child: &str, translation: Vector3, rotation: Quaternion| {
-            FrameTransform {
-                timestamp: stamp,
-                parent_frame_id: parent.to_string(),
-                child_frame_id: child.to_string(),
-                translation: Some(translation),
-                rotation: Some(rotation),
+        let (first, mirrors) = self
+            .thread
+            .entities
+            .split_first_mut()
+            .expect("the scene has the thread");
+        first.timestamp = stamp;
+        let [off, on] = &mut first.lines[..] else {
+            unreachable!("the thread is drawn as two strips")
+        };
+        off.points.clear();
+        on.points.clear();
+        for (i, p) in s.state.pos.iter().enumerate() {
+            if i <= boundary {
+                off.points.push(drawn(&p));
             }
-        };
-        let zero = Vector3 {
-            x: 0.0,
-            y: 0.0,
-            z: 0.0,
-        };
-        let transforms = match (self.hub_offset, s.diagnostics.spin) {
-            (Some(hub_offset), Some(spin)) => {
-                let half = 0.5 * spin.spin_angle;
-                vec![
-                    transform(
-                        "world",
-                        "body",
-                        zero,
-                        Quaternion {
-                            x: 0.0,
-                            y: 0.0,
-                            z: half.sin(),
-                            w: half.cos(),
-                        },
-                    ),
-                    transform(
-                        "body",
-                        "bobbin",
-                        Vector3 {
-                            x: hub_offset,
-                            y: 0.0,
-                            z: 0.0,
-                        },
-                        identity(),
-                    ),
-                ]
+            if i >= boundary {
+                on.points.push(drawn(&p));
             }
-            _ => vec![transform("world", "bobbin", zero, identity())],
-        };
-        FrameTransforms { transforms }
+        }
+        match on.points.first() {
+            Some(&at) => {
+                if let Some(pose) = first.spheres.first_mut().and_then(|s| s.pose.as_mut()) {
+                    pose.position = Some(vector(at.x, at.y, at.z));
+                }
+            }
+            None => first.spheres.clear(),
+        }
+        // the second blade: the same points, in its own frame
+        for mirror in mirrors {
+            mirror.timestamp = stamp;
+            for (line, of) in mirror.lines.iter_mut().zip(&first.lines) {
+                line.points.clone_from(&of.points);
+            }
+            mirror.spheres.clone_from(&first.spheres);
+        }
     }
 }
 
@@ -379,6 +506,12 @@ impl Observer for McapRecorder {
     fn sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
         let d = s.diagnostics;
         let n = s.state.nodes();
+        let channels = self.open.as_ref().ok_or(NOT_STARTED)?.channels;
+        if !std::mem::replace(&mut self.fixed_sent, true) {
+            let (scene, transforms) = fixed_geometry(self.radius, self.hub_offset, s.t);
+            self.send(&scene, channels.bobbin_scene, s.t)?;
+            self.send(&transforms, channels.tf_static, s.t)?;
+        }
         for c in &mut self.xyz {
             c.clear();
         }
@@ -395,12 +528,7 @@ impl Observer for McapRecorder {
             i if i == boundary => 1,
             _ => 0,
         }));
-        let scene = self.scene(s);
-        let transforms = self.transforms(s);
-        let Some(open) = self.open.as_mut() else {
-            return Err("the MCAP file was not started".into());
-        };
-
+        let open = self.open.as_mut().ok_or(NOT_STARTED)?;
         self.buf.clear();
         let [x, y, z, vx, vy, vz] = &self.xyz;
         proto::encode(
@@ -456,12 +584,20 @@ impl Observer for McapRecorder {
             Self::write(open, &self.path, &self.buf, channel, s.t)?;
         }
 
-        self.buf.clear();
-        scene.encode(&mut self.buf)?;
-        Self::write(open, &self.path, &self.buf, open.channels.scene, s.t)?;
-        self.buf.clear();
-        transforms.encode(&mut self.buf)?;
-        Self::write(open, &self.path, &self.buf, open.channels.tf, s.t)?;
+        self.refill_thread(s, boundary);
+        let thread = std::mem::take(&mut self.thread);
+        let sent = self.send(&thread, channels.scene, s.t);
+        self.thread = thread;
+        sent?;
+        if let (Some(mut turn), Some(spin), Some(channel)) = (self.turn.take(), d.spin, channels.tf)
+        {
+            let tf = &mut turn.transforms[0];
+            tf.timestamp = Some(timestamp(s.t));
+            tf.rotation = Some(about_z(spin.spin_angle));
+            let sent = self.send(&turn, channel, s.t);
+            self.turn = Some(turn);
+            sent?;
+        }
         Ok(())
     }
 

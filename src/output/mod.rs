@@ -44,10 +44,11 @@ pub enum OutputError {
 /// asks: one line per sink. They are finished in this order.
 pub fn run_sinks(scenario: &Scenario, run_id: &str, dir: &Path) -> Vec<Box<dyn Observer>> {
     let mut sinks: Vec<Box<dyn Observer>> = Vec::new();
-    if scenario.mcap {
+    if let Some(settings) = scenario.mcap {
         sinks.push(Box::new(mcap::McapRecorder::new(
             &dir.join("states.mcap"),
             scenario,
+            settings,
             run_id,
         )));
     }

@@ -42,7 +42,7 @@ pub use bobbin::RawBobbin;
 pub use forces::RawForce;
 pub use integrator::RawIntegrator;
 pub use metrics::RawMetrics;
-pub use output::RawOutput;
+pub use output::{McapCodec, McapSettings, RawOutput};
 pub use run::RawRun;
 pub use spacecraft::RawSpacecraft;
 pub use thread::RawThread;
@@ -147,8 +147,8 @@ pub struct Scenario {
     pub sample_interval: Real,
     /// A run planned for more steps × nodes is refused.
     pub max_node_steps: Real,
-    /// Whether each run records `states.mcap`.
-    pub mcap: bool,
+    /// Whether and how each run records `states.mcap`.
+    pub mcap: Option<McapSettings>,
     pub metrics: MetricsSettings,
     pub bounds: StabilityBounds,
     pub plan: RunPlan,

@@ -88,11 +88,14 @@ def test_every_message_on_every_channel_decodes(out):
         summary, messages, metadata = read_mcap(run_dir / "states.mcap")
         ts = pl.read_parquet(run_dir / "timeseries.parquet")
         topics = {c.topic for c in summary.channels.values()}
-        assert topics == {"/thread/nodes", "/thread/scene", "/tf", "/metrics", "/spacecraft"}
+        every_sample = {"/thread/nodes", "/thread/scene", "/tf", "/metrics", "/spacecraft"}
+        once = {"/bobbin/scene", "/tf_static"}
+        assert topics == every_sample | once
         assert summary.statistics is not None and summary.chunk_indexes
         for channel in summary.channels.values():
-            assert summary.statistics.channel_message_counts[channel.id] == ts.height
-        assert len(messages) == 5 * ts.height
+            count = summary.statistics.channel_message_counts[channel.id]
+            assert count == (ts.height if channel.topic in every_sample else 1), channel.topic
+        assert len(messages) == 5 * ts.height + 2
         meta = metadata["unspool"]
         assert meta["run_id"] == run_dir.name and meta["status"] == "completed"
         assert "[thread]" in meta["scenario"] and meta["version"]
@@ -116,8 +119,38 @@ def test_node_states_match_the_time_series(out):
         assert list(last.group) == [2] * (d - 1) + [1] + [0] * (8 - d)
 
 
+def test_a_fixed_frame_sends_its_frame_and_bobbin_once(tmp_path):
+    fixed = SCENARIO.replace("[spacecraft]\ninertia = 0.004\nspin_rate = 6.0\nhub_offset = 0.05\n", "")
+    assert "[spacecraft]" not in fixed
+    out = run(tmp_path, "--set", "output.mcap_compression=lz4", scenario=fixed)
+    for run_dir in runs(out):
+        summary, messages, _ = read_mcap(run_dir / "states.mcap")
+        ts = pl.read_parquet(run_dir / "timeseries.parquet")
+        counts = {c.topic: summary.statistics.channel_message_counts[c.id] for c in summary.channels.values()}
+        n = ts.height
+        assert counts == {"/thread/nodes": n, "/thread/scene": n, "/metrics": n, "/bobbin/scene": 1, "/tf_static": 1}
+        assert {c.compression for c in summary.chunk_indexes} == {"lz4"}
+        [fixed_frames] = [d for topic, _, d in messages if topic == "/tf_static"]
+        [tf] = fixed_frames.transforms
+        assert (tf.parent_frame_id, tf.child_frame_id) == ("world", "bobbin")
+        assert (tf.rotation.w, tf.translation.x) == (1.0, 0.0)
+        scenes = [d for topic, _, d in messages if topic == "/thread/scene"]
+        assert [e.id for e in scenes[0].entities] == ["thread"]
+
+
 def quaternion_angle_z(q):
     return 2.0 * math.atan2(q.z, q.w)
+
+
+def rotate(q, v):
+    """v turned by the unit quaternion q."""
+    w, x, y, z = q.w, q.x, q.y, q.z
+    m = np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+    return m @ np.asarray(v)
 
 
 def test_scene_draws_the_nodes_in_the_right_frames(out):
@@ -127,20 +160,40 @@ def test_scene_draws_the_nodes_in_the_right_frames(out):
     scenes = [d for topic, _, d in messages if topic == "/thread/scene"]
     tfs = [d for topic, _, d in messages if topic == "/tf"]
     spin = [d for topic, _, d in messages if topic == "/spacecraft"]
-    l0 = 0.05
+    [fixed] = [d for topic, _, d in messages if topic == "/tf_static"]
+    [bobbins] = [d for topic, _, d in messages if topic == "/bobbin/scene"]
+    l0, r = 0.05, 0.01
+    # sent once, at the first sample, and locked to their frames
+    assert {e.id: e.frame_id for e in bobbins.entities} == {"bobbin": "bobbin", "bobbin_2": "bobbin_2", "hub": "body"}
+    assert all(e.frame_locked for e in bobbins.entities)
+    circle = np.array([(p.x, p.y, p.z) for p in bobbins.entities[0].lines[0].points])
+    assert np.allclose(np.hypot(circle[:, 0], circle[:, 2]), r, rtol=1e-15) and not circle[:, 1].any()
+    static = {(t.parent_frame_id, t.child_frame_id): t for t in fixed.transforms}
+    body = static[("body", "bobbin")]
+    assert (body.translation.x, body.translation.y, body.translation.z) == (l0, 0.0, 0.0)
+    second = static[("body", "bobbin_2")]
     for node, scene, tf, sc in list(zip(nodes, scenes, tfs, spin))[:: max(1, len(nodes) // 50)]:
         entities = {e.id: e for e in scene.entities}
         thread = entities["thread"]
         assert thread.frame_id == "bobbin"
-        points = [(p.x, p.y, p.z) for p in thread.lines[0].points]
-        assert points == list(zip(node.x, node.y, node.z))
-        # the second blade: the first turned by pi about the spin axis, in the body frame
+        # the strip off the bobbin ends at the boundary node, where the wound one starts
+        off, on = thread.lines
+        points = [(p.x, p.y, p.z) for p in off.points] + [(p.x, p.y, p.z) for p in on.points[1:]]
+        d = node.descended
+        assert len(off.points) == d and len(on.points) == 8 - d + 1
+        # drawn at float32 precision
+        exact = np.column_stack([node.x, node.y, node.z])
+        assert np.array_equal(np.asarray(points), exact.astype(np.float32).astype(np.float64))
+        [sphere] = thread.spheres
+        assert (sphere.pose.position.x, sphere.pose.position.y, sphere.pose.position.z) == points[d - 1]
+        # the second blade: the same points in its frame, the first turned by pi
+        # about the spin axis: (-x - l0, -y, z) in the body frame
+        assert entities["thread_2"].frame_id == "bobbin_2"
         mirrored = [(p.x, p.y, p.z) for p in entities["thread_2"].lines[0].points]
-        assert entities["thread_2"].frame_id == "body"
-        assert np.allclose(mirrored, [(-x - l0, -y, z) for x, y, z in zip(node.x, node.y, node.z)], atol=0)
+        assert mirrored == [(p.x, p.y, p.z) for p in off.points]
+        in_body = [rotate(second.rotation, p) + [second.translation.x, second.translation.y, second.translation.z] for p in mirrored]
+        assert np.allclose(in_body, [(-x - l0, -y, z) for x, y, z in mirrored], rtol=0, atol=1e-15)
         transforms = {(t.parent_frame_id, t.child_frame_id): t for t in tf.transforms}
-        body = transforms[("body", "bobbin")]
-        assert (body.translation.x, body.translation.y, body.translation.z) == (l0, 0.0, 0.0)
         world = transforms[("world", "body")]
         assert math.isclose(math.remainder(quaternion_angle_z(world.rotation) - sc.spin_angle, 2 * math.pi), 0.0, abs_tol=1e-12)
 
