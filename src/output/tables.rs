@@ -4,12 +4,15 @@
 //! documentation under `schemas/` is generated from these declarations.
 
 use std::borrow::Cow;
+use std::collections::HashMap;
 use std::path::Path;
 use std::sync::Arc;
 
 use arrow::array::{
-    ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch, RecordBatchReader, StringArray,
+    ArrayRef, BooleanArray, DictionaryArray, Float64Array, Int64Array, RecordBatch,
+    RecordBatchReader, StringArray,
 };
+use arrow::datatypes::Int32Type;
 use arrow::datatypes::{DataType, Field, Schema};
 use parquet::arrow::ArrowWriter;
 use parquet::basic::{Compression, ZstdLevel};
@@ -18,8 +21,9 @@ use parquet::file::properties::WriterProperties;
 
 use super::{AtomicFile, OutputError};
 use crate::batch::tradeoff::Rung;
+use crate::names::Named;
 use crate::run::record::{Row, Summary};
-use crate::run::{Observer, ObserverError, RunEnd, Sample};
+use crate::run::{Observer, ObserverError, RunEnd, Sample, Status};
 use crate::scenario::keys::{Key, ValueKind};
 use crate::scenario::{MODEL_VERSION, Scenario, StepChoice};
 
@@ -32,6 +36,9 @@ pub enum Kind {
     Int64,
     /// UTF-8 string.
     Utf8,
+    /// A UTF-8 string of few values, dictionary-encoded (`int32` keys): a
+    /// category in pandas and polars.
+    Dictionary,
     /// boolean.
     Boolean,
 }
@@ -42,6 +49,9 @@ impl Kind {
             Kind::Float64 => DataType::Float64,
             Kind::Int64 => DataType::Int64,
             Kind::Utf8 => DataType::Utf8,
+            Kind::Dictionary => {
+                DataType::Dictionary(Box::new(DataType::Int32), Box::new(DataType::Utf8))
+            }
             Kind::Boolean => DataType::Boolean,
         }
     }
@@ -52,6 +62,7 @@ impl Kind {
             Kind::Float64 => "float64",
             Kind::Int64 => "int64",
             Kind::Utf8 => "string",
+            Kind::Dictionary => "dictionary",
             Kind::Boolean => "bool",
         }
     }
@@ -126,6 +137,17 @@ fn float<R: 'static>(
     Column::new(name, Kind::Float64, unit, doc, get)
 }
 
+/// How a run ended, of the row `status` reads.
+fn status_column<R: 'static>(status: fn(&R) -> Status) -> Column<R> {
+    Column::new(
+        "status",
+        Kind::Dictionary,
+        "-",
+        Status::NAMES.join(" | "),
+        move |r: &R| Cell::Str(status(r).name().into()),
+    )
+}
+
 /// A run in `summary.parquet`: its id, its resolved scenario and its results.
 #[derive(Debug, Clone)]
 pub struct SummaryRecord {
@@ -170,7 +192,9 @@ fn parameter_column(key: &'static Key) -> Column<SummaryRecord> {
                 _ => None,
             })),
             Kind::Int64 => Cell::I64(value.and_then(|v| v.as_integer())),
-            Kind::Utf8 => Cell::Text(value.and_then(|v| v.as_str().map(String::from))),
+            Kind::Utf8 | Kind::Dictionary => {
+                Cell::Text(value.and_then(|v| v.as_str().map(String::from)))
+            }
             Kind::Boolean => Cell::Flag(value.and_then(|v| v.as_bool())),
         }
     })
@@ -191,13 +215,7 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
         Column::new("scenario", Kind::Utf8, "-", "scenario name", |r: &R| {
             Cell::Str(r.scenario.name.clone())
         }),
-        Column::new(
-            "status",
-            Kind::Utf8,
-            "-",
-            "completed | diverged | interrupted | error",
-            |r: &R| Cell::Str(r.summary.status.name().into()),
-        ),
+        status_column(|r: &R| r.summary.status),
         Column::new(
             "message",
             Kind::Utf8,
@@ -386,6 +404,8 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
 /// A sample of a run as written to `timeseries.parquet`: the run's id and the row.
 pub struct Sampled {
     pub run_id: Arc<str>,
+    /// The sample's index in the run, from 0.
+    pub sample: u64,
     pub row: Row,
 }
 
@@ -399,12 +419,19 @@ pub fn timeseries_columns() -> Vec<Column<Sampled>> {
             "the run (as in summary.parquet), for joins over a directory of runs",
             |s: &Sampled| Cell::Str(s.run_id.to_string()),
         ),
-        float("t", "s", "simulated time", |s: &Sampled| f(s.row.t)),
         Column::new(
-            "step",
+            "sample",
             Kind::Int64,
             "-",
-            "RK4 steps taken",
+            "the sample's index in the run, from 0: the key of a sample across the per-sample tables (t is a float)",
+            |s: &Sampled| int(s.sample),
+        ),
+        float("t", "s", "simulated time", |s: &Sampled| f(s.row.t)),
+        Column::new(
+            "steps",
+            Kind::Int64,
+            "-",
+            "steps of integrator.step taken up to this sample (as the summary's steps counts them)",
             |s: &Sampled| int(s.row.step),
         ),
         float("phi", "rad", "bobbin angle phi", |s: &Sampled| f(s.row.phi)),
@@ -489,11 +516,19 @@ pub fn timeseries_columns() -> Vec<Column<Sampled>> {
     ]
 }
 
+/// The Arrow schema of a table: each field with its unit and meaning in its
+/// metadata (`unit`, `description`: the schemas/*.md tables, from the same
+/// declaration).
 fn schema_of<R>(columns: &[Column<R>]) -> Arc<Schema> {
     Arc::new(Schema::new(
         columns
             .iter()
-            .map(|c| Field::new(c.name, c.kind.data_type(), c.nullable))
+            .map(|c| {
+                Field::new(c.name, c.kind.data_type(), c.nullable).with_metadata(HashMap::from([
+                    ("unit".to_string(), c.unit.to_string()),
+                    ("description".to_string(), c.doc.to_string()),
+                ]))
+            })
             .collect::<Vec<_>>(),
     ))
 }
@@ -523,15 +558,24 @@ fn array_of<R>(column: &Column<R>, rows: &[R]) -> ArrayRef {
                 })
                 .collect::<Int64Array>(),
         ),
-        Kind::Utf8 => Arc::new(
-            cells
-                .map(|c| match c {
-                    Cell::Str(v) => Some(v),
-                    Cell::Text(v) => v,
-                    other => mismatch(other),
-                })
-                .collect::<StringArray>(),
-        ),
+        Kind::Utf8 | Kind::Dictionary => {
+            let strings = cells.map(|c| match c {
+                Cell::Str(v) => Some(v),
+                Cell::Text(v) => v,
+                other => mismatch(other),
+            });
+            if column.kind == Kind::Dictionary {
+                let strings: Vec<Option<String>> = strings.collect();
+                Arc::new(
+                    strings
+                        .iter()
+                        .map(Option::as_deref)
+                        .collect::<DictionaryArray<Int32Type>>(),
+                )
+            } else {
+                Arc::new(strings.collect::<StringArray>())
+            }
+        }
         Kind::Boolean => Arc::new(
             cells
                 .map(|c| match c {
@@ -602,13 +646,7 @@ pub fn tradeoff_columns() -> Vec<Column<Rung>> {
         Column::new("nodes", Kind::Int64, "-", "thread.nodes", |r: &Rung| {
             int(r.scenario.model.nodes() as u64)
         }),
-        Column::new(
-            "status",
-            Kind::Utf8,
-            "-",
-            "completed | diverged | interrupted | error",
-            |r: &Rung| Cell::Str(r.summary.status.name().into()),
-        ),
+        status_column(|r: &Rung| r.summary.status),
         Column::new(
             "message",
             Kind::Utf8,
@@ -799,6 +837,7 @@ impl Observer for TimeseriesWriter {
     fn sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
         self.rows.push(Sampled {
             run_id: self.run_id.clone(),
+            sample: self.rows.len() as u64,
             row: Row::of(s),
         });
         Ok(())

@@ -45,13 +45,20 @@ amplitude_window = 2.0
 "thread.damping" = [1e-3, 1e-2]
 """
 
-POLARS = {"float64": pl.Float64, "int64": pl.Int64, "string": pl.String, "bool": pl.Boolean}
+POLARS = {"float64": pl.Float64, "int64": pl.Int64, "string": pl.String, "dictionary": pl.Categorical, "bool": pl.Boolean}
 
 
 def documented(table):
     """(column, type) pairs from schemas/<table>.md, the code's own declaration."""
     text = (ROOT / "schemas" / f"{table}.md").read_text()
-    return re.findall(r"^\| `([a-z0-9_]+)` \| (float64|int64|string|bool) \|", text, re.M)
+    return re.findall(r"^\| `([a-z0-9_]+)` \| (float64|int64|string|dictionary|bool) \|", text, re.M)
+
+
+def documented_units(table):
+    """column -> (unit, meaning) from schemas/<table>.md."""
+    text = (ROOT / "schemas" / f"{table}.md").read_text()
+    rows = re.findall(r"^\| `([a-z0-9_]+)` \| \w+ \| ([^|]*) \| (.*) \|$", text, re.M)
+    return {name: (unit.strip(), meaning.strip().replace("\\|", "|")) for name, unit, meaning in rows}
 
 
 def run(tmp_path, *extra, scenario=SCENARIO, wait=True):
@@ -238,7 +245,7 @@ def test_the_tradeoff_table_reads_as_documented(tmp_path):
 def test_pandas_pyarrow_and_duckdb_read_the_tables(out):
     summary = pd.read_parquet(out / "summary.parquet")
     assert len(summary) == 2 and set(summary["status"]) == {"completed"}
-    pandas_dtypes = {"float64": ("float64",), "int64": ("int64",), "string": ("object", "str", "string"), "bool": ("bool",)}
+    pandas_dtypes = {"float64": ("float64",), "int64": ("int64",), "string": ("object", "str", "string"), "dictionary": ("category",), "bool": ("bool",)}
     for name, kind in documented("summary"):
         dtype = str(summary[name].dtype)
         if kind == "int64" and summary[name].isna().all():
@@ -268,9 +275,9 @@ def test_filters_on_float_columns_are_right_in_every_reader(out):
     f = runs(out)[0] / "timeseries.parquet"
     meta = pq.read_metadata(f).row_group(0)
     columns = {meta.column(i).path_in_schema: meta.column(i) for i in range(meta.num_columns)}
-    step = columns["step"].statistics  # int64: type-defined order, which pyarrow uses
+    steps = columns["steps"].statistics  # int64: type-defined order, which pyarrow uses
     full = pl.read_parquet(f)
-    assert step.has_min_max and (step.min, step.max) == (full["step"].min(), full["step"].max())
+    assert steps.has_min_max and (steps.min, steps.max) == (full["steps"].min(), full["steps"].max())
     t = columns["t"].statistics
     assert not t.has_min_max or (t.min, t.max) == (full["t"].min(), full["t"].max())
     for column in ("t", "tip_x", "dv_deg"):
@@ -350,3 +357,39 @@ def test_bundled_scenarios_follow_the_json_schema():
     bad = tomllib.loads(SCENARIO.replace("stiffness = 1e3", "stifness = 1e3"))
     assert not validator.is_valid(bad)
     assert not validator.is_valid(tomllib.loads(SCENARIO.replace("nodes = 8", "nodes = 1")))
+
+
+@pytest.mark.parametrize("table", ["summary", "timeseries"])
+def test_every_field_carries_its_unit_and_meaning(out, table):
+    f = out / "summary.parquet" if table == "summary" else runs(out)[0] / "timeseries.parquet"
+    docs = documented_units(table)
+    schema = pq.read_schema(f)
+    assert [field.name for field in schema] == list(docs)
+    for field in schema:
+        meta = {k.decode(): v.decode() for k, v in field.metadata.items()}
+        assert (meta["unit"], meta["description"]) == docs[field.name], field.name
+    # polars and duckdb see the same schema; duckdb reads the dictionary as text
+    status = duckdb.connect().execute(f"select distinct status from read_parquet('{f}')").fetchall() if table == "summary" else None
+    assert status in (None, [("completed",)])
+
+
+def test_samples_join_on_their_integer_index(out):
+    frame = pl.read_parquet(str(out / "runs" / "*" / "timeseries.parquet"))
+    assert frame.schema["sample"] == pl.Int64
+    for _, run_frame in frame.group_by("run_id"):
+        assert run_frame["sample"].to_list() == list(range(run_frame.height))
+    # the same sample of two runs (of different steps: their t differ in the
+    # last bits, so a join on t loses rows): every row found by the integer key
+    first = frame.filter(pl.col("run_id") == frame["run_id"][0])
+    other = frame.filter(pl.col("run_id") != frame["run_id"][0])
+    joined = first.join(other, on="sample")
+    assert joined.height == first.height == other.height
+    assert ((joined["t"] - joined["t_right"]).abs() <= 1e-12 * joined["t"]).all()
+
+
+def test_nullable_integers_stay_integers_with_arrow_dtypes(out):
+    summary = pd.read_parquet(out / "summary.parquet", dtype_backend="pyarrow")
+    for name, kind in documented("summary"):
+        if kind == "int64":
+            assert str(summary[name].dtype) == "int64[pyarrow]", name
+    assert str(summary["status"].dtype).startswith("dictionary<values=string")
