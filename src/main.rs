@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::Context;
-use clap::Parser;
+use clap::{CommandFactory, Parser};
 
 use cli::args::{Cli, Command, FormatArg, KeysArg, ProgressArg};
 use cli::print;
@@ -134,7 +134,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                 std::env::var(name).ok()
             })?;
             let progress = match progress {
-                ProgressArg::Always => sweep::Progress::Bar,
+                ProgressArg::Always => sweep::Progress::AlwaysBar,
                 ProgressArg::Auto if std::io::stderr().is_terminal() => sweep::Progress::Bar,
                 ProgressArg::Auto | ProgressArg::Never => sweep::Progress::Lines(heartbeat),
             };
@@ -177,6 +177,19 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         } => study(&scenario, &vary, &reference, &set, out, jobs),
         Command::Schema => {
             print!("{}", keys::json_schema());
+            Ok(ExitCode::Success)
+        }
+        Command::Completions { shell } => {
+            clap_complete::generate(
+                shell,
+                &mut Cli::command(),
+                "unspool",
+                &mut std::io::stdout(),
+            );
+            Ok(ExitCode::Success)
+        }
+        Command::Man => {
+            clap_mangen::Man::new(Cli::command()).render(&mut std::io::stdout())?;
             Ok(ExitCode::Success)
         }
         Command::Plot {
@@ -229,6 +242,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                     KeysArg::Scenario => keys::markdown(),
                     KeysArg::Summary => columns_markdown(&tables::summary_columns()),
                     KeysArg::Timeseries => columns_markdown(&tables::timeseries_columns()),
+                    KeysArg::Nodes => columns_markdown(&tables::nodes_columns()),
                     KeysArg::Tradeoff => columns_markdown(&tables::tradeoff_columns()),
                 }
             );

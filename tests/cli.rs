@@ -544,3 +544,63 @@ fn bobbin_laws_that_reverse_or_do_not_start_at_zero_are_refused() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+#[test]
+fn the_version_names_the_commit() {
+    let out = unspool(&["--version"]);
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    let version = format!("unspool {} (", env!("CARGO_PKG_VERSION"));
+    assert!(text.starts_with(&version), "{text}");
+    // in a clone: the commit's 12 hex digits, as git names HEAD
+    let head = std::process::Command::new("git")
+        .args(["rev-parse", "--short=12", "HEAD"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .ok()
+        .filter(|o| o.status.success());
+    if let Some(head) = head {
+        let sha = String::from_utf8(head.stdout).unwrap();
+        assert!(text.contains(sha.trim()), "{text} does not name {sha}");
+    }
+}
+
+#[test]
+fn completions_and_the_manual_cover_every_command() {
+    let commands = [
+        "run", "plan", "merge", "verify", "check", "keys", "plot", "tradeoff",
+    ];
+    for shell in ["bash", "zsh", "fish"] {
+        let out = unspool(&["completions", shell]);
+        assert!(out.status.success(), "{shell}");
+        let script = String::from_utf8(out.stdout).unwrap();
+        for command in commands {
+            assert!(script.contains(command), "{shell}: {command}");
+        }
+        assert!(script.contains("shard-index"), "{shell}");
+    }
+    let out = unspool(&["man"]);
+    assert!(out.status.success());
+    let page = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        page.starts_with(".ie") || page.contains(".TH unspool"),
+        "{page}"
+    );
+    for command in commands {
+        assert!(page.contains(&format!("unspool\\-{command}")), "{command}");
+    }
+}
+
+#[test]
+fn progress_always_draws_the_bar_when_stderr_is_not_a_terminal() {
+    let case = Case::new(SMALL);
+    let (s, o) = (case.scenario(), case.out().display().to_string());
+    // stderr is a pipe here: `auto` writes plain lines, `always` the bar
+    for (progress, bar) in [("auto", false), ("always", true)] {
+        let out = unspool(&["run", &s, "--out", &o, "--force", "--progress", progress]);
+        assert!(out.status.success(), "{progress}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.contains("% of node-steps"), bar, "{progress}: {err}");
+        assert!(err.contains("completed"), "{progress}: {err}");
+    }
+}

@@ -4,7 +4,7 @@
 //! `UNSPOOL_UPDATE_SCHEMAS=1 cargo test --release --test schemas` rewrites them.
 
 use unspool::output::tables::{
-    columns_markdown, summary_columns, timeseries_columns, tradeoff_columns,
+    columns_markdown, nodes_columns, summary_columns, timeseries_columns, tradeoff_columns,
 };
 use unspool::scenario::keys;
 
@@ -82,6 +82,18 @@ fn timeseries_columns_are_documented() {
          (`completed`, or `diverged`/`interrupted`/`error`: the samples stop early), `unspool.scenario`\n\
          (the resolved scenario as TOML: running it reproduces the run).",
         columns_markdown(&timeseries_columns()),
+    );
+}
+
+#[test]
+fn nodes_columns_are_documented() {
+    check(
+        "nodes.md",
+        "# `runs/<run_id>/nodes.parquet`\n\nWith `output.nodes = true`: one row per node per sample, the samples of\n\
+         `timeseries.parquet` (`unspool keys nodes` prints this table), nodes 1 (the tip) to n in each. Positions\n\
+         and velocities are in the bobbin frame of MODEL.md §2, the numbers of `/thread/nodes` in `states.mcap`;\n\
+         floats are byte-stream-split encoded. Key-value metadata as `timeseries.parquet`'s.",
+        columns_markdown(&nodes_columns()),
     );
 }
 

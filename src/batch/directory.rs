@@ -6,7 +6,9 @@
 //! DIR/grid.toml                      the grid, created once (exclusive link), then only compared
 //! DIR/summary.parquet                every run's row, written by whoever finds the grid complete
 //! DIR/runs/<run_id>/*.parquet|.mcap  the run's outputs
-//! DIR/runs/<run_id>/complete.toml    written last: status, and each output's size and SHA-256
+//! DIR/runs/<run_id>/complete.toml    written last: status, and each output's size and BLAKE3
+//! DIR/timeseries/<run_id>.parquet    a symbolic link to the run's table, for each done run:
+//! DIR/nodes/<run_id>.parquet         the folder reads as one dataset over the runs ([`DATASETS`])
 //! DIR/runs/<run_id>/.claims/<n>      the n-th claim of the run: who computes it; its mtime the heartbeat
 //! DIR/runs/<run_id>/.claims/<n>.completed | <n>.released
 //! ```
@@ -214,6 +216,85 @@ pub fn read_grid(dir: &Path) -> Result<GridFile, DirectoryError> {
         path,
         message: e.message().to_string(),
     })
+}
+
+/// The per-run tables that are also read as one dataset over the runs:
+/// `DIR/<table>/<run_id>.parquet` is a symbolic link to
+/// `runs/<run_id>/<table>.parquet` for every done run of the grid, so that
+/// `pd.read_parquet("DIR/timeseries")`, `pyarrow.dataset.dataset(...)`,
+/// `pl.scan_parquet(...)` and duckdb's `read_parquet('DIR/timeseries/*.parquet')`
+/// read every run as one table (a run's folder also holds its MCAP and
+/// marker, which those readers refuse).
+pub const DATASETS: [&str; 2] = ["timeseries", "nodes"];
+
+/// The link of run `run_id` in dataset `table` of `dir`.
+fn dataset_link(dir: &Path, table: &str, run_id: &str) -> PathBuf {
+    dir.join(table).join(format!("{run_id}.parquet"))
+}
+
+/// Puts the tables of done run `run_id` into the datasets of `dir` (those it
+/// wrote; a link to a table it did not write is removed). Each link is made
+/// under a hidden temporary name of this process in the run's own folder
+/// (polars reads hidden files of a dataset folder too) and renamed over the
+/// old, so a reader sees the old link or the new; links are not synced: they
+/// follow from the runs, and `merge` makes them again.
+pub fn link_run(dir: &Path, run_id: &str) -> Result<(), OutputError> {
+    for table in DATASETS {
+        let link = dataset_link(dir, table, run_id);
+        let target = Path::new("..")
+            .join("runs")
+            .join(run_id)
+            .join(format!("{table}.parquet"));
+        if !run_dir(dir, run_id)
+            .join(format!("{table}.parquet"))
+            .is_file()
+        {
+            remove_if_there(&link)?;
+            continue;
+        }
+        if std::fs::read_link(&link).is_ok_and(|t| t == target) {
+            continue;
+        }
+        let folder = dir.join(table);
+        std::fs::create_dir_all(&folder).map_err(io_error(&folder))?;
+        // the target is relative to the link's final folder: dangling until renamed
+        let temporary = run_dir(dir, run_id).join(format!(".{table}.{}.link", Owner::this().token));
+        remove_if_there(&temporary)?;
+        std::os::unix::fs::symlink(&target, &temporary).map_err(io_error(&temporary))?;
+        std::fs::rename(&temporary, &link).map_err(io_error(&link))?;
+    }
+    Ok(())
+}
+
+/// Makes the datasets of `dir` hold exactly the runs `done`: links them and
+/// removes the links of any other run (only links: a file a user put there stays).
+pub fn link_datasets(dir: &Path, done: &[String]) -> Result<(), OutputError> {
+    for id in done {
+        link_run(dir, id)?;
+    }
+    for table in DATASETS {
+        let folder = dir.join(table);
+        let Ok(entries) = std::fs::read_dir(&folder) else {
+            continue;
+        };
+        for entry in entries.filter_map(Result::ok) {
+            let name = entry.file_name().to_string_lossy().into_owned();
+            let link = entry.file_type().is_ok_and(|t| t.is_symlink());
+            let run = name.strip_suffix(".parquet");
+            if link && run.is_some_and(|id| !done.iter().any(|d| d == id)) {
+                remove_if_there(&folder.join(&name))?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Removes `path`; not being there is no error.
+fn remove_if_there(path: &Path) -> Result<(), OutputError> {
+    match std::fs::remove_file(path) {
+        Err(e) if e.kind() != ErrorKind::NotFound => Err(io_error(path)(e)),
+        _ => Ok(()),
+    }
 }
 
 /// The directory of run `run_id`.

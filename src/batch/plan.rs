@@ -119,9 +119,9 @@ fn bytes_under(dir: &Path) -> std::io::Result<Real> {
 /// over 10 %, 50 % and 90 %), and the bytes per run and per sample once per
 /// node count, frame and recording; then estimates every run.
 pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
-    // keyed by (nodes, spinning, method) and (nodes, spinning, MCAP settings)
+    // keyed by (nodes, spinning, method) and (nodes, spinning, MCAP settings, node table)
     type Calibrated<'a> = Vec<((usize, bool, &'a str), Real)>;
-    type Recorded = Vec<((usize, bool, Option<McapSettings>), (Real, Real))>;
+    type Recorded = Vec<((usize, bool, Option<McapSettings>, bool), (Real, Real))>;
     let mut calibrated: Calibrated = Vec::new();
     let mut recorded: Recorded = Vec::new();
     let runs: Vec<RunEstimate> = scenarios
@@ -147,7 +147,12 @@ pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
             let steps = s.plan.expected_steps(0.0);
             let node_steps = steps * s.model.nodes() as u64;
             let samples = (s.plan.end_time / s.plan.sample_interval()).floor() + 2.0;
-            let key = (s.model.nodes(), s.model.spacecraft.is_some(), s.mcap);
+            let key = (
+                s.model.nodes(),
+                s.model.spacecraft.is_some(),
+                s.mcap,
+                s.nodes_table,
+            );
             let (fixed, per_sample) = match recorded.iter().find(|(k, _)| *k == key) {
                 Some(&(_, bytes)) => bytes,
                 None => {

@@ -14,8 +14,8 @@ use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 
 use crate::batch::directory::{
-    Check, Claim, Claims, DirectoryError, GridFile, Marker, RunState, establish_grid, read_grid,
-    run_dir, run_state,
+    Check, Claim, Claims, DirectoryError, GridFile, Marker, RunState, establish_grid,
+    link_datasets, link_run, read_grid, run_dir, run_state,
 };
 use crate::batch::shard::Shard;
 use crate::batch::{Run, pool, workers};
@@ -31,6 +31,9 @@ use crate::scenario::{MODEL_VERSION, Scenario};
 pub enum Progress {
     /// An overall bar and a line per active run on the terminal (standard error).
     Bar,
+    /// The same drawn on standard error when it is not a terminal too (a log
+    /// then holds the bar's redraws as ANSI escapes, at most 20 a second).
+    AlwaysBar,
     /// One plain line per finished run and a heartbeat every `Duration`, on standard error.
     Lines(Duration),
 }
@@ -249,6 +252,7 @@ fn finish_run(
         return Ok(());
     }
     Marker::of(&dir, run_id, summary.status, &summary.message)?.write(&dir)?;
+    link_run(sweep.out_dir, run_id)?;
     claim.complete()?;
     Ok(())
 }
@@ -311,6 +315,11 @@ fn take(
 fn bars(progress: Progress, total_node_steps: u64) -> (MultiProgress, ProgressBar) {
     let multi = MultiProgress::with_draw_target(match progress {
         Progress::Bar => ProgressDrawTarget::stderr(),
+        // indicatif's own stderr target draws nothing off a terminal; a
+        // console Term as a "term like" target draws whatever stderr is
+        Progress::AlwaysBar => {
+            ProgressDrawTarget::term_like_with_hz(Box::new(console::Term::buffered_stderr()), 20)
+        }
         _ => ProgressDrawTarget::hidden(),
     });
     let overall = multi.add(ProgressBar::new(total_node_steps));
@@ -418,7 +427,7 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
                         summary.wall_s
                     );
                     match sweep.progress {
-                        Progress::Bar => overall.println(line),
+                        Progress::Bar | Progress::AlwaysBar => overall.println(line),
                         Progress::Lines(_) => eprintln!("{line}"),
                     }
                 }
@@ -477,6 +486,7 @@ pub fn merge(dir: &Path) -> Result<MergeReport, SweepError> {
         extra.sort();
         report.extra = extra;
     }
+    link_datasets(dir, &present)?;
     let mut schema = None;
     let mut batches = Vec::new();
     report.complete = present.len();

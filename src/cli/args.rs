@@ -6,10 +6,13 @@ use std::time::Duration;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
+/// `unspool --version`: the crate's version and the commit it is built from.
+const VERSION: &str = concat!(env!("CARGO_PKG_VERSION"), " (", env!("UNSPOOL_COMMIT"), ")");
+
 #[derive(Parser)]
 #[command(
     name = "unspool",
-    version,
+    version = VERSION,
     about = "Simulate a thread unwinding from a bobbin (MODEL.md)"
 )]
 pub struct Cli {
@@ -35,6 +38,7 @@ pub enum KeysArg {
     Scenario,
     Summary,
     Timeseries,
+    Nodes,
     Tradeoff,
 }
 
@@ -184,6 +188,18 @@ pub enum Command {
     },
     /// Print the JSON Schema of the scenario format.
     Schema,
+    /// Print a completion script for SHELL.
+    ///
+    /// e.g. `unspool completions bash > ~/.local/share/bash-completion/completions/unspool`.
+    Completions {
+        /// The shell.
+        #[arg(value_enum)]
+        shell: clap_complete::Shell,
+    },
+    /// Print the manual page (roff).
+    ///
+    /// e.g. `unspool man > ~/.local/share/man/man1/unspool.1`, then `man unspool`.
+    Man,
     /// Measure the cost per node per step of the heliogyro RHS + RK4.
     Bench {
         /// Node counts, each at least 2.

@@ -521,13 +521,9 @@ impl Observer for McapRecorder {
             }
         }
         self.groups.clear();
-        // released (every node off the bobbin): no boundary node, all free
-        let boundary = if s.descended == n { n } else { s.descended - 1 };
-        self.groups.extend((0..n).map(|i| match i {
-            i if i < boundary => 2,
-            i if i == boundary => 1,
-            _ => 0,
-        }));
+        let boundary = super::boundary_node(n, s.descended);
+        self.groups
+            .extend((0..n).map(|i| super::node_group(i, boundary)));
         let open = self.open.as_mut().ok_or(NOT_STARTED)?;
         self.buf.clear();
         let [x, y, z, vx, vy, vz] = &self.xyz;

@@ -57,5 +57,28 @@ pub fn run_sinks(scenario: &Scenario, run_id: &str, dir: &Path) -> Vec<Box<dyn O
         scenario,
         run_id,
     )));
+    if scenario.nodes_table {
+        sinks.push(Box::new(tables::NodesWriter::new(
+            &dir.join("nodes.parquet"),
+            scenario,
+            run_id,
+        )));
+    }
     sinks
+}
+
+/// The boundary node's index (0-based) among `n` nodes of which `descended`
+/// are off the bobbin; `n` once every node is off (no boundary node).
+pub(crate) fn boundary_node(n: usize, descended: usize) -> usize {
+    if descended == n { n } else { descended - 1 }
+}
+
+/// The group (`proto::NODE_GROUP`'s value) of node `i` (0-based) with the
+/// boundary node at `boundary`.
+pub(crate) fn node_group(i: usize, boundary: usize) -> i32 {
+    match i {
+        i if i < boundary => 2,
+        i if i == boundary => 1,
+        _ => 0,
+    }
 }

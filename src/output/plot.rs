@@ -123,7 +123,7 @@ const PARAMETERS: &[&str] = &[
     "radius",
     "rate",
     "inertia",
-    "spin_rate",
+    "spin_rate_initial",
     "hub_offset",
     "blades",
     "end_time",

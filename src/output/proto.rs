@@ -267,6 +267,24 @@ pub fn encode(message: &Message, values: &[Value<'_>], buf: &mut Vec<u8>) {
     }
 }
 
+/// A field's JSON name as protoc writes it into descriptors: each `_`
+/// dropped and the letter after it capitalised (`spin_rate_eq18` → `spinRateEq18`).
+fn json_name(name: &str) -> String {
+    let mut out = String::with_capacity(name.len());
+    let mut upper = false;
+    for c in name.chars() {
+        match c {
+            '_' => upper = true,
+            c if upper => {
+                out.extend(c.to_uppercase());
+                upper = false;
+            }
+            c => out.push(c),
+        }
+    }
+    out
+}
+
 fn field_descriptor(f: &Field, oneof_index: Option<i32>) -> FieldDescriptorProto {
     let (r#type, type_name) = match f.kind {
         Double => (Type::Double, None),
@@ -283,7 +301,7 @@ fn field_descriptor(f: &Field, oneof_index: Option<i32>) -> FieldDescriptorProto
         } as i32),
         r#type: Some(r#type as i32),
         type_name,
-        json_name: Some(f.name.to_string()),
+        json_name: Some(json_name(f.name)),
         oneof_index,
         proto3_optional: (f.arity == Optional).then_some(true),
         ..Default::default()
@@ -376,6 +394,15 @@ pub fn proto_text() -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn json_names_are_protocs() {
+        // as protoc 3+ writes them (descriptor.cc ToJsonName)
+        assert_eq!(json_name("spin_rate_eq18"), "spinRateEq18");
+        assert_eq!(json_name("t"), "t");
+        assert_eq!(json_name("angmom_drift"), "angmomDrift");
+        assert_eq!(json_name("dv_deg"), "dvDeg");
+    }
 
     #[test]
     fn field_numbers_are_unique_and_positive() {

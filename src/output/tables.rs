@@ -9,8 +9,8 @@ use std::path::Path;
 use std::sync::Arc;
 
 use arrow::array::{
-    ArrayRef, BooleanArray, DictionaryArray, Float64Array, Int64Array, RecordBatch,
-    RecordBatchReader, StringArray,
+    ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch, RecordBatchReader,
+    StringBuilder, StringDictionaryBuilder,
 };
 use arrow::datatypes::Int32Type;
 use arrow::datatypes::{DataType, Field, Schema};
@@ -74,6 +74,10 @@ pub enum Cell {
     F64(Option<f64>),
     I64(Option<i64>),
     Str(String),
+    /// A string known at compile time (no allocation per row).
+    Name(&'static str),
+    /// A string shared by many rows (a run id: no allocation per row).
+    Shared(Arc<str>),
     Bool(bool),
     /// A string that may be null.
     Text(Option<String>),
@@ -144,7 +148,7 @@ fn status_column<R: 'static>(status: fn(&R) -> Status) -> Column<R> {
         Kind::Dictionary,
         "-",
         Status::NAMES.join(" | "),
-        move |r: &R| Cell::Str(status(r).name().into()),
+        move |r: &R| Cell::Name(status(r).name()),
     )
 }
 
@@ -168,7 +172,7 @@ fn int(x: u64) -> Cell {
     Cell::I64(Some(x as i64))
 }
 
-/// The summary column of a scenario key: named by the key's last part, its
+/// The summary column of a scenario key: named by [`Key::column_name`], its
 /// meaning and unit from the key's definition, its value the resolved one
 /// (null where the key does not apply: a table that is not there, an option
 /// the run does not use).
@@ -183,21 +187,27 @@ fn parameter_column(key: &'static Key) -> Column<SummaryRecord> {
         }
     };
     let doc = format!("{}: {}", key.path, key.doc);
-    Column::new(key.leaf(), kind, key.unit, doc, move |r: &SummaryRecord| {
-        let value = r.scenario.value_of(key);
-        match kind {
-            Kind::Float64 => Cell::F64(value.and_then(|v| match v {
-                toml::Value::Float(x) => Some(x),
-                toml::Value::Integer(i) => Some(i as f64),
-                _ => None,
-            })),
-            Kind::Int64 => Cell::I64(value.and_then(|v| v.as_integer())),
-            Kind::Utf8 | Kind::Dictionary => {
-                Cell::Text(value.and_then(|v| v.as_str().map(String::from)))
+    Column::new(
+        key.column_name(),
+        kind,
+        key.unit,
+        doc,
+        move |r: &SummaryRecord| {
+            let value = r.scenario.value_of(key);
+            match kind {
+                Kind::Float64 => Cell::F64(value.and_then(|v| match v {
+                    toml::Value::Float(x) => Some(x),
+                    toml::Value::Integer(i) => Some(i as f64),
+                    _ => None,
+                })),
+                Kind::Int64 => Cell::I64(value.and_then(|v| v.as_integer())),
+                Kind::Utf8 | Kind::Dictionary => {
+                    Cell::Text(value.and_then(|v| v.as_str().map(String::from)))
+                }
+                Kind::Boolean => Cell::Flag(value.and_then(|v| v.as_bool())),
             }
-            Kind::Boolean => Cell::Flag(value.and_then(|v| v.as_bool())),
-        }
-    })
+        },
+    )
     .nullable()
 }
 
@@ -417,7 +427,7 @@ pub fn timeseries_columns() -> Vec<Column<Sampled>> {
             Kind::Utf8,
             "-",
             "the run (as in summary.parquet), for joins over a directory of runs",
-            |s: &Sampled| Cell::Str(s.run_id.to_string()),
+            |s: &Sampled| Cell::Shared(s.run_id.clone()),
         ),
         Column::new(
             "sample",
@@ -559,21 +569,24 @@ fn array_of<R>(column: &Column<R>, rows: &[R]) -> ArrayRef {
                 .collect::<Int64Array>(),
         ),
         Kind::Utf8 | Kind::Dictionary => {
-            let strings = cells.map(|c| match c {
-                Cell::Str(v) => Some(v),
-                Cell::Text(v) => v,
-                other => mismatch(other),
-            });
-            if column.kind == Kind::Dictionary {
-                let strings: Vec<Option<String>> = strings.collect();
-                Arc::new(
-                    strings
-                        .iter()
-                        .map(Option::as_deref)
-                        .collect::<DictionaryArray<Int32Type>>(),
-                )
-            } else {
-                Arc::new(strings.collect::<StringArray>())
+            let mut plain = StringBuilder::new();
+            let mut dictionary = StringDictionaryBuilder::<Int32Type>::new();
+            for cell in cells {
+                let text = match &cell {
+                    Cell::Str(v) => Some(v.as_str()),
+                    Cell::Name(v) => Some(*v),
+                    Cell::Shared(v) => Some(&**v),
+                    Cell::Text(v) => v.as_deref(),
+                    _ => mismatch(cell),
+                };
+                match column.kind {
+                    Kind::Dictionary => dictionary.append_option(text),
+                    _ => plain.append_option(text),
+                }
+            }
+            match column.kind {
+                Kind::Dictionary => Arc::new(dictionary.finish()),
+                _ => Arc::new(plain.finish()),
             }
         }
         Kind::Boolean => Arc::new(
@@ -765,12 +778,7 @@ pub fn write_batches(
         KeyValue::new("unspool.model_version".into(), MODEL_VERSION.to_string()),
     ];
     kv.extend(metadata.into_iter().map(|(k, v)| KeyValue::new(k, v)));
-    let props = WriterProperties::builder()
-        .set_compression(Compression::ZSTD(
-            ZstdLevel::try_new(3).expect("3 is a valid zstd level"),
-        ))
-        .set_key_value_metadata(Some(kv))
-        .build();
+    let props = properties().set_key_value_metadata(Some(kv)).build();
     let pq = |source| OutputError::Parquet {
         path: path.to_path_buf(),
         source,
@@ -783,6 +791,13 @@ pub fn write_batches(
     writer.close().map_err(pq)?;
     file.commit()?;
     Ok(())
+}
+
+/// The writer settings of every table: zstd level 3.
+fn properties() -> parquet::file::properties::WriterPropertiesBuilder {
+    WriterProperties::builder().set_compression(Compression::ZSTD(
+        ZstdLevel::try_new(3).expect("3 is a valid zstd level"),
+    ))
 }
 
 /// Reads every record batch of the Parquet file at `path`.
@@ -910,4 +925,279 @@ pub fn columns_markdown<R>(columns: &[Column<R>]) -> String {
         out.push_str(&format!("| `{name}` | {kind} | {unit} | {doc} |\n"));
     }
     out
+}
+
+/// A node at a sample, as written to `nodes.parquet`.
+pub struct NodeRow {
+    pub run_id: Arc<str>,
+    /// The sample's index in the run, from 0 (as in `timeseries.parquet`).
+    pub sample: u64,
+    /// Time [s].
+    pub t: f64,
+    /// The node, 1 (the tip) to n.
+    pub node: u64,
+    pub group: i32,
+    /// Position [m] and velocity [m/s] in the bobbin frame.
+    pub pos: [f64; 3],
+    pub vel: [f64; 3],
+    /// The tension of the node's link towards the bobbin [N] (`None` on the bobbin).
+    pub tension: Option<f64>,
+}
+
+/// The names of the node groups in `nodes.parquet`, of `proto::NODE_GROUP` in its order.
+const GROUP_NAMES: [&str; 3] = ["bobbin", "boundary", "free"];
+
+/// The columns of `nodes.parquet`.
+pub fn nodes_columns() -> Vec<Column<NodeRow>> {
+    type R = NodeRow;
+    let groups = GROUP_NAMES
+        .iter()
+        .zip(super::proto::NODE_GROUP)
+        .map(|(name, (_, value, _))| format!("{name} ({value} in /thread/nodes)"))
+        .collect::<Vec<_>>()
+        .join(", ");
+    vec![
+        Column::new(
+            "run_id",
+            Kind::Utf8,
+            "-",
+            "the run (as in summary.parquet)",
+            |r: &R| Cell::Shared(r.run_id.clone()),
+        ),
+        Column::new(
+            "sample",
+            Kind::Int64,
+            "-",
+            "the sample's index in the run, from 0 (as in timeseries.parquet)",
+            |r: &R| int(r.sample),
+        ),
+        float("t", "s", "simulated time", |r: &R| f(r.t)),
+        Column::new(
+            "node",
+            Kind::Int64,
+            "-",
+            "the node, 1 (the tip) to n, as metrics.node counts them",
+            |r: &R| int(r.node),
+        ),
+        Column::new(
+            "group",
+            Kind::Dictionary,
+            "-",
+            format!("the node's group of MODEL.md section 4: {groups}"),
+            |r: &R| {
+                let index = super::proto::NODE_GROUP
+                    .iter()
+                    .position(|(_, v, _)| *v == r.group);
+                Cell::Name(index.map_or("", |i| GROUP_NAMES[i]))
+            },
+        ),
+        float("x", "m", "position x in the bobbin frame", |r: &R| {
+            f(r.pos[0])
+        }),
+        float("y", "m", "position y", |r: &R| f(r.pos[1])),
+        float("z", "m", "position z", |r: &R| f(r.pos[2])),
+        float(
+            "vx",
+            "m/s",
+            "velocity x relative to the bobbin frame",
+            |r: &R| f(r.vel[0]),
+        ),
+        float("vy", "m/s", "velocity y", |r: &R| f(r.vel[1])),
+        float("vz", "m/s", "velocity z", |r: &R| f(r.vel[2])),
+        float(
+            "tension",
+            "N",
+            "axial force of the node's link towards the bobbin, positive in tension: to the next node for a free node, to Q for the boundary node (null on the bobbin, and for the root once every node is off)",
+            |r: &R| opt(r.tension),
+        ),
+    ]
+}
+
+/// Rows of `nodes.parquet` gathered before they are written as one batch:
+/// what a run holds in memory of it whatever its length.
+const NODE_BATCH_ROWS: usize = 1 << 16;
+
+/// The sink of `runs/<run_id>/nodes.parquet`: a row per node per sample,
+/// written in batches as the run goes (a run of n = 400 nodes and 14 000
+/// samples has 5.6 million rows) and committed at the finish with how the
+/// run ended in its metadata. The float columns are byte-stream-split
+/// encoded, which zstd compresses better than plain f64.
+pub struct NodesWriter {
+    path: std::path::PathBuf,
+    run_id: Arc<str>,
+    resolved: String,
+    columns: Vec<Column<NodeRow>>,
+    rows: Vec<NodeRow>,
+    samples: u64,
+    open: Option<(
+        ArrowWriter<std::io::BufWriter<std::fs::File>>,
+        super::PendingRename,
+    )>,
+}
+
+impl NodesWriter {
+    /// The writer of `scenario`'s run `run_id` into `path`.
+    pub fn new(path: &Path, scenario: &Scenario, run_id: &str) -> NodesWriter {
+        NodesWriter {
+            path: path.to_path_buf(),
+            run_id: run_id.into(),
+            resolved: scenario.resolved_toml(),
+            columns: nodes_columns(),
+            rows: Vec::with_capacity(NODE_BATCH_ROWS + scenario.model.nodes()),
+            samples: 0,
+            open: None,
+        }
+    }
+
+    fn parquet_error(&self) -> impl Fn(parquet::errors::ParquetError) -> OutputError + '_ {
+        |source| OutputError::Parquet {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    /// Writes the gathered rows as one batch.
+    fn flush(&mut self) -> Result<(), OutputError> {
+        if self.rows.is_empty() {
+            return Ok(());
+        }
+        let schema = schema_of(&self.columns);
+        let arrays: Vec<ArrayRef> = self
+            .columns
+            .iter()
+            .map(|c| array_of(c, &self.rows))
+            .collect();
+        let batch = RecordBatch::try_new(schema, arrays).map_err(|source| OutputError::Arrow {
+            path: self.path.clone(),
+            source,
+        })?;
+        self.rows.clear();
+        let Some((writer, _)) = self.open.as_mut() else {
+            unreachable!("the file is opened at the start")
+        };
+        writer.write(&batch).map_err(|source| OutputError::Parquet {
+            path: self.path.clone(),
+            source,
+        })
+    }
+}
+
+impl Observer for NodesWriter {
+    fn start(&mut self) -> Result<(), ObserverError> {
+        let (file, pending) = AtomicFile::create(&self.path)?.into_parts();
+        let mut props = properties();
+        for c in self.columns.iter().filter(|c| c.kind == Kind::Float64) {
+            props = props
+                .set_column_dictionary_enabled(c.name.into(), false)
+                .set_column_encoding(c.name.into(), parquet::basic::Encoding::BYTE_STREAM_SPLIT);
+        }
+        let writer = ArrowWriter::try_new(file, schema_of(&self.columns), Some(props.build()))
+            .map_err(self.parquet_error())?;
+        self.open = Some((writer, pending));
+        Ok(())
+    }
+
+    fn sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
+        let n = s.state.nodes();
+        let boundary = super::boundary_node(n, s.descended);
+        for i in 0..n {
+            let (p, v) = (s.state.pos.get(i), s.state.vel.get(i));
+            self.rows.push(NodeRow {
+                run_id: self.run_id.clone(),
+                sample: self.samples,
+                t: s.t,
+                node: i as u64 + 1,
+                group: super::node_group(i, boundary),
+                pos: [p.x, p.y, p.z],
+                vel: [v.x, v.y, v.z],
+                tension: match i {
+                    i if i < s.link_tensions.len() => Some(s.link_tensions[i]),
+                    i if i == boundary => Some(s.diagnostics.boundary_tension),
+                    _ => None,
+                },
+            });
+        }
+        self.samples += 1;
+        if self.rows.len() >= NODE_BATCH_ROWS {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    fn finish(&mut self, end: &RunEnd) -> Result<(), ObserverError> {
+        if self.open.is_none() {
+            return Ok(());
+        }
+        self.flush()?;
+        let (mut writer, pending) = self.open.take().expect("checked above");
+        for (key, value) in [
+            ("unspool.version", env!("CARGO_PKG_VERSION").to_string()),
+            ("unspool.model_version", MODEL_VERSION.to_string()),
+            ("unspool.run_id", self.run_id.to_string()),
+            ("unspool.status", end.status.name().to_string()),
+            ("unspool.scenario", self.resolved.clone()),
+        ] {
+            writer.append_key_value_metadata(KeyValue::new(key.into(), value));
+        }
+        let file = writer.into_inner().map_err(self.parquet_error())?;
+        pending.commit(file)?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A name in two tables means one quantity (a join or duckdb's `NATURAL
+    /// JOIN` pairs them): at least its unit is the same.
+    #[test]
+    fn a_name_in_two_tables_has_one_unit() {
+        fn units<R>(columns: &[Column<R>]) -> Vec<(&'static str, &'static str)> {
+            columns.iter().map(|c| (c.name, c.unit)).collect()
+        }
+        let tables = [
+            ("summary", units(&summary_columns())),
+            ("timeseries", units(&timeseries_columns())),
+            ("nodes", units(&nodes_columns())),
+            ("tradeoff", units(&tradeoff_columns())),
+        ];
+        for (i, (a, of_a)) in tables.iter().enumerate() {
+            for (b, of_b) in &tables[i + 1..] {
+                for (name, unit) in of_a {
+                    if let Some((_, other)) = of_b.iter().find(|(n, _)| n == name) {
+                        assert_eq!(unit, other, "{name}: {unit} in {a}, {other} in {b}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn node_groups_are_named_as_the_protobuf_enum_names_them() {
+        let names: Vec<String> = crate::output::proto::NODE_GROUP
+            .iter()
+            .map(|(name, _, _)| name.to_lowercase())
+            .collect();
+        assert_eq!(names, GROUP_NAMES);
+    }
+
+    /// A name twice in a table is refused by polars and duckdb, and a
+    /// parameter column is named by its key's last part, which two keys may share.
+    #[test]
+    fn no_table_has_a_column_name_twice() {
+        fn names<R>(columns: &[Column<R>]) -> Vec<&'static str> {
+            columns.iter().map(|c| c.name).collect()
+        }
+        for (table, names) in [
+            ("summary", names(&summary_columns())),
+            ("timeseries", names(&timeseries_columns())),
+            ("nodes", names(&nodes_columns())),
+            ("tradeoff", names(&tradeoff_columns())),
+        ] {
+            for (i, name) in names.iter().enumerate() {
+                assert!(!names[..i].contains(name), "{table}: {name} twice");
+            }
+        }
+    }
 }

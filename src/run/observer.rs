@@ -24,6 +24,10 @@ pub struct Sample<'a> {
     pub state: &'a State,
     /// Derived quantities.
     pub diagnostics: &'a Diagnostics,
+    /// The axial tension [N] of the link from free node `i` to node `i + 1`
+    /// (0-based, node 0 the tip), for every free node (the nodes before the
+    /// boundary node); positive in tension, 0 for a slack tension-only link.
+    pub link_tensions: &'a [Real],
 }
 
 /// Quantities derived from a state at a sample.

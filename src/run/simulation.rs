@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use crate::integrate::{BobbinNodes, DescentEvents, NewtonFailure, StepControl, Stepper, Stepping};
 use crate::math::Real;
-use crate::model::links::{BoundaryEnds, boundary_link};
+use crate::model::links::{BoundaryEnds, boundary_link, link_tension};
 use crate::model::metrics;
 use crate::model::state::{NonFinite, State};
 use crate::model::{Model, VelocityTurn};
@@ -74,6 +74,8 @@ pub struct Simulation<'m> {
     halvings: u64,
     ledger: Option<AngularMomentumLedger>,
     metrics_node: usize,
+    /// The free nodes' link tensions at the last sample [N] (a buffer for the samples).
+    link_tensions: Vec<Real>,
 }
 
 impl<'m> Simulation<'m> {
@@ -109,6 +111,7 @@ impl<'m> Simulation<'m> {
             descended,
             ledger,
             metrics_node,
+            link_tensions: Vec::with_capacity(model.nodes()),
         }
     }
 
@@ -290,8 +293,24 @@ impl<'m> Simulation<'m> {
         }
     }
 
-    fn notify(&self, step: u64, observers: &mut [&mut dyn Observer]) -> Result<(), ObserverError> {
+    fn notify(
+        &mut self,
+        step: u64,
+        observers: &mut [&mut dyn Observer],
+    ) -> Result<(), ObserverError> {
         let diagnostics = self.diagnostics();
+        let n = self.state.nodes();
+        // the free nodes: those before the boundary node, or all but the
+        // root once every node is off (the root's link is the boundary one, gone)
+        let free = if self.descended == n {
+            n - 1
+        } else {
+            self.descended - 1
+        };
+        self.link_tensions.clear();
+        self.link_tensions.extend(
+            (0..free).map(|i| link_tension(self.model, i, &self.state.pos, &self.state.vel)),
+        );
         let sample = Sample {
             t: self.t,
             step,
@@ -299,6 +318,7 @@ impl<'m> Simulation<'m> {
             descended: self.descended,
             state: &self.state,
             diagnostics: &diagnostics,
+            link_tensions: &self.link_tensions,
         };
         observers.iter_mut().try_for_each(|o| o.sample(&sample))
     }

@@ -94,9 +94,11 @@ pub struct Key {
     pub doc: &'static str,
     /// Whether it is a model or run parameter that may be swept.
     pub sweepable: bool,
-    /// Whether `summary.parquet` has a column of its resolved value (named
-    /// by the last part of the path).
+    /// Whether `summary.parquet` has a column of its resolved value.
     pub summary: bool,
+    /// The name of that column where the last part of the path would mean
+    /// another column of another table (see [`Key::column_name`]).
+    pub column: Option<&'static str>,
 }
 
 impl Key {
@@ -115,6 +117,15 @@ impl Key {
             doc,
             sweepable: true,
             summary: true,
+            column: None,
+        }
+    }
+
+    /// The same key, its summary column named `name`.
+    pub const fn column(self, name: &'static str) -> Key {
+        Key {
+            column: Some(name),
+            ..self
         }
     }
 
@@ -135,9 +146,15 @@ impl Key {
         }
     }
 
-    /// The last part of the path: the name of its summary column.
+    /// The last part of the path.
     pub fn leaf(&self) -> &'static str {
         self.path.rsplit('.').next().unwrap_or(self.path)
+    }
+
+    /// The name of its summary column: the last part of the path unless
+    /// given ([`Key::column`]).
+    pub fn column_name(&self) -> &'static str {
+        self.column.unwrap_or_else(|| self.leaf())
     }
 
     /// The table the key is in (`""` at the top level).

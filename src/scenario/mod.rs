@@ -149,6 +149,8 @@ pub struct Scenario {
     pub max_node_steps: Real,
     /// Whether and how each run records `states.mcap`.
     pub mcap: Option<McapSettings>,
+    /// Whether each run writes `nodes.parquet`.
+    pub nodes_table: bool,
     pub metrics: MetricsSettings,
     pub bounds: StabilityBounds,
     pub plan: RunPlan,
@@ -458,7 +460,7 @@ fn validate(
     let (end, ends_fully_deployed) = run::end(&model, end_time, release)
         .map_err(|reason| ck.fail(RawRun::end_time.path, reason))?;
     let out = raw.output.get_or_insert_with(RawOutput::default);
-    let (sample_interval, mcap) = output::validate(&ck, out)?;
+    let (sample_interval, mcap, nodes_table) = output::validate(&ck, out)?;
     let metrics = metrics::validate(
         &ck,
         raw.metrics.get_or_insert_with(RawMetrics::default),
@@ -490,6 +492,7 @@ fn validate(
         sample_interval,
         max_node_steps,
         mcap,
+        nodes_table,
         metrics,
         bounds,
         plan,

@@ -40,6 +40,15 @@ scenario_table! {
             Default::Bool(true),
             "write runs/<run_id>/states.mcap for replay in Foxglove",
         );
+        nodes: bool => Key::new(
+            ValueKind::Boolean,
+            "-",
+            Default::Bool(false),
+            "write runs/<run_id>/nodes.parquet: every node's state and link tension at every sample, one row each (off by default: at n = 20 about as many bytes as states.mcap, README \"Outputs\")",
+        )
+        // its last part is thread.nodes' summary column; whether the table is
+        // there is in the run's folder
+        .no_column();
         mcap_compression: McapCodec => Key::new(
             choice::<McapCodec>(),
             "-",
@@ -55,19 +64,21 @@ scenario_table! {
     }
 }
 
-/// The sample interval [s] and how MCAP is recorded (`None`: not at all).
+/// The sample interval [s], how MCAP is recorded (`None`: not at all) and
+/// whether the node states are written as a table.
 /// The MCAP keys a run does not use are dropped from its resolved form (as
 /// the Newton keys are for `rk4`), so they neither split its run id nor fill
 /// a summary column.
 pub(super) fn validate(
     ck: &Checker<'_>,
     raw: &mut RawOutput,
-) -> Result<(Real, Option<McapSettings>), ScenarioError> {
+) -> Result<(Real, Option<McapSettings>, bool), ScenarioError> {
     let sample_interval = ck.number(&RawOutput::sample_interval, &mut raw.sample_interval)?;
+    let nodes = ck.flag(&RawOutput::nodes, &mut raw.nodes)?;
     if !ck.flag(&RawOutput::mcap, &mut raw.mcap)? {
         raw.mcap_compression = None;
         raw.mcap_zstd_level = None;
-        return Ok((sample_interval, None));
+        return Ok((sample_interval, None, nodes));
     }
     let codec = ck.choice(&RawOutput::mcap_compression, &mut raw.mcap_compression)?;
     let zstd_level = if codec == McapCodec::Zstd {
@@ -76,5 +87,9 @@ pub(super) fn validate(
         raw.mcap_zstd_level = None;
         0
     };
-    Ok((sample_interval, Some(McapSettings { codec, zstd_level })))
+    Ok((
+        sample_interval,
+        Some(McapSettings { codec, zstd_level }),
+        nodes,
+    ))
 }

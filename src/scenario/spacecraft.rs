@@ -9,7 +9,9 @@ scenario_table! {
     /// `[spacecraft]`.
     RawSpacecraft = "spacecraft" {
         inertia: f64 => Key::new(POSITIVE, "kg*m^2", Default::Required, "body moment of inertia J_KA about the spin axis");
-        spin_rate: f64 => Key::new(ANY, "rad/s", Default::Required, "initial spin rate Omega0");
+        // its column is `spin_rate_initial`: `spin_rate` is Omega(t) in the time series
+        spin_rate: f64 => Key::new(ANY, "rad/s", Default::Required, "initial spin rate Omega0")
+            .column("spin_rate_initial");
         hub_offset: f64 => Key::new(NON_NEGATIVE, "m", Default::Required, "spin axis to bobbin axis L0");
         blades: i64 => Key::new(
             ValueKind::Integer { min: 1, max: 64 },

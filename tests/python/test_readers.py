@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import duckdb
+import pyarrow.dataset as ds
 import numpy as np
 import pandas as pd
 import polars as pl
@@ -39,6 +40,7 @@ spin_rate = 6.0
 hub_offset = 0.05
 [output]
 sample_interval = 0.02
+nodes = true
 [metrics]
 amplitude_window = 2.0
 [sweep]
@@ -205,9 +207,9 @@ def test_scene_draws_the_nodes_in_the_right_frames(out):
         assert math.isclose(math.remainder(quaternion_angle_z(world.rotation) - sc.spin_angle, 2 * math.pi), 0.0, abs_tol=1e-12)
 
 
-@pytest.mark.parametrize("table", ["summary", "timeseries"])
+@pytest.mark.parametrize("table", ["summary", "timeseries", "nodes"])
 def test_polars_reads_the_documented_dtypes(out, table):
-    files = [out / "summary.parquet"] if table == "summary" else [r / "timeseries.parquet" for r in runs(out)]
+    files = [out / "summary.parquet"] if table == "summary" else [r / f"{table}.parquet" for r in runs(out)]
     expected = documented(table)
     for f in files:
         schema = pl.read_parquet_schema(f)
@@ -359,9 +361,9 @@ def test_bundled_scenarios_follow_the_json_schema():
     assert not validator.is_valid(tomllib.loads(SCENARIO.replace("nodes = 8", "nodes = 1")))
 
 
-@pytest.mark.parametrize("table", ["summary", "timeseries"])
+@pytest.mark.parametrize("table", ["summary", "timeseries", "nodes"])
 def test_every_field_carries_its_unit_and_meaning(out, table):
-    f = out / "summary.parquet" if table == "summary" else runs(out)[0] / "timeseries.parquet"
+    f = out / "summary.parquet" if table == "summary" else runs(out)[0] / f"{table}.parquet"
     docs = documented_units(table)
     schema = pq.read_schema(f)
     assert [field.name for field in schema] == list(docs)
@@ -393,3 +395,95 @@ def test_nullable_integers_stay_integers_with_arrow_dtypes(out):
         if kind == "int64":
             assert str(summary[name].dtype) == "int64[pyarrow]", name
     assert str(summary["status"].dtype).startswith("dictionary<values=string")
+
+
+@pytest.mark.parametrize("table", ["timeseries", "nodes"])
+def test_each_table_folder_reads_as_one_dataset_in_every_reader(out, table):
+    folder = out / table
+    per_run = [pl.read_parquet(r / f"{table}.parquet") for r in runs(out)]
+    rows = sum(f.height for f in per_run)
+    # one link per run and nothing else (polars would read a hidden file too)
+    assert sorted(p.name for p in folder.iterdir()) == sorted(f"{r.name}.parquet" for r in runs(out))
+    frames = {
+        "pandas": pd.read_parquet(folder),
+        "pyarrow": ds.dataset(folder, format="parquet").to_table().to_pandas(),
+        "polars": pl.scan_parquet(folder).collect().to_pandas(),
+        "duckdb": duckdb.connect().execute(f"select * from read_parquet('{folder}/*.parquet')").df(),
+    }
+    for reader, frame in frames.items():
+        assert len(frame) == rows, reader
+        assert sorted(frame["run_id"].astype(str).unique()) == sorted(r.name for r in runs(out)), reader
+    both = pl.concat(per_run)
+    by_key = frames["polars"].sort_values(["run_id", "sample"] + (["node"] if table == "nodes" else []))
+    expected = both.sort(["run_id", "sample"] + (["node"] if table == "nodes" else [])).to_pandas()
+    assert np.array_equal(by_key["t"].to_numpy(), expected["t"].to_numpy())
+
+
+def test_a_run_leaving_the_grid_leaves_the_datasets(tmp_path):
+    out = run(tmp_path)
+    assert len(list((out / "nodes").iterdir())) == 2
+    one = SCENARIO.replace('"thread.damping" = [1e-3, 1e-2]', '"thread.damping" = [1e-3]')
+    run(tmp_path, "--replace-grid", scenario=one)
+    for table in ("timeseries", "nodes"):
+        names = [p.name for p in (out / table).iterdir()]
+        assert len(names) == 1 and len(pd.read_parquet(out / table)["run_id"].unique()) == 1
+
+
+def test_nodes_table_holds_the_numbers_of_the_mcap(out):
+    groups = {0: "bobbin", 1: "boundary", 2: "free"}
+    l0, c = 0.5 / 7, 1e3
+    for run_dir in runs(out):
+        _, messages, _ = read_mcap(run_dir / "states.mcap")
+        msgs = [d for topic, _, d in messages if topic == "/thread/nodes"]
+        table = pl.read_parquet(run_dir / "nodes.parquet").sort(["sample", "node"])
+        ts = pl.read_parquet(run_dir / "timeseries.parquet")
+        damping = pl.read_parquet(run_dir / "summary.parquet")["damping"][0]
+        assert table.height == 8 * len(msgs) == 8 * ts.height
+        assert table.schema["group"] == pl.Categorical
+        for k, m in enumerate(msgs):
+            rows = table.filter(pl.col("sample") == k)
+            assert rows["node"].to_list() == list(range(1, 9))
+            assert (rows["t"] == m.t).all() and m.t == ts["t"][k]
+            for name in ("x", "y", "z", "vx", "vy", "vz"):
+                assert rows[name].to_list() == list(getattr(m, name)), (k, name)
+            assert rows["group"].cast(pl.String).to_list() == [groups[g] for g in m.group]
+            # each free node's link tension from its own row and the next: c (l - l0) + d (dv . e)
+            p = rows.select("x", "y", "z").to_numpy()
+            v = rows.select("vx", "vy", "vz").to_numpy()
+            free = [i for i, g in enumerate(m.group) if g == 2]
+            tension = rows["tension"].to_list()
+            for i in free:
+                d = p[i + 1] - p[i]
+                length = np.linalg.norm(d)
+                expected = c * (length - l0) + damping * np.dot(v[i + 1] - v[i], d / length)
+                assert math.isclose(tension[i], expected, rel_tol=1e-9, abs_tol=1e-12 * c * l0), (k, i)
+            boundary = [i for i, g in enumerate(m.group) if g == 1]
+            for i in boundary:
+                assert tension[i] == ts["boundary_tension"][k]
+            assert all(tension[i] is None for i, g in enumerate(m.group) if g == 0)
+
+
+def test_descriptors_carry_protocs_json_names(out):
+    from google.protobuf import descriptor_pb2, descriptor_pool
+
+    with open(runs(out)[0] / "states.mcap", "rb") as f:
+        schemas = make_reader(f).get_summary().schemas.values()
+    [data] = {s.data for s in schemas if s.name.startswith("unspool.")}
+    written = descriptor_pb2.FileDescriptorSet.FromString(data)
+    # the protobuf runtime's own json names, computed from the field names
+    bare = descriptor_pb2.FileDescriptorSet.FromString(data)
+    for file in bare.file:
+        for message in file.message_type:
+            for field in message.field:
+                field.ClearField("json_name")
+    pool = descriptor_pool.DescriptorPool()
+    for file in bare.file:
+        pool.Add(file)
+    fields = 0
+    for file in written.file:
+        for message in file.message_type:
+            runtime = pool.FindMessageTypeByName(f"{file.package}.{message.name}")
+            for field in message.field:
+                assert field.json_name == runtime.fields_by_name[field.name].json_name, field.name
+                fields += 1
+    assert fields > 20
