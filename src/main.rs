@@ -122,6 +122,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             set,
             jobs,
             progress,
+            quiet,
             heartbeat,
             force,
             retry_failed,
@@ -134,6 +135,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                 std::env::var(name).ok()
             })?;
             let progress = match progress {
+                _ if quiet => sweep::Progress::Quiet,
                 ProgressArg::Always => sweep::Progress::AlwaysBar,
                 ProgressArg::Auto if std::io::stderr().is_terminal() => sweep::Progress::Bar,
                 ProgressArg::Auto | ProgressArg::Never => sweep::Progress::Lines(heartbeat),
@@ -286,14 +288,19 @@ fn run(sweep: &Sweep<'_>) -> anyhow::Result<ExitCode> {
     let shard_text = sweep.shard.map_or(String::new(), |s| {
         format!(", shard {} of {}", s.index, s.count)
     });
-    eprintln!(
-        "{} run(s) in the grid into {}{shard_text}",
-        sweep.scenarios.len(),
-        sweep.out_dir.display()
-    );
+    let quiet = sweep.progress == sweep::Progress::Quiet;
+    if !quiet {
+        eprintln!(
+            "{} run(s) in the grid into {}{shard_text}",
+            sweep.scenarios.len(),
+            sweep.out_dir.display()
+        );
+    }
     install_stop_handler()?;
     let report = sweep::execute(sweep, &STOP)?;
-    print::sweep(sweep, &report, STOP.load(Ordering::SeqCst));
+    if !quiet {
+        print::sweep(sweep, &report, STOP.load(Ordering::SeqCst));
+    }
     Ok(exit_code_after(report.runs.iter().filter_map(
         |(_, fate)| match fate {
             RunFate::Ran(summary) => Some(summary.status),

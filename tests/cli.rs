@@ -604,3 +604,32 @@ fn progress_always_draws_the_bar_when_stderr_is_not_a_terminal() {
         assert!(err.contains("completed"), "{progress}: {err}");
     }
 }
+
+#[test]
+fn an_epoch_that_is_no_time_is_refused() {
+    refused(
+        SMALL,
+        &["--set", "output.epoch=\"2000-02-30T00:00:00Z\""],
+        &["output.epoch", "YYYY-MM-DDTHH:MM:SSZ"],
+    );
+}
+
+#[test]
+fn quiet_prints_nothing_and_the_exit_code_tells() {
+    let case = Case::new(SMALL);
+    let (s, o) = (case.scenario(), case.out().display().to_string());
+    let out = unspool(&["run", &s, "--out", &o, "--quiet"]);
+    assert!(out.status.success());
+    assert!(out.stdout.is_empty() && out.stderr.is_empty(), "{out:?}");
+    assert!(case.out().join("summary.parquet").is_file());
+    // an error still speaks
+    let out = unspool(&["run", &s, "--out", &o, "-q", "--set", "thread.nodes=1"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("thread.nodes"));
+    let out = unspool(&["run", &s, "--quiet", "--progress", "never"]);
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "--quiet and --progress conflict"
+    );
+}

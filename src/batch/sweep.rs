@@ -34,6 +34,8 @@ pub enum Progress {
     /// The same drawn on standard error when it is not a terminal too (a log
     /// then holds the bar's redraws as ANSI escapes, at most 20 a second).
     AlwaysBar,
+    /// Nothing.
+    Quiet,
     /// One plain line per finished run and a heartbeat every `Duration`, on standard error.
     Lines(Duration),
 }
@@ -429,6 +431,7 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
                     match sweep.progress {
                         Progress::Bar | Progress::AlwaysBar => overall.println(line),
                         Progress::Lines(_) => eprintln!("{line}"),
+                        Progress::Quiet => {}
                     }
                 }
                 Some(fate.map(|f| (i, f)))

@@ -88,6 +88,9 @@ pub enum Command {
         /// Progress display: a bar on a terminal (auto), always a bar, or plain lines.
         #[arg(long, value_enum, default_value = "auto")]
         progress: ProgressArg,
+        /// Print nothing but errors: no progress, no table (the exit code and the files tell how it went).
+        #[arg(long, short, conflicts_with = "progress")]
+        quiet: bool,
         /// Seconds between heartbeat lines when progress is plain lines (more than 0, at most a day).
         #[arg(long, default_value = "60", value_parser = heartbeat)]
         heartbeat: Duration,

@@ -1,6 +1,6 @@
 //! Per-run MCAP recording for Foxglove-style replay: an observer that writes
-//! every sample to `runs/<run_id>/states.mcap` (log time = simulated time in
-//! ns), one writer per run, chunks compressed as `output.mcap_compression`
+//! every sample to `runs/<run_id>/states.mcap` (log time = `output.epoch` +
+//! simulated time, in ns), one writer per run, chunks compressed as `output.mcap_compression`
 //! says, no compression threads.
 //!
 //! Channels, each sample: `/thread/nodes` (`unspool.ThreadNodes`),
@@ -83,6 +83,8 @@ struct OpenFile {
     pending: PendingRename,
     channels: Channels,
     sequence: u32,
+    /// The log time of t = 0 [ns].
+    epoch_ns: u64,
 }
 
 /// An MCAP error as an error of the file at `path`, with its causes (the OS
@@ -103,8 +105,13 @@ fn mcap_error(path: &Path) -> impl Fn(mcap::McapError) -> OutputError + '_ {
     }
 }
 
-fn timestamp(t: f64) -> Timestamp {
-    let ns = (t * 1e9).round().max(0.0) as u64;
+/// The log time [ns] of simulated time `t` [s]: `output.epoch` + t.
+fn log_time(epoch_ns: u64, t: f64) -> u64 {
+    epoch_ns + (t * 1e9).round().max(0.0) as u64
+}
+
+/// A log time [ns] as a Foxglove timestamp.
+fn timestamp(ns: u64) -> Timestamp {
     Timestamp::new((ns / 1_000_000_000) as u32, (ns % 1_000_000_000) as u32)
 }
 
@@ -239,8 +246,12 @@ fn thread_entity(frame: &str, id: &str, r: f64) -> SceneEntity {
 }
 
 /// The bobbins and the hub, and the fixed frames, of a bobbin of radius `r`
-/// [m] (at `hub_offset` [m] from the spin axis with a spacecraft), stamped at `t` [s].
-fn fixed_geometry(r: f64, hub_offset: Option<f64>, t: f64) -> (SceneUpdate, FrameTransforms) {
+/// [m] (at `hub_offset` [m] from the spin axis with a spacecraft), stamped `stamp`.
+fn fixed_geometry(
+    r: f64,
+    hub_offset: Option<f64>,
+    stamp: Timestamp,
+) -> (SceneUpdate, FrameTransforms) {
     let circle = || -> Vec<Point3> {
         (0..=CIRCLE_POINTS)
             .map(|k| {
@@ -291,7 +302,7 @@ fn fixed_geometry(r: f64, hub_offset: Option<f64>, t: f64) -> (SceneUpdate, Fram
             identity(),
         )],
     };
-    let stamp = Some(timestamp(t));
+    let stamp = Some(stamp);
     for e in &mut entities {
         e.timestamp = stamp;
         e.frame_locked = true;
@@ -415,6 +426,7 @@ impl McapRecorder {
                 spacecraft,
             },
             sequence: 0,
+            epoch_ns: self.settings.epoch_ns,
         })
     }
 
@@ -427,7 +439,7 @@ impl McapRecorder {
         channel: u16,
         t: f64,
     ) -> Result<(), OutputError> {
-        let time = (t * 1e9).round().max(0.0) as u64;
+        let time = log_time(open.epoch_ns, t);
         open.sequence += 1;
         open.writer
             .write_to_known_channel(
@@ -458,7 +470,7 @@ impl McapRecorder {
     /// Refills the thread's scene with the nodes of sample `s`, the first
     /// `boundary` off the bobbin (`boundary = n`: every node off, no boundary node).
     fn refill_thread(&mut self, s: &Sample<'_>, boundary: usize) {
-        let stamp = Some(timestamp(s.t));
+        let stamp = Some(timestamp(log_time(self.settings.epoch_ns, s.t)));
         let (first, mirrors) = self
             .thread
             .entities
@@ -508,7 +520,8 @@ impl Observer for McapRecorder {
         let n = s.state.nodes();
         let channels = self.open.as_ref().ok_or(NOT_STARTED)?.channels;
         if !std::mem::replace(&mut self.fixed_sent, true) {
-            let (scene, transforms) = fixed_geometry(self.radius, self.hub_offset, s.t);
+            let stamp = timestamp(log_time(self.settings.epoch_ns, s.t));
+            let (scene, transforms) = fixed_geometry(self.radius, self.hub_offset, stamp);
             self.send(&scene, channels.bobbin_scene, s.t)?;
             self.send(&transforms, channels.tf_static, s.t)?;
         }
@@ -588,7 +601,7 @@ impl Observer for McapRecorder {
         if let (Some(mut turn), Some(spin), Some(channel)) = (self.turn.take(), d.spin, channels.tf)
         {
             let tf = &mut turn.transforms[0];
-            tf.timestamp = Some(timestamp(s.t));
+            tf.timestamp = Some(timestamp(log_time(self.settings.epoch_ns, s.t)));
             tf.rotation = Some(about_z(spin.spin_angle));
             let sent = self.send(&turn, channel, s.t);
             self.turn = Some(turn);

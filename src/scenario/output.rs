@@ -28,6 +28,76 @@ pub struct McapSettings {
     pub codec: McapCodec,
     /// The zstd level (1 ..= 19; unused by the other codecs).
     pub zstd_level: u32,
+    /// The log time of t = 0 [ns since 1970-01-01T00:00:00 UTC, Unix time].
+    pub epoch_ns: u64,
+}
+
+/// J2000, 2000-01-01T12:00:00 UTC, in Unix time [s].
+pub const J2000_UNIX_S: u64 = 946_728_000;
+
+/// The Unix time [s] of `text`: "J2000", "unix", or "YYYY-MM-DDTHH:MM:SSZ"
+/// (UTC, a year from 1970 to 2105: MCAP's Foxglove timestamps hold 32-bit seconds).
+fn epoch_seconds(text: &str) -> Result<u64, String> {
+    match text {
+        "J2000" => return Ok(J2000_UNIX_S),
+        "unix" => return Ok(0),
+        _ => {}
+    }
+    let bad = || {
+        format!(
+            "\"{text}\" is not \"J2000\", \"unix\" or a UTC time as YYYY-MM-DDTHH:MM:SSZ \
+             (a year from 1970 to 2105)"
+        )
+    };
+    let b = text.as_bytes();
+    let shape = b.len() == 20
+        && b.iter().enumerate().all(|(i, c)| match i {
+            4 | 7 => *c == b'-',
+            10 => *c == b'T',
+            13 | 16 => *c == b':',
+            19 => *c == b'Z',
+            _ => c.is_ascii_digit(),
+        });
+    if !shape {
+        return Err(bad());
+    }
+    let number = |from: usize, to: usize| -> i64 { text[from..to].parse().expect("digits") };
+    let (year, month, day) = (number(0, 4), number(5, 7), number(8, 10));
+    let (hour, minute, second) = (number(11, 13), number(14, 16), number(17, 19));
+    let leap = year % 4 == 0 && (year % 100 != 0 || year % 400 == 0);
+    let month_days = [
+        31,
+        if leap { 29 } else { 28 },
+        31,
+        30,
+        31,
+        30,
+        31,
+        31,
+        30,
+        31,
+        30,
+        31,
+    ];
+    if !(1970..=2105).contains(&year)
+        || !(1..=12).contains(&month)
+        || day < 1
+        || day > month_days[(month - 1) as usize]
+        || hour > 23
+        || minute > 59
+        || second > 59
+    {
+        return Err(bad());
+    }
+    // days from 1970-01-01 to the date (H. Hinnant's days_from_civil)
+    let y = if month <= 2 { year - 1 } else { year };
+    let era = y.div_euclid(400);
+    let yoe = y - era * 400;
+    let mp = (month + 9) % 12;
+    let doy = (153 * mp + 2) / 5 + day - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    let days = era * 146_097 + doe - 719_468;
+    Ok((days * 86_400 + hour * 3_600 + minute * 60 + second) as u64)
 }
 
 scenario_table! {
@@ -49,6 +119,12 @@ scenario_table! {
         // its last part is thread.nodes' summary column; whether the table is
         // there is in the run's folder
         .no_column();
+        epoch: String => Key::new(
+            ValueKind::Text,
+            "-",
+            Default::Text("J2000"),
+            "the time t = 0 of the MCAP log times: \"J2000\" (2000-01-01T12:00:00 UTC), \"unix\" (1970-01-01T00:00:00 UTC), or a UTC time as \"YYYY-MM-DDTHH:MM:SSZ\"; log time = epoch + t, counted as Unix time (no leap seconds)",
+        );
         mcap_compression: McapCodec => Key::new(
             choice::<McapCodec>(),
             "-",
@@ -78,8 +154,12 @@ pub(super) fn validate(
     if !ck.flag(&RawOutput::mcap, &mut raw.mcap)? {
         raw.mcap_compression = None;
         raw.mcap_zstd_level = None;
+        raw.epoch = None;
         return Ok((sample_interval, None, nodes));
     }
+    let epoch = raw.epoch.get_or_insert_with(|| "J2000".to_string());
+    let epoch_ns = epoch_seconds(epoch).map_err(|reason| ck.fail(RawOutput::epoch.path, reason))?
+        * 1_000_000_000;
     let codec = ck.choice(&RawOutput::mcap_compression, &mut raw.mcap_compression)?;
     let zstd_level = if codec == McapCodec::Zstd {
         ck.integer(&RawOutput::mcap_zstd_level, &mut raw.mcap_zstd_level)? as u32
@@ -89,7 +169,37 @@ pub(super) fn validate(
     };
     Ok((
         sample_interval,
-        Some(McapSettings { codec, zstd_level }),
+        Some(McapSettings {
+            codec,
+            zstd_level,
+            epoch_ns,
+        }),
         nodes,
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::epoch_seconds;
+
+    #[test]
+    fn epochs_are_unix_times() {
+        assert_eq!(epoch_seconds("unix"), Ok(0));
+        assert_eq!(epoch_seconds("1970-01-01T00:00:00Z"), Ok(0));
+        // J2000 as UTC, and `date -u -d 2000-01-01T12:00:00Z +%s`
+        assert_eq!(epoch_seconds("J2000"), Ok(946_728_000));
+        assert_eq!(epoch_seconds("2000-01-01T12:00:00Z"), Ok(946_728_000));
+        // a leap day, and the end of 32-bit seconds' range
+        assert_eq!(epoch_seconds("2024-02-29T23:59:59Z"), Ok(1_709_251_199));
+        assert_eq!(epoch_seconds("2105-12-31T23:59:59Z"), Ok(4_291_747_199));
+        for bad in [
+            "2023-02-29T00:00:00Z",
+            "1969-12-31T23:59:59Z",
+            "2000-01-01 12:00:00",
+            "J2001",
+            "2000-13-01T00:00:00Z",
+        ] {
+            assert!(epoch_seconds(bad).is_err(), "{bad}");
+        }
+    }
 }

@@ -108,9 +108,25 @@ def test_every_message_on_every_channel_decodes(out):
         meta = metadata["unspool"]
         assert meta["run_id"] == run_dir.name and meta["status"] == "completed"
         assert "[thread]" in meta["scenario"] and meta["version"]
-        # log time is simulated time in ns, the sample times of the time series
+        # log time is J2000 (2000-01-01T12:00:00 UTC as Unix time) + the sample's t, in ns
+        j2000 = 946_728_000 * 10**9
+        assert j2000 == int(pd.Timestamp("2000-01-01T12:00:00Z").value)
         times = [m.log_time for topic, m, _ in messages if topic == "/thread/nodes"]
-        assert times == [round(t * 1e9) for t in ts["t"].to_list()]
+        assert times == [j2000 + round(t * 1e9) for t in ts["t"].to_list()]
+        # the scene's and the transforms' stamps are the same instants
+        stamps = [d.entities[0].timestamp for topic, _, d in messages if topic == "/thread/scene"]
+        assert [s.seconds * 10**9 + s.nanos for s in stamps] == times
+        assert meta["scenario"].count('epoch = "J2000"') == 1
+
+
+def test_the_epoch_is_the_users(tmp_path):
+    out = run(tmp_path, "--set", 'output.epoch="2026-12-16T00:00:00Z"')
+    start = int(pd.Timestamp("2026-12-16T00:00:00Z").value)
+    for run_dir in runs(out):
+        _, messages, _ = read_mcap(run_dir / "states.mcap")
+        ts = pl.read_parquet(run_dir / "timeseries.parquet")
+        times = [m.log_time for topic, m, _ in messages if topic == "/metrics"]
+        assert times == [start + round(t * 1e9) for t in ts["t"].to_list()]
 
 
 def test_node_states_match_the_time_series(out):
@@ -487,3 +503,31 @@ def test_descriptors_carry_protocs_json_names(out):
                 assert field.json_name == runtime.fields_by_name[field.name].json_name, field.name
                 fields += 1
     assert fields > 20
+
+
+def test_the_foxglove_layout_names_what_the_files_have(out):
+    import json
+
+    layout = json.loads((ROOT / "docs" / "foxglove-layout.json").read_text())
+    summary, messages, _ = read_mcap(runs(out)[0] / "states.mcap")
+    topics = {c.topic for c in summary.channels.values()}
+    first = {}
+    for topic, _, decoded in messages:
+        first.setdefault(topic, decoded)
+    frames = {t.child_frame_id for topic in ("/tf", "/tf_static") for t in first[topic].transforms}
+    panels = layout["configById"]
+    assert set(panels) == {"3D!unspool-body", "Plot!unspool-omega", "Plot!unspool-dv"}
+    three_d = panels["3D!unspool-body"]
+    assert three_d["followTf"] in frames
+    assert set(three_d["topics"]) <= topics and "/thread/scene" in three_d["topics"]
+    paths = [p["value"] for name, panel in panels.items() if name.startswith("Plot!") for p in panel["paths"]]
+    assert paths == ["/spacecraft.spin_rate", "/spacecraft.spin_rate_eq18", "/metrics.dv_deg"]
+    for path in paths:
+        topic, field = path.split(".")
+        assert topic in topics and hasattr(first[topic], field), path
+
+    # every panel of the layout tree is configured
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
+
+    assert sorted(leaves(layout["layout"])) == sorted(panels)
