@@ -245,10 +245,9 @@ pub fn link_run(dir: &Path, run_id: &str) -> Result<(), OutputError> {
             .join("runs")
             .join(run_id)
             .join(format!("{table}.parquet"));
-        if !run_dir(dir, run_id)
-            .join(format!("{table}.parquet"))
-            .is_file()
-        {
+        // the run's own file, not something a symbolic link there points at
+        let table_file = run_dir(dir, run_id).join(format!("{table}.parquet"));
+        if !std::fs::symlink_metadata(&table_file).is_ok_and(|m| m.is_file()) {
             remove_if_there(&link)?;
             continue;
         }
