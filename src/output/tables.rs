@@ -770,13 +770,7 @@ pub fn write_batches(
     batches: &[RecordBatch],
     metadata: Vec<(String, String)>,
 ) -> Result<(), OutputError> {
-    let mut kv = vec![
-        KeyValue::new(
-            "unspool.version".into(),
-            env!("CARGO_PKG_VERSION").to_string(),
-        ),
-        KeyValue::new("unspool.model_version".into(), MODEL_VERSION.to_string()),
-    ];
+    let mut kv = version_metadata();
     kv.extend(metadata.into_iter().map(|(k, v)| KeyValue::new(k, v)));
     let props = properties().set_key_value_metadata(Some(kv)).build();
     let pq = |source| OutputError::Parquet {
@@ -791,6 +785,27 @@ pub fn write_batches(
     writer.close().map_err(pq)?;
     file.commit()?;
     Ok(())
+}
+
+/// The tool's and the model's versions, in every table's metadata.
+fn version_metadata() -> Vec<KeyValue> {
+    vec![
+        KeyValue::new(
+            "unspool.version".into(),
+            env!("CARGO_PKG_VERSION").to_string(),
+        ),
+        KeyValue::new("unspool.model_version".into(), MODEL_VERSION.to_string()),
+    ]
+}
+
+/// The metadata of a run's per-sample table: the run, how it ended, and its
+/// resolved scenario (which reproduces it).
+fn run_metadata(run_id: &str, end: &RunEnd, resolved: &str) -> Vec<(String, String)> {
+    vec![
+        ("unspool.run_id".into(), run_id.to_string()),
+        ("unspool.status".into(), end.status.name().to_string()),
+        ("unspool.scenario".into(), resolved.to_string()),
+    ]
 }
 
 /// The writer settings of every table: zstd level 3.
@@ -866,11 +881,7 @@ impl Observer for TimeseriesWriter {
             &self.path,
             &timeseries_columns(),
             &self.rows,
-            vec![
-                ("unspool.run_id".into(), self.run_id.to_string()),
-                ("unspool.status".into(), end.status.name().to_string()),
-                ("unspool.scenario".into(), self.resolved.clone()),
-            ],
+            run_metadata(&self.run_id, end, &self.resolved),
         )?;
         Ok(())
     }
@@ -1072,11 +1083,12 @@ impl NodesWriter {
             source,
         })?;
         self.rows.clear();
+        let path = &self.path;
         let Some((writer, _)) = self.open.as_mut() else {
             unreachable!("the file is opened at the start")
         };
         writer.write(&batch).map_err(|source| OutputError::Parquet {
-            path: self.path.clone(),
+            path: path.clone(),
             source,
         })
     }
@@ -1130,14 +1142,12 @@ impl Observer for NodesWriter {
         }
         self.flush()?;
         let (mut writer, pending) = self.open.take().expect("checked above");
-        for (key, value) in [
-            ("unspool.version", env!("CARGO_PKG_VERSION").to_string()),
-            ("unspool.model_version", MODEL_VERSION.to_string()),
-            ("unspool.run_id", self.run_id.to_string()),
-            ("unspool.status", end.status.name().to_string()),
-            ("unspool.scenario", self.resolved.clone()),
-        ] {
-            writer.append_key_value_metadata(KeyValue::new(key.into(), value));
+        let run = run_metadata(&self.run_id, end, &self.resolved);
+        for kv in version_metadata()
+            .into_iter()
+            .chain(run.into_iter().map(|(k, v)| KeyValue::new(k, v)))
+        {
+            writer.append_key_value_metadata(kv);
         }
         let file = writer.into_inner().map_err(self.parquet_error())?;
         pending.commit(file)?;
