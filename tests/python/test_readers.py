@@ -309,8 +309,11 @@ def test_filters_on_float_columns_are_right_in_every_reader(out):
 
 
 def slow_scenario():
+    """Two runs of very different lengths (RK4's step goes as 1/sqrt(c): the
+    stiffer run takes ten times the steps), so that when the first marker
+    appears the other run is surely still being computed, not between runs."""
     return SCENARIO.replace("stiffness = 1e3", "stiffness = 3e5").replace(
-        '"thread.damping" = [1e-3, 1e-2]', '"thread.damping" = [1e-4, 1e-3, 1e-2, 1e-1]'
+        '"thread.damping" = [1e-3, 1e-2]', '"thread.stiffness" = [3e5, 3e7]'
     )
 
 
