@@ -99,6 +99,21 @@ fn install_stop_handler() -> anyhow::Result<()> {
     .context("installing the SIGINT/SIGTERM handler")
 }
 
+/// The error and its causes on one line, each cause once: the library's
+/// errors already end their message with their source's (so that a run's
+/// error, stored as text, is whole), which anyhow's `{:#}` would repeat.
+fn error_text(e: &anyhow::Error) -> String {
+    let mut text = e.to_string();
+    for cause in e.chain().skip(1) {
+        let cause = cause.to_string();
+        if !text.ends_with(&cause) {
+            text.push_str(": ");
+            text.push_str(&cause);
+        }
+    }
+    text
+}
+
 fn main() -> std::process::ExitCode {
     // A closed standard output (`unspool keys | head`) ends the process
     // quietly, as for any Unix filter, instead of a panic on the write.
@@ -108,7 +123,7 @@ fn main() -> std::process::ExitCode {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
     let code = dispatch(Cli::parse()).unwrap_or_else(|e| {
-        eprintln!("error: {e:#}");
+        eprintln!("error: {}", error_text(&e));
         exit_code_of(&e)
     });
     std::process::ExitCode::from(code as u8)

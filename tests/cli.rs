@@ -235,7 +235,14 @@ fn bad_override_is_refused() {
 fn missing_file_is_refused() {
     let out = unspool(&["run", "/nonexistent/s.toml", "--out", "/nonexistent/out"]);
     assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/s.toml"));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("/nonexistent/s.toml"), "{stderr}");
+    // the OS's reason once, not again for each link of the error's chain
+    assert_eq!(
+        stderr.matches("No such file or directory").count(),
+        1,
+        "{stderr}"
+    );
 }
 
 fn reader(path: &Path) -> SerializedFileReader<File> {
