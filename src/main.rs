@@ -12,8 +12,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use anyhow::Context;
 use clap::{CommandFactory, Parser};
 
-use cli::args::{Cli, Command, FormatArg, KeysArg, ProgressArg};
-use cli::print;
+use cli::args::{Cli, Command, FormatArg, KeysArg, ProgressArg, Report, StdoutFormat};
+use cli::{json, print};
 use unspool::batch::bench::{BenchCase, paper_step_cost};
 use unspool::batch::directory::DirectoryError;
 use unspool::batch::shard::{Shard, ShardError};
@@ -145,6 +145,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             replace_grid,
             shard_index,
             shard_count,
+            report,
         } => {
             let shard = Shard::resolve(shard_index.zip(shard_count), |name| {
                 std::env::var(name).ok()
@@ -170,18 +171,22 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                 verify,
                 replace_grid,
             };
-            run(&sweep)
+            run(&sweep, report)
         }
         Command::Plan {
             scenario,
             set,
             jobs,
+            report,
         } => {
             let (_, scenarios) = load(&scenario, &set)?;
             eprintln!("calibrating on this machine...");
             let estimate =
                 unspool::batch::plan::estimate(&scenarios, unspool::batch::workers(jobs));
-            print::plan(&scenarios, &estimate);
+            match report.format {
+                StdoutFormat::Text => print::plan(&scenarios, &estimate),
+                StdoutFormat::Json => json::print(json::plan(&scenarios, &estimate)),
+            }
             Ok(ExitCode::Success)
         }
         Command::Tradeoff {
@@ -191,7 +196,8 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             set,
             out,
             jobs,
-        } => study(&scenario, &vary, &reference, &set, out, jobs),
+            report,
+        } => study(&scenario, &vary, &reference, &set, out, jobs, report),
         Command::Schema => {
             print!("{}", keys::json_schema());
             Ok(ExitCode::Success)
@@ -225,9 +231,12 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::Success)
         }
-        Command::Merge { dir } => {
+        Command::Merge { dir, report: to } => {
             let report = sweep::merge(&dir)?;
-            print::merge(&dir, &report);
+            match to.format {
+                StdoutFormat::Text => print::merge(&dir, &report),
+                StdoutFormat::Json => json::print(json::merge(&dir, &report)),
+            }
             Ok(
                 if !report.missing.is_empty() || !report.damaged.is_empty() {
                     ExitCode::Incomplete
@@ -238,18 +247,28 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                 },
             )
         }
-        Command::Verify { dir } => {
+        Command::Verify { dir, report: to } => {
             let report = sweep::verify(&dir)?;
-            print::verify(&dir, &report);
+            match to.format {
+                StdoutFormat::Text => print::verify(&dir, &report),
+                StdoutFormat::Json => json::print(json::verify(&dir, &report)),
+            }
             Ok(if report.damaged.is_empty() && report.missing.is_empty() {
                 ExitCode::Success
             } else {
                 ExitCode::Incomplete
             })
         }
-        Command::Check { scenario, set } => {
+        Command::Check {
+            scenario,
+            set,
+            report,
+        } => {
             let (file, scenarios) = load(&scenario, &set)?;
-            print::check(&scenario, &file, &scenarios);
+            match report.format {
+                StdoutFormat::Text => print::check(&scenario, &file, &scenarios),
+                StdoutFormat::Json => json::print(json::check(&scenario, &file, &scenarios)),
+            }
             Ok(ExitCode::Success)
         }
         Command::Keys { what } => {
@@ -299,7 +318,7 @@ fn read(path: &Path) -> anyhow::Result<String> {
     std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))
 }
 
-fn run(sweep: &Sweep<'_>) -> anyhow::Result<ExitCode> {
+fn run(sweep: &Sweep<'_>, to: Report) -> anyhow::Result<ExitCode> {
     let shard_text = sweep.shard.map_or(String::new(), |s| {
         format!(", shard {} of {}", s.index, s.count)
     });
@@ -313,8 +332,11 @@ fn run(sweep: &Sweep<'_>) -> anyhow::Result<ExitCode> {
     }
     install_stop_handler()?;
     let report = sweep::execute(sweep, &STOP)?;
-    if !quiet {
-        print::sweep(sweep, &report, STOP.load(Ordering::SeqCst));
+    let stopped = STOP.load(Ordering::SeqCst);
+    match to.format {
+        StdoutFormat::Json => json::print(json::sweep(sweep, &report, stopped)),
+        StdoutFormat::Text if !quiet => print::sweep(sweep, &report, stopped),
+        StdoutFormat::Text => {}
     }
     Ok(exit_code_after(report.runs.iter().filter_map(
         |(_, fate)| match fate {
@@ -332,6 +354,7 @@ fn study(
     set: &[String],
     out: Option<PathBuf>,
     jobs: Option<NonZeroUsize>,
+    to: Report,
 ) -> anyhow::Result<ExitCode> {
     let request = Request::new(vary, reference, set)?;
     let (ladder, reference_run) = request.load(path)?;
@@ -350,7 +373,12 @@ fn study(
     let rungs = tradeoff::run(&ladder, &reference_run, workers, &STOP)?;
     let table = out_dir.join("tradeoff.parquet");
     tables::write_tradeoff(&table, &rungs, &source, vary, &request.reference)?;
-    print::tradeoff(&rungs);
-    println!("results: {}", table.display());
+    match to.format {
+        StdoutFormat::Text => {
+            print::tradeoff(&rungs);
+            println!("results: {}", table.display());
+        }
+        StdoutFormat::Json => json::print(json::tradeoff(&rungs, &table)),
+    }
     Ok(exit_code_after(rungs.iter().map(|r| r.summary.status)))
 }

@@ -26,7 +26,7 @@ pub const OUTPUT_LIMIT_BYTES: Real = 50e9;
 const RECORDED_SAMPLES: [u64; 2] = [20, 120];
 
 /// The estimate of one run.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct RunEstimate {
     pub run_id: String,
     pub steps: u64,

@@ -33,7 +33,7 @@ pub struct Rung {
 }
 
 /// A rung's error against the reference.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct RungError {
     /// RMS of `Δυ(t) − Δυ_ref(t)` over the run's samples where both are defined
     /// (the reference interpolated linearly to the run's sample times) [deg].

@@ -33,6 +33,24 @@ pub enum FormatArg {
     Png,
 }
 
+/// What a command prints on standard output.
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum StdoutFormat {
+    /// Tables for people.
+    Text,
+    /// One JSON document, described by schemas/stdout.schema.json.
+    Json,
+}
+
+/// The `--format` of the commands that report on standard output.
+#[derive(clap::Args)]
+pub struct Report {
+    /// Standard output: tables for people, or one JSON document (its schema:
+    /// schemas/stdout.schema.json); progress and errors stay on standard error.
+    #[arg(long, value_enum, default_value = "text")]
+    pub format: StdoutFormat,
+}
+
 #[derive(Clone, Copy, ValueEnum)]
 pub enum KeysArg {
     Scenario,
@@ -115,6 +133,8 @@ pub enum Command {
         /// Number of shards the grid is split into.
         #[arg(long, requires = "shard_index")]
         shard_count: Option<u64>,
+        #[command(flatten)]
+        report: Report,
     },
     /// Print what a grid will cost: runs, steps, CPU time (calibrated here), output, wall time.
     Plan {
@@ -126,16 +146,22 @@ pub enum Command {
         /// Worker threads the estimate is for, at least 1 [default: all cores].
         #[arg(long)]
         jobs: Option<NonZeroUsize>,
+        #[command(flatten)]
+        report: Report,
     },
     /// (Re)build DIR/summary.parquet from DIR/runs/* and check that no run is missing.
     Merge {
         /// An output directory of `unspool run`.
         dir: PathBuf,
+        #[command(flatten)]
+        report: Report,
     },
     /// Check every run of DIR against its completion marker (sizes and checksums).
     Verify {
         /// An output directory of `unspool run`.
         dir: PathBuf,
+        #[command(flatten)]
+        report: Report,
     },
     /// Validate a scenario and print its resolved parameters and derived quantities.
     Check {
@@ -144,6 +170,8 @@ pub enum Command {
         /// Override a key, as for `run`.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
+        #[command(flatten)]
+        report: Report,
     },
     /// List the scenario keys, or the Parquet columns, with units.
     Keys {
@@ -188,6 +216,8 @@ pub enum Command {
         /// Worker threads, at least 1 [default: all cores].
         #[arg(long)]
         jobs: Option<NonZeroUsize>,
+        #[command(flatten)]
+        report: Report,
     },
     /// Print the JSON Schema of the scenario format.
     Schema,

@@ -1,4 +1,5 @@
 //! The command line of `unspool`: its definition and what it prints.
 
 pub mod args;
+pub mod json;
 pub mod print;

@@ -114,7 +114,7 @@ pub struct MetricsSettings {
 }
 
 /// The results of one run (the result columns of `summary.parquet`).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Summary {
     pub status: Status,
     pub message: String,

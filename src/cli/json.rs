@@ -1,0 +1,224 @@
+//! `--format json`: what the commands report, as one JSON document each on
+//! standard output. `schemas/stdout.schema.json` describes them (the pytest
+//! suite validates every command's document against it); each names its
+//! `command` and the `format_version` of that schema. Numbers are in the
+//! units of the Parquet tables (SI, angles in degrees where the name says
+//! `_deg`); a number that does not exist (infinite, NaN) is `null`.
+
+use std::path::Path;
+
+use serde_json::{Value, json};
+use unspool::batch::plan::GridEstimate;
+use unspool::batch::sweep::{MergeReport, RunFate, Sweep, SweepReport, VerifyReport};
+use unspool::batch::tradeoff::Rung;
+use unspool::scenario::{Scenario, ScenarioFile, StepChoice};
+
+/// The version of the documents' shape (`schemas/stdout.schema.json`): a
+/// change that can break a reader raises it.
+const FORMAT_VERSION: u32 = 1;
+
+/// Prints `document` (one line; `jq .` pretty-prints it).
+pub fn print(document: Value) {
+    println!("{document}");
+}
+
+fn document(command: &str, body: Value) -> Value {
+    let mut document = json!({ "command": command, "format_version": FORMAT_VERSION });
+    if let (Value::Object(head), Value::Object(body)) = (&mut document, body) {
+        head.extend(body);
+    }
+    document
+}
+
+/// The swept keys of a grid point and their values (`{}` for none).
+fn point(s: &Scenario) -> Value {
+    s.sweep_point
+        .iter()
+        .map(|(k, v)| (k.clone(), serde_json::to_value(v).unwrap_or(Value::Null)))
+        .collect::<serde_json::Map<_, _>>()
+        .into()
+}
+
+/// A path as text (a name that is not UTF-8 is shown with U+FFFD, as JSON
+/// has no bytes).
+fn path(p: &Path) -> Value {
+    p.to_string_lossy().into()
+}
+
+fn damaged(list: &[(String, Vec<String>)]) -> Value {
+    list.iter()
+        .map(|(id, problems)| json!({ "run_id": id, "problems": problems }))
+        .collect()
+}
+
+/// `run`: every run of the grid with its fate, the summary of those that
+/// ran, and the state of the directory after.
+pub fn sweep(sweep: &Sweep<'_>, report: &SweepReport, stopped: bool) -> Value {
+    let runs: Vec<Value> = sweep
+        .scenarios
+        .iter()
+        .zip(&report.runs)
+        .map(|(s, (id, fate))| {
+            let (fate, status, summary) = match fate {
+                RunFate::Ran(summary) => ("ran", Some(summary.status), Some(summary)),
+                RunFate::Skipped(marker) => ("skipped", Some(marker.status), None),
+                RunFate::OtherShard => ("other_shard", None, None),
+                RunFate::Elsewhere => ("elsewhere", None, None),
+                RunFate::NotStarted => ("not_started", None, None),
+            };
+            json!({
+                "run_id": id,
+                "point": point(s),
+                "fate": fate,
+                "status": status,
+                "summary": summary,
+            })
+        })
+        .collect();
+    let merge = &report.merge;
+    document(
+        "run",
+        json!({
+            "out_dir": path(sweep.out_dir),
+            "shard": sweep.shard.map(|s| json!({ "index": s.index, "count": s.count })),
+            "stopped": stopped,
+            "runs": runs,
+            "summary": merge.written.then(|| path(&sweep.out_dir.join("summary.parquet"))),
+            "complete": merge.complete,
+            "missing": merge.missing,
+        }),
+    )
+}
+
+/// `merge`: what the directory holds against its grid.
+pub fn merge(dir: &Path, report: &MergeReport) -> Value {
+    document(
+        "merge",
+        json!({
+            "dir": path(dir),
+            "summary": report.written.then(|| path(&dir.join("summary.parquet"))),
+            "complete": report.complete,
+            "missing": report.missing,
+            "damaged": damaged(&report.damaged),
+            "extra": report.extra,
+            "failed": report.failed,
+        }),
+    )
+}
+
+/// `verify`: each run whole, damaged (and how) or missing.
+pub fn verify(dir: &Path, report: &VerifyReport) -> Value {
+    document(
+        "verify",
+        json!({
+            "dir": path(dir),
+            "whole": report.whole,
+            "damaged": damaged(&report.damaged),
+            "missing": report.missing,
+        }),
+    )
+}
+
+/// `plan`: the estimate of each run and of the grid.
+pub fn plan(scenarios: &[Scenario], estimate: &GridEstimate) -> Value {
+    let runs: Vec<Value> = scenarios
+        .iter()
+        .zip(&estimate.runs)
+        .map(|(s, r)| {
+            let mut run = json!({ "point": point(s) });
+            if let (Value::Object(run), Ok(Value::Object(r))) = (&mut run, serde_json::to_value(r))
+            {
+                run.extend(r);
+            }
+            run
+        })
+        .collect();
+    document(
+        "plan",
+        json!({
+            "jobs": estimate.jobs,
+            "runs": runs,
+            "node_steps": estimate.runs.iter().map(|r| r.node_steps).sum::<u64>(),
+            "cpu_s": estimate.cpu_s,
+            "wall_s": estimate.wall_s,
+            "output_bytes": estimate.output_bytes,
+            "warnings": estimate.warnings,
+        }),
+    )
+}
+
+/// `check`: the resolved scenario of the first point, each point's derived
+/// quantities, and the first point's masses, bounds and sampling.
+pub fn check(scenario: &Path, file: &ScenarioFile, scenarios: &[Scenario]) -> Value {
+    let points: Vec<Value> = scenarios
+        .iter()
+        .map(|s| {
+            let m = &s.model;
+            json!({
+                "run_id": s.run_id(),
+                "point": point(s),
+                "l0": m.l0,
+                "delta_phi": m.delta_phi,
+                "m_min": s.bounds.m_min,
+                "rk4_step_bound": s.bounds.rk4_step,
+                "step": s.plan.step(),
+                "step_auto": matches!(s.step_choice, StepChoice::Auto),
+                "end_time": s.plan.end_time,
+                "steps": s.plan.expected_steps(0.0),
+                "node_steps": s.plan.expected_steps(0.0) * m.nodes() as u64,
+            })
+        })
+        .collect();
+    let first = &scenarios[0];
+    let (m, b) = (&first.model, &first.bounds);
+    let resolved: Value = toml::from_str::<toml::Value>(&first.resolved_toml())
+        .ok()
+        .and_then(|v| serde_json::to_value(v).ok())
+        .unwrap_or(Value::Null);
+    document(
+        "check",
+        json!({
+            "scenario": path(scenario),
+            "valid": true,
+            "runs": scenarios.len(),
+            "swept_keys": file.swept_keys().collect::<Vec<_>>(),
+            "resolved": resolved,
+            "points": points,
+            "first": {
+                "mass_tip": m.mass[0],
+                "mass_root": m.mass[m.nodes() - 1],
+                "omega_max": b.omega_max,
+                "rk4_step_bound": b.rk4_step,
+                "rule_of_thumb_spring": b.rule_of_thumb_spring,
+                "rule_of_thumb_damping": b.rule_of_thumb_damping,
+                "ends_fully_deployed": first.plan.ends_fully_deployed,
+                "sample_interval": first.plan.sample_interval(),
+            },
+        }),
+    )
+}
+
+/// `tradeoff`: each setting against the reference, and where the table is.
+pub fn tradeoff(rungs: &[Rung], table: &Path) -> Value {
+    let rungs: Vec<Value> = rungs
+        .iter()
+        .map(|r| {
+            json!({
+                "run_id": r.run_id,
+                "reference": r.reference,
+                "point": point(&r.scenario),
+                "method": r.scenario.stepping.method.kind().name(),
+                "step": r.scenario.plan.step(),
+                "stiffness": r.scenario.model.thread.stiffness,
+                "nodes": r.scenario.model.nodes(),
+                "status": r.summary.status,
+                "wall_s": r.summary.wall_s,
+                "speedup": r.speedup,
+                "error": r.error,
+                "angmom_drift_max": r.summary.angmom_drift_max,
+                "pareto": r.pareto,
+            })
+        })
+        .collect();
+    document("tradeoff", json!({ "table": path(table), "rungs": rungs }))
+}
