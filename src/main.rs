@@ -219,6 +219,8 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             dir,
             out,
             format,
+            width,
+            height,
             select,
         } => {
             let format = match format {
@@ -226,7 +228,8 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                 FormatArg::Png => plot::Format::Png,
             };
             let out = out.unwrap_or_else(|| dir.join("figures"));
-            for f in plot::plot(&dir, &out, format, &select)? {
+            let size = plot::Size { width, height };
+            for f in plot::plot(&dir, &out, format, size, &select)? {
                 println!("{}", f.display());
             }
             Ok(ExitCode::Success)

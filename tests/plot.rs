@@ -32,6 +32,18 @@ fn series_strokes(svg: &str) -> BTreeMap<String, usize> {
     strokes
 }
 
+/// The text elements of an SVG (titles, axis names, tick labels), trimmed.
+fn svg_texts(svg: &str) -> Vec<&str> {
+    svg.split("<text")
+        .skip(1)
+        .filter_map(|t| {
+            t.split_once('>')
+                .and_then(|(_, rest)| rest.split("</text>").next())
+        })
+        .map(str::trim)
+        .collect()
+}
+
 fn plot(out: &Path, format: &str, extra: &[&str]) -> Vec<String> {
     let (o, figs) = (
         out.display().to_string(),
@@ -137,6 +149,89 @@ fn free_unwinding_gives_the_offline_figure_on_a_log_scale() {
     assert_eq!(series_strokes(&offline).len(), 2);
     assert!(offline.contains("boundary = tangent") && offline.contains("boundary = chord"));
     assert!(offline.contains("(log)"));
+    // a log axis labels its decades down to the tangent boundary's round-off
+    let texts = svg_texts(&offline);
+    assert!(
+        texts.contains(&"1e-11") && texts.contains(&"1e-1"),
+        "{texts:?}"
+    );
+    assert!(
+        !texts.iter().any(|t| t.starts_with("0e") || t.is_empty()),
+        "{texts:?}"
+    );
+}
+
+#[test]
+fn runs_whose_lines_coincide_keep_their_own_markers() {
+    // the averaging window changes only the summary: both runs draw the same Δυ(t)
+    let dir = tempfile::tempdir().unwrap();
+    let out = grid(
+        dir.path(),
+        "\n[sweep]\n\"metrics.amplitude_window\" = [1.0, 2.0]\n",
+    );
+    plot(&out, "svg", &[]);
+    let dv = std::fs::read_to_string(out.join("figures/dv.svg")).unwrap();
+    let strokes = series_strokes(&dv);
+    assert_eq!(strokes.len(), 2, "{strokes:?}");
+    // run 1: circles, 8 along its line and one in the legend; run 2: triangles (3 lines each)
+    let (first, second) = (
+        strokes.keys().next().unwrap(),
+        strokes.keys().nth(1).unwrap(),
+    );
+    let count = |element: &str, stroke: &str| {
+        dv.split(element)
+            .skip(1)
+            .filter(|e| {
+                e.split('>')
+                    .next()
+                    .unwrap_or("")
+                    .contains(&format!("stroke=\"{stroke}\""))
+            })
+            .count()
+    };
+    let (circles, lines) = (
+        count("<circle", first) + count("<circle", second),
+        count("<line", first) + count("<line", second),
+    );
+    assert_eq!((circles, lines), (9, 27), "{strokes:?}");
+}
+
+#[test]
+fn the_spin_rate_figure_has_a_panel_of_the_relative_residual() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = grid(dir.path(), "\n[sweep]\n\"thread.damping\" = [1e-3, 1e-1]\n");
+    plot(&out, "svg", &[]);
+    let spin = std::fs::read_to_string(out.join("figures/spin_rate.svg")).unwrap();
+    let texts = svg_texts(&spin);
+    assert!(
+        texts.contains(&"Ω [rad/s]") && texts.contains(&"(Ω − Ω₁₈)/Ω₁₈ [1]"),
+        "{texts:?}"
+    );
+    // the time axis is named once, under the lower panel
+    assert_eq!(texts.iter().filter(|&&t| t == "t [s]").count(), 1);
+    // per run, one colour: Ω and the residual (a line and a legend sample
+    // each) and Ω₁₈ (dashes, a polyline each), alike for both runs
+    let strokes = series_strokes(&spin);
+    assert_eq!(strokes.len(), 2, "{strokes:?}");
+    let counts: Vec<usize> = strokes.values().copied().collect();
+    assert!(counts[0] == counts[1] && counts[0] > 6, "{strokes:?}");
+}
+
+#[test]
+fn figures_take_the_size_asked_for() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = grid(dir.path(), "");
+    for f in plot(&out, "png", &["--width", "640", "--height", "400"]) {
+        let image = image::open(&f).unwrap();
+        assert_eq!((image.width(), image.height()), (640, 400), "{f}");
+    }
+    let (o, figs) = (
+        out.display().to_string(),
+        out.join("small").display().to_string(),
+    );
+    let refused = unspool(&["plot", &o, "--out", &figs, "--width", "10"], &[]);
+    assert_eq!(refused.status.code(), Some(2));
+    assert!(!out.join("small").exists());
 }
 
 #[test]

@@ -189,6 +189,12 @@ pub enum Command {
         /// Image format.
         #[arg(long, value_enum, default_value = "png")]
         format: FormatArg,
+        /// Width of each figure [px]; text and marks scale with the size.
+        #[arg(long, default_value_t = 1100, value_parser = clap::value_parser!(u32).range(200..=20_000))]
+        width: u32,
+        /// Height of each figure [px].
+        #[arg(long, default_value_t = 650, value_parser = clap::value_parser!(u32).range(150..=20_000))]
+        height: u32,
         /// Only runs with this value in a summary column, e.g. --select damping=0.001.
         #[arg(long, value_name = "KEY=VALUE")]
         select: Vec<String>,

@@ -10,7 +10,9 @@ use arrow::array::{Array, ArrayRef, Float64Array, RecordBatch};
 use arrow::util::display::{ArrayFormatter, FormatOptions};
 use image::ImageEncoder as _;
 use plotters::coord::Shift;
+use plotters::element::{DashedPathElement, Drawable, PointCollection};
 use plotters::prelude::*;
+use plotters_backend::{BackendCoord, DrawingErrorKind};
 
 use crate::output::tables::read_batches;
 use crate::output::{AtomicFile, OutputError};
@@ -19,8 +21,36 @@ use crate::run::Status;
 /// Every figure is against simulated time.
 const X_LABEL: &str = "t [s]";
 
-/// Pixel size of every figure.
-const SIZE: (u32, u32) = (1100, 650);
+/// The size of the figures [px]; text, marks and margins scale with it,
+/// so that twice the size is the same figure at twice the resolution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Size {
+    pub width: u32,
+    pub height: u32,
+}
+
+impl Size {
+    /// The size the figures are designed at.
+    pub const DEFAULT: Size = Size {
+        width: 1100,
+        height: 650,
+    };
+
+    /// The scale of text and marks against [`Size::DEFAULT`].
+    fn scale(self) -> f64 {
+        (self.width as f64 / Size::DEFAULT.width as f64)
+            .min(self.height as f64 / Size::DEFAULT.height as f64)
+    }
+
+    /// `px` pixels at the default size, at this one (at least 1).
+    fn px(self, px: f64) -> u32 {
+        (px * self.scale()).round().max(1.0) as u32
+    }
+}
+
+/// Markers drawn along each run's line, one shape per run, at staggered
+/// times: runs whose lines coincide still show every run's marks.
+const MARKERS_PER_LINE: usize = 8;
 
 /// The embedded font.
 static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
@@ -61,19 +91,27 @@ pub enum PlotError {
 /// One line of a figure.
 struct Series {
     label: String,
-    /// Index into the palette (one per run).
+    /// Index into the palette and the marker shapes (one per run).
     colour: usize,
     dashed: bool,
+    /// Whether the line carries its run's markers (a run's main line does; a
+    /// companion such as Ω₁₈, dashed, does not).
+    marked: bool,
     points: Vec<(f64, f64)>,
 }
 
-/// One figure.
-struct Figure {
-    file: &'static str,
-    title: String,
+/// One plot area of a figure: its y axis and its lines.
+struct Panel {
     y_label: &'static str,
     log_y: bool,
     series: Vec<Series>,
+}
+
+/// One figure: its panels stacked over one time axis.
+struct Figure {
+    file: &'static str,
+    title: String,
+    panels: Vec<Panel>,
 }
 
 /// A setting of `tradeoff.parquet` that can be drawn (completed, error > 0).
@@ -191,7 +229,7 @@ fn load_tradeoff(path: &Path) -> Result<TradeoffFigure, PlotError> {
     for row in 0..batch.num_rows() {
         if flag("reference", row) {
             reference = format!(
-                "reference {} at h = {:.3e} s, {:.1} s",
+                "reference {} at h = {:.3e} s, {:.3} s",
                 text(&method, row),
                 step.value(row),
                 wall.value(row)
@@ -329,6 +367,7 @@ fn figures(scenario: &str, runs: &[Run]) -> Vec<Figure> {
                     label: label(r),
                     colour: i,
                     dashed: false,
+                    marked: true,
                     points,
                 })
             })
@@ -336,44 +375,74 @@ fn figures(scenario: &str, runs: &[Run]) -> Vec<Figure> {
     };
     let mut out = Vec::new();
     // a figure only where some run has the quantity
-    let mut add = |file, title: String, y_label, log_y, series: Vec<Series>| {
-        if !series.is_empty() {
-            out.push(Figure {
-                file,
-                title,
-                y_label,
-                log_y,
-                series,
-            });
-        }
-    };
-    let mut spin = Vec::new();
+    let (mut spin, mut residual) = (Vec::new(), Vec::new());
     for (i, r) in runs.iter().enumerate() {
         if let (Some(w), Some(w18)) = (
             column(&r.columns, "spin_rate"),
             column(&r.columns, "spin_rate_eq18"),
         ) {
+            // both columns are of the same samples, thinned alike
+            residual.push(Series {
+                label: label(r),
+                colour: i,
+                dashed: false,
+                marked: true,
+                points: w
+                    .iter()
+                    .zip(&w18)
+                    .filter(|(a, b)| a.0 == b.0 && b.1 != 0.0)
+                    .map(|(a, b)| (a.0, (a.1 - b.1) / b.1))
+                    .collect(),
+            });
             spin.push(Series {
                 label: format!("{}: Ω", label(r)),
                 colour: i,
                 dashed: false,
+                marked: true,
                 points: w,
             });
             spin.push(Series {
                 label: format!("{}: Ω₁₈ (18)", label(r)),
                 colour: i,
                 dashed: true,
+                marked: false,
                 points: w18,
             });
         }
     }
-    add(
-        "spin_rate",
-        format!("{scenario}: spin rate Ω(t) and the conservation law (18), dashed"),
-        "Ω [rad/s]",
-        false,
-        spin,
-    );
+    if !spin.is_empty() {
+        out.push(Figure {
+            file: "spin_rate",
+            title: format!(
+                "{scenario}: spin rate Ω(t) and the conservation law (18), dashed; below, their relative difference"
+            ),
+            panels: vec![
+                Panel {
+                    y_label: "Ω [rad/s]",
+                    log_y: false,
+                    series: spin,
+                },
+                Panel {
+                    y_label: "(Ω − Ω₁₈)/Ω₁₈ [1]",
+                    log_y: false,
+                    series: residual,
+                },
+            ],
+        });
+    }
+    let mut add = |file, title: String, y_label, log_y, series: Vec<Series>| {
+        if !series.is_empty() {
+            out.push(Figure {
+                file,
+                title,
+                panels: vec![Panel {
+                    y_label,
+                    log_y,
+                    series,
+                }],
+            });
+        }
+    };
     add(
         "dv",
         format!("{scenario}: angle Δυ(t) of the chosen node at Q"),
@@ -430,86 +499,238 @@ fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     }
 }
 
-fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &Figure) -> Result<(), String> {
+/// A tick of a log axis: `1e-11`, `3e-12`, `2.5e-3` (never `0e0`).
+fn log_tick(v: f64) -> String {
+    format!("{v:.1e}").replace(".0e", "e")
+}
+
+/// A tick of a linear axis over `[lo, hi]`, with the digits that tell
+/// neighbouring ticks apart (about a tenth of the span) and no more:
+/// exponents for tiny or huge values, `0` for a zero computed as 1e-29.
+fn linear_tick(v: f64, lo: f64, hi: f64) -> String {
+    let span = (hi - lo).abs().max(f64::MIN_POSITIVE);
+    let magnitude = lo.abs().max(hi.abs());
+    if v.abs() < 1e-9 * span {
+        return "0".into();
+    }
+    let decade = |x: f64| x.log10().floor() as i32;
+    if !(1e-3..1e5).contains(&magnitude) {
+        let digits = (decade(magnitude) - decade(span / 10.0)).clamp(1, 12) as usize;
+        format!("{v:.digits$e}")
+    } else {
+        let decimals = (-decade(span / 10.0)).clamp(0, 12) as usize;
+        format!("{v:.decimals$}")
+    }
+}
+
+/// Where run `run` of `runs` puts its markers on `points` (in time order):
+/// [`MARKERS_PER_LINE`] times over `[x0, x1]`, shifted by a share of the
+/// spacing per run.
+fn marker_points(
+    points: &[(f64, f64)],
+    run: usize,
+    runs: usize,
+    (x0, x1): (f64, f64),
+) -> Vec<(f64, f64)> {
+    let spacing = (x1 - x0) / MARKERS_PER_LINE as f64;
+    (0..MARKERS_PER_LINE)
+        .filter_map(|k| {
+            let t = x0 + spacing * (k as f64 + (run as f64 + 0.5) / runs.max(1) as f64);
+            let i = points.partition_point(|p| p.0 < t);
+            points.get(i).filter(|p| p.0 <= x1).copied()
+        })
+        .collect()
+}
+
+/// A run's marker, drawn in pixels around a point: a circle, triangle,
+/// square or cross by run (so that coinciding runs stay apart); nothing
+/// when not `shown` (the legend of a line without markers).
+struct Marker<C> {
+    at: C,
+    run: usize,
+    size: i32,
+    colour: RGBAColor,
+    shown: bool,
+}
+
+impl<'a, C> PointCollection<'a, C> for &'a Marker<C> {
+    type Point = &'a C;
+    type IntoIter = std::iter::Once<&'a C>;
+    fn point_iter(self) -> Self::IntoIter {
+        std::iter::once(&self.at)
+    }
+}
+
+impl<C, DB: DrawingBackend> Drawable<DB> for Marker<C> {
+    fn draw<I: Iterator<Item = BackendCoord>>(
+        &self,
+        mut points: I,
+        backend: &mut DB,
+        _: (u32, u32),
+    ) -> Result<(), DrawingErrorKind<DB::ErrorType>> {
+        let Some((x, y)) = points.next().filter(|_| self.shown) else {
+            return Ok(());
+        };
+        let (s, style) = (self.size, self.colour.stroke_width(1));
+        // lines, not paths: a figure's polylines are its series
+        let mut lines = |corners: &[BackendCoord]| {
+            corners
+                .iter()
+                .zip(corners.iter().cycle().skip(1))
+                .try_for_each(|(&a, &b)| backend.draw_line(a, b, &style))
+        };
+        match self.run % 4 {
+            0 => backend.draw_circle((x, y), s as u32, &style, false),
+            1 => lines(&[(x, y - s - 1), (x + s + 1, y + s), (x - s - 1, y + s)]),
+            2 => backend.draw_rect((x - s, y - s), (x + s, y + s), &style, false),
+            _ => {
+                backend.draw_line((x - s, y - s), (x + s, y + s), &style)?;
+                backend.draw_line((x - s, y + s), (x + s, y - s), &style)
+            }
+        }
+    }
+}
+
+fn draw<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    fig: &Figure,
+    size: Size,
+) -> Result<(), String> {
     let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(e)?;
-    let (x0, x1) = range(fig.series.iter().flat_map(|s| s.points.iter().map(|p| p.0)));
-    let (y0, y1) = range(fig.series.iter().flat_map(|s| s.points.iter().map(|p| p.1)));
-    // tiny or huge values (a drift of 1e-13) need exponents to be read at all
-    let scientific = y1 - y0 < 1e-3 || y0.abs().max(y1.abs()) > 1e5;
+    let plots = root
+        .margin(size.px(8.0), 0, 0, 0)
+        .titled(&fig.title, ("sans-serif", size.px(22.0)))
+        .map_err(e)?;
+    // one time axis for every panel; the first panel gets the most height
+    let all = || fig.panels.iter().flat_map(|p| &p.series);
+    let (x0, x1) = range(all().flat_map(|s| s.points.iter().map(|p| p.0)));
+    let areas = match fig.panels.len() {
+        1 => vec![plots],
+        _ => {
+            let (top, bottom) = plots.split_vertically((62).percent_height());
+            vec![top, bottom]
+        }
+    };
+    let runs = all().map(|s| s.colour + 1).max().unwrap_or(1);
+    for (k, (panel, area)) in fig.panels.iter().zip(&areas).enumerate() {
+        // the time axis is named once, under the last panel
+        let x_label = if k + 1 == areas.len() { X_LABEL } else { "" };
+        draw_panel(area, panel, size, (x0, x1, x_label), runs)?;
+    }
+    root.present().map_err(e)
+}
+
+fn draw_panel<'a, DB: DrawingBackend + 'a>(
+    root: &'a DrawingArea<DB, Shift>,
+    panel: &Panel,
+    size: Size,
+    (x0, x1, x_label): (f64, f64, &str),
+    runs: usize,
+) -> Result<(), String> {
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    let (y0, y1) = range(
+        panel
+            .series
+            .iter()
+            .flat_map(|s| s.points.iter().map(|p| p.1)),
+    );
     let mut builder = ChartBuilder::on(root);
     builder
-        .caption(&fig.title, ("sans-serif", 22))
-        .margin(15)
-        .x_label_area_size(45)
-        .y_label_area_size(90);
+        .margin(size.px(15.0))
+        .x_label_area_size(size.px(45.0))
+        .y_label_area_size(size.px(100.0));
     let palette = |i: usize| Palette99::pick(i).to_rgba();
+    let mark = size.px(4.0) as i32;
     macro_rules! series {
-        ($chart:expr, $legend:expr) => {{
+        ($chart:expr, $legend:expr, $tick:expr) => {{
             let chart = &mut $chart;
             chart
                 .configure_mesh()
-                .y_label_formatter(&|&v| {
-                    // a tick at zero computed as 1e-29
-                    let v = if v.abs() < 1e-9 * (y1 - y0) { 0.0 } else { v };
-                    if fig.log_y {
-                        format!("{v:.0e}")
-                    } else if scientific {
-                        format!("{v:.2e}")
-                    } else {
-                        format!("{v}")
-                    }
-                })
-                .x_desc(X_LABEL)
-                .y_desc(fig.y_label)
-                .label_style(("sans-serif", 15))
-                .axis_desc_style(("sans-serif", 17))
+                .y_label_formatter(&$tick)
+                .x_desc(x_label)
+                .y_desc(panel.y_label)
+                .label_style(("sans-serif", size.px(15.0)))
+                .axis_desc_style(("sans-serif", size.px(17.0)))
                 .draw()
                 .map_err(e)?;
-            for s in &fig.series {
-                // 1 px: plotters' bitmap backend draws wider near-vertical segments past the plot area
-                let style = palette(s.colour).stroke_width(1);
+            for s in &panel.series {
+                // thin: plotters' bitmap backend draws wider near-vertical segments past the plot area
                 let c = palette(s.colour);
-                if s.dashed {
-                    chart
-                        .draw_series(DashedLineSeries::new(s.points.iter().copied(), 6, 4, style))
-                        .map_err(e)?
-                        .label(&s.label)
-                        .legend(move |(x, y)| {
-                            EmptyElement::at((x, y))
-                                + PathElement::new(vec![(0, 0), (7, 0)], c.stroke_width(2))
-                                + PathElement::new(vec![(13, 0), (20, 0)], c.stroke_width(2))
-                        });
+                let style = c.stroke_width(size.px(1.0));
+                let legend = c.stroke_width(size.px(2.0));
+                let (marked, run) = (s.marked, s.colour);
+                let drawn = if s.dashed {
+                    chart.draw_series(DashedLineSeries::new(
+                        s.points.iter().copied(),
+                        size.px(6.0),
+                        size.px(4.0),
+                        style,
+                    ))
                 } else {
+                    chart.draw_series(LineSeries::new(s.points.iter().copied(), style))
+                };
+                let dashed = s.dashed;
+                let dash = size.px(7.0) as i32;
+                drawn
+                    .map_err(e)?
+                    .label(&s.label)
+                    .legend(move |(x, y)| {
+                        // a solid line is one dash longer than the sample
+                        let (on, off) = if dashed { (dash, dash) } else { (4 * dash, 1) };
+                        EmptyElement::at((x, y))
+                            + DashedPathElement::new(vec![(0, 0), (3 * dash, 0)], on, off, legend)
+                            + Marker {
+                                at: (3 * dash / 2, 0),
+                                run,
+                                size: mark,
+                                colour: c,
+                                shown: marked,
+                            }
+                    });
+                if s.marked {
                     chart
-                        .draw_series(LineSeries::new(s.points.iter().copied(), style))
-                        .map_err(e)?
-                        .label(&s.label)
-                        .legend(move |(x, y)| {
-                            PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
-                        });
+                        .draw_series(
+                            marker_points(&s.points, s.colour, runs, (x0, x1))
+                                .into_iter()
+                                .map(|at| Marker {
+                                    at,
+                                    run,
+                                    size: mark,
+                                    colour: c,
+                                    shown: true,
+                                }),
+                        )
+                        .map_err(e)?;
                 }
             }
             chart
                 .configure_series_labels()
                 .background_style(WHITE.mix(0.85))
                 .border_style(BLACK)
-                .label_font(("sans-serif", 14))
+                .label_font(("sans-serif", size.px(14.0)))
+                .legend_area_size(size.px(30.0))
                 .position($legend)
                 .draw()
                 .map_err(e)?;
         }};
     }
-    if fig.log_y {
+    if panel.log_y {
         let mut chart = builder
             .build_cartesian_2d(x0..x1, (y0.max(1e-18)..y1.max(1e-17)).log_scale())
             .map_err(e)?;
-        series!(chart, SeriesLabelPosition::MiddleRight);
+        series!(
+            chart,
+            SeriesLabelPosition::MiddleRight,
+            |&v: &f64| log_tick(v)
+        );
     } else {
         let mut chart = builder.build_cartesian_2d(x0..x1, y0..y1).map_err(e)?;
-        series!(chart, SeriesLabelPosition::UpperRight);
+        series!(chart, SeriesLabelPosition::UpperRight, |&v: &f64| {
+            linear_tick(v, y0, y1)
+        });
     }
-    root.present().map_err(e)
+    Ok(())
 }
 
 /// The tradeoff figure: one point per setting on log-log axes, the Pareto
@@ -517,6 +738,7 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, fig: &Figure) -> Resu
 fn draw_tradeoff<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     fig: &TradeoffFigure,
+    size: Size,
 ) -> Result<(), String> {
     let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(e)?;
@@ -529,20 +751,20 @@ fn draw_tradeoff<DB: DrawingBackend>(
     let (x0, x1) = bounds(fig.settings.iter().map(|s| s.wall).collect(), 8.0);
     let (y0, y1) = bounds(fig.settings.iter().map(|s| s.error).collect(), 2.0);
     let mut chart = ChartBuilder::on(root)
-        .caption(&fig.title, ("sans-serif", 20))
-        .margin(15)
-        .x_label_area_size(45)
-        .y_label_area_size(90)
+        .caption(&fig.title, ("sans-serif", size.px(20.0)))
+        .margin(size.px(15.0))
+        .x_label_area_size(size.px(45.0))
+        .y_label_area_size(size.px(90.0))
         .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
         .map_err(e)?;
     chart
         .configure_mesh()
-        .x_label_formatter(&|v| format!("{v:.0e}"))
-        .y_label_formatter(&|v| format!("{v:.0e}"))
+        .x_label_formatter(&|&v| log_tick(v))
+        .y_label_formatter(&|&v| log_tick(v))
         .x_desc("wall time of the run on one core [s] (log)")
         .y_desc("Δυ RMS error [deg] (log)")
-        .label_style(("sans-serif", 15))
-        .axis_desc_style(("sans-serif", 17))
+        .label_style(("sans-serif", size.px(15.0)))
+        .axis_desc_style(("sans-serif", size.px(17.0)))
         .draw()
         .map_err(e)?;
     let colour = Palette99::pick(0).to_rgba();
@@ -554,22 +776,26 @@ fn draw_tradeoff<DB: DrawingBackend>(
         .collect();
     front.sort_by(|a, b| a.0.total_cmp(&b.0));
     chart
-        .draw_series(LineSeries::new(front, colour.stroke_width(1)))
+        .draw_series(LineSeries::new(front, colour.stroke_width(size.px(1.0))))
         .map_err(e)?;
     for s in &fig.settings {
         let style = if s.pareto {
             colour.filled()
         } else {
-            colour.stroke_width(1)
+            colour.stroke_width(size.px(1.0))
         };
         chart
-            .draw_series(std::iter::once(Circle::new((s.wall, s.error), 4, style)))
+            .draw_series(std::iter::once(Circle::new(
+                (s.wall, s.error),
+                size.px(4.0),
+                style,
+            )))
             .map_err(e)?;
         chart
             .draw_series(std::iter::once(Text::new(
                 s.label.clone(),
                 (s.wall, s.error),
-                ("sans-serif", 12),
+                ("sans-serif", size.px(12.0)),
             )))
             .map_err(e)?;
     }
@@ -579,14 +805,16 @@ fn draw_tradeoff<DB: DrawingBackend>(
 fn draw_chart<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     chart: &Chart,
+    size: Size,
 ) -> Result<(), String> {
     match chart {
-        Chart::Lines(fig) => draw(root, fig),
-        Chart::Tradeoff(fig) => draw_tradeoff(root, fig),
+        Chart::Lines(fig) => draw(root, fig, size),
+        Chart::Tradeoff(fig) => draw_tradeoff(root, fig, size),
     }
 }
 
-fn render(fig: &Chart, path: &Path, format: Format) -> Result<(), PlotError> {
+fn render(fig: &Chart, path: &Path, format: Format, size: Size) -> Result<(), PlotError> {
+    let pixels = (size.width, size.height);
     let fail = |message: String| PlotError::Draw {
         path: path.to_path_buf(),
         message,
@@ -600,21 +828,23 @@ fn render(fig: &Chart, path: &Path, format: Format) -> Result<(), PlotError> {
         Format::Svg => {
             let mut svg = String::new();
             draw_chart(
-                &SVGBackend::with_string(&mut svg, SIZE).into_drawing_area(),
+                &SVGBackend::with_string(&mut svg, pixels).into_drawing_area(),
                 fig,
+                size,
             )
             .map_err(fail)?;
             file.writer().write_all(svg.as_bytes()).map_err(io)?;
         }
         Format::Png => {
-            let mut rgb = vec![0u8; (SIZE.0 * SIZE.1 * 3) as usize];
+            let mut rgb = vec![0u8; size.width as usize * size.height as usize * 3];
             draw_chart(
-                &BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area(),
+                &BitMapBackend::with_buffer(&mut rgb, pixels).into_drawing_area(),
                 fig,
+                size,
             )
             .map_err(fail)?;
             image::codecs::png::PngEncoder::new(file.writer())
-                .write_image(&rgb, SIZE.0, SIZE.1, image::ColorType::Rgb8)
+                .write_image(&rgb, size.width, size.height, image::ColorType::Rgb8)
                 .map_err(|e| fail(e.to_string()))?;
         }
     }
@@ -622,11 +852,13 @@ fn render(fig: &Chart, path: &Path, format: Format) -> Result<(), PlotError> {
     Ok(())
 }
 
-/// Draws every figure that `dir`'s runs support into `out_dir`; returns the files.
+/// Draws every figure that `dir`'s runs support into `out_dir`, of `size`;
+/// returns the files.
 pub fn plot(
     dir: &Path,
     out_dir: &Path,
     format: Format,
+    size: Size,
     select: &[String],
 ) -> Result<Vec<PathBuf>, PlotError> {
     plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).map_err(|_| {
@@ -643,15 +875,64 @@ pub fn plot(
             return Err(PlotError::NoRuns(dir.to_path_buf()));
         }
         let path = out_dir.join(format!("tradeoff.{}", format.extension()));
-        render(&Chart::Tradeoff(fig), &path, format)?;
+        render(&Chart::Tradeoff(fig), &path, format, size)?;
         return Ok(vec![path]);
     }
     let (scenario, runs) = load_runs(dir, select)?;
     let mut written = Vec::new();
     for fig in figures(&scenario, &runs) {
         let path = out_dir.join(format!("{}.{}", fig.file, format.extension()));
-        render(&Chart::Lines(fig), &path, format)?;
+        render(&Chart::Lines(fig), &path, format, size)?;
         written.push(path);
     }
     Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn log_ticks_read_as_their_values() {
+        assert_eq!(log_tick(1e-11), "1e-11");
+        assert_eq!(log_tick(1e-15), "1e-15");
+        assert_eq!(log_tick(0.1), "1e-1");
+        assert_eq!(log_tick(2.5e-3), "2.5e-3");
+        for v in [1e-15, 3e-12, 0.04, 2.0, 7e5] {
+            let back: f64 = log_tick(v).parse().unwrap();
+            assert!((back / v - 1.0).abs() < 0.05, "{v}");
+        }
+    }
+
+    #[test]
+    fn linear_ticks_have_the_digits_that_tell_them_apart() {
+        // plotters' ticks carry round-off: 4.800000000000001 over [4.1, 6.0]
+        assert_eq!(linear_tick(4.800000000000001, 4.1, 6.0), "4.8");
+        assert_eq!(
+            linear_tick(-0.0012000000000000001, -0.0017, -0.0001),
+            "-0.0012"
+        );
+        assert_eq!(linear_tick(5.98015, 5.9800, 5.9803), "5.98015");
+        // a drift of 1e-13 needs exponents; a zero computed as 1e-29 is 0
+        assert_eq!(linear_tick(8.0e-14, -2e-14, 1.2e-13), "8.0e-14");
+        assert_eq!(linear_tick(1e-29, -2e-14, 1.2e-13), "0");
+        assert_eq!(linear_tick(250000.0, 0.0, 1e6), "2.5e5");
+        assert_eq!(linear_tick(12.0, 0.0, 15.0), "12");
+    }
+
+    #[test]
+    fn markers_of_each_run_sit_on_its_line_at_staggered_times() {
+        let line: Vec<(f64, f64)> = (0..=1000).map(|i| (i as f64 * 0.01, i as f64)).collect();
+        let first = marker_points(&line, 0, 2, (0.0, 10.0));
+        let second = marker_points(&line, 1, 2, (0.0, 10.0));
+        assert_eq!(
+            (first.len(), second.len()),
+            (MARKERS_PER_LINE, MARKERS_PER_LINE)
+        );
+        assert!(first.iter().chain(&second).all(|p| line.contains(p)));
+        // half a spacing apart (1.25 s of 10 s / 8)
+        for (a, b) in first.iter().zip(&second) {
+            assert!((b.0 - a.0 - 0.625).abs() < 0.011, "{a:?} {b:?}");
+        }
+    }
 }
