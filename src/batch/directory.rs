@@ -25,8 +25,7 @@ use std::collections::BTreeSet;
 use std::fs::File;
 use std::io::{ErrorKind, Read, Write};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, mpsc};
 use std::time::{Duration, SystemTime};
 
 use serde::{Deserialize, Serialize};
@@ -512,7 +511,8 @@ pub fn run_state(dir: &Path, run_id: &str, check: Check) -> RunState {
 /// The claims a process holds, and the thread that beats their heartbeat.
 pub struct Claims {
     held: Arc<Mutex<BTreeSet<PathBuf>>>,
-    stop: Arc<AtomicBool>,
+    /// Dropped to stop the heartbeat thread (it wakes at once).
+    stop: Option<mpsc::Sender<()>>,
     beater: Option<std::thread::JoinHandle<()>>,
 }
 
@@ -520,30 +520,29 @@ impl Claims {
     /// No claims yet; the heartbeat thread started.
     pub fn new() -> Claims {
         let held: Arc<Mutex<BTreeSet<PathBuf>>> = Arc::default();
-        let stop = Arc::new(AtomicBool::new(false));
-        let (h, s) = (held.clone(), stop.clone());
+        let (stop, stopped) = mpsc::channel::<()>();
+        let h = held.clone();
+        // a wait on the channel, not a sleep: a process ends when its runs do,
+        // not up to a tick later
         let beater = std::thread::Builder::new()
             .name("unspool-heartbeat".into())
             .spawn(move || {
-                let tick = Duration::from_millis(200);
-                let mut since = Duration::ZERO;
-                while !s.load(Ordering::Relaxed) {
-                    std::thread::sleep(tick);
-                    since += tick;
-                    if since >= HEARTBEAT {
-                        since = Duration::ZERO;
-                        let paths: Vec<PathBuf> = h
-                            .lock()
-                            .map(|h| h.iter().cloned().collect())
-                            .unwrap_or_default();
-                        for path in paths {
-                            let _ = beat(&path);
-                        }
+                while let Err(mpsc::RecvTimeoutError::Timeout) = stopped.recv_timeout(HEARTBEAT) {
+                    let paths: Vec<PathBuf> = h
+                        .lock()
+                        .map(|h| h.iter().cloned().collect())
+                        .unwrap_or_default();
+                    for path in paths {
+                        let _ = beat(&path);
                     }
                 }
             })
             .ok();
-        Claims { held, stop, beater }
+        Claims {
+            held,
+            stop: Some(stop),
+            beater,
+        }
     }
 
     /// Tries to claim the run in `run_dir`: `None` if another live process
@@ -589,7 +588,7 @@ impl Default for Claims {
 
 impl Drop for Claims {
     fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
+        drop(self.stop.take());
         if let Some(beater) = self.beater.take() {
             let _ = beater.join();
         }
