@@ -75,6 +75,10 @@ pub struct McapRecorder {
     hub_offset: Option<f64>,
     /// Whether the bobbins, the hub and the fixed frames have been sent.
     fixed_sent: bool,
+    /// Samples seen so far (one in `settings.every` is recorded).
+    samples: u64,
+    /// The run's end [s]: its sample is recorded whatever its index.
+    end_time: f64,
 }
 
 /// The file being written.
@@ -359,6 +363,8 @@ impl McapRecorder {
             radius: r,
             hub_offset,
             fixed_sent: false,
+            samples: 0,
+            end_time: scenario.plan.end_time,
         }
     }
 
@@ -516,6 +522,11 @@ impl Observer for McapRecorder {
     }
 
     fn sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
+        let index = self.samples;
+        self.samples += 1;
+        if !index.is_multiple_of(self.settings.every) && s.t < self.end_time {
+            return Ok(());
+        }
         let d = s.diagnostics;
         let n = s.state.nodes();
         let channels = self.open.as_ref().ok_or(NOT_STARTED)?.channels;

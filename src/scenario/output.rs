@@ -22,9 +22,17 @@ named_enum! {
 /// a few per cent of the smallest.
 pub const DEFAULT_ZSTD_LEVEL: i64 = 1;
 
+/// `output.mcap_interval` by default [s]: 10 samples a second, the rate at
+/// which the recording costs at most a tenth of an sdirk2 run of the paper's
+/// heliogyro (README, "Recording").
+pub const DEFAULT_MCAP_INTERVAL: Real = 0.1;
+
 /// How `states.mcap` is written.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct McapSettings {
+    /// One sample in `every` is recorded (and the last): `output.mcap_interval`
+    /// rounded up to a whole number of sample intervals.
+    pub every: u64,
     pub codec: McapCodec,
     /// The zstd level (1 ..= 19; unused by the other codecs).
     pub zstd_level: u32,
@@ -114,7 +122,7 @@ scenario_table! {
             ValueKind::Boolean,
             "-",
             Default::Bool(false),
-            "write runs/<run_id>/nodes.parquet: every node's state and link tension at every sample, one row each (off by default: at n = 20 about as many bytes as states.mcap, README \"Outputs\")",
+            "write runs/<run_id>/nodes.parquet: every node's state and link tension at every sample, one row each (off by default: at n = 20 five times the bytes of states.mcap and 0.7x the run's time, README \"Outputs\")",
         )
         // its last part is thread.nodes' summary column; whether the table is
         // there is in the run's folder
@@ -124,6 +132,12 @@ scenario_table! {
             "-",
             Default::Text("J2000"),
             "the time t = 0 of the MCAP log times: \"J2000\" (2000-01-01T12:00:00 UTC), \"unix\" (1970-01-01T00:00:00 UTC), or a UTC time as \"YYYY-MM-DDTHH:MM:SSZ\"; log time = epoch + t, counted as Unix time (no leap seconds)",
+        );
+        mcap_interval: f64 => Key::new(
+            POSITIVE,
+            "s",
+            Default::Number(DEFAULT_MCAP_INTERVAL),
+            "simulated time between the samples recorded in states.mcap: rounded up to a whole number of sample_interval (the tables keep every sample; the last sample is always recorded)",
         );
         mcap_compression: McapCodec => Key::new(
             choice::<McapCodec>(),
@@ -152,6 +166,7 @@ pub(super) fn validate(
     let sample_interval = ck.number(&RawOutput::sample_interval, &mut raw.sample_interval)?;
     let nodes = ck.flag(&RawOutput::nodes, &mut raw.nodes)?;
     if !ck.flag(&RawOutput::mcap, &mut raw.mcap)? {
+        raw.mcap_interval = None;
         raw.mcap_compression = None;
         raw.mcap_zstd_level = None;
         raw.epoch = None;
@@ -160,6 +175,8 @@ pub(super) fn validate(
     let epoch = raw.epoch.get_or_insert_with(|| "J2000".to_string());
     let epoch_ns = epoch_seconds(epoch).map_err(|reason| ck.fail(RawOutput::epoch.path, reason))?
         * 1_000_000_000;
+    let mcap_interval = ck.number(&RawOutput::mcap_interval, &mut raw.mcap_interval)?;
+    let every = samples_per_record(mcap_interval, sample_interval);
     let codec = ck.choice(&RawOutput::mcap_compression, &mut raw.mcap_compression)?;
     let zstd_level = if codec == McapCodec::Zstd {
         ck.integer(&RawOutput::mcap_zstd_level, &mut raw.mcap_zstd_level)? as u32
@@ -170,6 +187,7 @@ pub(super) fn validate(
     Ok((
         sample_interval,
         Some(McapSettings {
+            every,
             codec,
             zstd_level,
             epoch_ns,
@@ -178,9 +196,34 @@ pub(super) fn validate(
     ))
 }
 
+/// The samples per recorded sample: `mcap_interval / sample_interval` [s/s]
+/// rounded up, a ratio that is whole but for round-off (0.04/0.01 is
+/// 4.000000000000001) taken as it is.
+fn samples_per_record(mcap_interval: Real, sample_interval: Real) -> u64 {
+    let ratio = mcap_interval / sample_interval;
+    let whole = ratio.round();
+    let every = if (ratio - whole).abs() <= 1e-9 * whole {
+        whole
+    } else {
+        ratio.ceil()
+    };
+    every.clamp(1.0, u64::MAX as Real) as u64
+}
+
 #[cfg(test)]
 mod tests {
-    use super::epoch_seconds;
+    use super::{epoch_seconds, samples_per_record};
+
+    #[test]
+    fn the_mcap_interval_is_a_whole_number_of_samples() {
+        assert_eq!(samples_per_record(0.1, 0.01), 10);
+        assert_eq!(samples_per_record(0.04, 0.01), 4);
+        assert_eq!(samples_per_record(0.3, 0.1), 3);
+        // rounded up, and never below every sample
+        assert_eq!(samples_per_record(0.025, 0.01), 3);
+        assert_eq!(samples_per_record(0.001, 0.01), 1);
+        assert_eq!(samples_per_record(0.01, 0.01), 1);
+    }
 
     #[test]
     fn epochs_are_unix_times() {

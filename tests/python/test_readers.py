@@ -92,10 +92,37 @@ def read_mcap(path):
     return summary, messages, metadata
 
 
+def recorded(run_dir, ts):
+    """The rows of the time series `ts` that states.mcap records: one sample
+    in mcap_interval / sample_interval (the summary's), and the last."""
+    summary = pl.read_parquet(run_dir / "summary.parquet")
+    every = round(summary["mcap_interval"][0] / summary["sample_interval"][0])
+    rows = list(range(0, ts.height, every))
+    if rows[-1] != ts.height - 1:
+        rows.append(ts.height - 1)
+    return ts.filter(pl.col("sample").is_in(rows))
+
+
+def test_the_recording_keeps_one_sample_in_its_interval_and_the_last(out, tmp_path):
+    for run_dir in runs(out):
+        ts = pl.read_parquet(run_dir / "timeseries.parquet")
+        rec = recorded(run_dir, ts)
+        # output.mcap_interval's default, 0.1 s, over sample_interval 0.02 s
+        assert rec["sample"].to_list()[:3] == [0, 5, 10] and rec["t"][-1] == ts["t"][-1]
+        _, messages, _ = read_mcap(run_dir / "states.mcap")
+        assert [d.t for topic, _, d in messages if topic == "/thread/nodes"] == rec["t"].to_list()
+    # every sample when asked
+    every = run(tmp_path, "--set", "output.mcap_interval=0.02")
+    for run_dir in runs(every):
+        _, messages, _ = read_mcap(run_dir / "states.mcap")
+        ts = pl.read_parquet(run_dir / "timeseries.parquet")
+        assert [d.t for topic, _, d in messages if topic == "/thread/nodes"] == ts["t"].to_list()
+
+
 def test_every_message_on_every_channel_decodes(out):
     for run_dir in runs(out):
         summary, messages, metadata = read_mcap(run_dir / "states.mcap")
-        ts = pl.read_parquet(run_dir / "timeseries.parquet")
+        ts = recorded(run_dir, pl.read_parquet(run_dir / "timeseries.parquet"))
         topics = {c.topic for c in summary.channels.values()}
         every_sample = {"/thread/nodes", "/thread/scene", "/tf", "/metrics", "/spacecraft"}
         once = {"/bobbin/scene", "/tf_static"}
@@ -124,7 +151,7 @@ def test_the_epoch_is_the_users(tmp_path):
     start = int(pd.Timestamp("2026-12-16T00:00:00Z").value)
     for run_dir in runs(out):
         _, messages, _ = read_mcap(run_dir / "states.mcap")
-        ts = pl.read_parquet(run_dir / "timeseries.parquet")
+        ts = recorded(run_dir, pl.read_parquet(run_dir / "timeseries.parquet"))
         times = [m.log_time for topic, m, _ in messages if topic == "/metrics"]
         assert times == [start + round(t * 1e9) for t in ts["t"].to_list()]
 
@@ -132,7 +159,7 @@ def test_the_epoch_is_the_users(tmp_path):
 def test_node_states_match_the_time_series(out):
     for run_dir in runs(out):
         _, messages, _ = read_mcap(run_dir / "states.mcap")
-        ts = pl.read_parquet(run_dir / "timeseries.parquet")
+        ts = recorded(run_dir, pl.read_parquet(run_dir / "timeseries.parquet"))
         nodes = [d for topic, _, d in messages if topic == "/thread/nodes"]
         assert len(nodes[0].x) == 8 and len(nodes[0].group) == 8
         tip = np.array([[n.x[0], n.y[0], n.z[0]] for n in nodes])
@@ -150,7 +177,7 @@ def test_a_fixed_frame_sends_its_frame_and_bobbin_once(tmp_path):
     out = run(tmp_path, "--set", "output.mcap_compression=lz4", scenario=fixed)
     for run_dir in runs(out):
         summary, messages, _ = read_mcap(run_dir / "states.mcap")
-        ts = pl.read_parquet(run_dir / "timeseries.parquet")
+        ts = recorded(run_dir, pl.read_parquet(run_dir / "timeseries.parquet"))
         counts = {c.topic: summary.statistics.channel_message_counts[c.id] for c in summary.channels.values()}
         n = ts.height
         assert counts == {"/thread/nodes": n, "/thread/scene": n, "/metrics": n, "/bobbin/scene": 1, "/tf_static": 1}
@@ -457,9 +484,11 @@ def test_nodes_table_holds_the_numbers_of_the_mcap(out):
         table = pl.read_parquet(run_dir / "nodes.parquet").sort(["sample", "node"])
         ts = pl.read_parquet(run_dir / "timeseries.parquet")
         damping = pl.read_parquet(run_dir / "summary.parquet")["damping"][0]
-        assert table.height == 8 * len(msgs) == 8 * ts.height
+        assert table.height == 8 * ts.height
         assert table.schema["group"] == pl.Categorical
-        for k, m in enumerate(msgs):
+        rows = recorded(run_dir, ts)["sample"].to_list()
+        assert [m.t for m in msgs] == [ts["t"][k] for k in rows]
+        for k, m in zip(rows, msgs):
             rows = table.filter(pl.col("sample") == k)
             assert rows["node"].to_list() == list(range(1, 9))
             assert (rows["t"] == m.t).all() and m.t == ts["t"][k]
