@@ -145,11 +145,10 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             replace_grid,
             shard_index,
             shard_count,
+            shard_env,
             report,
         } => {
-            let shard = Shard::resolve(shard_index.zip(shard_count), |name| {
-                std::env::var(name).ok()
-            })?;
+            let shard = Shard::resolve(shard_index.zip(shard_count), |name| shard_env.var(name))?;
             let progress = match progress {
                 _ if quiet => sweep::Progress::Quiet,
                 ProgressArg::Always => sweep::Progress::AlwaysBar,

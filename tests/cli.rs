@@ -245,6 +245,44 @@ fn missing_file_is_refused() {
     );
 }
 
+#[test]
+fn the_shard_environment_is_read_and_refused_by_name() {
+    let case = Case::new(SMALL);
+    for (var, value, reason) in [
+        (
+            "SLURM_ARRAY_TASK_ID",
+            "x",
+            "SLURM_ARRAY_TASK_ID=x is not a whole number",
+        ),
+        ("JOB_COMPLETION_INDEX", "1", "set UNSPOOL_SHARD_COUNT"),
+    ] {
+        let out = common::run_into(
+            &case.dir.path().join("s.toml"),
+            &case.out(),
+            &[],
+            &[(var, value)],
+        );
+        assert_eq!(out.status.code(), Some(2), "{var}");
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains(reason),
+            "{var}"
+        );
+        assert!(!case.out().exists());
+    }
+    // the help names every variable, as clap reads them
+    let help = String::from_utf8(unspool(&["run", "--help"]).stdout).unwrap();
+    for var in [
+        "SLURM_ARRAY_TASK_ID",
+        "SLURM_ARRAY_TASK_MIN",
+        "SLURM_ARRAY_TASK_STEP",
+        "SLURM_ARRAY_TASK_COUNT",
+        "JOB_COMPLETION_INDEX",
+        "UNSPOOL_SHARD_COUNT",
+    ] {
+        assert!(help.contains(&format!("[env: {var}")), "{var}");
+    }
+}
+
 fn reader(path: &Path) -> SerializedFileReader<File> {
     SerializedFileReader::new(File::open(path).unwrap()).unwrap()
 }

@@ -51,6 +51,49 @@ pub struct Report {
     pub format: StdoutFormat,
 }
 
+/// Where a shard comes from when `--shard-index`/`--shard-count` are not
+/// given: the variables a Slurm job array or a Kubernetes Indexed Job sets
+/// (README, "Shards"). Read through clap, kept as text so that a bad value
+/// is refused naming its variable.
+#[derive(clap::Args)]
+#[command(next_help_heading = "Shards from the environment")]
+pub struct ShardEnv {
+    /// A Slurm array's task id: the shard is (ID − MIN)/STEP of COUNT.
+    #[arg(long, env = "SLURM_ARRAY_TASK_ID", value_name = "ID")]
+    pub slurm_array_task_id: Option<String>,
+    /// The array's first task id [default: 0].
+    #[arg(long, env = "SLURM_ARRAY_TASK_MIN", value_name = "MIN")]
+    pub slurm_array_task_min: Option<String>,
+    /// The array's step [default: 1].
+    #[arg(long, env = "SLURM_ARRAY_TASK_STEP", value_name = "STEP")]
+    pub slurm_array_task_step: Option<String>,
+    /// The array's number of tasks.
+    #[arg(long, env = "SLURM_ARRAY_TASK_COUNT", value_name = "COUNT")]
+    pub slurm_array_task_count: Option<String>,
+    /// A Kubernetes Indexed Job's completion index: the shard index.
+    #[arg(long, env = "JOB_COMPLETION_INDEX", value_name = "INDEX")]
+    pub job_completion_index: Option<String>,
+    /// The shard count of an Indexed Job (its completions).
+    #[arg(long, env = "UNSPOOL_SHARD_COUNT", value_name = "COUNT")]
+    pub unspool_shard_count: Option<String>,
+}
+
+impl ShardEnv {
+    /// The value of the variable `name`, as given.
+    pub fn var(&self, name: &str) -> Option<String> {
+        match name {
+            "SLURM_ARRAY_TASK_ID" => &self.slurm_array_task_id,
+            "SLURM_ARRAY_TASK_MIN" => &self.slurm_array_task_min,
+            "SLURM_ARRAY_TASK_STEP" => &self.slurm_array_task_step,
+            "SLURM_ARRAY_TASK_COUNT" => &self.slurm_array_task_count,
+            "JOB_COMPLETION_INDEX" => &self.job_completion_index,
+            "UNSPOOL_SHARD_COUNT" => &self.unspool_shard_count,
+            _ => &None,
+        }
+        .clone()
+    }
+}
+
 #[derive(Clone, Copy, ValueEnum)]
 pub enum KeysArg {
     Scenario,
@@ -133,6 +176,8 @@ pub enum Command {
         /// Number of shards the grid is split into.
         #[arg(long, requires = "shard_index")]
         shard_count: Option<u64>,
+        #[command(flatten)]
+        shard_env: ShardEnv,
         #[command(flatten)]
         report: Report,
     },
