@@ -384,3 +384,32 @@ fn study(
     }
     Ok(exit_code_after(rungs.iter().map(|r| r.summary.status)))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every command and every option of every command has a help line.
+    #[test]
+    fn every_option_says_what_it_is() {
+        fn check(command: &clap::Command, path: &str, missing: &mut Vec<String>) {
+            for arg in command.get_arguments() {
+                if arg.get_help().is_none() && !matches!(arg.get_id().as_str(), "help" | "version")
+                {
+                    missing.push(format!("{path} {}", arg.get_id()));
+                }
+            }
+            for sub in command.get_subcommands() {
+                if sub.get_about().is_none() {
+                    missing.push(format!("{path} {}", sub.get_name()));
+                }
+                check(sub, &format!("{path} {}", sub.get_name()), missing);
+            }
+        }
+        let mut missing = Vec::new();
+        let mut command = Cli::command();
+        command.build();
+        check(&command, "unspool", &mut missing);
+        assert!(missing.is_empty(), "no help: {missing:?}");
+    }
+}
