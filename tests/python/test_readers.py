@@ -537,6 +537,70 @@ def test_descriptors_carry_protocs_json_names(out):
     assert fields > 20
 
 
+def without_json_names(file):
+    """A copy of a FileDescriptorProto without json_name (protoc writes it; the
+    Python package's embedded descriptors leave it out)."""
+    from google.protobuf import descriptor_pb2
+
+    bare = descriptor_pb2.FileDescriptorProto()
+    bare.CopyFrom(file)
+
+    def clear(message):
+        for field in message.field:
+            field.ClearField("json_name")
+        for nested in message.nested_type:
+            clear(nested)
+
+    for message in bare.message_type:
+        clear(message)
+    return bare
+
+
+@pytest.mark.parametrize("scenario", ["spinning", "fixed"])
+def test_foxglove_channels_carry_the_official_schemas(out, tmp_path, scenario):
+    """Every foxglove.* schema in the files against Foxglove's own published
+    descriptors (foxglove-schemas-protobuf): every file of each
+    FileDescriptorSet identical but for json_name, which is the protobuf
+    runtime's."""
+    import importlib
+
+    from google.protobuf import descriptor_pb2
+
+    if scenario == "fixed":
+        fixed = SCENARIO.replace("[spacecraft]\ninertia = 0.004\nspin_rate = 6.0\nhub_offset = 0.05\n", "")
+        out = run(tmp_path, scenario=fixed)
+    checked = set()
+    for run_dir in runs(out):
+        with open(run_dir / "states.mcap", "rb") as f:
+            summary = make_reader(f).get_summary()
+        names = {summary.schemas[c.schema_id].name for c in summary.channels.values()}
+        assert {"foxglove.SceneUpdate", "foxglove.FrameTransforms"} <= names
+        for schema in summary.schemas.values():
+            if not schema.name.startswith("foxglove."):
+                continue
+            assert schema.encoding == "protobuf"
+            written = descriptor_pb2.FileDescriptorSet.FromString(schema.data)
+            top = schema.name.split(".")[1]
+            official = importlib.import_module(f"foxglove_schemas_protobuf.{top}_pb2").DESCRIPTOR
+            # the files of the official type and everything it imports
+            closure, stack = {}, [official]
+            while stack:
+                fd = stack.pop()
+                if fd.name not in closure:
+                    closure[fd.name] = fd
+                    stack.extend(fd.dependencies)
+            assert sorted(f.name for f in written.file) == sorted(closure), schema.name
+            for file in written.file:
+                reference = descriptor_pb2.FileDescriptorProto.FromString(closure[file.name].serialized_pb)
+                assert without_json_names(file) == without_json_names(reference), file.name
+                for message in file.message_type:
+                    runtime = closure[file.name].message_types_by_name[message.name]
+                    for field in message.field:
+                        assert field.json_name == runtime.fields_by_name[field.name].json_name
+            checked.add(schema.name)
+    assert {"foxglove.SceneUpdate", "foxglove.FrameTransforms"} <= checked
+
+
 def test_the_foxglove_layout_names_what_the_files_have(out):
     import json
 
