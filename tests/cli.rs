@@ -246,6 +246,24 @@ fn missing_file_is_refused() {
 }
 
 #[test]
+fn a_run_too_long_for_its_sample_interval_names_the_interval() {
+    // the auto step is at most a sample interval: 1e-12 s samples make the
+    // steps (and the rows) many, whatever the stability bound
+    refused(
+        &format!("{SMALL}[output]\nsample_interval = 1e-12\n"),
+        &[],
+        &["run.max_node_steps", "a larger output.sample_interval"],
+    );
+    // a stiff thread at ordinary samples: the interval is not named
+    let stiff = Case::new(&with("stiffness = 1e3", "stiffness = 1e9"));
+    let out = stiff.run(&["--set", "run.max_node_steps=1e7"]);
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("run.max_node_steps"), "{stderr}");
+    assert!(!stderr.contains("output.sample_interval"), "{stderr}");
+}
+
+#[test]
 fn the_shard_environment_is_read_and_refused_by_name() {
     let case = Case::new(SMALL);
     for (var, value, reason) in [

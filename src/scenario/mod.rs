@@ -480,7 +480,8 @@ fn validate(
         ends_fully_deployed,
     };
     let run = raw.run.as_mut().expect("filled in above");
-    let max_node_steps = run::node_step_limit(&ck, run, &plan, model.nodes())?;
+    let auto = matches!(integration.choice, StepChoice::Auto);
+    let max_node_steps = run::node_step_limit(&ck, run, &plan, auto, model.nodes())?;
     Ok(Scenario {
         name,
         description,

@@ -5,6 +5,7 @@ use super::{Checker, ScenarioError};
 use crate::math::Real;
 use crate::model::Model;
 use crate::run::RunPlan;
+use crate::run::plan::StepPlan;
 
 /// `run.max_node_steps` by default: about 6 CPU-days at 50 ns per node-step.
 pub const DEFAULT_MAX_NODE_STEPS: Real = 1e13;
@@ -65,11 +66,13 @@ pub(super) fn end(
     }
 }
 
-/// `run.max_node_steps`, and the refusal of a run planned past it.
+/// `run.max_node_steps`, and the refusal of a run planned past it (`auto`:
+/// the step is `integrator.step = "auto"`'s).
 pub(super) fn node_step_limit(
     ck: &Checker<'_>,
     raw: &mut RawRun,
     plan: &RunPlan,
+    auto: bool,
     nodes: usize,
 ) -> Result<Real, ScenarioError> {
     let limit = ck.number(&RawRun::max_node_steps, &mut raw.max_node_steps)?;
@@ -99,16 +102,32 @@ pub(super) fn node_step_limit(
     }
     let node_steps = steps as Real * nodes as Real;
     if node_steps > limit {
+        // an auto step is at most a sample interval: with a step a sample,
+        // the interval may be what makes the steps many
+        let by_samples = auto
+            && matches!(
+                plan.steps,
+                StepPlan::Fixed {
+                    sample_every: 1,
+                    ..
+                }
+            );
         return Err(ck.fail(
             RawRun::max_node_steps.path,
             format!(
                 "the run is {steps} steps of {:e} s over {:e} s with {nodes} nodes: {node_steps:.2e} \
                  node-steps, over the limit {limit:e} (about {:.0} CPU-hours at 50 ns per \
-                 node-step); use integrator.method = \"sdirk2\", a lower thread.stiffness, a \
+                 node-step); use {}integrator.method = \"sdirk2\", a lower thread.stiffness, a \
                  run.end_time, or raise run.max_node_steps",
                 plan.step(),
                 plan.end_time,
-                node_steps * 50e-9 / 3600.0
+                node_steps * 50e-9 / 3600.0,
+                if by_samples {
+                    "a larger output.sample_interval (each step is a sample here: a step is at \
+                     most one sample interval), "
+                } else {
+                    ""
+                }
             ),
         ));
     }
