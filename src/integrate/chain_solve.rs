@@ -61,6 +61,26 @@ impl ChainFactor {
         }
     }
 
+    /// Solves for two right-hand sides in place, nodes `0..=b`: the same
+    /// arithmetic as two [`solve`](Self::solve)s (bitwise), in one pass over
+    /// the factors.
+    pub fn solve_pair(&self, b: usize, first: &mut [Vec3], second: &mut [Vec3]) {
+        for i in 1..=b {
+            let lower = &self.lower[i];
+            let (p, q) = (first[i - 1], second[i - 1]);
+            first[i] -= lower * p;
+            second[i] -= lower * q;
+        }
+        first[b] = self.pivot_inv[b] * first[b];
+        second[b] = self.pivot_inv[b] * second[b];
+        for i in (0..b).rev() {
+            let (pivot_inv, coupling) = (&self.pivot_inv[i], &self.coupling[i]);
+            let (p, q) = (first[i + 1], second[i + 1]);
+            first[i] = pivot_inv * (first[i] + coupling * p);
+            second[i] = pivot_inv * (second[i] + coupling * q);
+        }
+    }
+
     /// Solves for `rhs` in place, nodes `0..=b`.
     pub fn solve(&self, b: usize, rhs: &mut [Vec3]) {
         for i in 1..=b {
@@ -120,6 +140,16 @@ mod tests {
             .collect();
         let mut x = rhs.clone();
         f.solve(b, &mut x);
+        // the pair solve is the same arithmetic, bitwise
+        let other: Vec<Vec3> = rhs.iter().map(|v| v * -2.5 + Vec3::repeat(0.125)).collect();
+        let (mut first, mut second) = (rhs.clone(), other.clone());
+        f.solve_pair(b, &mut first, &mut second);
+        let mut alone = other.clone();
+        f.solve(b, &mut alone);
+        assert_eq!(
+            (first.as_slice(), second.as_slice()),
+            (x.as_slice(), alone.as_slice())
+        );
         let flat = nalgebra::DVector::from_iterator(n, rhs.iter().flat_map(|v| [v.x, v.y, v.z]));
         let direct = dense.lu().solve(&flat).unwrap();
         for i in 0..=b {

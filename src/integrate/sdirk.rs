@@ -382,8 +382,8 @@ impl Sdirk2 {
                     self.residual[i] += g * (spin_residual * m);
                     self.spin_column[i] = (g + by_spin_rate * hg) * m;
                 }
-                self.factor.solve(b, &mut self.residual);
-                self.factor.solve(b, &mut self.spin_column);
+                self.factor
+                    .solve_pair(b, &mut self.residual, &mut self.spin_column);
                 let q = &self.torque_row;
                 let spin_update = (q.dot(&self.residual[b]) - spin_residual)
                     / (1.0 - q.dot(&self.spin_column[b]));
