@@ -74,7 +74,10 @@ pub fn compare_dv(run: &[(Real, Real)], reference: &[(Real, Real)]) -> Option<(R
         if t < t0 || t > t1 {
             continue;
         }
-        let reference_dv = a0 + (a1 - a0) * (t - t0) / (t1 - t0);
+        // weights, not a0 + (a1 − a0)·w: exact at both ends, so that a run
+        // on the reference's own times (the reference itself) differs by 0
+        let w = (t - t0) / (t1 - t0);
+        let reference_dv = a0 * (1.0 - w) + a1 * w;
         let e = dv - reference_dv;
         sum_sq += e * e;
         max = max.max(e.abs());
@@ -303,5 +306,19 @@ mod tests {
         assert_eq!(n, 5);
         assert!((rms - 0.5).abs() < 1e-12 && (max - 0.5).abs() < 1e-12);
         assert_eq!(compare_dv(&[(0.5, 1.0)], &reference).unwrap().2, 1);
+    }
+
+    #[test]
+    fn a_run_against_itself_differs_by_nothing() {
+        // values whose linear interpolation a0 + (a1 − a0)·1 is not a1 in f64
+        let series: Vec<(Real, Real)> = (0..=200)
+            .map(|k| {
+                (
+                    k as Real * 0.01,
+                    (k as Real * 0.37).sin() * 13.1 + 1.0 / 3.0,
+                )
+            })
+            .collect();
+        assert_eq!(compare_dv(&series, &series), Some((0.0, 0.0, 201)));
     }
 }
