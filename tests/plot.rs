@@ -290,3 +290,45 @@ fn a_tradeoff_directory_gets_its_error_against_time_figure() {
     let image = image::open(&png[0]).unwrap();
     assert_eq!((image.width(), image.height()), (1100, 650));
 }
+
+#[test]
+fn the_tradeoff_figure_draws_a_line_per_method() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("s.toml");
+    std::fs::write(&scenario, common::SMALL).unwrap();
+    let out = dir.path().join("t");
+    let (s, o) = (scenario.display().to_string(), out.display().to_string());
+    let result = unspool(
+        &[
+            "tradeoff",
+            &s,
+            "--vary",
+            "integrator.method=rk4,sdirk2",
+            "--vary",
+            "integrator.step=1e-4,2e-4",
+            "--reference",
+            "integrator.step=2e-5",
+            "--out",
+            &o,
+        ],
+        &[],
+    );
+    assert!(
+        result.status.success(),
+        "{}",
+        String::from_utf8_lossy(&result.stderr)
+    );
+    plot(&out, "svg", &[]);
+    let svg = std::fs::read_to_string(out.join("figures").join("tradeoff.svg")).unwrap();
+    // a colour per method: its line through its two steps and its legend sample
+    let strokes = series_strokes(&svg);
+    assert_eq!(strokes.len(), 2, "{strokes:?}");
+    assert!(strokes.values().all(|&n| n == 2), "{strokes:?}");
+    let texts = svg_texts(&svg);
+    assert!(
+        texts.contains(&"rk4") && texts.contains(&"sdirk2"),
+        "{texts:?}"
+    );
+    assert!(texts.contains(&"sdirk2 step=0.0002"), "{texts:?}");
+    assert_eq!(svg.matches("<circle").count(), 4);
+}

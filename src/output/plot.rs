@@ -117,6 +117,9 @@ struct Figure {
 /// A setting of `tradeoff.parquet` that can be drawn (completed, error > 0).
 struct Setting {
     label: String,
+    /// The method and the knobs other than its step (or tolerance): the
+    /// settings of one group are one line of the work–precision figure.
+    group: String,
     wall: f64,
     error: f64,
     pareto: bool,
@@ -241,27 +244,51 @@ fn load_tradeoff(path: &Path) -> Result<TradeoffFigure, PlotError> {
             continue;
         }
         // `integrator.step=0.01 thread.nodes=40` → `step=0.01 nodes=40`
-        let label = text(&point, row)
+        let knobs: Vec<(String, String)> = text(&point, row)
             .split(' ')
             .map(|kv| match kv.split_once('=') {
-                Some((key, value)) => format!(
-                    "{}={}",
-                    key.rsplit('.').next().unwrap_or(key),
-                    value.trim_matches('"')
+                Some((key, value)) => (
+                    key.rsplit('.').next().unwrap_or(key).to_string(),
+                    value.trim_matches('"').to_string(),
                 ),
-                None => kv.to_string(),
+                None => (kv.to_string(), String::new()),
             })
+            .collect();
+        let shown = |(k, v): &(String, String)| {
+            if v.is_empty() {
+                k.clone()
+            } else {
+                format!("{k}={v}")
+            }
+        };
+        let label = knobs
+            .iter()
+            .filter(|(k, _)| k != "method")
+            .map(shown)
             .collect::<Vec<_>>()
             .join(" ");
+        let others: Vec<String> = knobs
+            .iter()
+            .filter(|(k, _)| !matches!(k.as_str(), "step" | "tolerance" | "method"))
+            .map(shown)
+            .collect();
+        let method = text(&method, row);
         settings.push(Setting {
-            label: format!("{} {label}", text(&method, row)),
+            label: format!("{method} {label}"),
+            group: [method]
+                .into_iter()
+                .chain(others)
+                .collect::<Vec<_>>()
+                .join(" "),
             wall: wall.value(row),
             error: error.value(row),
             pareto: flag("pareto", row),
         });
     }
     Ok(TradeoffFigure {
-        title: format!("Δυ error against CPU time ({reference}); ● Pareto front"),
+        title: format!(
+            "work–precision: Δυ error against CPU time, a line per method ({reference}); ● Pareto front"
+        ),
         settings,
     })
 }
@@ -767,18 +794,57 @@ fn draw_tradeoff<DB: DrawingBackend>(
         .axis_desc_style(("sans-serif", size.px(17.0)))
         .draw()
         .map_err(e)?;
-    let colour = Palette99::pick(0).to_rgba();
-    let mut front: Vec<(f64, f64)> = fig
-        .settings
-        .iter()
-        .filter(|s| s.pareto)
-        .map(|s| (s.wall, s.error))
-        .collect();
-    front.sort_by(|a, b| a.0.total_cmp(&b.0));
+    // one line per group (a method over its steps), in the order of time
+    let groups: Vec<&str> = fig.settings.iter().fold(Vec::new(), |mut groups, s| {
+        if !groups.contains(&s.group.as_str()) {
+            groups.push(&s.group);
+        }
+        groups
+    });
+    let colour_of = |group: &str| {
+        Palette99::pick(groups.iter().position(|g| *g == group).unwrap_or(0)).to_rgba()
+    };
+    let by_time = |keep: &dyn Fn(&Setting) -> bool| {
+        let mut points: Vec<(f64, f64)> = fig
+            .settings
+            .iter()
+            .filter(|s| keep(s))
+            .map(|s| (s.wall, s.error))
+            .collect();
+        points.sort_by(|a, b| a.0.total_cmp(&b.0));
+        points
+    };
+    for group in &groups {
+        let c = colour_of(group);
+        let legend = c.stroke_width(size.px(2.0));
+        let dash = size.px(7.0) as i32;
+        chart
+            .draw_series(LineSeries::new(
+                by_time(&|s: &Setting| s.group == *group),
+                c.stroke_width(size.px(1.0)),
+            ))
+            .map_err(e)?
+            .label(*group)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 3 * dash, y)], legend));
+    }
     chart
-        .draw_series(LineSeries::new(front, colour.stroke_width(size.px(1.0))))
+        .draw_series(DashedLineSeries::new(
+            by_time(&|s: &Setting| s.pareto),
+            size.px(6.0),
+            size.px(4.0),
+            BLACK.mix(0.5).stroke_width(size.px(1.0)),
+        ))
+        .map_err(e)?;
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", size.px(14.0)))
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
         .map_err(e)?;
     for s in &fig.settings {
+        let colour = colour_of(&s.group);
         let style = if s.pareto {
             colour.filled()
         } else {
