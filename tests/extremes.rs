@@ -238,6 +238,7 @@ fn check(corner: &Corner, method: &str, expect: &Expect) -> Result<String, Strin
         steps: StepPlan::Fixed {
             step,
             sample_every: (STEPS / 200).max(1),
+            off_grid: None,
         },
         end_time: end,
         ends_fully_deployed: end == full,

@@ -36,6 +36,7 @@ fn run_full_with(
         steps: StepPlan::Fixed {
             step: h,
             sample_every,
+            off_grid: None,
         },
         end_time: model.full_deployment_time().unwrap(),
         ends_fully_deployed: true,
@@ -132,6 +133,7 @@ fn several_nodes_leaving_in_one_step_still_join_the_line() {
         steps: StepPlan::Fixed {
             step: h,
             sample_every: 1,
+            off_grid: None,
         },
         end_time: model.full_deployment_time().unwrap(),
         ends_fully_deployed: true,
@@ -419,6 +421,7 @@ fn a_step_above_the_bound_diverges_and_is_reported_with_time_and_node() {
         steps: StepPlan::Fixed {
             step: 1.5 * bound,
             sample_every: 100,
+            off_grid: None,
         },
         end_time: 20.0,
         ends_fully_deployed: false,
@@ -476,6 +479,7 @@ fn auto_step_runs_stay_finite_at_the_corners() {
             steps: StepPlan::Fixed {
                 step: h,
                 sample_every: 1000,
+                off_grid: None,
             },
             end_time: end,
             ends_fully_deployed: false,
@@ -641,4 +645,63 @@ fn sdirk2_agrees_with_rk4_on_a_reduced_heliogyro() {
     let mean = newton.iterations as Real / newton.stages as Real;
     assert!(mean < 3.0, "{mean} Newton iterations per stage");
     assert_eq!(outcome.halvings, 0);
+}
+
+#[test]
+fn samples_between_step_times_cut_their_steps_and_keep_rk4s_order() {
+    // A fixed step that does not divide the sample interval (0.02 s / 75.5):
+    // the samples stay on the interval's multiples and cut the steps they
+    // fall in. (They were moved to every 75 steps, 0.01987 s, and a study
+    // compared them with the reference interpolated between its own
+    // samples: an error of 1e-3 deg that was the interpolation's.) Against a
+    // fine reference, the error at that step is RK4's: 2^4 that at half of it.
+    let model = cases::heliogyro(0.5, 8, 1e3, 1e-3);
+    let interval = 0.02;
+    let sampled = |h: Real| {
+        let plan = RunPlan {
+            steps: StepPlan::fixed(h, interval),
+            end_time: model.full_deployment_time().unwrap(),
+            ends_fully_deployed: true,
+        };
+        let mut record = RunRecord::default();
+        let outcome = Simulation::new(&model, RK4_EXACT, 0).run(
+            &plan,
+            &mut [&mut record],
+            &AtomicBool::new(false),
+        );
+        assert_eq!(outcome.termination, Termination::FullyDeployed);
+        record.dv_deg
+    };
+    let coarse_h = interval / 75.5;
+    assert!(coarse_h < StabilityBounds::of(&model).rk4_step);
+    let coarse = sampled(coarse_h);
+    let fine = sampled(coarse_h / 2.0);
+    let reference = sampled(interval / 2000.0);
+    // every sample on the interval's multiples (the last at the end)
+    for (k, &(t, _)) in coarse.iter().enumerate().take(coarse.len() - 1) {
+        assert!(
+            (t - k as Real * interval).abs() < 1e-12,
+            "sample {k} at {t}"
+        );
+    }
+    // the same times as the finer step's, whose samples are step times
+    assert_eq!(coarse.len(), fine.len());
+    assert!(
+        coarse
+            .iter()
+            .zip(&fine)
+            .all(|(a, b)| (a.0 - b.0).abs() < 1e-12)
+    );
+    let error = |run: &[(Real, Real)]| {
+        unspool::batch::tradeoff::compare_dv(run, &reference)
+            .unwrap()
+            .0
+    };
+    let (e_coarse, e_fine) = (error(&coarse), error(&fine));
+    eprintln!("dv RMS error {e_coarse:e} deg at h, {e_fine:e} deg at h/2");
+    let ratio = e_coarse / e_fine;
+    assert!(
+        (8.0..=32.0).contains(&ratio),
+        "ratio {ratio}: {e_coarse:e} / {e_fine:e}"
+    );
 }

@@ -22,8 +22,28 @@ pub struct RunPlan {
 pub enum StepPlan {
     /// A fixed step `step` [s], with `sample_every` steps between samples:
     /// the sample interval is `sample_every·step`, and every sample time is
-    /// a step time.
-    Fixed { step: Real, sample_every: u64 },
+    /// a step time; unless `off_grid` holds the sample interval [s], when it
+    /// is not a whole number of steps: the samples are then at its multiples
+    /// and cut the steps they fall in.
+    Fixed {
+        step: Real,
+        sample_every: u64,
+        off_grid: Option<Real>,
+    },
+}
+
+impl StepPlan {
+    /// A fixed step `step` [s] sampled every `sample_interval` [s].
+    pub fn fixed(step: Real, sample_interval: Real) -> StepPlan {
+        let sample_every = ((sample_interval / step).round() as u64).max(1);
+        let on_grid =
+            (sample_every as Real * step - sample_interval).abs() <= 1e-9 * sample_interval;
+        StepPlan::Fixed {
+            step,
+            sample_every,
+            off_grid: (!on_grid).then_some(sample_interval),
+        }
+    }
 }
 
 impl RunPlan {
@@ -37,7 +57,11 @@ impl RunPlan {
     /// The simulated time [s] between samples.
     pub fn sample_interval(&self) -> Real {
         match self.steps {
-            StepPlan::Fixed { step, sample_every } => sample_every as Real * step,
+            StepPlan::Fixed {
+                step,
+                sample_every,
+                off_grid,
+            } => off_grid.unwrap_or(sample_every as Real * step),
         }
     }
 
@@ -45,7 +69,11 @@ impl RunPlan {
     /// fixed step).
     pub fn expected_steps(&self, t_start: Real) -> u64 {
         match self.steps {
-            StepPlan::Fixed { step, .. } => FixedSteps::new(t_start, step, self.end_time).total(),
+            StepPlan::Fixed { step, off_grid, .. } => {
+                let grid = FixedSteps::new(t_start, step, self.end_time).total();
+                // a sample off the grid cuts a step in two
+                grid + off_grid.map_or(0, |dt| ((self.end_time - t_start) / dt).floor() as u64)
+            }
         }
     }
 
@@ -59,9 +87,19 @@ impl RunPlan {
     /// The sample times of a run from `t_start` [s].
     pub fn sample_clock(&self, t_start: Real) -> SampleClock {
         match self.steps {
-            StepPlan::Fixed { step, sample_every } => SampleClock {
+            StepPlan::Fixed {
+                step,
+                sample_every,
+                off_grid,
+            } => SampleClock {
                 grid: FixedSteps::new(t_start, step, self.end_time),
                 every: sample_every,
+                off_grid: off_grid.map(|interval| OffGrid {
+                    t_start,
+                    interval,
+                    step,
+                    end: self.end_time,
+                }),
             },
         }
     }
@@ -75,11 +113,36 @@ impl RunPlan {
 pub struct SampleClock {
     grid: FixedSteps,
     every: u64,
+    off_grid: Option<OffGrid>,
+}
+
+/// Sample times that are not step times: `t_start + k·interval` [s].
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct OffGrid {
+    t_start: Real,
+    interval: Real,
+    step: Real,
+    end: Real,
 }
 
 impl SampleClock {
     /// The `k`-th sample time [s] after the start (the end once past it).
     pub fn time(&self, k: u64) -> Real {
-        self.grid.time_of_step(k.saturating_mul(self.every))
+        let Some(o) = self.off_grid else {
+            return self.grid.time_of_step(k.saturating_mul(self.every));
+        };
+        let t = o.t_start + k as Real * o.interval;
+        if t >= o.end {
+            return o.end;
+        }
+        // a sample on a step time (but for round-off) is that step time: no
+        // step is cut to a sliver
+        let j = ((t - o.t_start) / o.step).round() as u64;
+        let on_step = self.grid.time_of_step(j);
+        if (on_step - t).abs() <= 1e-9 * o.step {
+            on_step
+        } else {
+            t
+        }
     }
 }

@@ -525,6 +525,7 @@ mod tests {
             steps: StepPlan::Fixed {
                 step: h,
                 sample_every: 40,
+                off_grid: None,
             },
             end_time: 2.0,
             ends_fully_deployed: false,

@@ -254,9 +254,6 @@ pub(super) fn validate(
         },
         choice,
         allow_unstable,
-        steps: StepPlan::Fixed {
-            step,
-            sample_every: ((sample_interval / step).round() as u64).max(1),
-        },
+        steps: StepPlan::fixed(step, sample_interval),
     })
 }
