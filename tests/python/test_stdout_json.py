@@ -10,7 +10,7 @@ import jsonschema
 import polars as pl
 import pytest
 
-from test_readers import BIN, ROOT, SCENARIO
+from test_readers import BIN, ROOT, SCENARIO, slow_scenario, wait_for_first_marker
 
 SCHEMA = json.loads((ROOT / "schemas" / "stdout.schema.json").read_text())
 VALIDATOR = jsonschema.Draft202012Validator(SCHEMA)
@@ -145,3 +145,27 @@ def test_the_schema_is_strict(grid):
         {**document, "runs": [{**document["runs"][0], "summary": {**document["runs"][0]["summary"], "t_end": "1"}}]},
     ):
         assert not VALIDATOR.is_valid(broken)
+
+
+def test_a_stopped_run_still_reports_what_it_did(tmp_path):
+    import signal
+
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(slow_scenario())
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [BIN, "run", str(scenario), "--out", str(out), "--jobs", "2", "--quiet", "--format", "json"],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+    )
+    wait_for_first_marker(out, proc)
+    proc.send_signal(signal.SIGINT)
+    stdout, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    document = json.loads(stdout)
+    assert not list(VALIDATOR.iter_errors(document))
+    assert document["stopped"] and document["summary"] is None
+    statuses = sorted((r["fate"], r["status"]) for r in document["runs"])
+    assert statuses == [("ran", "completed"), ("ran", "interrupted")]
+    # the interrupted run is not done: it is missing from the directory
+    interrupted = [r["run_id"] for r in document["runs"] if r["status"] == "interrupted"]
+    assert document["missing"] == interrupted
