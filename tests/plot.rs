@@ -243,17 +243,29 @@ fn a_directory_without_runs_is_refused() {
     assert!(!dir.path().join("figures").exists());
 }
 
+/// `unspool tradeoff` of [`common::SMALL`] with `args` into `dir/t`.
+fn tradeoff(dir: &Path, args: &[&str]) -> std::path::PathBuf {
+    let scenario = dir.join("s.toml");
+    std::fs::write(&scenario, common::SMALL).unwrap();
+    let out = dir.join("t");
+    let (s, o) = (scenario.display().to_string(), out.display().to_string());
+    let mut command = vec!["tradeoff", s.as_str(), "--out", o.as_str()];
+    command.extend_from_slice(args);
+    let result = unspool(&command, &[]);
+    assert!(
+        result.status.success(),
+        "{}",
+        String::from_utf8_lossy(&result.stderr)
+    );
+    out
+}
+
 #[test]
 fn a_tradeoff_directory_gets_its_error_against_time_figure() {
     let dir = tempfile::tempdir().unwrap();
-    let scenario = dir.path().join("s.toml");
-    std::fs::write(&scenario, common::SMALL).unwrap();
-    let out = dir.path().join("t");
-    let (s, o) = (scenario.display().to_string(), out.display().to_string());
-    let result = unspool(
+    let out = tradeoff(
+        dir.path(),
         &[
-            "tradeoff",
-            &s,
             "--set",
             "integrator.method=sdirk2",
             "--vary",
@@ -262,15 +274,7 @@ fn a_tradeoff_directory_gets_its_error_against_time_figure() {
             "integrator.method=rk4",
             "--reference",
             "integrator.step=auto",
-            "--out",
-            &o,
         ],
-        &[],
-    );
-    assert!(
-        result.status.success(),
-        "{}",
-        String::from_utf8_lossy(&result.stderr)
     );
     let files = plot(&out, "svg", &[]);
     assert_eq!(
@@ -294,29 +298,16 @@ fn a_tradeoff_directory_gets_its_error_against_time_figure() {
 #[test]
 fn the_tradeoff_figure_draws_a_line_per_method() {
     let dir = tempfile::tempdir().unwrap();
-    let scenario = dir.path().join("s.toml");
-    std::fs::write(&scenario, common::SMALL).unwrap();
-    let out = dir.path().join("t");
-    let (s, o) = (scenario.display().to_string(), out.display().to_string());
-    let result = unspool(
+    let out = tradeoff(
+        dir.path(),
         &[
-            "tradeoff",
-            &s,
             "--vary",
             "integrator.method=rk4,sdirk2",
             "--vary",
             "integrator.step=1e-4,2e-4",
             "--reference",
             "integrator.step=2e-5",
-            "--out",
-            &o,
         ],
-        &[],
-    );
-    assert!(
-        result.status.success(),
-        "{}",
-        String::from_utf8_lossy(&result.stderr)
     );
     plot(&out, "svg", &[]);
     let svg = std::fs::read_to_string(out.join("figures").join("tradeoff.svg")).unwrap();

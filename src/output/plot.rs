@@ -618,6 +618,23 @@ impl<C, DB: DrawingBackend> Drawable<DB> for Marker<C> {
     }
 }
 
+/// The legend of `chart`'s labelled series, at `position`.
+fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    size: Size,
+    position: SeriesLabelPosition,
+) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", size.px(14.0)))
+        .legend_area_size(size.px(30.0))
+        .position(position)
+        .draw()
+        .map_err(|e| e.to_string())
+}
+
 fn draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     fig: &Figure,
@@ -731,15 +748,7 @@ fn draw_panel<'a, DB: DrawingBackend + 'a>(
                         .map_err(e)?;
                 }
             }
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .label_font(("sans-serif", size.px(14.0)))
-                .legend_area_size(size.px(30.0))
-                .position($legend)
-                .draw()
-                .map_err(e)?;
+            draw_legend(chart, size, $legend)?;
         }};
     }
     if panel.log_y {
@@ -835,14 +844,7 @@ fn draw_tradeoff<DB: DrawingBackend>(
             BLACK.mix(0.5).stroke_width(size.px(1.0)),
         ))
         .map_err(e)?;
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", size.px(14.0)))
-        .position(SeriesLabelPosition::UpperRight)
-        .draw()
-        .map_err(e)?;
+    draw_legend(&mut chart, size, SeriesLabelPosition::UpperRight)?;
     for s in &fig.settings {
         let colour = colour_of(&s.group);
         let style = if s.pareto {
