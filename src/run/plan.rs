@@ -33,11 +33,15 @@ pub enum StepPlan {
 }
 
 impl StepPlan {
-    /// A fixed step `step` [s] sampled every `sample_interval` [s].
+    /// A fixed step `step` [s] sampled every `sample_interval` [s]: on step
+    /// times when the interval is a whole number of steps, or when the step
+    /// is longer than the interval (every step is then a sample: a step is
+    /// not cut to sample more often than it is taken); else on the
+    /// interval's multiples, cutting the steps they fall in.
     pub fn fixed(step: Real, sample_interval: Real) -> StepPlan {
         let sample_every = ((sample_interval / step).round() as u64).max(1);
-        let on_grid =
-            (sample_every as Real * step - sample_interval).abs() <= 1e-9 * sample_interval;
+        let on_grid = step >= sample_interval
+            || (sample_every as Real * step - sample_interval).abs() <= 1e-9 * sample_interval;
         StepPlan::Fixed {
             step,
             sample_every,
@@ -144,5 +148,33 @@ impl SampleClock {
         } else {
             t
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn samples_are_step_times_unless_the_interval_is_not_a_whole_number_of_steps() {
+        let off_grid = |step, interval| match StepPlan::fixed(step, interval) {
+            StepPlan::Fixed { off_grid, .. } => off_grid,
+        };
+        assert_eq!(off_grid(1e-3, 0.01), None);
+        // 0.02 / 3.2e-4 = 62.5 steps: samples on 0.02's multiples
+        assert_eq!(off_grid(3.2e-4, 0.02), Some(0.02));
+        // longer than the interval: every step a sample, none cut
+        assert_eq!(off_grid(0.03, 0.01), None);
+        assert_eq!(off_grid(0.025, 0.01), None);
+        let plan = RunPlan {
+            steps: StepPlan::fixed(3.2e-4, 0.02),
+            end_time: 0.05,
+            ends_fully_deployed: false,
+        };
+        let clock = plan.sample_clock(0.0);
+        // the second sample, 0.04 = 125 steps, is that step's time
+        let times: Vec<Real> = (1..=3).map(|k| clock.time(k)).collect();
+        assert_eq!(times, [0.02, 125.0 * 3.2e-4, 0.05]);
+        assert_eq!(plan.sample_interval(), 0.02);
     }
 }
