@@ -63,7 +63,9 @@ impl ChainFactor {
 
     /// Solves for two right-hand sides in place, nodes `0..=b`: the same
     /// arithmetic as two [`solve`](Self::solve)s (bitwise), in one pass over
-    /// the factors.
+    /// the factors. (Written out beside `solve`: a `solve` over an array of
+    /// right-hand sides, one routine for both, measured 4–6 % slower on the
+    /// sdirk2 bench at 50–100 % deployed.)
     pub fn solve_pair(&self, b: usize, first: &mut [Vec3], second: &mut [Vec3]) {
         for i in 1..=b {
             let lower = &self.lower[i];

@@ -189,6 +189,22 @@ impl FixedSteps {
             self.t_start + k as Real * self.step
         }
     }
+
+    /// The time `span` [s] after the start: the end once past it, and a step
+    /// time where it is one but for round-off (within `1e−9·step`, so that
+    /// a time between steps never cuts one to a sliver).
+    pub fn time_after(&self, span: Real) -> Real {
+        let t = self.t_start + span;
+        if t >= self.end {
+            return self.end;
+        }
+        let on_step = self.time_of_step((span / self.step).round() as u64);
+        if (on_step - t).abs() <= 1e-9 * self.step {
+            on_step
+        } else {
+            t
+        }
+    }
 }
 
 impl StepControl for FixedSteps {

@@ -98,55 +98,29 @@ impl RunPlan {
             } => SampleClock {
                 grid: FixedSteps::new(t_start, step, self.end_time),
                 every: sample_every,
-                off_grid: off_grid.map(|interval| OffGrid {
-                    t_start,
-                    interval,
-                    step,
-                    end: self.end_time,
-                }),
+                off_grid,
             },
         }
     }
 }
 
 /// The times a run is sampled at, after its start: `t_start + k·Δ` for
-/// `k = 1, 2, …`, and the end. With a fixed step `Δ` is a whole number of
-/// steps and each time is computed as the step time it is, so that the
-/// steps land on the samples exactly.
+/// `k = 1, 2, …`, and the end. When `Δ` is a whole number of steps each time
+/// is computed as the step time it is, so that the steps land on the samples
+/// exactly; else (`off_grid` = `Δ`) the samples cut the steps they fall in.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SampleClock {
     grid: FixedSteps,
     every: u64,
-    off_grid: Option<OffGrid>,
-}
-
-/// Sample times that are not step times: `t_start + k·interval` [s].
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct OffGrid {
-    t_start: Real,
-    interval: Real,
-    step: Real,
-    end: Real,
+    off_grid: Option<Real>,
 }
 
 impl SampleClock {
     /// The `k`-th sample time [s] after the start (the end once past it).
     pub fn time(&self, k: u64) -> Real {
-        let Some(o) = self.off_grid else {
-            return self.grid.time_of_step(k.saturating_mul(self.every));
-        };
-        let t = o.t_start + k as Real * o.interval;
-        if t >= o.end {
-            return o.end;
-        }
-        // a sample on a step time (but for round-off) is that step time: no
-        // step is cut to a sliver
-        let j = ((t - o.t_start) / o.step).round() as u64;
-        let on_step = self.grid.time_of_step(j);
-        if (on_step - t).abs() <= 1e-9 * o.step {
-            on_step
-        } else {
-            t
+        match self.off_grid {
+            None => self.grid.time_of_step(k.saturating_mul(self.every)),
+            Some(interval) => self.grid.time_after(k as Real * interval),
         }
     }
 }
