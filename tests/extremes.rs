@@ -1,11 +1,12 @@
 //! Numerical stability at the corners of the parameter space: every
-//! corner, with either method at its automatic step, is refused at validation
+//! corner, with each method at its automatic step (the implicit ones
+//! adaptive, at the default tolerance), is refused at validation
 //! with a message naming the key, or completes with its invariants holding:
 //! a finite state at every sample, the angular-momentum account (with a
 //! spacecraft) and the exact free-unwinding line (without one).
 //!
-//! Each run is cut to at most `STEPS` steps (from its validated step), so the
-//! whole table stays a matter of seconds; validation sees the full run.
+//! Each run is cut to at most `STEPS` steps of its validated (first) step,
+//! so the whole table stays a matter of seconds; validation sees the full run.
 
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
@@ -66,7 +67,8 @@ struct Corner {
     base: Frame,
     set: &'static [&'static str],
     rk4: Expect,
-    sdirk2: Expect,
+    /// Both implicit methods (they share their solver and its refusals).
+    implicit: Expect,
 }
 
 use Expect::{Completes, Refused};
@@ -77,7 +79,7 @@ const fn both(label: &'static str, base: Frame, set: &'static [&'static str]) ->
         base,
         set,
         rk4: Completes,
-        sdirk2: Completes,
+        implicit: Completes,
     }
 }
 
@@ -140,7 +142,7 @@ fn corners() -> Vec<Corner> {
             base: Fixed,
             set: &["thread.boundary=\"chord\""],
             rk4: Completes,
-            sdirk2: Refused("thread.boundary"),
+            implicit: Refused("thread.boundary"),
         },
         // c·ulp(L + r) = 0.89 N of round-off in each link force against the
         // blade's 0.43 N of spin tension: the run would integrate noise
@@ -149,7 +151,7 @@ fn corners() -> Vec<Corner> {
             base: Spinning,
             set: &["thread.stiffness=1e15"],
             rk4: Refused("thread.stiffness"),
-            sdirk2: Refused("thread.stiffness"),
+            implicit: Refused("thread.stiffness"),
         },
         // 2e197 N stretching 1e4 N/m links: positions of 1e194 m cannot resolve r
         Corner {
@@ -157,7 +159,7 @@ fn corners() -> Vec<Corner> {
             base: Fixed,
             set: &["forces=[{kind = \"gravity\", acceleration = [1e200, 0.0, 0.0]}]"],
             rk4: Refused("forces[0]"),
-            sdirk2: Refused("forces[0]"),
+            implicit: Refused("forces[0]"),
         },
         // one step of 1 s asked, 1 ms to run: the step is cut to the end
         Corner {
@@ -165,7 +167,7 @@ fn corners() -> Vec<Corner> {
             base: Spinning,
             set: &["run.end_time=1e-3", "integrator.step=1.0"],
             rk4: Refused("integrator.step"),
-            sdirk2: Completes,
+            implicit: Completes,
         },
         // 1e3 m in 999 links of 1 m at c = 1e10: RK4 needs 3e-7 s steps over the
         // 2.9e4 s of the deployment: 9e13 node-steps, refused; sdirk2 is not bounded by c.
@@ -178,7 +180,7 @@ fn corners() -> Vec<Corner> {
                 "thread.nodes=1000",
             ],
             rk4: Refused("run.max_node_steps"),
-            sdirk2: Completes,
+            implicit: Completes,
         },
     ]
 }
@@ -230,15 +232,20 @@ fn check(corner: &Corner, method: &str, expect: &Expect) -> Result<String, Strin
         (Ok(_), Refused(key)) => return Err(format!("accepted, expected a refusal on {key}")),
         (Ok(mut s), Completes) => s.remove(0),
     };
+    // RK4: STEPS steps of its auto step, or the whole run; the implicit
+    // methods: their adaptive steps over as long (more when their steps grow)
     let step = scenario.plan.step();
     let full = scenario.plan.end_time;
     let end = full.min(STEPS as Real * step);
     let mut scenario = scenario;
     scenario.plan = RunPlan {
-        steps: StepPlan::Fixed {
-            step,
-            sample_every: (STEPS / 200).max(1),
-            off_grid: None,
+        steps: match scenario.plan.steps {
+            StepPlan::Fixed { .. } => StepPlan::Fixed {
+                step,
+                sample_every: (STEPS / 200).max(1),
+                off_grid: None,
+            },
+            adaptive @ StepPlan::Adaptive { .. } => adaptive,
         },
         end_time: end,
         ends_fully_deployed: end == full,
@@ -278,22 +285,27 @@ fn check(corner: &Corner, method: &str, expect: &Expect) -> Result<String, Strin
         ));
     }
     // H between events: RK4 conserves it to round-off at its stable step
-    // (1e-6 bounds it). sdirk2 conserves it to its O(h²) truncation at an
-    // accuracy-bound step (1e-9 on the paper's case); at the fast corners
-    // (bobbin at 1e3 rad/s, r = 1 m) its auto step is coarse for H: 1 % bounds
-    // what the README reports for them.
+    // (1e-6 bounds it). The implicit methods conserve it to their truncation
+    // at the default tolerance: ~1e-6 at most corners, but at the fast ones
+    // (r = 1 m, the bobbin at 1e3 rad/s under a 60 rad/s spin) up to 2e-3
+    // (the README's table); 1 % bounds that.
     let rk4 = scenario.stepping.method.kind() == MethodKind::Rk4;
     let drift_bound = if rk4 { 1e-6 } else { 1e-2 };
     if invariants.spinning && invariants.worst_drift > drift_bound {
         return Err(format!("H drift {:e}", invariants.worst_drift));
     }
     // The straight free thread carries no tension, and a compressed linear
-    // link buckles: sdirk2's stage residuals (1e-14·L) seed that, so its line
-    // holds to 1e-5·r rather than to round-off.
-    let line_bound = if rk4 {
-        invariants.line_tolerance
-    } else {
-        invariants.line_tolerance + 1e-5 * r
+    // link buckles: the implicit methods' stage residuals (1e-14·L) seed
+    // that, so their line holds to 1e-5·r rather than to round-off at a
+    // fixed step, and to the accuracy their tolerance asks (the error within
+    // 10 times tolerance·L) at an adaptive one (2.4e-6 m for sdirk2, 2.0e-5 m
+    // for sdirk3 at c = 1e10).
+    let line_bound = match scenario.plan.error_scales() {
+        _ if rk4 => invariants.line_tolerance,
+        Some(scales) => {
+            invariants.line_tolerance + (1e-5 * r).max(10.0 * scales.tolerance * scales.position)
+        }
+        None => invariants.line_tolerance + 1e-5 * r,
     };
     if !invariants.spinning
         && model.thread.boundary == unspool::model::Boundary::Tangent
@@ -305,8 +317,13 @@ fn check(corner: &Corner, method: &str, expect: &Expect) -> Result<String, Strin
         ));
     }
     Ok(format!(
-        "completed to t = {:.3e} s in {} steps of {:.2e} s, H drift {:.1e}, line {:.1e} m",
-        outcome.t_end, outcome.steps, step, invariants.worst_drift, invariants.worst_line
+        "completed to t = {:.3e} s in {} steps ({} rejected) of {:.2e} s on average, H drift {:.1e}, line {:.1e} m",
+        outcome.t_end,
+        outcome.steps,
+        outcome.rejected_steps,
+        outcome.t_end / outcome.steps.max(1) as Real,
+        invariants.worst_drift,
+        invariants.worst_line
     ))
 }
 
@@ -314,7 +331,11 @@ fn check(corner: &Corner, method: &str, expect: &Expect) -> Result<String, Strin
 fn every_corner_completes_with_its_invariants_or_is_refused() {
     let mut failures = Vec::new();
     for corner in corners() {
-        for (method, expect) in [("rk4", &corner.rk4), ("sdirk2", &corner.sdirk2)] {
+        for (method, expect) in [
+            ("rk4", &corner.rk4),
+            ("sdirk2", &corner.implicit),
+            ("sdirk3", &corner.implicit),
+        ] {
             match check(&corner, method, expect) {
                 Ok(report) => eprintln!("{:<32} {method:<7} {report}", corner.label),
                 Err(why) => failures.push(format!("{} ({method}): {why}", corner.label)),

@@ -3,7 +3,9 @@
 
 use std::sync::atomic::AtomicBool;
 
-use unspool::integrate::{BobbinNodes, DescentEvents, Method, NewtonSettings, Stepping};
+use unspool::integrate::{
+    BobbinNodes, DescentEvents, Method, MethodKind, NewtonSettings, Stepping,
+};
 use unspool::math::Real;
 use unspool::model::cases;
 use unspool::model::stability::StabilityBounds;
@@ -512,10 +514,13 @@ const RK4_EXACT: Stepping = Stepping {
 
 fn sdirk2(descent_events: DescentEvents) -> Stepping {
     Stepping {
-        method: Method::Sdirk2(NewtonSettings {
-            tolerance: 1e-14,
-            max_iterations: 50,
-        }),
+        method: Method::Implicit {
+            kind: MethodKind::Sdirk2,
+            newton: NewtonSettings {
+                tolerance: 1e-14,
+                max_iterations: 50,
+            },
+        },
         descent_events,
         bobbin_nodes: BobbinNodes::Law,
     }

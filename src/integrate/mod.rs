@@ -1,14 +1,16 @@
 //! The methods that step the whole state (MODEL.md §7): the paper's classic
-//! RK4 and a stiff-capable SDIRK, with the groups frozen during a step; how
+//! RK4 and two stiff-capable SDIRKs, with the groups frozen during a step; how
 //! descent events are timed and the nodes on the bobbin moved; and the step
 //! control the runner asks for the next step.
 
 mod chain_solve;
+mod dirk;
 mod rk4;
-mod sdirk;
+pub mod tableau;
 
+pub use dirk::{Dirk, ErrorScales, NewtonFailure, NewtonSettings, NewtonStats};
 pub use rk4::Rk4;
-pub use sdirk::{NewtonFailure, NewtonSettings, NewtonStats, Sdirk2};
+use tableau::Tableau;
 
 use crate::math::Real;
 use crate::model::Model;
@@ -23,6 +25,24 @@ named_enum! {
         /// Two-stage L-stable SDIRK of order 2 with Newton's method on the
         /// block-tridiagonal chain; no stability bound on `h`.
         Sdirk2 = "sdirk2",
+        /// Alexander's three-stage L-stable SDIRK of order 3, solved like `sdirk2`.
+        Sdirk3 = "sdirk3",
+    }
+}
+
+impl MethodKind {
+    /// The tableau of an implicit method.
+    pub fn tableau(self) -> Option<&'static Tableau> {
+        match self {
+            MethodKind::Rk4 => None,
+            MethodKind::Sdirk2 => Some(&tableau::SDIRK2),
+            MethodKind::Sdirk3 => Some(&tableau::SDIRK3),
+        }
+    }
+
+    /// The method's order of convergence.
+    pub fn order(self) -> u32 {
+        self.tableau().map_or(4, |t| t.order)
     }
 }
 
@@ -30,7 +50,11 @@ named_enum! {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Method {
     Rk4,
-    Sdirk2(NewtonSettings),
+    /// An SDIRK method (`kind` has a tableau) with its Newton settings.
+    Implicit {
+        kind: MethodKind,
+        newton: NewtonSettings,
+    },
 }
 
 impl Method {
@@ -38,7 +62,7 @@ impl Method {
     pub fn kind(&self) -> MethodKind {
         match self {
             Method::Rk4 => MethodKind::Rk4,
-            Method::Sdirk2(_) => MethodKind::Sdirk2,
+            Method::Implicit { kind, .. } => *kind,
         }
     }
 }
@@ -91,7 +115,7 @@ impl Stepping {
 #[derive(Debug, Clone)]
 pub enum Stepper {
     Rk4(Box<Rk4>),
-    Sdirk2(Box<Sdirk2>),
+    Implicit(Box<Dirk>),
 }
 
 impl Stepper {
@@ -99,7 +123,11 @@ impl Stepper {
     pub fn new(method: &Method, like: &State) -> Stepper {
         match method {
             Method::Rk4 => Stepper::Rk4(Box::new(Rk4::new(like))),
-            Method::Sdirk2(settings) => Stepper::Sdirk2(Box::new(Sdirk2::new(like, *settings))),
+            Method::Implicit { kind, newton } => Stepper::Implicit(Box::new(Dirk::new(
+                kind.tableau().expect("an implicit method has a tableau"),
+                like,
+                *newton,
+            ))),
         }
     }
 
@@ -123,8 +151,8 @@ impl Stepper {
                 s.step::<false>(model, t, h, descended, state);
                 Ok(())
             }
-            (Stepper::Sdirk2(s), true) => s.step::<true>(model, t, h, descended, state),
-            (Stepper::Sdirk2(s), false) => s.step::<false>(model, t, h, descended, state),
+            (Stepper::Implicit(s), true) => s.step::<true>(model, t, h, descended, state),
+            (Stepper::Implicit(s), false) => s.step::<false>(model, t, h, descended, state),
         }
     }
 
@@ -132,7 +160,21 @@ impl Stepper {
     pub fn newton_stats(&self) -> Option<NewtonStats> {
         match self {
             Stepper::Rk4(_) => None,
-            Stepper::Sdirk2(s) => Some(s.stats()),
+            Stepper::Implicit(s) => Some(s.stats()),
+        }
+    }
+
+    /// The local error of the last step in the norm of `scales` (1 = at
+    /// tolerance), for a method with an embedded pair; `state` is the step's result.
+    pub fn local_error(
+        &mut self,
+        model: &Model,
+        scales: &ErrorScales,
+        state: &State,
+    ) -> Option<Real> {
+        match self {
+            Stepper::Rk4(_) => None,
+            Stepper::Implicit(s) => Some(s.local_error(model, scales, state)),
         }
     }
 }
@@ -149,8 +191,102 @@ pub trait StepControl {
     /// Whether the step is kept.
     fn accept(&mut self, t: Real, t_next: Real, error: Option<Real>) -> bool;
     /// Whether [`accept`](Self::accept) can ever refuse (the runner then
-    /// keeps a copy of the state before each step).
+    /// keeps a copy of the state before each step, and a step whose
+    /// implicit iteration failed is handed to
+    /// [`newton_failed`](Self::newton_failed) instead of being halved).
     fn may_reject(&self) -> bool;
+    /// The implicit iteration of the step from `t` to `t_next` [s] failed:
+    /// whether to try again (with a step [`propose`](Self::propose) shortens).
+    fn newton_failed(&mut self, _t: Real, _t_next: Real) -> bool {
+        false
+    }
+}
+
+/// Steps chosen from the method's local error estimate: Gustafsson's PI
+/// controller (Hairer & Wanner II, IV.8, (8.20); Söderlind 2002) with
+/// `h_new = h·0.9·e^(−0.7/k)·e_prev^(0.4/k)` for a local error `O(h^k)`, the
+/// change limited to [0.2, 5] (no growth right after a rejection); a step
+/// with `e > 1` is rejected and retried at `h·max(0.2, 0.9·e^(−1/k))`; a
+/// failed Newton iteration retries a quarter of the step. A step cut short
+/// by the runner (a sample, the end) leaves the proposal as it was.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AdaptiveSteps {
+    /// The step [s] the next proposal takes.
+    step: Real,
+    /// The end [s] of the last proposal.
+    proposed: Real,
+    /// `1/k`.
+    exponent: Real,
+    /// The last accepted step's error (1 before the first).
+    previous_error: Real,
+    rejected_last: bool,
+    max_step: Real,
+    /// Below this step [s] a failing run is given up.
+    min_step: Real,
+}
+
+/// The controller's safety factor.
+const SAFETY: Real = 0.9;
+/// The most a step may shrink or grow in one change.
+const MIN_FACTOR: Real = 0.2;
+const MAX_FACTOR: Real = 5.0;
+/// An error estimate below this counts as this (a zero would ask for an infinite step).
+const MIN_ERROR: Real = 1e-10;
+
+impl AdaptiveSteps {
+    /// A controller for a local error `O(h^error_order)`, starting with
+    /// `initial_step` [s], never above `max_step` [s]; a run of `span` [s]
+    /// gives up below `1e−12·span`.
+    pub fn new(error_order: u32, initial_step: Real, max_step: Real, span: Real) -> AdaptiveSteps {
+        AdaptiveSteps {
+            step: initial_step.min(max_step),
+            proposed: Real::NEG_INFINITY,
+            exponent: 1.0 / Real::from(error_order),
+            previous_error: 1.0,
+            rejected_last: false,
+            max_step,
+            min_step: 1e-12 * span,
+        }
+    }
+}
+
+impl StepControl for AdaptiveSteps {
+    fn propose(&mut self, t: Real) -> Real {
+        self.proposed = t + self.step;
+        self.proposed
+    }
+
+    fn accept(&mut self, t: Real, t_next: Real, error: Option<Real>) -> bool {
+        let taken = t_next - t;
+        let e = error.unwrap_or(0.0).max(MIN_ERROR);
+        if e > 1.0 {
+            self.step = taken * (SAFETY * e.powf(-self.exponent)).max(MIN_FACTOR);
+            self.rejected_last = true;
+            return false;
+        }
+        let mut factor =
+            SAFETY * e.powf(-0.7 * self.exponent) * self.previous_error.powf(0.4 * self.exponent);
+        factor = factor.clamp(MIN_FACTOR, MAX_FACTOR);
+        if self.rejected_last {
+            factor = factor.min(1.0);
+        }
+        let cut = t_next < self.proposed;
+        let next = (taken * factor).min(self.max_step);
+        self.step = if cut { next.max(self.step) } else { next };
+        self.previous_error = e;
+        self.rejected_last = false;
+        true
+    }
+
+    fn may_reject(&self) -> bool {
+        true
+    }
+
+    fn newton_failed(&mut self, t: Real, t_next: Real) -> bool {
+        self.step = 0.25 * (t_next - t);
+        self.rejected_last = true;
+        self.step >= self.min_step
+    }
 }
 
 /// A fixed step `h`: steps end on `t_start + k·h` (computed from `k`, not

@@ -78,6 +78,17 @@ pub struct BobbinKinematics {
 }
 
 impl BobbinLaw {
+    /// The first time after `t` [s] at which `φ̈` jumps (the end of a
+    /// ramp, a point of a profile): an adaptive step ends there, so that
+    /// no step holds a kink of `φ̇`.
+    pub fn next_breakpoint(&self, t: Real) -> Option<Real> {
+        match self {
+            BobbinLaw::Constant { .. } | BobbinLaw::Expression(_) => None,
+            BobbinLaw::Ramp { ramp_time, .. } => (*ramp_time > t).then_some(*ramp_time),
+            BobbinLaw::Profile(p) => p.times.iter().copied().find(|&tk| tk > t),
+        }
+    }
+
     /// The law's angle and its derivatives at time `t` [s].
     #[inline(always)]
     pub fn kinematics(&self, t: Real) -> BobbinKinematics {

@@ -8,7 +8,7 @@ use crate::model::links::{
     BoundaryEnds, BoundaryLink, LinkJacobian, boundary_link, boundary_link_jacobian,
     inner_link_forces, inner_link_jacobian,
 };
-use crate::model::state::{Components, Rates};
+use crate::model::state::{Components, Rates, State};
 use crate::model::{BobbinKinematics, Model, Spacecraft};
 
 /// Position [m] of a point relative to the spin axis, `ρ = (x + L0, y, z)`.
@@ -393,6 +393,24 @@ impl VectorRhs {
         );
         self.out.acc.store(&mut out.acc);
         out.spin_accel = self.out.spin_accel;
+    }
+}
+
+/// [`accelerations`] of `state` at time `t` [s] with `descended` nodes off the bobbin.
+pub fn accelerations_of(
+    isa: Isa,
+    model: &Model,
+    t: Real,
+    descended: usize,
+    state: &State,
+    out: &mut Accelerations,
+) {
+    let phase = BobbinPhase::at(model, t);
+    let (pos, vel, spin) = (&state.pos, &state.vel, state.spin_rate);
+    if model.spacecraft.is_some() {
+        accelerations::<true>(isa, model, t, &phase, descended, pos, vel, spin, out);
+    } else {
+        accelerations::<false>(isa, model, t, &phase, descended, pos, vel, spin, out);
     }
 }
 

@@ -43,6 +43,36 @@ impl State {
         self.pos.len()
     }
 
+    /// Sets `self` to the Hermite interpolant between `start` and `end`,
+    /// `h` [s] apart, at the fraction `s` ∈ [0, 1] of the way: positions
+    /// (and the spin angle) from the values, first and second derivatives at
+    /// both ends, a quintic (exact for polynomials of degree 5, local error
+    /// `O(h⁶)`), or without the start's second derivatives a quartic
+    /// (`O(h⁵)`); the velocities (and spin rate) its derivative.
+    pub fn interpolate(&mut self, start: Endpoint<'_>, end: Endpoint<'_>, h: Real, s: Real) {
+        let end_acc = end.acc.expect("the end of a step has its accelerations");
+        let (x0, v0) = (start.state.pos.all(), start.state.vel.all());
+        let (x1, v1, a1) = (end.state.pos.all(), end.state.vel.all(), end_acc.0.all());
+        let start_acc = start.acc.map(|(acc, _)| acc.all());
+        for (k, (x, v)) in self
+            .pos
+            .all_mut()
+            .iter_mut()
+            .zip(self.vel.all_mut())
+            .enumerate()
+        {
+            let a0 = start_acc.map(|a| a[k]);
+            (*x, *v) = hermite(h, s, [x0[k], v0[k]], a0, [x1[k], v1[k], a1[k]]);
+        }
+        (self.spin_angle, self.spin_rate) = hermite(
+            h,
+            s,
+            [start.state.spin_angle, start.state.spin_rate],
+            start.acc.map(|(_, spin_accel)| spin_accel),
+            [end.state.spin_angle, end.state.spin_rate, end_acc.1],
+        );
+    }
+
     /// The first node (0-based) whose position or velocity is not finite, or
     /// the body; `None` when all is finite. A sum answers the common case:
     /// any NaN or infinity in it makes it non-finite (as does an overflow,
@@ -87,6 +117,50 @@ pub enum NonFinite {
     Node(usize),
     /// The body's spin angle or rate.
     Body,
+}
+
+/// One end of an interpolated step: the state, and its node accelerations
+/// [m/s²] and `Ω̇` [rad/s²] where they are known.
+#[derive(Debug, Clone, Copy)]
+pub struct Endpoint<'a> {
+    pub state: &'a State,
+    pub acc: Option<(&'a Components, Real)>,
+}
+
+/// The Hermite polynomial through `x0, v0` (and `a0`, when given) at 0 and
+/// `x1, v1, a1` at `h` [s], its value and derivative at `s·h`. With `m = h·v`
+/// and `c = h²·a` it is `x0 + m0·σ + c0/2·σ² + d·σ³ + e·σ⁴ + f·σ⁵`; without
+/// `a0`, `c0` is a coefficient like the others and `f = 0`.
+fn hermite(
+    h: Real,
+    s: Real,
+    [x0, v0]: [Real; 2],
+    a0: Option<Real>,
+    [x1, v1, a1]: [Real; 3],
+) -> (Real, Real) {
+    let (m0, m1, c1) = (h * v0, h * v1, h * h * a1);
+    let (r1, r2) = (x1 - x0 - m0, m1 - m0);
+    let [c, d, e, f] = match a0 {
+        Some(a0) => {
+            let c0 = h * h * a0;
+            let (q1, q2, q3) = (r1 - 0.5 * c0, r2 - c0, c1 - c0);
+            [
+                0.5 * c0,
+                10.0 * q1 - 4.0 * q2 + 0.5 * q3,
+                -15.0 * q1 + 7.0 * q2 - q3,
+                6.0 * q1 - 3.0 * q2 + 0.5 * q3,
+            ]
+        }
+        None => [
+            6.0 * r1 - 3.0 * r2 + 0.5 * c1,
+            5.0 * r2 - 8.0 * r1 - c1,
+            0.5 * (c1 + 6.0 * r1 - 4.0 * r2),
+            0.0,
+        ],
+    };
+    let value = x0 + s * (m0 + s * (c + s * (d + s * (e + s * f))));
+    let slope = m0 + s * (2.0 * c + s * (3.0 * d + s * (4.0 * e + s * 5.0 * f)));
+    (value, slope / h)
 }
 
 /// Second derivatives of the generalised coordinates.
@@ -243,6 +317,78 @@ impl Components {
     pub fn store(&self, vectors: &mut [Vec3]) {
         for (i, v) in vectors.iter_mut().enumerate() {
             *v = self.get(i);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_interpolants_are_exact_for_their_degrees() {
+        // without the start's accelerations: exact for x = t⁴ − t
+        let quartic = |t: Real| (t.powi(4) - t, 4.0 * t.powi(3) - 1.0, 12.0 * t * t);
+        let (h, t0) = (0.3, 0.5);
+        let (x0, v0, _) = quartic(t0);
+        let (x1, v1, a1) = quartic(t0 + h);
+        for s in [0.0, 0.3, 0.7, 1.0] {
+            let (x, v, _) = quartic(t0 + s * h);
+            let (xi, vi) = hermite(h, s, [x0, v0], None, [x1, v1, a1]);
+            assert!(
+                (xi - x).abs() < 1e-14 && (vi - v).abs() < 1e-13,
+                "{s}: {xi} {vi}"
+            );
+        }
+        // x(t) = t⁵ − 2t³ + t (every node's x, y, z a multiple of it), on [0.5, 0.8]
+        let x = |t: Real| t.powi(5) - 2.0 * t.powi(3) + t;
+        let v = |t: Real| 5.0 * t.powi(4) - 6.0 * t * t + 1.0;
+        let a = |t: Real| 20.0 * t.powi(3) - 12.0 * t;
+        let at = |t: Real| {
+            let mut state = State {
+                pos: Components::zeros(3),
+                vel: Components::zeros(3),
+                spin_angle: x(t),
+                spin_rate: v(t),
+            };
+            let mut acc = Components::zeros(3);
+            for i in 0..3 {
+                let f = Vec3::new(1.0, -2.0, 0.5) * (i as Real + 1.0);
+                state.pos.set(i, f * x(t));
+                state.vel.set(i, f * v(t));
+                acc.set(i, f * a(t));
+            }
+            (state, acc)
+        };
+        let (t0, t1) = (0.5, 0.8);
+        let ((s0, a0), (s1, a1)) = (at(t0), at(t1));
+        let mut between = s0.clone();
+        for s in [0.0, 0.25, 0.5, 0.9, 1.0] {
+            between.interpolate(
+                Endpoint {
+                    state: &s0,
+                    acc: Some((&a0, a(t0))),
+                },
+                Endpoint {
+                    state: &s1,
+                    acc: Some((&a1, a(t1))),
+                },
+                t1 - t0,
+                s,
+            );
+            let (exact, _) = at(t0 + s * (t1 - t0));
+            for i in 0..3 {
+                assert!(
+                    (between.pos.get(i) - exact.pos.get(i)).amax() < 1e-14,
+                    "{s}"
+                );
+                assert!(
+                    (between.vel.get(i) - exact.vel.get(i)).amax() < 1e-13,
+                    "{s}"
+                );
+            }
+            assert!((between.spin_angle - exact.spin_angle).abs() < 1e-14);
+            assert!((between.spin_rate - exact.spin_rate).abs() < 1e-13);
         }
     }
 }

@@ -301,29 +301,36 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
         float(
             "newton_iterations_mean",
             "-",
-            "sdirk2: mean Newton iterations per stage (null for rk4)",
+            "sdirk2, sdirk3: mean Newton iterations per stage (null for rk4)",
             |r: &R| opt(r.summary.newton_iterations_mean),
         ),
         Column::new(
             "newton_iterations_max",
             Kind::Int64,
             "-",
-            "sdirk2: most Newton iterations of one stage (null for rk4)",
+            "sdirk2, sdirk3: most Newton iterations of one stage (null for rk4)",
             |r: &R| Cell::I64(r.summary.newton_iterations_max.map(i64::from)),
         ),
         Column::new(
             "newton_refactorisations",
             Kind::Int64,
             "-",
-            "sdirk2: matrix factorisations beyond one per step, for slow contraction (null for rk4)",
+            "sdirk2, sdirk3: matrix factorisations beyond one per step, for slow contraction (null for rk4)",
             |r: &R| Cell::I64(r.summary.newton_refactorisations.map(|n| n as i64)),
         ),
         Column::new(
             "halvings",
             Kind::Int64,
             "-",
-            "sdirk2: steps retried as two halves after their Newton iteration failed",
+            "sdirk2, sdirk3 at a fixed step: steps retried as two halves after their Newton iteration failed",
             |r: &R| int(r.summary.halvings),
+        ),
+        Column::new(
+            "rejected_steps",
+            Kind::Int64,
+            "-",
+            "sdirk2, sdirk3 at adaptive steps: steps rejected (local error over the tolerance, or a failed Newton iteration) and taken again shorter",
+            |r: &R| int(r.summary.rejected_steps),
         ),
         Column::new(
             "descents",
@@ -683,7 +690,7 @@ pub fn tradeoff_columns() -> Vec<Column<Rung>> {
         float(
             "newton_iterations_mean",
             "-",
-            "sdirk2: mean Newton iterations per stage",
+            "sdirk2, sdirk3: mean Newton iterations per stage",
             |r: &Rung| opt(r.summary.newton_iterations_mean),
         ),
         float(

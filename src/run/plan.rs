@@ -3,8 +3,16 @@
 //! clock and follows them; the cost estimates, the node-step limit and the
 //! order of a sweep read [`RunPlan::expected_steps`].
 
-use crate::integrate::{FixedSteps, StepControl};
+use crate::integrate::tableau::Tableau;
+use crate::integrate::{AdaptiveSteps, ErrorScales, FixedSteps, StepControl};
 use crate::math::Real;
+use crate::model::Model;
+
+/// An adaptive run's first step turns the bobbin (or the body) by this angle [rad] at most.
+pub const FIRST_STEP_TURN: Real = 0.05;
+
+/// An adaptive run's first step pays out at most this fraction of `l0`.
+pub const FIRST_STEP_PAYOUT: Real = 0.01;
 
 /// How a run is stepped, sampled and ended.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -30,6 +38,17 @@ pub enum StepPlan {
         sample_every: u64,
         off_grid: Option<Real>,
     },
+    /// Steps chosen by a local error estimate against `scales` (an
+    /// embedded pair whose local error is `O(h^error_order)`), starting at
+    /// `initial_step` [s], at most `max_step` [s]; samples every
+    /// `sample_interval` [s], on its multiples, interpolated within the steps.
+    Adaptive {
+        scales: ErrorScales,
+        error_order: u32,
+        initial_step: Real,
+        max_step: Real,
+        sample_interval: Real,
+    },
 }
 
 impl StepPlan {
@@ -50,11 +69,63 @@ impl StepPlan {
     }
 }
 
+impl StepPlan {
+    /// Steps of `tableau`'s method held to `tolerance` on `model` (the
+    /// scales of [`ErrorScales::of`]), sampled every `sample_interval` [s],
+    /// for a run to `end_time` [s]: the first step the smaller of
+    /// [`FIRST_STEP_TURN`] of turn and [`FIRST_STEP_PAYOUT`]·`l0` paid out
+    /// (5 ms on the paper's case), the longest a quarter turn of the bobbin
+    /// or the body, whichever turns faster (a longer step could alias the
+    /// rotation whatever its error estimate says), and at most the run.
+    pub fn adaptive(
+        model: &Model,
+        tableau: &Tableau,
+        tolerance: Real,
+        sample_interval: Real,
+        end_time: Real,
+    ) -> StepPlan {
+        let rate = model.bobbin.law.max_rate();
+        let fastest_turn = rate.max(model.spacecraft.as_ref().map_or(0.0, |s| s.spin_rate.abs()));
+        let mut first = sample_interval.min(end_time);
+        let mut max_step = end_time;
+        if fastest_turn > 0.0 {
+            first = first.min(FIRST_STEP_TURN / fastest_turn);
+            max_step = max_step.min(std::f64::consts::FRAC_PI_2 / fastest_turn);
+        }
+        let payout_speed = model.bobbin.radius * rate;
+        if payout_speed > 0.0 {
+            first = first.min(FIRST_STEP_PAYOUT * model.l0 / payout_speed);
+        }
+        StepPlan::Adaptive {
+            scales: ErrorScales::of(model, tolerance),
+            error_order: tableau.embedded_order + 1,
+            initial_step: first,
+            max_step,
+            sample_interval,
+        }
+    }
+}
+
 impl RunPlan {
     /// The step [s] the plan starts with (the fixed step).
     pub fn step(&self) -> Real {
         match self.steps {
             StepPlan::Fixed { step, .. } => step,
+            StepPlan::Adaptive { initial_step, .. } => initial_step,
+        }
+    }
+
+    /// Whether the samples are interpolated between step ends (an adaptive
+    /// plan), rather than landed on by cutting the steps.
+    pub fn interpolates_samples(&self) -> bool {
+        matches!(self.steps, StepPlan::Adaptive { .. })
+    }
+
+    /// The error scales of an adaptive plan.
+    pub fn error_scales(&self) -> Option<ErrorScales> {
+        match self.steps {
+            StepPlan::Fixed { .. } => None,
+            StepPlan::Adaptive { scales, .. } => Some(scales),
         }
     }
 
@@ -66,13 +137,22 @@ impl RunPlan {
                 sample_every,
                 off_grid,
             } => off_grid.unwrap_or(sample_every as Real * step),
+            StepPlan::Adaptive {
+                sample_interval, ..
+            } => sample_interval,
         }
     }
 
     /// The steps a run from `t_start` [s] is expected to take (exact for a
-    /// fixed step).
+    /// fixed step; for an adaptive one, at its initial step and at least a
+    /// step a sample).
     pub fn expected_steps(&self, t_start: Real) -> u64 {
         match self.steps {
+            StepPlan::Adaptive {
+                initial_step,
+                sample_interval,
+                ..
+            } => FixedSteps::new(t_start, initial_step.min(sample_interval), self.end_time).total(),
             StepPlan::Fixed { step, off_grid, .. } => {
                 let grid = FixedSteps::new(t_start, step, self.end_time).total();
                 // a sample off the grid cuts a step in two
@@ -82,9 +162,20 @@ impl RunPlan {
     }
 
     /// The step control of a run from `t_start` [s].
-    pub fn step_control(&self, t_start: Real) -> impl StepControl + use<> {
+    pub fn step_control(&self, t_start: Real) -> Box<dyn StepControl> {
         match self.steps {
-            StepPlan::Fixed { step, .. } => FixedSteps::new(t_start, step, self.end_time),
+            StepPlan::Fixed { step, .. } => Box::new(FixedSteps::new(t_start, step, self.end_time)),
+            StepPlan::Adaptive {
+                error_order,
+                initial_step,
+                max_step,
+                ..
+            } => Box::new(AdaptiveSteps::new(
+                error_order,
+                initial_step,
+                max_step,
+                self.end_time - t_start,
+            )),
         }
     }
 
@@ -99,6 +190,13 @@ impl RunPlan {
                 grid: FixedSteps::new(t_start, step, self.end_time),
                 every: sample_every,
                 off_grid,
+            },
+            StepPlan::Adaptive {
+                sample_interval, ..
+            } => SampleClock {
+                grid: FixedSteps::new(t_start, sample_interval, self.end_time),
+                every: 1,
+                off_grid: None,
             },
         }
     }
@@ -133,6 +231,7 @@ mod tests {
     fn samples_are_step_times_unless_the_interval_is_not_a_whole_number_of_steps() {
         let off_grid = |step, interval| match StepPlan::fixed(step, interval) {
             StepPlan::Fixed { off_grid, .. } => off_grid,
+            StepPlan::Adaptive { .. } => unreachable!("a fixed plan"),
         };
         assert_eq!(off_grid(1e-3, 0.01), None);
         // 0.02 / 3.2e-4 = 62.5 steps: samples on 0.02's multiples

@@ -129,8 +129,11 @@ pub struct Summary {
     pub newton_iterations_max: Option<u32>,
     /// Factorisations beyond one per step (implicit methods).
     pub newton_refactorisations: Option<u64>,
-    /// Implicit steps halved after their iteration failed.
+    /// Implicit steps halved after their iteration failed (fixed steps).
     pub halvings: u64,
+    /// Steps the adaptive control rejected (error over the tolerance, or a
+    /// failed Newton iteration) and took again shorter.
+    pub rejected_steps: u64,
     /// Nodes that left the bobbin.
     pub descents: usize,
     /// `Ω` at the end [rad/s].
@@ -188,6 +191,7 @@ impl Summary {
             newton_iterations_max: outcome.newton.map(|n| n.max_iterations),
             newton_refactorisations: outcome.newton.map(|n| n.refactorisations),
             halvings: outcome.halvings,
+            rejected_steps: outcome.rejected_steps,
             descents: outcome.descents,
             spin_rate_final: None,
             spin_rate_final_eq18: None,

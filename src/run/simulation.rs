@@ -4,11 +4,14 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use crate::integrate::{BobbinNodes, DescentEvents, NewtonFailure, StepControl, Stepper, Stepping};
-use crate::math::Real;
+use crate::integrate::{
+    BobbinNodes, DescentEvents, ErrorScales, NewtonFailure, StepControl, Stepper, Stepping,
+};
+use crate::math::{Isa, Real};
+use crate::model::dynamics::{Accelerations, accelerations_of};
 use crate::model::links::{BoundaryEnds, boundary_link, link_tension};
 use crate::model::metrics;
-use crate::model::state::{NonFinite, State};
+use crate::model::state::{Endpoint, NonFinite, State};
 use crate::model::{Model, VelocityTurn};
 use crate::run::clock::thread_cpu_time;
 use crate::run::{
@@ -72,10 +75,20 @@ pub struct Simulation<'m> {
     bobbin_nodes: BobbinNodes,
     integrator_steps: u64,
     halvings: u64,
+    /// Whether a failing implicit step is retried as two halves (else the
+    /// failure goes to the step control).
+    halve_failures: bool,
+    /// The scales of the local error estimate, for an adaptive plan.
+    error_scales: Option<ErrorScales>,
+    /// The largest local error of the integrator steps since the runner's
+    /// step began (a step is split at descents).
+    step_error: Real,
     ledger: Option<AngularMomentumLedger>,
     metrics_node: usize,
     /// The free nodes' link tensions at the last sample [N] (a buffer for the samples).
     link_tensions: Vec<Real>,
+    /// The workspace of the samples between step ends (an adaptive plan).
+    interpolated: Option<Box<Interpolation>>,
 }
 
 impl<'m> Simulation<'m> {
@@ -106,12 +119,16 @@ impl<'m> Simulation<'m> {
             bobbin_nodes: stepping.bobbin_nodes,
             integrator_steps: 0,
             halvings: 0,
+            halve_failures: true,
+            error_scales: None,
+            step_error: 0.0,
             state,
             t,
             descended,
             ledger,
             metrics_node,
             link_tensions: Vec::with_capacity(model.nodes()),
+            interpolated: None,
         }
     }
 
@@ -139,28 +156,35 @@ impl<'m> Simulation<'m> {
     /// `t_next` is passed in so that `t = k·h` is not accumulated by repeated
     /// addition.
     pub fn step_to(&mut self, t_next: Real) -> Result<usize, NewtonFailure> {
-        let model = self.model;
         let mut left = 0;
         if self.descent_events == DescentEvents::Exact {
             while let Some(t_event) = self.next_descent_time()
-                && t_event < t_next
+                && t_event <= t_next
             {
                 self.integrate_to(t_event)?;
-                // φ(t*) may round below the descent angle: the node leaves now.
-                let now = model
-                    .descended_since(self.descended, model.bobbin.law.kinematics(t_event).phi)
-                    .max(self.descended + 1);
-                left += now - self.descended;
-                self.descend(now);
+                left += self.settle_groups(true);
             }
         }
         self.integrate_to(t_next)?;
-        let now = model.descended_since(self.descended, model.bobbin.law.kinematics(t_next).phi);
-        if now > self.descended {
-            left += now - self.descended;
+        Ok(left + self.settle_groups(false))
+    }
+
+    /// Re-decides the groups at the current time and applies the velocity
+    /// turn to each node that left; `at_event`: the time is the next node's
+    /// descent time, so it leaves even where `φ(t*)` rounds below its
+    /// descent angle. Returns the number of nodes that left.
+    fn settle_groups(&mut self, at_event: bool) -> usize {
+        let model = self.model;
+        let mut now =
+            model.descended_since(self.descended, model.bobbin.law.kinematics(self.t).phi);
+        if at_event {
+            now = now.max(self.descended + 1);
+        }
+        let left = now.saturating_sub(self.descended);
+        if left > 0 {
             self.descend(now);
         }
-        Ok(left)
+        left
     }
 
     /// The time of the next node's descent, after the current time by more
@@ -179,7 +203,9 @@ impl<'m> Simulation<'m> {
 
     /// One integrator step to `t_next` with the groups as they are. A step
     /// whose implicit iteration fails is retried as two halves, down to
-    /// `2^−MAX_HALVINGS` of it; only then does the run fail.
+    /// `2^−MAX_HALVINGS` of it, unless the step control takes the failures;
+    /// only then does the run fail. With error scales, the step's local
+    /// error is kept in `step_error`.
     fn integrate_to(&mut self, t_next: Real) -> Result<(), NewtonFailure> {
         self.integrate_span(self.t, t_next, 0)
     }
@@ -191,8 +217,16 @@ impl<'m> Simulation<'m> {
                 .integrator
                 .step(self.model, t0, h, self.descended, &mut self.state)
             {
-                Ok(()) => self.integrator_steps += 1,
-                Err(_) if depth < MAX_HALVINGS => {
+                Ok(()) => {
+                    self.integrator_steps += 1;
+                    if let Some(scales) = &self.error_scales
+                        && let Some(error) =
+                            self.integrator.local_error(self.model, scales, &self.state)
+                    {
+                        self.step_error = self.step_error.max(error);
+                    }
+                }
+                Err(_) if self.halve_failures && depth < MAX_HALVINGS => {
                     self.halvings += 1;
                     let mid = t0 + 0.5 * h;
                     self.integrate_span(t0, mid, depth + 1)?;
@@ -337,7 +371,7 @@ impl<'m> Simulation<'m> {
     ) -> Outcome {
         let t_start = self.t;
         self.drive(
-            &mut plan.step_control(t_start),
+            &mut *plan.step_control(t_start),
             &plan.sample_clock(t_start),
             plan,
             observers,
@@ -359,7 +393,14 @@ impl<'m> Simulation<'m> {
         let t_start = self.t;
         let (mut descents, mut steps, mut rejected_steps) = (0, 0u64, 0u64);
         let mut next_sample = 1u64;
+        let mut last_sample = t_start;
+        let interpolating = plan.interpolates_samples();
+        // whether the step's start is on the smooth motion (not the initial
+        // state, not just after a descent)
+        let mut smooth_start = false;
         let mut termination = None;
+        self.halve_failures = !control.may_reject();
+        self.error_scales = plan.error_scales();
         if let Err(e) = self.notify(0, observers) {
             termination = Some(Termination::ObserverFailed {
                 t: t_start,
@@ -372,24 +413,54 @@ impl<'m> Simulation<'m> {
                 break;
             }
             let t = self.t;
-            let sample_time = clock.time(next_sample);
-            let t_next = control.propose(t).min(sample_time);
+            let mut t_next = control.propose(t).min(plan.end_time);
+            let mut at_event = false;
+            if interpolating {
+                // a step is not cut by the samples, which are interpolated,
+                // but ends at a kink of the bobbin law and at a descent: the
+                // solution is smooth within it
+                if let Some(t_kink) = self.model.bobbin.law.next_breakpoint(t) {
+                    t_next = t_next.min(t_kink);
+                }
+                if self.descent_events == DescentEvents::Exact
+                    && let Some(t_event) = self.next_descent_time()
+                    && t_event <= t_next
+                {
+                    t_next = t_event;
+                    at_event = true;
+                }
+            } else {
+                t_next = t_next.min(clock.time(next_sample));
+            }
             let before = control.may_reject().then(|| self.snapshot());
-            let left = match self.step_to(t_next) {
+            self.step_error = 0.0;
+            let advanced = if interpolating {
+                self.integrate_to(t_next).map(|()| 0)
+            } else {
+                self.step_to(t_next)
+            };
+            let mut left = match advanced {
                 Ok(left) => left,
+                Err(_) if control.newton_failed(t, t_next) => {
+                    if let Some(before) = before {
+                        self.restore(before);
+                    }
+                    rejected_steps += 1;
+                    continue;
+                }
                 Err(failure) => {
                     termination = Some(Termination::SolverFailed { t: self.t, failure });
                     break;
                 }
             };
-            if !control.accept(t, t_next, None) {
+            let error = self.error_scales.map(|_| self.step_error);
+            if !control.accept(t, t_next, error) {
                 if let Some(before) = before {
                     self.restore(before);
                 }
                 rejected_steps += 1;
                 continue;
             }
-            descents += left;
             steps += 1;
             if let Some(bad) = self.state.first_non_finite() {
                 termination = Some(Termination::Diverged {
@@ -401,8 +472,36 @@ impl<'m> Simulation<'m> {
                 });
                 break;
             }
-            if t_next >= sample_time {
+            if interpolating && let Some(start) = &before {
+                // the samples within the step, then the groups at its end
+                while termination.is_none()
+                    && let sample_time = clock.time(next_sample)
+                    && sample_time < t_next
+                {
+                    next_sample += 1;
+                    last_sample = sample_time;
+                    if let Err(e) = self.notify_between(
+                        &start.state,
+                        smooth_start,
+                        t,
+                        sample_time,
+                        steps,
+                        observers,
+                    ) {
+                        termination = Some(Termination::ObserverFailed {
+                            t: sample_time,
+                            message: e.to_string(),
+                        });
+                    }
+                }
+                left = self.settle_groups(at_event);
+                smooth_start = left == 0;
+            }
+            descents += left;
+            let sample_time = clock.time(next_sample);
+            if termination.is_none() && sample_time <= t_next && sample_time > last_sample {
                 next_sample += 1;
+                last_sample = sample_time;
                 if let Err(e) = self.notify(steps, observers) {
                     termination = Some(Termination::ObserverFailed {
                         t: self.t,
@@ -431,6 +530,88 @@ impl<'m> Simulation<'m> {
         }
     }
 
+    /// Feeds the observers the sample at `t_sample` [s], between the step's
+    /// start `t0` (state `start`) and its end (the current state), by the
+    /// Hermite interpolant of the two states and their accelerations (the
+    /// start's only where `smooth_start`: not after a descent); the groups
+    /// are those of the whole step (a step ends at a descent); the nodes on
+    /// the bobbin at their law's place when [`BobbinNodes::Law`] holds.
+    fn notify_between(
+        &mut self,
+        start: &State,
+        smooth_start: bool,
+        t0: Real,
+        t_sample: Real,
+        step: u64,
+        observers: &mut [&mut dyn Observer],
+    ) -> Result<(), ObserverError> {
+        let model = self.model;
+        let h = self.t - t0;
+        let mut between = self.interpolated.take().unwrap_or_else(|| {
+            Box::new(Interpolation {
+                state: start.clone(),
+                isa: Isa::best(),
+                start: Accelerations::new(model.nodes()),
+                end: Accelerations::new(model.nodes()),
+                step_start: Real::NAN,
+            })
+        });
+        if between.step_start != t0 {
+            between.step_start = t0;
+            accelerations_of(
+                between.isa,
+                model,
+                t0,
+                self.descended,
+                start,
+                &mut between.start,
+            );
+            accelerations_of(
+                between.isa,
+                model,
+                self.t,
+                self.descended,
+                &self.state,
+                &mut between.end,
+            );
+        }
+        let Interpolation {
+            state: interpolated,
+            start: start_acc,
+            end: end_acc,
+            ..
+        } = &mut *between;
+        // after a descent (or at the start) the state is off the slow
+        // manifold: the stiff links' accelerations there are not those of
+        // the step's smooth motion, which the interpolant then does without
+        interpolated.interpolate(
+            Endpoint {
+                state: start,
+                acc: smooth_start.then_some((&start_acc.acc, start_acc.spin_accel)),
+            },
+            Endpoint {
+                state: &self.state,
+                acc: Some((&end_acc.acc, end_acc.spin_accel)),
+            },
+            h,
+            (t_sample - t0) / h,
+        );
+        if self.bobbin_nodes == BobbinNodes::Law {
+            for i in self.descended..model.nodes() {
+                let (p, v) = model.on_bobbin(i, t_sample);
+                interpolated.pos.set(i, p);
+                interpolated.vel.set(i, v);
+            }
+        }
+        std::mem::swap(&mut self.state, &mut between.state);
+        let t_end = std::mem::replace(&mut self.t, t_sample);
+        let sampled = self.notify(step, observers);
+        std::mem::swap(&mut self.state, &mut between.state);
+        self.t = t_end;
+        self.interpolated = Some(between);
+        sampled
+    }
+
     /// What a rejected step must undo.
     fn snapshot(&self) -> Snapshot {
         Snapshot {
@@ -447,6 +628,19 @@ impl<'m> Simulation<'m> {
         self.descended = s.descended;
         self.ledger = s.ledger;
     }
+}
+
+/// The workspace of the samples between step ends.
+#[derive(Debug, Clone)]
+struct Interpolation {
+    /// The interpolated state.
+    state: State,
+    isa: Isa,
+    /// The accelerations at the step's start and end.
+    start: Accelerations,
+    end: Accelerations,
+    /// The start [s] of the step they are of.
+    step_start: Real,
 }
 
 /// The simulation before a step, for a step control that may reject it.

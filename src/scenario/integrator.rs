@@ -8,7 +8,7 @@ use super::keys::{Default, Key, POSITIVE, ValueKind, choice, scenario_table};
 use super::{Checker, ScenarioError};
 use crate::integrate::{BobbinNodes, DescentEvents, Method, MethodKind, NewtonSettings, Stepping};
 use crate::math::Real;
-use crate::model::stability::{StabilityBounds, fit_to_interval};
+use crate::model::stability::StabilityBounds;
 use crate::model::{Boundary, Model};
 use crate::run::StepPlan;
 
@@ -20,12 +20,9 @@ use crate::run::StepPlan;
 /// iteration count (Newton converges quadratically: 2.006 vs 2.008 a stage).
 pub const DEFAULT_NEWTON_TOLERANCE: Real = 1e-14;
 
-/// `step = "auto"` with `sdirk2`: the step turns the bobbin (or the body) by
-/// this angle [rad] at most.
-pub const SDIRK_AUTO_TURN: Real = 0.05;
-
-/// `step = "auto"` with `sdirk2`: the step pays out at most this fraction of `l0`.
-pub const SDIRK_AUTO_PAYOUT: Real = 0.01;
+/// `integrator.tolerance` by default: the local error an adaptive step is
+/// held to, relative to the scene's scales.
+pub const DEFAULT_TOLERANCE: Real = 1e-6;
 
 scenario_table! {
     /// `[integrator]`.
@@ -34,13 +31,19 @@ scenario_table! {
             choice::<MethodKind>(),
             "-",
             Default::Name("rk4"),
-            "rk4: the paper's classic RK4, stable only under a step bound that shrinks with sqrt(c); sdirk2: two-stage L-stable SDIRK (order 2), Newton on the block-tridiagonal chain, no stability bound",
+            "rk4: the paper's classic RK4, stable only under a step bound that shrinks with sqrt(c); sdirk2: two-stage L-stable SDIRK (order 2), Newton on the block-tridiagonal chain, no stability bound; sdirk3: Alexander's three-stage L-stable SDIRK (order 3), solved like sdirk2",
         );
         step: RawStep => Key::new(
             ValueKind::SecondsOrAuto,
             "s",
             Default::Name("auto"),
-            "fixed step, or \"auto\": rk4, 0.8 x its stability bound; sdirk2, the smaller of 0.05 rad of bobbin or body turn and 1 % of l0 paid out per step; either fitted to the sample interval",
+            "fixed step, or \"auto\": rk4, 0.8 x its stability bound, fitted to the sample interval; sdirk2 and sdirk3, steps chosen by the local error estimate against integrator.tolerance, starting at the smaller of 0.05 rad of bobbin or body turn and 1 % of l0 paid out",
+        );
+        tolerance: f64 => Key::new(
+            POSITIVE,
+            "1",
+            Default::Number(DEFAULT_TOLERANCE),
+            "sdirk2 and sdirk3 with step = \"auto\": each step's local error estimate (embedded pair, filtered through the iteration matrix) is held to this x max(scale, |value|), the scales being L for the node positions and Omega0 for the spin rate; samples are interpolated (quintic Hermite) between steps (dropped for rk4 or a fixed step)",
         );
         allow_unstable: bool => Key::new(
             ValueKind::Boolean,
@@ -51,26 +54,26 @@ scenario_table! {
         descent_events: DescentEvents => Key::new(
             choice::<DescentEvents>(),
             "-",
-            Default::Derived("rk4: \"end_of_step\"; sdirk2: \"exact\""),
+            Default::Derived("rk4: \"end_of_step\"; sdirk2, sdirk3: \"exact\""),
             "end_of_step: the groups are decided at the end of each step (the reference); exact: a step is split at each node's descent time",
         );
         bobbin_nodes: BobbinNodes => Key::new(
             choice::<BobbinNodes>(),
             "-",
-            Default::Derived("rk4: \"integrated\"; sdirk2: \"law\""),
+            Default::Derived("rk4: \"integrated\"; sdirk2, sdirk3: \"law\""),
             "integrated: the on-bobbin accelerations (2) are integrated like any others (MODEL.md); law: also reset to the law's position and velocity after each step (a 2nd-order method's phase lag on the circle otherwise kicks each node as it leaves)",
         );
         newton_tolerance: f64 => Key::new(
             POSITIVE,
             "1",
             Default::Number(DEFAULT_NEWTON_TOLERANCE),
-            "sdirk2: a stage has converged when Newton's last update moved no node by more than this x L",
+            "sdirk2, sdirk3: a stage has converged when Newton's last update moved no node by more than this x L",
         );
         newton_max_iterations: i64 => Key::new(
             ValueKind::Integer { min: 1, max: 100 },
             "-",
             Default::Integer(20),
-            "sdirk2: Newton iterations per stage before the step is retried as two halves (10 times at most; then the run ends as diverged)",
+            "sdirk2, sdirk3: Newton iterations per stage before the step is retried shorter (at adaptive steps a quarter of it, down to 1e-12 of the run; at a fixed step as two halves, 10 times at most; then the run ends as diverged)",
         );
     }
 }
@@ -137,23 +140,6 @@ pub(super) struct Integration {
     pub steps: StepPlan,
 }
 
-/// The `sdirk2` step for `step = "auto"` [s], before fitting to the sample
-/// interval: accuracy-bound, not stability-bound. On the paper's case it is
-/// 5 ms (the turn rule at Ω0 = 6 rad/s), measured at 0.0015° RMS from RK4 at c = 1e9.
-fn sdirk_auto_step(model: &Model, sample_interval: Real) -> Real {
-    let rate = model.bobbin.law.max_rate();
-    let fastest_turn = rate.max(model.spacecraft.as_ref().map_or(0.0, |s| s.spin_rate.abs()));
-    let mut h = sample_interval;
-    if fastest_turn > 0.0 {
-        h = h.min(SDIRK_AUTO_TURN / fastest_turn);
-    }
-    let payout_speed = model.bobbin.radius * rate;
-    if payout_speed > 0.0 {
-        h = h.min(SDIRK_AUTO_PAYOUT * model.l0 / payout_speed);
-    }
-    h
-}
-
 /// The method of `[integrator]` (its Newton settings for `sdirk2`; the
 /// Newton keys are dropped from the resolved form for `rk4`, which has none).
 fn method(ck: &Checker<'_>, raw: &mut RawIntegrator) -> Result<Method, ScenarioError> {
@@ -163,7 +149,7 @@ fn method(ck: &Checker<'_>, raw: &mut RawIntegrator) -> Result<Method, ScenarioE
             raw.newton_max_iterations = None;
             Method::Rk4
         }
-        MethodKind::Sdirk2 => {
+        kind @ (MethodKind::Sdirk2 | MethodKind::Sdirk3) => {
             let max_iterations = ck.integer(
                 &RawIntegrator::newton_max_iterations,
                 &mut raw.newton_max_iterations,
@@ -179,43 +165,51 @@ fn method(ck: &Checker<'_>, raw: &mut RawIntegrator) -> Result<Method, ScenarioE
                     ),
                 ));
             }
-            Method::Sdirk2(NewtonSettings {
-                tolerance,
-                max_iterations: max_iterations as u32,
-            })
+            Method::Implicit {
+                kind,
+                newton: NewtonSettings {
+                    tolerance,
+                    max_iterations: max_iterations as u32,
+                },
+            }
         }
     })
 }
 
-/// The integration of `model` (stability `bounds`) sampled every `sample_interval` [s].
+/// The integration of `model` (stability `bounds`) sampled every
+/// `sample_interval` [s] to `end_time` [s].
 pub(super) fn validate(
     ck: &Checker<'_>,
     raw: &mut RawIntegrator,
     model: &Model,
     bounds: &StabilityBounds,
     sample_interval: Real,
+    end_time: Real,
 ) -> Result<Integration, ScenarioError> {
     let method = method(ck, raw)?;
     let kind = method.kind();
-    if kind == MethodKind::Sdirk2 && model.thread.boundary == Boundary::Chord {
+    let implicit = kind.tableau().is_some();
+    if implicit && model.thread.boundary == Boundary::Chord {
         return Err(ck.fail(
             "thread.boundary",
             format!(
-                "\"chord\" with integrator.method = \"sdirk2\": the chord link starts at \
+                "\"chord\" with integrator.method = \"{kind}\": the chord link starts at \
                  2r*sin(dphi/2) = {:e} m against its rest length l0 = {:e} m, a stage equation \
-                 sdirk2's Newton iteration cannot solve; use integrator.method = \"rk4\"",
+                 the implicit methods' Newton iteration cannot solve; use integrator.method = \"rk4\"",
                 2.0 * model.bobbin.radius * (0.5 * model.delta_phi).sin().abs(),
                 model.l0
             ),
         ));
     }
-    let descent_events = *raw.descent_events.get_or_insert(match kind {
-        MethodKind::Rk4 => DescentEvents::EndOfStep,
-        MethodKind::Sdirk2 => DescentEvents::Exact,
+    let descent_events = *raw.descent_events.get_or_insert(if implicit {
+        DescentEvents::Exact
+    } else {
+        DescentEvents::EndOfStep
     });
-    let bobbin_nodes = *raw.bobbin_nodes.get_or_insert(match kind {
-        MethodKind::Rk4 => BobbinNodes::Integrated,
-        MethodKind::Sdirk2 => BobbinNodes::Law,
+    let bobbin_nodes = *raw.bobbin_nodes.get_or_insert(if implicit {
+        BobbinNodes::Law
+    } else {
+        BobbinNodes::Integrated
     });
     let allow_unstable = ck.flag(&RawIntegrator::allow_unstable, &mut raw.allow_unstable)?;
     let choice = match raw.step.unwrap_or(RawStep::Auto) {
@@ -224,12 +218,25 @@ pub(super) fn validate(
             StepChoice::Seconds(ck.in_range(POSITIVE, RawIntegrator::step.path, h)?)
         }
     };
-    let step = match (choice, kind) {
-        (StepChoice::Auto, MethodKind::Rk4) => bounds.auto_step(sample_interval),
-        (StepChoice::Auto, MethodKind::Sdirk2) => {
-            fit_to_interval(sdirk_auto_step(model, sample_interval), sample_interval)
-        }
-        (StepChoice::Seconds(h), MethodKind::Rk4) => {
+    if let (StepChoice::Auto, Some(tableau)) = (choice, kind.tableau()) {
+        let tolerance = ck.number(&RawIntegrator::tolerance, &mut raw.tolerance)?;
+        raw.step = Some(RawStep::Auto);
+        return Ok(Integration {
+            stepping: Stepping {
+                method,
+                descent_events,
+                bobbin_nodes,
+            },
+            choice,
+            allow_unstable,
+            steps: StepPlan::adaptive(model, tableau, tolerance, sample_interval, end_time),
+        });
+    }
+    raw.tolerance = None;
+    // (an implicit method's auto step is adaptive: returned above)
+    let step = match (choice, implicit) {
+        (StepChoice::Auto, _) => bounds.auto_step(sample_interval),
+        (StepChoice::Seconds(h), false) => {
             if h > bounds.rk4_step && !allow_unstable {
                 return Err(ck.fail(
                     RawIntegrator::step.path,
@@ -243,7 +250,7 @@ pub(super) fn validate(
             }
             h
         }
-        (StepChoice::Seconds(h), MethodKind::Sdirk2) => h,
+        (StepChoice::Seconds(h), true) => h,
     };
     raw.step = Some(RawStep::Seconds(step));
     Ok(Integration {

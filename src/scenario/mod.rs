@@ -19,9 +19,7 @@ mod spacecraft;
 mod thread;
 
 pub use file::ScenarioFile;
-pub use integrator::{
-    DEFAULT_NEWTON_TOLERANCE, RawStep, SDIRK_AUTO_PAYOUT, SDIRK_AUTO_TURN, StepChoice,
-};
+pub use integrator::{DEFAULT_NEWTON_TOLERANCE, DEFAULT_TOLERANCE, RawStep, StepChoice};
 
 use std::path::{Path, PathBuf};
 
@@ -473,6 +471,7 @@ fn validate(
         &model,
         &bounds,
         sample_interval,
+        end,
     )?;
     let plan = RunPlan {
         steps: integration.steps,

@@ -1,15 +1,22 @@
-//! A stiff-capable integrator: Alexander's two-stage, second-order, L-stable
-//! SDIRK method (Alexander 1977; Hairer & Wanner, *Solving ODEs II*, IV.6),
-//! `γ = 1 − 1/√2`,
+//! Stiff-capable integrators: singly diagonally implicit Runge–Kutta methods
+//! (SDIRK), stiffly accurate and L-stable, each with an embedded pair for a
+//! local error estimate (the tableaus: [`crate::integrate::tableau`]).
+//!
+//! - `sdirk2`: Alexander's two-stage, second-order method (Alexander 1977;
+//!   Hairer & Wanner, *Solving ODEs II*, IV.6), `γ = 1 − 1/√2`, with the
+//!   first-order embedding `ŷ = y + h·K1`;
+//! - `sdirk3`: Alexander's three-stage, third-order method, `γ ≈ 0.4359`,
+//!   with a second-order embedding on its first two stages.
 //!
 //! ```text
-//!   γ  | γ      0
-//!   1  | 1 − γ  γ        (stiffly accurate: y_{n+1} is the second stage)
+//!   sdirk2:  γ  | γ      0
+//!            1  | 1 − γ  γ        (stiffly accurate: y_{n+1} is the last stage)
 //! ```
 //!
-//! Each stage solves `A = a(t_s, X(A), V(A))` for the stage accelerations `A`,
+//! Each implicit stage solves `A = a(t_s, X(A), V(A))` for the stage accelerations `A`,
 //! with `V = v_k + hγ·A`, `X = x_k + hγ·v_k + (hγ)²·A` (`x_k`, `v_k` the known
-//! part of the stage), by Newton's method. The iteration matrix
+//! part of the stage, `x_n + h·Σ a_ij·V_j` and `v_n + h·Σ a_ij·A_j` over the
+//! earlier stages), by Newton's method. The iteration matrix
 //! `I − hγ·∂a/∂v − (hγ)²·∂a/∂x` of the thread is block-tridiagonal (3×3
 //! blocks, the links of the chain) and is factored by the block Thomas
 //! algorithm, O(n), at each stage's first guess (once per step was measured:
@@ -27,6 +34,7 @@
 //! bounded by accuracy of the slow transverse motion, not by `√c`.
 
 use crate::integrate::chain_solve::ChainFactor;
+use crate::integrate::tableau::{MAX_STAGES, Tableau};
 use crate::math::{Mat3, Real, Vec3};
 use crate::model::Model;
 use crate::model::dynamics::{
@@ -34,9 +42,6 @@ use crate::model::dynamics::{
 };
 use crate::model::links::{BoundaryEnds, LinkJacobian, boundary_geometry};
 use crate::model::state::{Rates, State};
-
-/// `γ = 1 − 1/√2`.
-const GAMMA: Real = 1.0 - std::f64::consts::FRAC_1_SQRT_2;
 
 /// An iteration whose update shrinks by less than this factor refactors its matrix.
 const REFACTOR_CONTRACTION: Real = 0.1;
@@ -59,7 +64,7 @@ pub struct NewtonSettings {
 /// A stage whose Newton iteration did not converge.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NewtonFailure {
-    /// Stage (1 or 2).
+    /// Stage (1-based).
     pub stage: u32,
     /// Iterations made.
     pub iterations: u32,
@@ -80,20 +85,64 @@ pub struct NewtonStats {
     pub refactorisations: u64,
 }
 
-/// Preallocated workspace of the SDIRK stepper; one per run.
+/// The scales of a local error estimate: a component's error counts against
+/// `tolerance·max(scale, |y|)` (relative, with an absolute floor).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ErrorScales {
+    /// Relative tolerance.
+    pub tolerance: Real,
+    /// Position floor [m].
+    pub position: Real,
+    /// Spin-rate floor [rad/s].
+    pub spin_rate: Real,
+}
+
+impl ErrorScales {
+    /// The scales of `integrator.tolerance` on `model`: positions by the
+    /// thread's length `L`, the spin rate by `|Ω0|` (by the rate that moves
+    /// the tip by `L` a second when `Ω0 = 0`).
+    pub fn of(model: &Model, tolerance: Real) -> ErrorScales {
+        let length = model.thread.length;
+        ErrorScales {
+            tolerance,
+            position: length,
+            spin_rate: model.spacecraft.as_ref().map_or(0.0, |sc| {
+                if sc.spin_rate != 0.0 {
+                    sc.spin_rate.abs()
+                } else {
+                    length / (sc.hub_offset + length)
+                }
+            }),
+        }
+    }
+}
+
+/// Preallocated workspace of an SDIRK stepper; one per run.
 #[derive(Debug, Clone)]
-pub struct Sdirk2 {
+pub struct Dirk {
+    tableau: &'static Tableau,
     settings: NewtonSettings,
     /// The stage being solved (positions, velocities, spin rate).
     stage: StageState,
+    /// The step's start: positions, velocities.
+    start_pos: Vec<Vec3>,
+    start_vel: Vec<Vec3>,
     /// Known part of the stage: positions, velocities.
     known_pos: Vec<Vec3>,
     known_vel: Vec<Vec3>,
-    /// Stage accelerations `A` (the unknowns), and the first stage's velocities.
+    /// Stage accelerations `A` (the unknowns).
     acc: Vec<Vec3>,
     /// `A` at the start of the step (the last stage of the previous one).
     start_acc: Vec<Vec3>,
-    first_vel: Vec<Vec3>,
+    /// Each solved stage's velocities and accelerations (`K_j`), spin rate
+    /// and angular acceleration.
+    stage_vel: Vec<Vec<Vec3>>,
+    stage_acc: Vec<Vec<Vec3>>,
+    stage_spin_rate: [Real; MAX_STAGES],
+    stage_spin_accel: [Real; MAX_STAGES],
+    /// The last step's size [s] and descended nodes, for its error estimate.
+    last_step: Real,
+    last_descended: usize,
     rates: Rates,
     rhs: VectorRhs,
     links: Vec<LinkJacobian>,
@@ -106,23 +155,31 @@ pub struct Sdirk2 {
     stats: NewtonStats,
 }
 
-impl Sdirk2 {
-    /// A workspace for states shaped like `like`.
-    pub fn new(like: &State, settings: NewtonSettings) -> Sdirk2 {
+impl Dirk {
+    /// A workspace of `tableau` for states shaped like `like`.
+    pub fn new(tableau: &'static Tableau, like: &State, settings: NewtonSettings) -> Dirk {
         let n = like.nodes();
         let zeros = vec![Vec3::zeros(); n];
-        Sdirk2 {
+        Dirk {
+            tableau,
             settings,
             stage: StageState {
                 pos: zeros.clone(),
                 vel: zeros.clone(),
                 spin_rate: 0.0,
             },
+            start_pos: zeros.clone(),
+            start_vel: zeros.clone(),
             known_pos: zeros.clone(),
             known_vel: zeros.clone(),
             acc: zeros.clone(),
             start_acc: zeros.clone(),
-            first_vel: zeros.clone(),
+            stage_vel: vec![zeros.clone(); tableau.stages],
+            stage_acc: vec![zeros.clone(); tableau.stages],
+            stage_spin_rate: [0.0; MAX_STAGES],
+            stage_spin_accel: [0.0; MAX_STAGES],
+            last_step: 0.0,
+            last_descended: 0,
             rates: Rates::new(n),
             rhs: VectorRhs::new(n),
             links: vec![LinkJacobian::ZERO; n],
@@ -151,65 +208,156 @@ impl Sdirk2 {
         descended: usize,
         state: &mut State,
     ) -> Result<(), NewtonFailure> {
+        let tableau = self.tableau;
         let n = state.nodes();
-        let hg = GAMMA * h;
-        // Stage 1: the known part is the state; the guess is the last stage's
-        // accelerations (the acceleration at this state, to the tolerance).
-        state.pos.store(&mut self.known_pos);
-        state.vel.store(&mut self.known_vel);
+        let hg = tableau.gamma * h;
+        state.pos.store(&mut self.start_pos);
+        state.vel.store(&mut self.start_vel);
         self.start_acc.copy_from_slice(&self.acc);
-        let guess = self.rates.spin_accel;
-        self.factor::<SPINNING>(model, t + hg, hg, descended, state.spin_rate, guess);
-        let stage_1 = Stage {
-            t: t + hg,
-            hg,
-            descended,
-            spin_rate_known: state.spin_rate,
-            number: 1,
-        };
-        let spin_accel_1 = self
-            .solve_stage::<SPINNING>(model, &stage_1, guess)
-            .inspect_err(|_| self.restore_guess(guess))?;
-        let spin_rate_1 = state.spin_rate + hg * spin_accel_1;
-        // Stage 2: the known part is y + h(1−γ)·K1.
-        self.first_vel.copy_from_slice(&self.stage.vel);
-        let w = h * (1.0 - GAMMA);
-        // The guess: A(t) extrapolated linearly through the step's start
-        // (t) and the first stage (t + γh) to t + h.
-        let extrapolate = 1.0 / GAMMA;
-        for i in 0..n {
-            let a1 = self.acc[i];
-            self.known_pos[i] = state.pos.get(i) + w * self.first_vel[i];
-            self.known_vel[i] = state.vel.get(i) + w * a1;
-            self.acc[i] = self.start_acc[i] + (a1 - self.start_acc[i]) * extrapolate;
+        let start_guess = self.rates.spin_accel;
+        for i in 0..tableau.stages {
+            // The known part: y_n + h·Σ_j a_ij·K_j.
+            let mut spin_rate_known = state.spin_rate;
+            if i == 0 {
+                self.known_pos.copy_from_slice(&self.start_pos);
+                self.known_vel.copy_from_slice(&self.start_vel);
+            } else {
+                for k in 0..n {
+                    let mut pos = self.start_pos[k];
+                    let mut vel = self.start_vel[k];
+                    for j in 0..i {
+                        let w = h * tableau.a[i][j];
+                        pos += w * self.stage_vel[j][k];
+                        vel += w * self.stage_acc[j][k];
+                    }
+                    self.known_pos[k] = pos;
+                    self.known_vel[k] = vel;
+                }
+                for j in 0..i {
+                    spin_rate_known += h * tableau.a[i][j] * self.stage_spin_accel[j];
+                }
+            }
+            let guess = self.guess(i, start_guess);
+            let t_stage = t + tableau.c[i] * h;
+            self.factor::<SPINNING>(model, t_stage, hg, descended, spin_rate_known, guess);
+            let stage = Stage {
+                t: t_stage,
+                hg,
+                descended,
+                spin_rate_known,
+                number: i as u32 + 1,
+            };
+            let spin_accel = self
+                .solve_stage::<SPINNING>(model, &stage, guess)
+                .inspect_err(|_| self.restore_guess(start_guess))?;
+            self.stage_vel[i].copy_from_slice(&self.stage.vel);
+            self.stage_acc[i].copy_from_slice(&self.acc);
+            self.stage_spin_rate[i] = self.stage.spin_rate;
+            self.stage_spin_accel[i] = spin_accel;
         }
-        let spin_guess = guess + (spin_accel_1 - guess) * extrapolate;
-        let stage_2 = Stage {
-            t: t + h,
-            hg,
-            descended,
-            spin_rate_known: state.spin_rate + w * spin_accel_1,
-            number: 2,
-        };
-        self.factor::<SPINNING>(
-            model,
-            t + h,
-            hg,
-            descended,
-            stage_2.spin_rate_known,
-            spin_guess,
-        );
-        let spin_accel_2 = self
-            .solve_stage::<SPINNING>(model, &stage_2, spin_guess)
-            .inspect_err(|_| self.restore_guess(guess))?;
-        // Stiffly accurate: the new state is the second stage.
+        // Stiffly accurate: the new state is the last stage.
+        let last = tableau.stages - 1;
         state.pos.load(&self.stage.pos);
         state.vel.load(&self.stage.vel);
-        let spin_rate_2 = stage_2.spin_rate_known + hg * spin_accel_2;
-        state.spin_angle += w * spin_rate_1 + hg * spin_rate_2;
-        state.spin_rate = spin_rate_2;
-        self.rates.spin_accel = spin_accel_2;
+        let mut turn = 0.0;
+        for j in 0..tableau.stages {
+            turn += h * tableau.weight(j) * self.stage_spin_rate[j];
+        }
+        state.spin_angle += turn;
+        state.spin_rate = self.stage_spin_rate[last];
+        self.rates.spin_accel = self.stage_spin_accel[last];
+        self.last_step = h;
+        self.last_descended = descended;
         Ok(())
+    }
+
+    /// The first guess of stage `i`'s `A` (into `acc`) and `Ω̇` (returned):
+    /// for the first stage, the last stage of the previous step (the
+    /// acceleration at this state, to the tolerance); then extrapolated
+    /// linearly in time through the last two known points, the step's start
+    /// (`c = 0`, that same guess) and the stages solved.
+    fn guess(&mut self, i: usize, start_spin_accel: Real) -> Real {
+        let tableau = self.tableau;
+        if i == 0 {
+            return start_spin_accel;
+        }
+        // the earlier point: the start, or the stage before the last
+        let (c0, a0, s0) = if i >= 2 {
+            (
+                tableau.c[i - 2],
+                &self.stage_acc[i - 2],
+                self.stage_spin_accel[i - 2],
+            )
+        } else {
+            (0.0, &self.start_acc, start_spin_accel)
+        };
+        let c1 = tableau.c[i - 1];
+        let (a1, s1) = (&self.stage_acc[i - 1], self.stage_spin_accel[i - 1]);
+        let extrapolate = (tableau.c[i] - c0) / (c1 - c0);
+        for ((acc, a0), a1) in self.acc.iter_mut().zip(a0).zip(a1) {
+            *acc = a0 + (a1 - a0) * extrapolate;
+        }
+        s0 + (s1 - s0) * extrapolate
+    }
+
+    /// The local error of the last step in the norm of `scales`: the
+    /// embedded difference `e = h·Σ (b_j − b̂_j)·K_j`, filtered through the
+    /// last stage's iteration matrix, `(I − hγ·J)⁻¹·e` (Shampine; Hairer &
+    /// Wanner II, IV.8, (8.19)), so that the stiff links' components, which
+    /// the method damps, do not count at their unfiltered size; then the
+    /// largest over the descended nodes' positions and velocities (and the
+    /// spin rate, unfiltered) of `|e| / (tolerance·max(scale, |y|))`, with
+    /// `state` the step's result. 1 is at tolerance.
+    ///
+    /// For `y = (x, v)`, `J = [[0, I], [K, D]]`: `(M − hγ·∂F/∂v −
+    /// (hγ)²·∂F/∂x)·e′_v = M·e_v + hγ·(∂F/∂x)·e_x` (the chain's matrix, already
+    /// factored; `∂F/∂x` from the links' Jacobians) and `e′_x = e_x + hγ·e′_v`.
+    pub fn local_error(&mut self, model: &Model, scales: &ErrorScales, state: &State) -> Real {
+        let tableau = self.tableau;
+        let h = self.last_step;
+        let hg = tableau.gamma * h;
+        let b = self.last_descended - 1;
+        // e_x into known_pos, M·e_v into residual (both free after the step)
+        for k in 0..=b {
+            let mut pos = Vec3::zeros();
+            let mut vel = Vec3::zeros();
+            for j in 0..tableau.stages {
+                let w = h * tableau.error_weight(j);
+                pos += w * self.stage_vel[j][k];
+                vel += w * self.stage_acc[j][k];
+            }
+            self.known_pos[k] = pos;
+            self.residual[k] = vel * model.mass[k];
+        }
+        let e_x = &self.known_pos;
+        for k in 0..=b {
+            // (∂F/∂x·e_x)_k: link k pulls node k by P_k·(e_{k+1} − e_k) (the
+            // boundary link's far end does not move with the state), link
+            // k − 1 by P_{k−1}·(e_{k−1} − e_k)
+            let next = if k < b { e_x[k + 1] } else { Vec3::zeros() };
+            let mut force = self.links[k].wrt_position * (next - e_x[k]);
+            if k > 0 {
+                force += self.links[k - 1].wrt_position * (e_x[k - 1] - e_x[k]);
+            }
+            self.residual[k] += force * hg;
+        }
+        self.factor.solve(b, &mut self.residual);
+        let mut worst: Real = 0.0;
+        for k in 0..=b {
+            let vel = self.residual[k];
+            let pos = self.known_pos[k] + vel * hg;
+            worst = worst.max(
+                pos.norm() / (scales.tolerance * scales.position.max(state.pos.get(k).norm())),
+            );
+        }
+        if scales.spin_rate > 0.0 {
+            let spin: Real = (0..tableau.stages)
+                .map(|j| h * tableau.error_weight(j) * self.stage_spin_accel[j])
+                .sum();
+            worst = worst
+                .max(spin.abs() / (scales.tolerance * scales.spin_rate.max(state.spin_rate.abs())));
+        }
+        worst
     }
 
     /// After a failed step: the guesses of the step's start again (a failed
@@ -457,6 +605,6 @@ struct Stage {
     descended: usize,
     /// Known part of the stage's spin rate [rad/s].
     spin_rate_known: Real,
-    /// 1 or 2.
+    /// 1-based.
     number: u32,
 }

@@ -1,0 +1,297 @@
+//! The implicit methods' orders, their error estimates, and the adaptive
+//! steps: the controller, the samples between steps, and the accuracy a
+//! tolerance buys against a fine RK4 reference.
+
+use std::sync::atomic::AtomicBool;
+
+use unspool::batch::tradeoff::compare_dv;
+use unspool::integrate::tableau::{SDIRK2, SDIRK3, Tableau};
+use unspool::integrate::{
+    BobbinNodes, DescentEvents, ErrorScales, Method, MethodKind, NewtonSettings, Stepper, Stepping,
+};
+use unspool::math::Real;
+use unspool::model::stability::StabilityBounds;
+use unspool::model::state::State;
+use unspool::model::{Model, cases};
+use unspool::run::record::RunRecord;
+use unspool::run::{
+    Observer, ObserverError, Outcome, RunPlan, Sample, Simulation, StepPlan, Termination,
+};
+
+fn implicit(kind: MethodKind, max_iterations: u32) -> Stepping {
+    Stepping {
+        method: Method::Implicit {
+            kind,
+            newton: NewtonSettings {
+                tolerance: 1e-14,
+                max_iterations,
+            },
+        },
+        descent_events: DescentEvents::Exact,
+        bobbin_nodes: BobbinNodes::Law,
+    }
+}
+
+const RK4_EXACT: Stepping = Stepping {
+    method: Method::Rk4,
+    descent_events: DescentEvents::Exact,
+    bobbin_nodes: BobbinNodes::Integrated,
+};
+
+/// Runs `model` to `end` [s] under `plan`'s steps with `stepping`, sampling
+/// into `observer`.
+fn run(
+    model: &Model,
+    stepping: Stepping,
+    steps: StepPlan,
+    end: Real,
+    observer: &mut dyn Observer,
+) -> Outcome {
+    let plan = RunPlan {
+        steps,
+        end_time: end,
+        ends_fully_deployed: model.full_deployment_time() == Some(end),
+    };
+    Simulation::new(model, stepping, 0).run(&plan, &mut [observer], &AtomicBool::new(false))
+}
+
+/// The soft heliogyro of the physics checks: 1 m in 6 nodes, c = 1e5 N/m.
+fn reduced_heliogyro() -> Model {
+    cases::heliogyro(1.0, 6, 1e5, 1e-3)
+}
+
+/// A state of `model` at `t0` [s] between descents (from a fine RK4 run).
+fn state_at(model: &Model, t0: Real) -> State {
+    let h = 0.2 * StabilityBounds::of(model).rk4_step;
+    let steps = (t0 / h).ceil() as u64;
+    let mut sim = Simulation::new(model, Stepping::REFERENCE, 0);
+    for k in 1..=steps {
+        sim.step_to(t0 * k as Real / steps as Real).unwrap();
+    }
+    sim.state().clone()
+}
+
+/// The largest node position difference [m] between two states.
+fn position_distance(a: &State, b: &State) -> Real {
+    a.pos
+        .iter()
+        .zip(b.pos.iter())
+        .map(|(p, q)| (p - q).norm())
+        .fold(0.0, Real::max)
+}
+
+/// `stepping` advanced over `[t0, t0 + 0.5]` in `steps` fixed steps from `start`.
+fn advance(model: &Model, stepping: Stepping, t0: Real, start: &State, steps: u32) -> State {
+    let mut sim = Simulation::from_state(model, stepping, t0, start.clone(), 0);
+    let descended = sim.descended();
+    for k in 1..=steps {
+        sim.step_to(t0 + 0.5 * Real::from(k) / Real::from(steps))
+            .unwrap();
+    }
+    assert_eq!(sim.descended(), descended, "no descent in the stretch");
+    sim.state().clone()
+}
+
+#[test]
+fn sdirk3_error_falls_eightfold_per_halving_on_a_smooth_stretch() {
+    // Between two descents of a soft heliogyro (1 m in 6 nodes at c = 10
+    // N/m, from 1.3 spacings), h = 0.5/2^9 … 0.5/2^11 s, against RK4 with
+    // 2^18 steps from the same state: third order once the axial modes are
+    // resolved (ω_max·h ≲ 1).
+    let model = cases::heliogyro(1.0, 6, 10.0, 1e-3);
+    let t0 = 1.3 * model.delta_phi / 3.5;
+    let start = state_at(&model, t0);
+    let reference = advance(&model, RK4_EXACT, t0, &start, 1 << 18);
+    let errors: Vec<Real> = (9..=11)
+        .map(|k| {
+            position_distance(
+                &advance(&model, implicit(MethodKind::Sdirk3, 50), t0, &start, 1 << k),
+                &reference,
+            )
+        })
+        .collect();
+    eprintln!("sdirk3 position errors {errors:?}");
+    for pair in errors.windows(2) {
+        let order = (pair[0] / pair[1]).log2();
+        assert!(
+            (order - 3.0).abs() <= 0.25,
+            "observed order {order}: {errors:?}"
+        );
+    }
+}
+
+/// The local error estimate of one step of `tableau`'s method of length `h`
+/// from `start` at `t0`, against a unit tolerance on `L`.
+fn estimate(model: &Model, kind: MethodKind, t0: Real, start: &State, h: Real) -> Real {
+    let method = Method::Implicit {
+        kind,
+        newton: NewtonSettings {
+            tolerance: 1e-15,
+            max_iterations: 50,
+        },
+    };
+    let mut stepper = Stepper::new(&method, start);
+    let mut state = start.clone();
+    let descended = model.descended_at(model.bobbin.law.kinematics(t0).phi);
+    stepper
+        .step(model, t0, h, descended, &mut state)
+        .expect("the step converges");
+    let scales = ErrorScales::of(model, 1.0);
+    stepper.local_error(model, &scales, &state).unwrap()
+}
+
+#[test]
+fn each_error_estimate_has_the_order_of_its_embedding() {
+    // The estimate of a step is O(h^(p̂+1)): 4 (sdirk2) and 8 (sdirk3) times
+    // smaller per halving, on a smooth stretch with the axial modes resolved
+    // (ω_max·h from 0.26 to 0.07).
+    let model = cases::heliogyro(1.0, 6, 10.0, 1e-3);
+    let t0 = 1.3 * model.delta_phi / 3.5;
+    let start = state_at(&model, t0);
+    for (kind, tableau) in [(MethodKind::Sdirk2, &SDIRK2), (MethodKind::Sdirk3, &SDIRK3)] {
+        let estimates: Vec<Real> = [1e-3, 5e-4, 2.5e-4]
+            .iter()
+            .map(|&h| estimate(&model, kind, t0, &start, h))
+            .collect();
+        eprintln!("{kind}: estimates {estimates:?}");
+        let expected = Real::from(tableau.embedded_order + 1);
+        for pair in estimates.windows(2) {
+            let order = (pair[0] / pair[1]).log2();
+            assert!(
+                (order - expected).abs() <= 0.3,
+                "{kind}: observed order {order}: {estimates:?}"
+            );
+        }
+    }
+}
+
+/// Each sample's time, the steps taken by then and the nodes descended.
+#[derive(Default)]
+struct Steps(Vec<(Real, u64, usize)>);
+
+impl Observer for Steps {
+    fn sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
+        self.0.push((s.t, s.step, s.descended));
+        Ok(())
+    }
+}
+
+impl Steps {
+    /// The mean step [s] between the samples nearest `from` and `to` [s].
+    fn mean_step(&self, from: Real, to: Real) -> Real {
+        let at = |t: Real| self.0.partition_point(|s| s.0 < t - 1e-9);
+        let (a, b) = (&self.0[at(from)], &self.0[at(to)]);
+        (b.0 - a.0) / (b.1 - a.1).max(1) as Real
+    }
+}
+
+fn adaptive(model: &Model, tableau: &Tableau, tolerance: Real, end: Real) -> StepPlan {
+    StepPlan::adaptive(model, tableau, tolerance, 0.01, end)
+}
+
+#[test]
+fn the_controller_shrinks_steps_at_a_descent_and_grows_them_after() {
+    // The paper's blade (5 m in 20 nodes, c = 1e7 N/m): each descent starts
+    // a transient (the new boundary link's stretch, the tip's swing), then
+    // the unwinding is slow again. Around the first descent (7.52 s) the
+    // steps shrink from the slow phase's, then grow back; the samples stay
+    // on the interval's multiples exactly.
+    let model = cases::heliogyro(5.0, 20, 1e7, 1e-3);
+    let end = 12.0;
+    let mut steps = Steps::default();
+    let outcome = run(
+        &model,
+        implicit(MethodKind::Sdirk3, 20),
+        adaptive(&model, &SDIRK3, 1e-6, end),
+        end,
+        &mut steps,
+    );
+    assert_eq!(outcome.termination, Termination::EndTime);
+    assert_eq!(outcome.halvings, 0);
+    let samples = &steps.0;
+    assert_eq!(samples.len(), 1201);
+    for (k, &(t, _, _)) in samples.iter().enumerate() {
+        assert_eq!(t, k as Real * 0.01, "sample {k}");
+    }
+    let descent = samples.iter().find(|s| s.2 == 2).expect("a descent").0;
+    let (before, just_after, later) = (
+        steps.mean_step(descent - 2.5, descent),
+        steps.mean_step(descent, descent + 0.1),
+        steps.mean_step(descent + 2.0, descent + 4.0),
+    );
+    eprintln!(
+        "{} steps, {} rejected; descent at {descent} s; mean step {before:.3e} s before it, \
+         {just_after:.3e} s in the 0.1 s after, {later:.3e} s 2 to 4 s after",
+        outcome.steps, outcome.rejected_steps
+    );
+    assert!(
+        before > 2.0 * just_after,
+        "{before:e} s, then {just_after:e} s"
+    );
+    assert!(
+        later > 2.0 * just_after,
+        "{just_after:e} s, then {later:e} s"
+    );
+    assert!(
+        later > 0.01,
+        "steps longer than the sample interval: {later:e} s"
+    );
+}
+
+#[test]
+fn newton_failures_shrink_the_step_instead_of_halving_or_failing() {
+    // Two Newton iterations a stage are too few at long steps: the control
+    // retries them shorter and the run completes, without halvings.
+    let model = reduced_heliogyro();
+    let end = 2.0;
+    let outcome = run(
+        &model,
+        implicit(MethodKind::Sdirk2, 2),
+        adaptive(&model, &SDIRK2, 1e-6, end),
+        end,
+        &mut Steps::default(),
+    );
+    assert_eq!(outcome.termination, Termination::EndTime);
+    assert_eq!(outcome.halvings, 0);
+    assert!(outcome.rejected_steps > 0);
+}
+
+/// `Δυ(t)` RMS error [deg] of `kind` at `tolerance` on `model` against RK4
+/// at a fifth of its stability bound, over the whole deployment.
+fn dv_error(model: &Model, kind: MethodKind, tableau: &Tableau, tolerance: Real) -> Real {
+    let end = model.full_deployment_time().unwrap();
+    let h = 0.2 * StabilityBounds::of(model).rk4_step;
+    let mut reference = RunRecord::default();
+    let outcome = run(
+        model,
+        RK4_EXACT,
+        StepPlan::fixed(h, 0.01),
+        end,
+        &mut reference,
+    );
+    assert_eq!(outcome.termination, Termination::FullyDeployed);
+    let mut record = RunRecord::default();
+    let outcome = run(
+        model,
+        implicit(kind, 20),
+        adaptive(model, tableau, tolerance, end),
+        end,
+        &mut record,
+    );
+    assert_eq!(outcome.termination, Termination::FullyDeployed);
+    compare_dv(&record.dv_deg, &reference.dv_deg).unwrap().0
+}
+
+#[test]
+fn the_error_falls_with_the_tolerance() {
+    // The reduced heliogyro over its whole deployment (23 descents): two
+    // decades of tolerance take the dv error down by more than one.
+    let model = reduced_heliogyro();
+    for (kind, tableau) in [(MethodKind::Sdirk2, &SDIRK2), (MethodKind::Sdirk3, &SDIRK3)] {
+        let loose = dv_error(&model, kind, tableau, 1e-5);
+        let tight = dv_error(&model, kind, tableau, 1e-7);
+        eprintln!("{kind}: dv RMS error {loose:e} deg at 1e-5, {tight:e} deg at 1e-7");
+        assert!(loose > 10.0 * tight, "{kind}: {loose:e} vs {tight:e}");
+        assert!(tight < 0.01, "{kind}: {tight:e} deg");
+    }
+}
