@@ -287,7 +287,7 @@ fn load_tradeoff(path: &Path) -> Result<TradeoffFigure, PlotError> {
     }
     Ok(TradeoffFigure {
         title: format!(
-            "work–precision: Δυ error against CPU time, a line per method ({reference}); ● Pareto front"
+            "work–precision: Δυ error against the run's time, a line per method ({reference}); ● Pareto front"
         ),
         settings,
     })
@@ -529,6 +529,21 @@ fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
 /// A tick of a log axis: `1e-11`, `3e-12`, `2.5e-3` (never `0e0`).
 fn log_tick(v: f64) -> String {
     format!("{v:.1e}").replace(".0e", "e")
+}
+
+/// A tick of a log axis that plotters marks at every 1…9 of a decade:
+/// labelled at 1, 2 and 5 only, so that the labels near a decade's end do
+/// not run into each other (`7e-18e-19e-11e0`).
+fn sparse_log_tick(v: f64) -> String {
+    let mantissa = v / 10f64.powf(v.log10().floor());
+    if [1.0, 2.0, 5.0, 10.0]
+        .iter()
+        .any(|m| (mantissa - m).abs() < 1e-6 * m)
+    {
+        log_tick(v)
+    } else {
+        String::new()
+    }
 }
 
 /// A tick of a linear axis over `[lo, hi]`, with the digits that tell
@@ -795,8 +810,8 @@ fn draw_tradeoff<DB: DrawingBackend>(
         .map_err(e)?;
     chart
         .configure_mesh()
-        .x_label_formatter(&|&v| log_tick(v))
-        .y_label_formatter(&|&v| log_tick(v))
+        .x_label_formatter(&|&v| sparse_log_tick(v))
+        .y_label_formatter(&|&v| sparse_log_tick(v))
         .x_desc("wall time of the run on one core [s] (log)")
         .y_desc("Δυ RMS error [deg] (log)")
         .label_style(("sans-serif", size.px(15.0)))
@@ -959,6 +974,17 @@ pub fn plot(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_decade_is_labelled_at_one_two_and_five() {
+        let labels: Vec<String> = (1..=10).map(|m| sparse_log_tick(m as f64 * 0.1)).collect();
+        assert_eq!(
+            labels,
+            ["1e-1", "2e-1", "", "", "5e-1", "", "", "", "", "1e0"].map(String::from)
+        );
+        assert_eq!(sparse_log_tick(3e-5), "");
+        assert_eq!(sparse_log_tick(2e-5), "2e-5");
+    }
 
     #[test]
     fn log_ticks_read_as_their_values() {
