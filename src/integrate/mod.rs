@@ -200,6 +200,11 @@ pub trait StepControl {
     fn newton_failed(&mut self, _t: Real, _t_next: Real) -> bool {
         false
     }
+    /// After a rejection: the step [s] the control would try next, when it
+    /// is too short to go on with (the tolerance cannot be met), else `None`.
+    fn exhausted(&self) -> Option<Real> {
+        None
+    }
 }
 
 /// Steps chosen from the method's local error estimate: Gustafsson's PI
@@ -258,12 +263,20 @@ impl StepControl for AdaptiveSteps {
 
     fn accept(&mut self, t: Real, t_next: Real, error: Option<Real>) -> bool {
         let taken = t_next - t;
-        let e = error.unwrap_or(0.0).max(MIN_ERROR);
-        if e > 1.0 {
-            self.step = taken * (SAFETY * e.powf(-self.exponent)).max(MIN_FACTOR);
+        let e = error.unwrap_or(0.0);
+        // (a NaN estimate is no acceptance: the step is cut the most)
+        if e > 1.0 || e.is_nan() {
+            let factor = SAFETY * e.powf(-self.exponent);
+            self.step = taken
+                * if factor.is_nan() {
+                    MIN_FACTOR
+                } else {
+                    factor.max(MIN_FACTOR)
+                };
             self.rejected_last = true;
             return false;
         }
+        let e = e.max(MIN_ERROR);
         let mut factor =
             SAFETY * e.powf(-0.7 * self.exponent) * self.previous_error.powf(0.4 * self.exponent);
         factor = factor.clamp(MIN_FACTOR, MAX_FACTOR);
@@ -286,6 +299,10 @@ impl StepControl for AdaptiveSteps {
         self.step = 0.25 * (t_next - t);
         self.rejected_last = true;
         self.step >= self.min_step
+    }
+
+    fn exhausted(&self) -> Option<Real> {
+        (self.step < self.min_step).then_some(self.step)
     }
 }
 
@@ -371,6 +388,39 @@ pub fn steps_to(end: Real, h: Real) -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_controller_follows_the_error_and_gives_up_below_its_minimum() {
+        // a local error O(h^3): at e = 8 the step halves (0.9·8^(−1/3) = 0.45)
+        let mut control = AdaptiveSteps::new(3, 0.1, 1.0, 10.0);
+        let t_next = control.propose(0.0);
+        assert_eq!(t_next, 0.1);
+        assert!(!control.accept(0.0, t_next, Some(8.0)));
+        assert!((control.propose(0.0) - 0.045).abs() < 1e-12);
+        // accepted at a small error: no growth right after a rejection, then
+        // the PI factor 0.9·e^(−0.7/3)·e_prev^(0.4/3) (3.6 at 1e-6 twice)
+        assert!(control.accept(0.0, 0.045, Some(1e-6)));
+        assert!((control.propose(0.045) - 0.09).abs() < 1e-12);
+        assert!(control.accept(0.045, 0.09, Some(1e-6)));
+        let grown = 0.045 * 0.9 * (1e-6 as Real).powf(-0.7 / 3.0) * (1e-6 as Real).powf(0.4 / 3.0);
+        assert!((control.propose(0.09) - (0.09 + grown)).abs() < 1e-12);
+        // at most fivefold: after an estimate of 1e-10 at the floor
+        assert!(control.accept(0.09, 0.09 + grown, Some(0.0)));
+        let t = 0.09 + grown;
+        assert!((control.propose(t) - (t + 5.0 * grown)).abs() < 1e-12);
+        // a non-finite estimate is a rejection, by the largest cut
+        assert!(!control.accept(t, t + 5.0 * grown, Some(Real::NAN)));
+        let t0 = t;
+        assert!((control.propose(t0) - (t0 + grown)).abs() < 1e-12);
+        assert_eq!(control.exhausted(), None);
+        // rejected again and again, it gives up below 1e-12 of the run
+        let mut t_next = control.propose(t0);
+        while control.exhausted().is_none() {
+            assert!(!control.accept(t0, t_next, Some(Real::INFINITY)));
+            t_next = control.propose(t0);
+        }
+        assert!(control.exhausted().unwrap() < 1e-11);
+    }
 
     #[test]
     fn last_step_lands_on_the_end() {

@@ -50,6 +50,9 @@ pub enum Termination {
     /// The implicit integrator's Newton iteration did not converge in the
     /// step from `t` [s].
     SolverFailed { t: Real, failure: NewtonFailure },
+    /// The error control shrank the step from `t` [s] to `step` [s], below
+    /// what it goes on with: the tolerance cannot be met there.
+    StepTooSmall { t: Real, step: Real },
     /// The stop flag was raised; the run ended at `t` [s].
     Interrupted { t: Real },
     /// An observer failed (e.g. a write error).
@@ -63,7 +66,9 @@ impl Termination {
     pub fn status(&self) -> Status {
         match self {
             Termination::FullyDeployed | Termination::EndTime => Status::Completed,
-            Termination::Diverged { .. } | Termination::SolverFailed { .. } => Status::Diverged,
+            Termination::Diverged { .. }
+            | Termination::SolverFailed { .. }
+            | Termination::StepTooSmall { .. } => Status::Diverged,
             Termination::Interrupted { .. } => Status::Interrupted,
             Termination::ObserverFailed { .. } | Termination::Panicked { .. } => Status::Error,
         }
@@ -88,6 +93,10 @@ impl Termination {
                  halved {MAX_HALVINGS} times ({} iterations, last update {:e} m); use a smaller \
                  integrator.step or a larger integrator.newton_tolerance",
                 failure.stage, failure.iterations, failure.last_update
+            ),
+            Termination::StepTooSmall { t, step } => format!(
+                "the error control shrank the step to {step:e} s at t = {t:.9} s, below 1e-12 of \
+                 the run: integrator.tolerance cannot be met there"
             ),
             Termination::Interrupted { t } => format!("interrupted at t = {t:.6} s"),
             Termination::ObserverFailed { t, message } => {

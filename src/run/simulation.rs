@@ -459,6 +459,9 @@ impl<'m> Simulation<'m> {
                     self.restore(before);
                 }
                 rejected_steps += 1;
+                if let Some(step) = control.exhausted() {
+                    termination = Some(Termination::StepTooSmall { t, step });
+                }
                 continue;
             }
             steps += 1;
