@@ -401,6 +401,8 @@ impl<'m> Simulation<'m> {
         let mut termination = None;
         self.halve_failures = !control.may_reject();
         self.error_scales = plan.error_scales();
+        // the state before each step, for a control that may reject it
+        let mut before = control.may_reject().then(|| self.snapshot());
         if let Err(e) = self.notify(0, observers) {
             termination = Some(Termination::ObserverFailed {
                 t: t_start,
@@ -432,7 +434,9 @@ impl<'m> Simulation<'m> {
             } else {
                 t_next = t_next.min(clock.time(next_sample));
             }
-            let before = control.may_reject().then(|| self.snapshot());
+            if let Some(before) = &mut before {
+                self.save(before);
+            }
             self.step_error = 0.0;
             let advanced = if interpolating {
                 self.integrate_to(t_next).map(|()| 0)
@@ -442,7 +446,7 @@ impl<'m> Simulation<'m> {
             let mut left = match advanced {
                 Ok(left) => left,
                 Err(_) if control.newton_failed(t, t_next) => {
-                    if let Some(before) = before {
+                    if let Some(before) = &before {
                         self.restore(before);
                     }
                     rejected_steps += 1;
@@ -455,7 +459,7 @@ impl<'m> Simulation<'m> {
             };
             let error = self.error_scales.map(|_| self.step_error);
             if !control.accept(t, t_next, error) {
-                if let Some(before) = before {
+                if let Some(before) = &before {
                     self.restore(before);
                 }
                 rejected_steps += 1;
@@ -556,11 +560,11 @@ impl<'m> Simulation<'m> {
                 isa: Isa::best(),
                 start: Accelerations::new(model.nodes()),
                 end: Accelerations::new(model.nodes()),
-                step_start: Real::NAN,
+                step: (Real::NAN, Real::NAN),
             })
         });
-        if between.step_start != t0 {
-            between.step_start = t0;
+        if between.step != (t0, self.t) {
+            between.step = (t0, self.t);
             accelerations_of(
                 between.isa,
                 model,
@@ -625,8 +629,16 @@ impl<'m> Simulation<'m> {
         }
     }
 
-    fn restore(&mut self, s: Snapshot) {
-        self.state = s.state;
+    /// Keeps the current simulation in `s` (its buffers reused).
+    fn save(&self, s: &mut Snapshot) {
+        s.state.clone_from(&self.state);
+        s.t = self.t;
+        s.descended = self.descended;
+        s.ledger = self.ledger;
+    }
+
+    fn restore(&mut self, s: &Snapshot) {
+        self.state.clone_from(&s.state);
         self.t = s.t;
         self.descended = s.descended;
         self.ledger = s.ledger;
@@ -642,8 +654,8 @@ struct Interpolation {
     /// The accelerations at the step's start and end.
     start: Accelerations,
     end: Accelerations,
-    /// The start [s] of the step they are of.
-    step_start: Real,
+    /// The start and end [s] of the step they are of.
+    step: (Real, Real),
 }
 
 /// The simulation before a step, for a step control that may reject it.
