@@ -70,6 +70,23 @@ fn syntax_error_names_line_and_column() {
 }
 
 #[test]
+fn a_tolerance_the_method_cannot_control_is_refused() {
+    // under a hundredfold of the Newton tolerance, or a tenth of L and more
+    for (tolerance, needle) in [("1e-13", "newton_tolerance"), ("0.5", "tenth")] {
+        refused(
+            SMALL,
+            &[
+                "--set",
+                "integrator.method=sdirk3",
+                "--set",
+                &format!("integrator.tolerance={tolerance}"),
+            ],
+            &["integrator.tolerance", needle],
+        );
+    }
+}
+
+#[test]
 fn unknown_key_is_refused() {
     refused(
         &with("stiffness = 1e3", "stifness = 1e3"),

@@ -218,8 +218,30 @@ pub(super) fn validate(
             StepChoice::Seconds(ck.in_range(POSITIVE, RawIntegrator::step.path, h)?)
         }
     };
-    if let (StepChoice::Auto, Some(tableau)) = (choice, kind.tableau()) {
+    if let (StepChoice::Auto, Method::Implicit { kind, newton }) = (choice, method)
+        && let Some(tableau) = kind.tableau()
+    {
         let tolerance = ck.number(&RawIntegrator::tolerance, &mut raw.tolerance)?;
+        let newton = newton.tolerance;
+        if tolerance < 100.0 * newton {
+            return Err(ck.fail(
+                RawIntegrator::tolerance.path,
+                format!(
+                    "{tolerance:e} is within a hundredfold of integrator.newton_tolerance \
+                     ({newton:e}): each stage is only solved to newton_tolerance x L, and the \
+                     error estimate would measure that instead of the step's error"
+                ),
+            ));
+        }
+        if tolerance >= 0.1 {
+            return Err(ck.fail(
+                RawIntegrator::tolerance.path,
+                format!(
+                    "{tolerance:e} would let each step move a node by a tenth of the blade's \
+                     length or more: no accuracy is left to control"
+                ),
+            ));
+        }
         raw.step = Some(RawStep::Auto);
         return Ok(Integration {
             stepping: Stepping {
