@@ -266,7 +266,9 @@ pub fn check(path: &Path, file: &ScenarioFile, scenarios: &[Scenario]) {
             s.bounds.m_min,
             s.bounds.rk4_step,
             s.plan.step(),
-            if matches!(s.step_choice, StepChoice::Auto) {
+            if s.plan.error_scales().is_some() {
+                "t"
+            } else if matches!(s.step_choice, StepChoice::Auto) {
                 "a"
             } else {
                 " "
@@ -304,6 +306,12 @@ pub fn check(path: &Path, file: &ScenarioFile, scenarios: &[Scenario]) {
         "(a = step picked by step = \"auto\": {} x the bound, fitted to the sample interval)",
         unspool::model::stability::AUTO_SAFETY
     );
+    if scenarios.iter().any(|s| s.plan.error_scales().is_some()) {
+        println!(
+            "(t = adaptive steps at integrator.tolerance: the first step; steps and node-steps \
+             counted at it, not what the run will take)"
+        );
+    }
 }
 
 /// The deployed fractions the benchmark measures at.
