@@ -7,7 +7,7 @@ use std::sync::atomic::AtomicBool;
 use unspool::batch::tradeoff::compare_dv;
 use unspool::integrate::tableau::{SDIRK2, SDIRK3, Tableau};
 use unspool::integrate::{
-    BobbinNodes, DescentEvents, ErrorScales, Method, MethodKind, NewtonSettings, Stepper, Stepping,
+    DescentEvents, ErrorScales, Method, MethodKind, NewtonSettings, Stepper, Stepping,
 };
 use unspool::math::Real;
 use unspool::model::stability::StabilityBounds;
@@ -18,25 +18,12 @@ use unspool::run::{
     Observer, ObserverError, Outcome, RunPlan, Sample, Simulation, StepPlan, Termination,
 };
 
-fn implicit(kind: MethodKind, max_iterations: u32) -> Stepping {
-    Stepping {
-        method: Method::Implicit {
-            kind,
-            newton: NewtonSettings {
-                tolerance: 1e-14,
-                max_iterations,
-            },
-        },
-        descent_events: DescentEvents::Exact,
-        bobbin_nodes: BobbinNodes::Law,
-    }
-}
+mod common;
+use common::RK4_EXACT;
 
-const RK4_EXACT: Stepping = Stepping {
-    method: Method::Rk4,
-    descent_events: DescentEvents::Exact,
-    bobbin_nodes: BobbinNodes::Integrated,
-};
+fn implicit(kind: MethodKind, max_iterations: u32) -> Stepping {
+    common::implicit(kind, DescentEvents::Exact, max_iterations)
+}
 
 /// Runs `model` to `end` [s] under `plan`'s steps with `stepping`, sampling
 /// into `observer`.

@@ -3,9 +3,7 @@
 
 use std::sync::atomic::AtomicBool;
 
-use unspool::integrate::{
-    BobbinNodes, DescentEvents, Method, MethodKind, NewtonSettings, Stepping,
-};
+use unspool::integrate::{BobbinNodes, DescentEvents, MethodKind, Stepping};
 use unspool::math::Real;
 use unspool::model::cases;
 use unspool::model::stability::StabilityBounds;
@@ -15,6 +13,9 @@ use unspool::run::record::RunRecord;
 use unspool::run::{
     Observer, ObserverError, Outcome, RunPlan, Sample, Simulation, StepPlan, Termination,
 };
+
+mod common;
+use common::{RK4_EXACT, implicit};
 
 const EPS: Real = Real::EPSILON;
 
@@ -506,24 +507,8 @@ fn auto_step_runs_stay_finite_at_the_corners() {
     }
 }
 
-const RK4_EXACT: Stepping = Stepping {
-    method: Method::Rk4,
-    descent_events: DescentEvents::Exact,
-    bobbin_nodes: BobbinNodes::Integrated,
-};
-
 fn sdirk2(descent_events: DescentEvents) -> Stepping {
-    Stepping {
-        method: Method::Implicit {
-            kind: MethodKind::Sdirk2,
-            newton: NewtonSettings {
-                tolerance: 1e-14,
-                max_iterations: 50,
-            },
-        },
-        descent_events,
-        bobbin_nodes: BobbinNodes::Law,
-    }
+    implicit(MethodKind::Sdirk2, descent_events, 50)
 }
 
 #[test]

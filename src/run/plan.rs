@@ -144,15 +144,13 @@ impl RunPlan {
     }
 
     /// The steps a run from `t_start` [s] is expected to take (exact for a
-    /// fixed step; for an adaptive one, at its initial step and at least a
-    /// step a sample).
+    /// fixed step; for an adaptive one, counted at its initial step, which
+    /// is at most a sample interval: not what the run takes).
     pub fn expected_steps(&self, t_start: Real) -> u64 {
         match self.steps {
-            StepPlan::Adaptive {
-                initial_step,
-                sample_interval,
-                ..
-            } => FixedSteps::new(t_start, initial_step.min(sample_interval), self.end_time).total(),
+            StepPlan::Adaptive { initial_step, .. } => {
+                FixedSteps::new(t_start, initial_step, self.end_time).total()
+            }
             StepPlan::Fixed { step, off_grid, .. } => {
                 let grid = FixedSteps::new(t_start, step, self.end_time).total();
                 // a sample off the grid cuts a step in two

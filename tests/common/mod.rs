@@ -79,3 +79,30 @@ pub fn partials_under(dir: &Path) -> Vec<std::path::PathBuf> {
     }
     found
 }
+
+/// RK4 with exact descents: the reference the implicit methods are held to.
+pub const RK4_EXACT: unspool::integrate::Stepping = unspool::integrate::Stepping {
+    method: unspool::integrate::Method::Rk4,
+    descent_events: unspool::integrate::DescentEvents::Exact,
+    bobbin_nodes: unspool::integrate::BobbinNodes::Integrated,
+};
+
+/// The implicit method `kind` with its defaults but for `descent_events`
+/// and at most `max_iterations` Newton iterations a stage (tolerance 1e-14).
+pub fn implicit(
+    kind: unspool::integrate::MethodKind,
+    descent_events: unspool::integrate::DescentEvents,
+    max_iterations: u32,
+) -> unspool::integrate::Stepping {
+    unspool::integrate::Stepping {
+        method: unspool::integrate::Method::Implicit {
+            kind,
+            newton: unspool::integrate::NewtonSettings {
+                tolerance: 1e-14,
+                max_iterations,
+            },
+        },
+        descent_events,
+        bobbin_nodes: unspool::integrate::BobbinNodes::Law,
+    }
+}
