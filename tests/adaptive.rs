@@ -2,9 +2,11 @@
 //! steps: the controller, the samples between steps, and the accuracy a
 //! tolerance buys against a fine RK4 reference.
 
+use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
-use unspool::batch::tradeoff::compare_dv;
+use unspool::model::metrics::compare_series;
+use unspool::batch::Run;
 use unspool::integrate::tableau::{SDIRK2, SDIRK3, Tableau};
 use unspool::integrate::{
     DescentEvents, ErrorScales, Method, MethodKind, NewtonSettings, Stepper, Stepping,
@@ -15,11 +17,12 @@ use unspool::model::state::State;
 use unspool::model::{Model, cases};
 use unspool::run::record::RunRecord;
 use unspool::run::{
-    Observer, ObserverError, Outcome, RunPlan, Sample, Simulation, StepPlan, Termination,
+    Observer, ObserverError, Outcome, RunPlan, Sample, Simulation, Status, StepPlan, Termination,
 };
+use unspool::scenario::{Scenario, ScenarioFile};
 
 mod common;
-use common::RK4_EXACT;
+use common::{RK4_EXACT, SMALL};
 
 fn implicit(kind: MethodKind, max_iterations: u32) -> Stepping {
     common::implicit(kind, DescentEvents::Exact, max_iterations)
@@ -266,7 +269,7 @@ fn dv_error(model: &Model, kind: MethodKind, tableau: &Tableau, tolerance: Real)
         &mut record,
     );
     assert_eq!(outcome.termination, Termination::FullyDeployed);
-    compare_dv(&record.dv_deg, &reference.dv_deg).unwrap().0
+    compare_series(&record.dv_deg, &reference.dv_deg).unwrap().0
 }
 
 #[test]
@@ -280,5 +283,70 @@ fn the_error_falls_with_the_tolerance() {
         eprintln!("{kind}: dv RMS error {loose:e} deg at 1e-5, {tight:e} deg at 1e-7");
         assert!(loose > 10.0 * tight, "{kind}: {loose:e} vs {tight:e}");
         assert!(tight < 0.01, "{kind}: {tight:e} deg");
+    }
+}
+
+/// [`SMALL`] (spinning, 0.5 m in 6 nodes, 14.3 s) with `overrides`.
+fn small(overrides: &[String]) -> Scenario {
+    ScenarioFile::parse(Path::new("small.toml"), SMALL, overrides)
+        .and_then(|f| f.expand())
+        .unwrap_or_else(|e| panic!("{e}"))
+        .remove(0)
+}
+
+#[test]
+fn each_runs_error_estimate_is_within_three_times_its_error_against_a_fine_reference() {
+    // the reference: RK4 with exact descents at a fifth of its stability bound
+    let never = AtomicBool::new(false);
+    let rk4 = |step: &str| {
+        small(&[
+            "integrator.method=\"rk4\"".into(),
+            "integrator.descent_events=\"exact\"".into(),
+            format!("integrator.step={step}"),
+        ])
+    };
+    let h = 0.2 * rk4("\"auto\"").bounds.rk4_step;
+    let reference = rk4(&h.to_string());
+    let reference = Run::new(&reference).execute(&mut [], &never);
+    assert_eq!(reference.summary.status, Status::Completed);
+    let spin_ref = reference.summary.spin_rate_final.unwrap();
+    let within_3 = |what: &str, estimate: Real, error: Real| {
+        eprintln!("  {what}: estimate {estimate:.3e}, error {error:.3e}");
+        assert!(
+            estimate <= 3.0 * error && error <= 3.0 * estimate,
+            "{what}: estimate {estimate:e} against the error {error:e}"
+        );
+    };
+    // adaptive steps (a companion at a tighter tolerance) and a fixed step
+    // (at half the step), each with errors well above the reference's
+    for setting in [
+        ["sdirk2", "tolerance=1e-4"],
+        ["sdirk3", "tolerance=1e-4"],
+        ["sdirk2", "step=0.01"],
+    ] {
+        let scenario = small(&[
+            format!("integrator.method=\"{}\"", setting[0]),
+            format!("integrator.{}", setting[1]),
+            "run.error_estimate=true".into(),
+        ]);
+        let report = Run::new(&scenario).execute(&mut [], &never);
+        let s = &report.summary;
+        assert_eq!(s.status, Status::Completed, "{}", s.message);
+        eprintln!("{setting:?}:");
+        let (dv_error, _, _) = compare_series(&report.record.dv_deg, &reference.record.dv_deg).unwrap();
+        within_3("dv RMS [deg]", s.dv_err_est_deg.unwrap(), dv_error);
+        within_3(
+            "final spin rate [rad/s]",
+            s.spin_rate_final_err_est.unwrap(),
+            (s.spin_rate_final.unwrap() - spin_ref).abs(),
+        );
+        // the reference keeps H to round-off: the run's drift is its error
+        assert!(reference.summary.angmom_drift_max.unwrap() < 1e-3 * s.angmom_drift_max.unwrap());
+        within_3(
+            "angular-momentum drift",
+            s.angmom_drift_err_est.unwrap(),
+            s.angmom_drift_max.unwrap(),
+        );
+        assert!(s.error_estimate_wall_s.is_some());
     }
 }

@@ -603,7 +603,7 @@ fn dv_against_rk4(model: &Model, stepping: Stepping, h: Real) -> (Real, Outcome)
     let rk4_h = StabilityBounds::of(model).auto_step(0.01);
     let (reference, _) = sampled(RK4_EXACT, rk4_h);
     let (rows, outcome) = sampled(stepping, h);
-    let (rms, _, samples) = unspool::batch::tradeoff::compare_dv(&rows, &reference).unwrap();
+    let (rms, _, samples) = unspool::model::metrics::compare_series(&rows, &reference).unwrap();
     assert!(samples as Real > 0.9 * model.full_deployment_time().unwrap() / 0.01);
     (rms, outcome)
 }
@@ -683,7 +683,7 @@ fn samples_between_step_times_cut_their_steps_and_keep_rk4s_order() {
             .all(|(a, b)| (a.0 - b.0).abs() < 1e-12)
     );
     let error = |run: &[(Real, Real)]| {
-        unspool::batch::tradeoff::compare_dv(run, &reference)
+        unspool::model::metrics::compare_series(run, &reference)
             .unwrap()
             .0
     };

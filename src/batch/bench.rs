@@ -44,6 +44,7 @@ pub fn step_cost(scenario: &Scenario, deployed: Real, node_steps: u64, repeats: 
         .map(|_| {
             let state = cases::free_unwind_state(model, t0);
             let report = Run::new(scenario)
+                .without_error_estimate()
                 .from_state(t0, state)
                 .until(t0 + steps as Real * h)
                 .execute(&mut [], &never);

@@ -18,6 +18,8 @@ use std::time::Duration;
 
 use crate::math::Real;
 use crate::model::state::State;
+use crate::integrate::Stepping;
+use crate::run::estimate::{Companion, ErrorEstimate, EstimateReport};
 use crate::run::record::{RunRecord, Summary};
 use crate::run::{
     Observer, ObserverError, Outcome, RunEnd, RunPlan, Sample, Simulation, Status, Termination,
@@ -53,6 +55,8 @@ pub struct Run<'s> {
     scenario: &'s Scenario,
     start: Option<(Real, State)>,
     plan: RunPlan,
+    /// The setting the run's error is estimated against (`run.error_estimate`).
+    companion: Option<Companion>,
 }
 
 /// What a run gives back: its summary, the record it was computed from, and
@@ -71,7 +75,15 @@ impl<'s> Run<'s> {
             scenario,
             start: None,
             plan: scenario.plan,
+            companion: scenario.error_estimate,
         }
+    }
+
+    /// Without the error estimate `run.error_estimate` asks for (a
+    /// measurement of a stretch of the run: its cost, its output).
+    pub fn without_error_estimate(mut self) -> Run<'s> {
+        self.companion = None;
+        self
     }
 
     /// Starts from `state` at time `t` [s] (the groups follow from `φ(t)`)
@@ -92,53 +104,69 @@ impl<'s> Run<'s> {
     /// started, given every sample and finished, in order; an observer whose
     /// finish fails makes the run's status [`Status::Error`] for those after
     /// it and for the summary. A panic of the simulator ends this run alone
-    /// (as [`Termination::Panicked`]).
+    /// (as [`Termination::Panicked`]). With `run.error_estimate`, a completed
+    /// run is integrated again at its companion's setting (observed by its
+    /// own record alone) before the observers finish: a stop there makes the
+    /// run interrupted.
     pub fn execute(self, observers: &mut [&mut dyn Observer], stop: &AtomicBool) -> RunReport {
         let scenario = self.scenario;
-        let model = &scenario.model;
-        let metrics_node = scenario.metrics.node - 1;
         let mut record = RunRecord::default();
         let started = observers.iter_mut().try_for_each(|o| o.start());
+        let companion_start = self.companion.and(self.start.clone());
         let outcome = match started {
             Err(e) => not_run(Termination::ObserverFailed {
                 t: self.start.as_ref().map_or(0.0, |(t, _)| *t),
                 message: e.to_string(),
             }),
-            Ok(()) => {
-                let simulated = std::panic::catch_unwind(AssertUnwindSafe(|| {
-                    let simulation = match self.start {
-                        Some((t, state)) => {
-                            Simulation::from_state(model, scenario.stepping, t, state, metrics_node)
-                        }
-                        None => Simulation::new(model, scenario.stepping, metrics_node),
-                    };
-                    let mut all = Tee {
-                        first: &mut record,
-                        rest: &mut *observers,
-                    };
-                    simulation.run(&self.plan, &mut [&mut all], stop)
-                }));
-                match simulated {
-                    Ok(outcome) => outcome,
-                    Err(panic) => {
-                        let message = panic
-                            .downcast_ref::<&str>()
-                            .map(|s| s.to_string())
-                            .or_else(|| panic.downcast_ref::<String>().cloned())
-                            .unwrap_or_else(|| "unknown panic".into());
-                        Outcome {
-                            t_end: record.last.map_or(0.0, |(t, _)| t),
-                            steps: record.last.map_or(0, |(_, steps)| steps),
-                            ..not_run(Termination::Panicked { message })
-                        }
-                    }
-                }
-            }
+            Ok(()) => simulate(
+                scenario,
+                scenario.stepping,
+                self.start,
+                &self.plan,
+                &mut record,
+                observers,
+                stop,
+            ),
         };
         let mut end = RunEnd {
             status: outcome.termination.status(),
             message: outcome.termination.message(),
         };
+        let estimate = self
+            .companion
+            .filter(|_| end.status == Status::Completed)
+            .map(|companion| {
+                let plan = RunPlan {
+                    steps: companion.steps,
+                    ..self.plan
+                };
+                let mut companion_record = RunRecord::default();
+                let outcome = simulate(
+                    scenario,
+                    companion.stepping,
+                    companion_start,
+                    &plan,
+                    &mut companion_record,
+                    &mut [],
+                    stop,
+                );
+                let estimate = (outcome.termination.status() == Status::Completed).then(|| {
+                    ErrorEstimate::of(&record, &companion_record, companion.error_ratio)
+                });
+                EstimateReport {
+                    companion,
+                    outcome,
+                    estimate,
+                }
+            });
+        if let Some(Termination::Interrupted { t }) =
+            estimate.as_ref().map(|e| &e.outcome.termination)
+        {
+            end = RunEnd {
+                status: Status::Interrupted,
+                message: format!("interrupted at t = {t:.6} s of the error estimate's run"),
+            };
+        }
         for observer in observers.iter_mut() {
             if let Err(e) = observer.finish(&end) {
                 end = RunEnd {
@@ -148,9 +176,59 @@ impl<'s> Run<'s> {
             }
         }
         RunReport {
-            summary: Summary::of(model.nodes(), &scenario.metrics, &record, &outcome, &end),
+            summary: Summary::of(
+                scenario.model.nodes(),
+                &scenario.metrics,
+                &record,
+                &outcome,
+                &end,
+                estimate.as_ref(),
+            ),
             record,
             outcome,
+        }
+    }
+}
+
+/// Runs `scenario`'s model with `stepping` under `plan` from `start` (the
+/// initial conditions if `None`), feeding `record` and then `observers`. A
+/// panic ends the run as [`Termination::Panicked`], at the last sample.
+fn simulate(
+    scenario: &Scenario,
+    stepping: Stepping,
+    start: Option<(Real, State)>,
+    plan: &RunPlan,
+    record: &mut RunRecord,
+    observers: &mut [&mut dyn Observer],
+    stop: &AtomicBool,
+) -> Outcome {
+    let model = &scenario.model;
+    let metrics_node = scenario.metrics.node - 1;
+    let simulated = std::panic::catch_unwind(AssertUnwindSafe(|| {
+        let simulation = match start {
+            Some((t, state)) => Simulation::from_state(model, stepping, t, state, metrics_node),
+            None => Simulation::new(model, stepping, metrics_node),
+        };
+        let mut all = Tee {
+            first: &mut *record,
+            rest: observers,
+        };
+        simulation.run(plan, &mut [&mut all], stop)
+    }));
+    match simulated {
+        Ok(outcome) => outcome,
+        Err(panic) => {
+            let message = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown panic".into());
+            let last = record.last;
+            Outcome {
+                t_end: last.map_or(0.0, |(t, _)| t),
+                steps: last.map_or(0, |(_, steps)| steps),
+                ..not_run(Termination::Panicked { message })
+            }
         }
     }
 }

@@ -72,6 +72,7 @@ fn output_bytes(scenario: &Scenario) -> std::io::Result<(Real, Real)> {
             .map(|s| &mut **s as &mut dyn crate::run::Observer)
             .collect();
         let report = Run::new(scenario)
+            .without_error_estimate()
             .from_state(t0, roughened(cases::free_unwind_state(model, t0)))
             .until(t0 + samples as Real * scenario.plan.sample_interval())
             .execute(&mut observers, &never);

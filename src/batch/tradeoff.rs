@@ -11,6 +11,7 @@ use rayon::prelude::*;
 use crate::batch::sweep::SweepError;
 use crate::batch::{Run, pool};
 use crate::math::Real;
+use crate::model::metrics::compare_series;
 use crate::run::Status;
 use crate::run::record::Summary;
 use crate::scenario::{Scenario, ScenarioError, ScenarioFile};
@@ -46,44 +47,6 @@ pub struct RungError {
     pub spin_rate_final_rel: Option<Real>,
     /// `|dv_amp_max − dv_amp_max,ref|` [deg].
     pub dv_amp_max_deg: Option<Real>,
-}
-
-/// `Δυ` of `run` against `reference` on the run's sample times, each a list
-/// of `(t [s], Δυ [deg])` in time order: the RMS and largest difference
-/// [deg] and the samples compared (`None` if none could be).
-pub fn compare_dv(run: &[(Real, Real)], reference: &[(Real, Real)]) -> Option<(Real, Real, usize)> {
-    let (mut sum_sq, mut max, mut count) = (0.0, 0.0 as Real, 0usize);
-    let mut k = 0;
-    for &(t, dv) in run {
-        while k + 1 < reference.len() && reference[k + 1].0 < t {
-            k += 1;
-        }
-        let Some(&(t0, a0)) = reference.get(k) else {
-            break;
-        };
-        let Some(&(t1, a1)) = reference.get(k + 1) else {
-            // the last reference sample: compare only at its own time
-            if (t - t0).abs() <= 1e-9 * t0.abs().max(1.0) {
-                let e = dv - a0;
-                sum_sq += e * e;
-                max = max.max(e.abs());
-                count += 1;
-            }
-            continue;
-        };
-        if t < t0 || t > t1 {
-            continue;
-        }
-        // weights, not a0 + (a1 − a0)·w: exact at both ends, so that a run
-        // on the reference's own times (the reference itself) differs by 0
-        let w = (t - t0) / (t1 - t0);
-        let reference_dv = a0 * (1.0 - w) + a1 * w;
-        let e = dv - reference_dv;
-        sum_sq += e * e;
-        max = max.max(e.abs());
-        count += 1;
-    }
-    (count > 0).then(|| ((sum_sq / count as Real).sqrt(), max, count))
 }
 
 /// A study as asked: the `--vary` lists, the reference's keys, and the
@@ -133,6 +96,9 @@ impl Request {
                 ));
             }
         }
+        // the reference is what errors are measured against: no estimate of
+        // its own unless asked for
+        reference_overrides.push("run.error_estimate=false".into());
         reference_overrides.extend(reference.iter().cloned());
         Ok(Request {
             ladder,
@@ -242,7 +208,7 @@ pub fn run(
         .map(|((scenario, is_reference), (summary, rows))| {
             let completed = summary.status == Status::Completed;
             let error = (completed && reference_completed)
-                .then(|| compare_dv(rows, reference_rows))
+                .then(|| compare_series(rows, reference_rows))
                 .flatten()
                 .map(|(dv_rms_deg, dv_max_deg, samples)| RungError {
                     dv_rms_deg,
@@ -286,39 +252,5 @@ fn mark_pareto(rungs: &mut [Rung]) {
         rung.pareto = !scored.iter().enumerate().any(|(j, other)| {
             j != i && other.is_some_and(|(t, e)| t <= time && e <= err && (t < time || e < err))
         });
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn dv_error_interpolates_the_reference_at_the_run_times() {
-        // reference Δυ = 2t sampled every 0.1 s; a run at 0.25-s samples of 2t + 0.5
-        let reference: Vec<(Real, Real)> = (0..=10)
-            .map(|k| (k as Real * 0.1, 0.2 * k as Real))
-            .collect();
-        let run: Vec<(Real, Real)> = (0..=4)
-            .map(|k| (k as Real * 0.25, 0.5 * k as Real + 0.5))
-            .collect();
-        let (rms, max, n) = compare_dv(&run, &reference).unwrap();
-        assert_eq!(n, 5);
-        assert!((rms - 0.5).abs() < 1e-12 && (max - 0.5).abs() < 1e-12);
-        assert_eq!(compare_dv(&[(0.5, 1.0)], &reference).unwrap().2, 1);
-    }
-
-    #[test]
-    fn a_run_against_itself_differs_by_nothing() {
-        // values whose linear interpolation a0 + (a1 − a0)·1 is not a1 in f64
-        let series: Vec<(Real, Real)> = (0..=200)
-            .map(|k| {
-                (
-                    k as Real * 0.01,
-                    (k as Real * 0.37).sin() * 13.1 + 1.0 / 3.0,
-                )
-            })
-            .collect();
-        assert_eq!(compare_dv(&series, &series), Some((0.0, 0.0, 201)));
     }
 }

@@ -209,6 +209,7 @@ pub fn tradeoff(rungs: &[Rung], table: &Path) -> Value {
                 "point": point(&r.scenario),
                 "method": r.scenario.stepping.method.kind().name(),
                 "step": r.scenario.plan.step(),
+                "tolerance": r.scenario.plan.error_scales().map(|s| s.tolerance),
                 "stiffness": r.scenario.model.thread.stiffness,
                 "nodes": r.scenario.model.nodes(),
                 "status": r.summary.status,
@@ -216,6 +217,7 @@ pub fn tradeoff(rungs: &[Rung], table: &Path) -> Value {
                 "speedup": r.speedup,
                 "error": r.error,
                 "angmom_drift_max": r.summary.angmom_drift_max,
+                "dv_err_est_deg": r.summary.dv_err_est_deg,
                 "pareto": r.pareto,
             })
         })

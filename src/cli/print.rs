@@ -138,7 +138,7 @@ pub fn sweep(sweep: &Sweep<'_>, report: &SweepReport, stopped: bool) {
 /// One line per setting of a study, the Pareto front marked `*`.
 pub fn tradeoff(rungs: &[Rung]) {
     println!(
-        "{:<44} {:<7} {:>9} {:>8} {:>5} {:<10} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8} {:>8} P",
+        "{:<44} {:<7} {:>9} {:>8} {:>5} {:<10} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8} {:>8} P",
         "point",
         "method",
         "step s",
@@ -149,6 +149,7 @@ pub fn tradeoff(rungs: &[Rung]) {
         "speedup",
         "dv rms°",
         "dv max°",
+        "dv est°",
         "Omega err",
         "amp err°",
         "H drift"
@@ -166,7 +167,7 @@ pub fn tradeoff(rungs: &[Rung]) {
                 .join(" ")
         };
         println!(
-            "{:<44} {:<7} {:>9.3e} {:>8.1e} {:>5} {:<10} {:>8.2} {:>8} {:>8} {:>8} {:>9} {:>8} {:>8} {}",
+            "{:<44} {:<7} {:>9.3e} {:>8.1e} {:>5} {:<10} {:>8.2} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8} {:>8} {}",
             point,
             r.scenario.stepping.method.kind().name(),
             r.scenario.plan.step(),
@@ -177,6 +178,9 @@ pub fn tradeoff(rungs: &[Rung]) {
             cell(r.speedup, 1),
             e.map_or("-".into(), |e| format!("{:.4}", e.dv_rms_deg)),
             e.map_or("-".into(), |e| format!("{:.4}", e.dv_max_deg)),
+            r.summary
+                .dv_err_est_deg
+                .map_or("-".into(), |v| format!("{v:.4}")),
             exponent(e.and_then(|e| e.spin_rate_final_rel)),
             e.and_then(|e| e.dv_amp_max_deg)
                 .map_or("-".into(), |v| format!("{v:.4}")),

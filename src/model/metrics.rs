@@ -52,6 +52,45 @@ pub fn max_offline(model: &Model, state: &State, descended: usize) -> Real {
         .fold(0.0, Real::max)
 }
 
+/// A series of `run` against `reference` on the run's sample times, each a
+/// list of `(t [s], value)` in time order (the reference interpolated
+/// linearly between its samples): the RMS and the largest difference (in
+/// the values' unit) and the samples compared (`None` if none could be).
+pub fn compare_series(run: &[(Real, Real)], reference: &[(Real, Real)]) -> Option<(Real, Real, usize)> {
+    let (mut sum_sq, mut max, mut count) = (0.0, 0.0 as Real, 0usize);
+    let mut k = 0;
+    for &(t, dv) in run {
+        while k + 1 < reference.len() && reference[k + 1].0 < t {
+            k += 1;
+        }
+        let Some(&(t0, a0)) = reference.get(k) else {
+            break;
+        };
+        let Some(&(t1, a1)) = reference.get(k + 1) else {
+            // the last reference sample: compare only at its own time
+            if (t - t0).abs() <= 1e-9 * t0.abs().max(1.0) {
+                let e = dv - a0;
+                sum_sq += e * e;
+                max = max.max(e.abs());
+                count += 1;
+            }
+            continue;
+        };
+        if t < t0 || t > t1 {
+            continue;
+        }
+        // weights, not a0 + (a1 − a0)·w: exact at both ends, so that a run
+        // on the reference's own times (the reference itself) differs by 0
+        let w = (t - t0) / (t1 - t0);
+        let reference_dv = a0 * (1.0 - w) + a1 * w;
+        let e = dv - reference_dv;
+        sum_sq += e * e;
+        max = max.max(e.abs());
+        count += 1;
+    }
+    (count > 0).then(|| ((sum_sq / count as Real).sqrt(), max, count))
+}
+
 /// Statistics of the angle `Δυ` over a run's samples (MODEL.md §9).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct AngleStats {
@@ -125,6 +164,35 @@ pub fn angle_stats(samples: &[(Real, Real)], window: Real, transient: Real) -> A
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_series_is_compared_with_the_reference_interpolated_at_its_times() {
+        // reference Δυ = 2t sampled every 0.1 s; a run at 0.25-s samples of 2t + 0.5
+        let reference: Vec<(Real, Real)> = (0..=10)
+            .map(|k| (k as Real * 0.1, 0.2 * k as Real))
+            .collect();
+        let run: Vec<(Real, Real)> = (0..=4)
+            .map(|k| (k as Real * 0.25, 0.5 * k as Real + 0.5))
+            .collect();
+        let (rms, max, n) = compare_series(&run, &reference).unwrap();
+        assert_eq!(n, 5);
+        assert!((rms - 0.5).abs() < 1e-12 && (max - 0.5).abs() < 1e-12);
+        assert_eq!(compare_series(&[(0.5, 1.0)], &reference).unwrap().2, 1);
+    }
+
+    #[test]
+    fn a_series_against_itself_differs_by_nothing() {
+        // values whose linear interpolation a0 + (a1 − a0)·1 is not a1 in f64
+        let series: Vec<(Real, Real)> = (0..=200)
+            .map(|k| {
+                (
+                    k as Real * 0.01,
+                    (k as Real * 0.37).sin() * 13.1 + 1.0 / 3.0,
+                )
+            })
+            .collect();
+        assert_eq!(compare_series(&series, &series), Some((0.0, 0.0, 201)));
+    }
 
     #[test]
     fn amplitude_of_a_sine_about_a_constant_is_its_amplitude() {

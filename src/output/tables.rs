@@ -262,6 +262,13 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
             "whether the step was picked by step = \"auto\"",
             |r: &R| Cell::Bool(r.scenario.step_choice == StepChoice::Auto),
         ),
+        Column::new(
+            "error_estimate",
+            Kind::Boolean,
+            "-",
+            "run.error_estimate: whether the run was also integrated at a tighter setting to estimate its error",
+            |r: &R| Cell::Bool(r.scenario.error_estimate.is_some()),
+        ),
         float(
             "step_bound",
             "s",
@@ -405,6 +412,24 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
             "largest distance of a descended node from the line y = 0, z = r over the samples",
             |r: &R| f(r.summary.max_offline_max),
         ),
+        float(
+            "dv_err_est_deg",
+            "deg",
+            "run.error_estimate: estimated RMS over the samples of the error of dv(t): the RMS difference from the run at the tighter setting (half the fixed step; a tenth of the tolerance) over 1 - the error ratio it is expected to bring (2^-order, 1/2 with end-of-step descents; 1/10) (null when off or when that run did not complete)",
+            |r: &R| opt(r.summary.dv_err_est_deg),
+        ),
+        float(
+            "spin_rate_final_err_est",
+            "rad/s",
+            "run.error_estimate: estimated error of spin_rate_final, from the same difference (null without a spacecraft)",
+            |r: &R| opt(r.summary.spin_rate_final_err_est),
+        ),
+        float(
+            "angmom_drift_err_est",
+            "1",
+            "run.error_estimate: estimated largest error over the samples of the relative angular-momentum drift (H - H(0) - jumps)/|H(0)|, from the same difference; to be read against angmom_drift_max (null without a spacecraft)",
+            |r: &R| opt(r.summary.angmom_drift_err_est),
+        ),
         float("wall_s", "s", "wall time of the run", |r: &R| {
             f(r.summary.wall_s)
         }),
@@ -413,6 +438,12 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
             "ns",
             "wall time per node per integrator step",
             |r: &R| f(r.summary.ns_per_node_step),
+        ),
+        float(
+            "error_estimate_wall_s",
+            "s",
+            "run.error_estimate: wall time of the run at the tighter setting, beside wall_s (null when off)",
+            |r: &R| opt(r.summary.error_estimate_wall_s),
         ),
     ]);
     columns
@@ -657,9 +688,18 @@ pub fn tradeoff_columns() -> Vec<Column<Rung>> {
             "integrator.descent_events",
             |r: &Rung| Cell::Str(r.scenario.stepping.descent_events.name().into()),
         ),
-        float("step", "s", "integrator.step as used", |r: &Rung| {
-            f(r.scenario.plan.step())
-        }),
+        float(
+            "step",
+            "s",
+            "integrator.step as used (adaptive steps: the first)",
+            |r: &Rung| f(r.scenario.plan.step()),
+        ),
+        float(
+            "tolerance",
+            "1",
+            "integrator.tolerance of adaptive steps (null for a fixed step)",
+            |r: &Rung| opt(r.scenario.plan.error_scales().map(|s| s.tolerance)),
+        ),
         float("stiffness", "N/m", "thread.stiffness", |r: &Rung| {
             f(r.scenario.model.thread.stiffness)
         }),
@@ -692,6 +732,13 @@ pub fn tradeoff_columns() -> Vec<Column<Rung>> {
             "-",
             "sdirk2, sdirk3: mean Newton iterations per stage",
             |r: &Rung| opt(r.summary.newton_iterations_mean),
+        ),
+        Column::new(
+            "rejected_steps",
+            Kind::Int64,
+            "-",
+            "adaptive steps rejected and taken again shorter (as in summary.parquet)",
+            |r: &Rung| int(r.summary.rejected_steps),
         ),
         float(
             "speedup",
@@ -740,6 +787,36 @@ pub fn tradeoff_columns() -> Vec<Column<Rung>> {
             "1",
             "max relative angular-momentum drift between events (as in summary.parquet)",
             |r: &Rung| opt(r.summary.angmom_drift_max),
+        ),
+        float(
+            "dv_err_est_deg",
+            "deg",
+            "run.error_estimate: the run's own estimate of its dv RMS error, to be read against dv_rms_err_deg (as in summary.parquet)",
+            |r: &Rung| opt(r.summary.dv_err_est_deg),
+        ),
+        float(
+            "spin_rate_final_rel_err_est",
+            "1",
+            "run.error_estimate: its estimate of spin_rate_final_rel_err (spin_rate_final_err_est / |Omega_final|)",
+            |r: &Rung| {
+                opt(r
+                    .summary
+                    .spin_rate_final_err_est
+                    .zip(r.summary.spin_rate_final)
+                    .map(|(e, w)| e / w.abs()))
+            },
+        ),
+        float(
+            "angmom_drift_err_est",
+            "1",
+            "run.error_estimate: its estimate of angmom_drift_max (as in summary.parquet)",
+            |r: &Rung| opt(r.summary.angmom_drift_err_est),
+        ),
+        float(
+            "error_estimate_wall_s",
+            "s",
+            "run.error_estimate: wall time of the estimate's run, beside wall_s",
+            |r: &Rung| opt(r.summary.error_estimate_wall_s),
         ),
         Column::new(
             "pareto",

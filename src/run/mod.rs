@@ -8,6 +8,7 @@
 //! never reach into the physics, and nothing here knows a file format.
 
 pub mod clock;
+pub mod estimate;
 pub mod observer;
 pub mod plan;
 pub mod record;

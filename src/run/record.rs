@@ -4,6 +4,7 @@
 
 use crate::math::Real;
 use crate::model::metrics::angle_stats;
+use crate::run::estimate::EstimateReport;
 use crate::run::{Observer, ObserverError, Outcome, RunEnd, Sample, Status};
 
 /// One sample of a run (the columns of `timeseries.parquet`).
@@ -81,6 +82,8 @@ pub struct RunRecord {
     pub last_spin: Option<(Real, Real)>,
     /// Largest `|H − H(0) − Σ jumps|/|H(0)|` over the samples, with a spacecraft.
     pub angmom_drift_max: Option<Real>,
+    /// `(t [s], (H − H(0) − Σ jumps)/|H(0)|)` at every sample, with a spacecraft.
+    pub angmom_drift: Vec<(Real, Real)>,
     /// Largest distance of a descended node from `y = 0, z = r` over the samples [m].
     pub max_offline_max: Real,
 }
@@ -94,8 +97,10 @@ impl Observer for RunRecord {
         self.last = Some((s.t, s.step));
         self.last_spin = d.spin.map(|x| (x.spin_rate, x.spin_rate_eq18));
         if let Some(spin) = d.spin {
-            let drift = spin.angular_momentum.relative_drift().abs();
-            self.angmom_drift_max = Some(self.angmom_drift_max.map_or(drift, |m| m.max(drift)));
+            let drift = spin.angular_momentum.relative_drift();
+            self.angmom_drift.push((s.t, drift));
+            let size = drift.abs();
+            self.angmom_drift_max = Some(self.angmom_drift_max.map_or(size, |m| m.max(size)));
         }
         self.max_offline_max = self.max_offline_max.max(d.max_offline);
         Ok(())
@@ -158,6 +163,15 @@ pub struct Summary {
     pub dv_amp_rel: Option<Real>,
     /// Largest distance of a descended node from `y = 0, z = r` over the samples [m].
     pub max_offline_max: Real,
+    /// The estimated RMS error of `Δυ(t)` over the run [deg] (`run.error_estimate`).
+    pub dv_err_est_deg: Option<Real>,
+    /// The estimated error of `Ω` at the end [rad/s] (`run.error_estimate`).
+    pub spin_rate_final_err_est: Option<Real>,
+    /// The estimated largest error of the relative angular-momentum drift
+    /// over the samples (`run.error_estimate`).
+    pub angmom_drift_err_est: Option<Real>,
+    /// Wall time of the error estimate's run [s] (`run.error_estimate`).
+    pub error_estimate_wall_s: Option<Real>,
     /// Wall time of the run [s].
     pub wall_s: Real,
     /// Wall time per node and step [ns].
@@ -166,15 +180,17 @@ pub struct Summary {
 
 impl Summary {
     /// The summary of a run of `nodes` nodes from its record, its outcome and
-    /// how it ended (`end`: the status after its outputs were closed). A run
-    /// that did not complete reports no physics metrics (they would describe
-    /// a partial or broken run).
+    /// how it ended (`end`: the status after its outputs were closed), with
+    /// its error estimate if one was asked for. A run that did not complete
+    /// reports no physics metrics (they would describe a partial or broken
+    /// run); an estimate whose run did not complete says why in the message.
     pub fn of(
         nodes: usize,
         metrics: &MetricsSettings,
         record: &RunRecord,
         outcome: &Outcome,
         end: &RunEnd,
+        estimate: Option<&EstimateReport>,
     ) -> Summary {
         let wall_s = outcome.wall.as_secs_f64();
         let node_steps = outcome.integrator_steps as Real * nodes as Real;
@@ -204,6 +220,10 @@ impl Summary {
             dv_amp_max_deg: None,
             dv_amp_rel: None,
             max_offline_max: record.max_offline_max,
+            dv_err_est_deg: None,
+            spin_rate_final_err_est: None,
+            angmom_drift_err_est: None,
+            error_estimate_wall_s: estimate.map(|e| e.outcome.wall.as_secs_f64()),
             wall_s,
             ns_per_node_step: if node_steps > 0.0 {
                 wall_s * 1e9 / node_steps
@@ -228,6 +248,15 @@ impl Summary {
         summary.dv_max_deg = stats.max;
         summary.dv_amp_max_deg = stats.amplitude_max;
         summary.dv_amp_rel = stats.amplitude_rel;
+        if let Some(report) = estimate {
+            let e = report.estimate.unwrap_or_default();
+            summary.dv_err_est_deg = e.dv_rms_deg;
+            summary.spin_rate_final_err_est = e.spin_rate_final;
+            summary.angmom_drift_err_est = e.angmom_drift;
+            if let Some(problem) = report.problem() {
+                summary.message = format!("{}; {problem}", summary.message);
+            }
+        }
         summary
     }
 }

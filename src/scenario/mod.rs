@@ -33,6 +33,7 @@ use crate::model::stability::StabilityBounds;
 use crate::model::{Bobbin, Model};
 use crate::names::Named;
 use crate::run::RunPlan;
+use crate::run::estimate::Companion;
 use crate::run::record::MetricsSettings;
 use keys::{Default, Key, ValueKind};
 
@@ -145,6 +146,9 @@ pub struct Scenario {
     pub sample_interval: Real,
     /// A run planned for more steps × nodes is refused.
     pub max_node_steps: Real,
+    /// The tighter setting each run's global error is estimated against
+    /// (`run.error_estimate`).
+    pub error_estimate: Option<Companion>,
     /// Whether and how each run records `states.mcap`.
     pub mcap: Option<McapSettings>,
     /// Whether each run writes `nodes.parquet`.
@@ -481,6 +485,13 @@ fn validate(
     let run = raw.run.as_mut().expect("filled in above");
     let auto = matches!(integration.choice, StepChoice::Auto);
     let max_node_steps = run::node_step_limit(&ck, run, &plan, auto, model.nodes())?;
+    let error_estimate = run::error_estimate(
+        &ck,
+        run,
+        &plan.steps,
+        &integration.stepping,
+        plan.sample_interval(),
+    )?;
     Ok(Scenario {
         name,
         description,
@@ -491,6 +502,7 @@ fn validate(
         end_time,
         sample_interval,
         max_node_steps,
+        error_estimate,
         mcap,
         nodes_table,
         metrics,

@@ -5,6 +5,8 @@ use super::{Checker, ScenarioError};
 use crate::math::Real;
 use crate::model::Model;
 use crate::run::RunPlan;
+use crate::integrate::Stepping;
+use crate::run::estimate::Companion;
 use crate::run::plan::StepPlan;
 
 /// `run.max_node_steps` by default: about 6 CPU-days at 50 ns per node-step.
@@ -31,6 +33,13 @@ scenario_table! {
             Default::Bool(false),
             "the root node leaves at full deployment and the thread flies free (needs run.end_time)",
         );
+        error_estimate: bool => Key::new(
+            ValueKind::Boolean,
+            "-",
+            Default::Bool(false),
+            "also integrate each run at a tighter setting (half a fixed step; adaptive steps: a tenth of integrator.tolerance) and report the run's global error from the difference: summary columns dv_err_est_deg, spin_rate_final_err_est, angmom_drift_err_est (about 1.5-2.5x the run's CPU time; left out of the resolved scenario when false)",
+        )
+        .no_column();
     }
 }
 
@@ -48,6 +57,23 @@ pub(super) fn release(
         ));
     }
     Ok(release)
+}
+
+/// `run.error_estimate`: the companion a run's error is estimated against,
+/// if asked for. Left out of the resolved scenario when false, so that the
+/// runs without it keep their ids.
+pub(super) fn error_estimate(
+    ck: &Checker<'_>,
+    raw: &mut RawRun,
+    steps: &StepPlan,
+    stepping: &Stepping,
+    sample_interval: Real,
+) -> Result<Option<Companion>, ScenarioError> {
+    let on = ck.flag(&RawRun::error_estimate, &mut raw.error_estimate)?;
+    if !on {
+        raw.error_estimate = None;
+    }
+    Ok(on.then(|| Companion::of(steps, stepping, sample_interval)))
 }
 
 /// When the run ends [s], and whether that is the full deployment; the

@@ -1,0 +1,234 @@
+//! A run's own global error, estimated (`run.error_estimate`): the run is
+//! integrated a second time at a tighter setting, its companion, and the
+//! difference of what users read off the two is the estimate, scaled by how
+//! much the companion is expected to cut the error (Richardson's argument).
+
+use crate::integrate::{DescentEvents, Method, NewtonSettings, Stepping};
+use crate::math::Real;
+use crate::model::metrics::compare_series;
+use crate::run::plan::StepPlan;
+use crate::run::Outcome;
+use crate::run::record::RunRecord;
+
+/// An adaptive run's companion holds the local error to the tolerance over this.
+pub const TOLERANCE_DIVISOR: Real = 10.0;
+
+/// The companion's Newton tolerance is at most its tolerance over this (the
+/// factor `integrator.tolerance` is refused under).
+pub const NEWTON_MARGIN: Real = 100.0;
+
+/// The tighter setting a run's global error is estimated against.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Companion {
+    /// Its steps: half the fixed step, or a tenth of the tolerance.
+    pub steps: StepPlan,
+    /// Its method: the run's, with a Newton tolerance that stays under its
+    /// tolerance.
+    pub stepping: Stepping,
+    /// The companion's global error over the run's, as expected: `2^−p` at
+    /// half a fixed step (`p` the method's order; 1 with end-of-step
+    /// descents, whose timing error is of the step's first order), and
+    /// `1/10` at a tenth of the tolerance (the controller holds the error
+    /// in proportion to the tolerance).
+    pub error_ratio: Real,
+}
+
+impl Companion {
+    /// The companion of a run with `steps` and `stepping`, sampled every
+    /// `sample_interval` [s] (on the same times).
+    pub fn of(steps: &StepPlan, stepping: &Stepping, sample_interval: Real) -> Companion {
+        match *steps {
+            StepPlan::Fixed { step, .. } => {
+                let order = match stepping.descent_events {
+                    DescentEvents::EndOfStep => 1,
+                    DescentEvents::Exact => stepping.method.kind().order(),
+                };
+                Companion {
+                    steps: StepPlan::fixed(0.5 * step, sample_interval),
+                    stepping: *stepping,
+                    error_ratio: (0.5 as Real).powi(order as i32),
+                }
+            }
+            StepPlan::Adaptive {
+                mut scales,
+                error_order,
+                initial_step,
+                max_step,
+                sample_interval,
+            } => {
+                scales.tolerance /= TOLERANCE_DIVISOR;
+                let mut stepping = *stepping;
+                if let Method::Implicit { kind, newton } = stepping.method {
+                    stepping.method = Method::Implicit {
+                        kind,
+                        newton: NewtonSettings {
+                            tolerance: newton.tolerance.min(scales.tolerance / NEWTON_MARGIN),
+                            ..newton
+                        },
+                    };
+                }
+                Companion {
+                    steps: StepPlan::Adaptive {
+                        scales,
+                        error_order,
+                        initial_step,
+                        max_step,
+                        sample_interval,
+                    },
+                    stepping,
+                    error_ratio: 1.0 / TOLERANCE_DIVISOR,
+                }
+            }
+        }
+    }
+
+    /// What the setting is, in words (for messages).
+    pub fn describe(&self) -> String {
+        match self.steps {
+            StepPlan::Fixed { step, .. } => format!("at half the step, {step:e} s"),
+            StepPlan::Adaptive { scales, .. } => {
+                format!("at a tenth of the tolerance, {:e}", scales.tolerance)
+            }
+        }
+    }
+}
+
+/// A run's global error, estimated from its companion: each value is the
+/// difference from the companion over `1 − error_ratio`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ErrorEstimate {
+    /// RMS over the samples of the error of `Δυ(t)` [deg].
+    pub dv_rms_deg: Option<Real>,
+    /// Error of the final spin rate `Ω` [rad/s].
+    pub spin_rate_final: Option<Real>,
+    /// Largest error over the samples of `(H − H(0) − Σ jumps)/|H(0)|`:
+    /// of the run's angular-momentum drift, which is its own error in `H`.
+    pub angmom_drift: Option<Real>,
+}
+
+impl ErrorEstimate {
+    /// The estimate of `run`'s error from its `companion`'s record.
+    pub fn of(run: &RunRecord, companion: &RunRecord, error_ratio: Real) -> ErrorEstimate {
+        let scale = 1.0 / (1.0 - error_ratio);
+        ErrorEstimate {
+            dv_rms_deg: compare_series(&run.dv_deg, &companion.dv_deg)
+                .map(|(rms, _, _)| rms * scale),
+            spin_rate_final: run
+                .last_spin
+                .zip(companion.last_spin)
+                .map(|((w, _), (wc, _))| (w - wc).abs() * scale),
+            angmom_drift: compare_series(&run.angmom_drift, &companion.angmom_drift)
+                .map(|(_, max, _)| max * scale),
+        }
+    }
+}
+
+/// What the estimate came to: how its companion ran and, if it completed,
+/// the estimate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EstimateReport {
+    /// The setting it was estimated against.
+    pub companion: Companion,
+    /// How the companion's run ended and what it cost.
+    pub outcome: Outcome,
+    /// The estimate, when the companion completed.
+    pub estimate: Option<ErrorEstimate>,
+}
+
+impl EstimateReport {
+    /// Why there is no estimate, when there is none.
+    pub fn problem(&self) -> Option<String> {
+        self.estimate.is_none().then(|| {
+            format!(
+                "no error estimate: its run {} ended: {}",
+                self.companion.describe(),
+                self.outcome.termination.message()
+            )
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::integrate::{BobbinNodes, ErrorScales, MethodKind};
+
+    fn stepping(method: Method, descent_events: DescentEvents) -> Stepping {
+        Stepping {
+            method,
+            descent_events,
+            bobbin_nodes: BobbinNodes::Law,
+        }
+    }
+
+    #[test]
+    fn a_fixed_step_is_halved_on_the_same_samples_and_expected_to_cut_the_error_by_its_order() {
+        let sdirk2 = Method::Implicit {
+            kind: MethodKind::Sdirk2,
+            newton: NewtonSettings {
+                tolerance: 1e-14,
+                max_iterations: 20,
+            },
+        };
+        let run = StepPlan::fixed(1e-3, 0.01);
+        let c = Companion::of(&run, &stepping(sdirk2, DescentEvents::Exact), 0.01);
+        assert_eq!(c.steps, StepPlan::fixed(5e-4, 0.01));
+        assert_eq!(c.error_ratio, 0.25);
+        let c = Companion::of(&run, &stepping(Method::Rk4, DescentEvents::Exact), 0.01);
+        assert_eq!(c.error_ratio, 1.0 / 16.0);
+        let c = Companion::of(&run, &stepping(Method::Rk4, DescentEvents::EndOfStep), 0.01);
+        assert_eq!(c.error_ratio, 0.5);
+    }
+
+    #[test]
+    fn an_adaptive_companion_holds_a_tenth_of_the_tolerance_with_newton_under_it() {
+        let scales = ErrorScales {
+            tolerance: 1e-10,
+            position: 1.0,
+            spin_rate: 1.0,
+        };
+        let run = StepPlan::Adaptive {
+            scales,
+            error_order: 2,
+            initial_step: 1e-3,
+            max_step: 1.0,
+            sample_interval: 0.01,
+        };
+        let method = Method::Implicit {
+            kind: MethodKind::Sdirk3,
+            newton: NewtonSettings {
+                tolerance: 1e-12,
+                max_iterations: 20,
+            },
+        };
+        let c = Companion::of(&run, &stepping(method, DescentEvents::Exact), 0.01);
+        let StepPlan::Adaptive { scales, .. } = c.steps else {
+            panic!("an adaptive companion: {:?}", c.steps)
+        };
+        assert!((scales.tolerance / 1e-11 - 1.0).abs() < 1e-15);
+        let Method::Implicit { newton, .. } = c.stepping.method else {
+            panic!("an implicit companion")
+        };
+        // 1e-12 would be over a hundredth of the companion's tolerance
+        assert!((newton.tolerance / 1e-13 - 1.0).abs() < 1e-15);
+        assert_eq!(c.error_ratio, 0.1);
+    }
+
+    #[test]
+    fn the_estimate_is_the_difference_scaled_by_the_expected_ratio() {
+        let record = |dv: Real, w: Real, drift: Real| RunRecord {
+            dv_deg: vec![(0.0, 0.0), (1.0, dv), (2.0, -dv)],
+            last_spin: Some((w, 0.0)),
+            angmom_drift: vec![(0.0, 0.0), (1.0, drift), (2.0, 0.5 * drift)],
+            ..RunRecord::default()
+        };
+        // a run whose errors are 2, 1e-3 and 4e-6, its companion's a quarter of them
+        let run = record(2.0, 1.0 + 1e-3, 4e-6);
+        let companion = record(0.5, 1.0 + 2.5e-4, 1e-6);
+        let e = ErrorEstimate::of(&run, &companion, 0.25);
+        let rms = (2.0 * 1.5f64.powi(2) / 3.0).sqrt() / 0.75;
+        assert!((e.dv_rms_deg.unwrap() - rms).abs() < 1e-12);
+        assert!((e.spin_rate_final.unwrap() - 1e-3).abs() < 1e-15);
+        assert!((e.angmom_drift.unwrap() - 4e-6).abs() < 1e-18);
+    }
+}
