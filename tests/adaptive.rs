@@ -350,3 +350,22 @@ fn each_runs_error_estimate_is_within_three_times_its_error_against_a_fine_refer
         assert!(s.error_estimate_wall_s.is_some());
     }
 }
+
+#[test]
+fn plan_counts_a_short_adaptive_run_by_running_it() {
+    // SMALL ends well within a pilot's wall time: its steps are exact
+    let never = AtomicBool::new(false);
+    let scenario = small(&["integrator.method=\"sdirk2\"".into()]);
+    let estimate = unspool::batch::plan::estimate(std::slice::from_ref(&scenario), 1);
+    let run = Run::new(&scenario).execute(&mut [], &never);
+    assert_eq!(run.summary.status, Status::Completed);
+    assert_eq!(estimate.runs[0].piloted, Some(1.0));
+    assert_eq!(estimate.runs[0].steps, run.outcome.integrator_steps);
+    // an estimate's second run, at a tenth of the tolerance, takes more
+    let estimating = small(&[
+        "integrator.method=\"sdirk2\"".into(),
+        "run.error_estimate=true".into(),
+    ]);
+    let estimate = unspool::batch::plan::estimate(std::slice::from_ref(&estimating), 1);
+    assert!(estimate.runs[0].steps > 2 * run.outcome.integrator_steps);
+}

@@ -3,7 +3,9 @@
 //! output size, and the wall time on `jobs` workers.
 
 use std::path::Path;
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::RecvTimeoutError;
+use std::time::Duration;
 
 use crate::batch::Run;
 use crate::batch::bench::step_cost;
@@ -13,6 +15,7 @@ use crate::model::state::State;
 use crate::output::atomic::Owner;
 use crate::output::run_sinks;
 use crate::output::tables::{SummaryRecord, write_summary};
+use crate::run::RunPlan;
 use crate::scenario::{McapSettings, Scenario};
 
 /// A grid that would run longer than this [s] on the chosen workers is warned
@@ -29,10 +32,14 @@ const RECORDED_SAMPLES: [u64; 2] = [20, 120];
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct RunEstimate {
     pub run_id: String,
+    /// Steps expected: the run's, and its error estimate's run's.
     pub steps: u64,
     pub node_steps: u64,
     /// Calibrated cost [ns per node-step].
     pub ns_per_node_step: Real,
+    /// Adaptive steps: the fraction of the simulated time its pilot ran
+    /// (1: the whole run, its steps exact); `None` for a fixed step.
+    pub piloted: Option<Real>,
     /// Estimated CPU time [s].
     pub cpu_s: Real,
     /// Estimated output [bytes].
@@ -125,27 +132,46 @@ pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
     type Recorded = Vec<((usize, bool, Option<McapSettings>, bool), (Real, Real))>;
     let mut calibrated: Calibrated = Vec::new();
     let mut recorded: Recorded = Vec::new();
+    let adaptive = scenarios
+        .iter()
+        .filter(|s| s.plan.interpolates_samples())
+        .count();
+    let budget = (PILOT_GRID_WALL_S / adaptive.max(1) as Real).clamp(PILOT_MIN_WALL_S, PILOT_WALL_S);
     let runs: Vec<RunEstimate> = scenarios
         .iter()
         .map(|s| {
-            let key = (
-                s.model.nodes(),
-                s.model.spacecraft.is_some(),
-                s.stepping.method.kind().name(),
-            );
-            let ns = match calibrated.iter().find(|(k, _)| *k == key) {
-                Some(&(_, ns)) => ns,
-                None => {
-                    let ns = [0.1, 0.5, 0.9]
-                        .iter()
-                        .map(|&f| step_cost(s, f, 3_000_000, 1).cpu_ns)
-                        .sum::<Real>()
-                        / 3.0;
-                    calibrated.push((key, ns));
-                    ns
-                }
+            let (steps, ns, piloted) = if s.plan.interpolates_samples() {
+                // adaptive steps: what a pilot of the run took, and cost
+                let (steps, ns, fraction) = piloted(s, budget);
+                (steps, ns, Some(fraction))
+            } else {
+                let key = (
+                    s.model.nodes(),
+                    s.model.spacecraft.is_some(),
+                    s.stepping.method.kind().name(),
+                );
+                let ns = match calibrated.iter().find(|(k, _)| *k == key) {
+                    Some(&(_, ns)) => ns,
+                    None => {
+                        let ns = [0.1, 0.5, 0.9]
+                            .iter()
+                            .map(|&f| step_cost(s, f, 3_000_000, 1).cpu_ns)
+                            .sum::<Real>()
+                            / 3.0;
+                        calibrated.push((key, ns));
+                        ns
+                    }
+                };
+                // with run.error_estimate, its run at half the step too
+                let companion = s.error_estimate.map_or(0, |c| {
+                    RunPlan {
+                        steps: c.steps,
+                        ..s.plan
+                    }
+                    .expected_steps(0.0)
+                });
+                (s.plan.expected_steps(0.0) + companion, ns, None)
             };
-            let steps = s.plan.expected_steps(0.0);
             let node_steps = steps * s.model.nodes() as u64;
             let samples = (s.plan.end_time / s.plan.sample_interval()).floor() + 2.0;
             let key = (
@@ -167,6 +193,7 @@ pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
                 steps,
                 node_steps,
                 ns_per_node_step: ns,
+                piloted,
                 cpu_s: node_steps as Real * ns * 1e-9,
                 output_bytes: fixed + samples * per_sample,
             }
@@ -198,6 +225,83 @@ pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
         output_bytes,
         warnings,
     }
+}
+
+/// The wall time [s] the pilots of a grid's adaptive runs share...
+pub const PILOT_GRID_WALL_S: Real = 60.0;
+
+/// ... each run's pilot (and its error estimate's) stopping after at most
+/// this, and at least [`PILOT_MIN_WALL_S`].
+pub const PILOT_WALL_S: Real = 2.0;
+
+/// The shortest a pilot is given [s].
+pub const PILOT_MIN_WALL_S: Real = 0.1;
+
+/// The steps, the CPU cost [ns per node-step] and the fraction of the
+/// simulated time piloted of an adaptive run of `scenario`, and of its error
+/// estimate's run if it has one: each run from its start for at most
+/// `budget` [s] of wall time; whole if it ends within it (then its steps are
+/// exact), else its steps and CPU time extrapolated in proportion to the
+/// simulated time (the start's transient, with its short steps, makes that
+/// an overestimate as a rule: 0.7–2.6 × from the first 10 % on the bundled
+/// scenes; where the steps grow denser later, as under sunlight, an
+/// underestimate: 0.2–0.5 ×).
+fn piloted(scenario: &Scenario, budget: Real) -> (u64, Real, Real) {
+    let mut runs = vec![scenario.clone()];
+    if let Some(companion) = scenario.error_estimate {
+        let mut tighter = scenario.clone();
+        tighter.plan.steps = companion.steps;
+        tighter.stepping = companion.stepping;
+        runs.push(tighter);
+    }
+    let (mut steps, mut cpu_s, mut fraction) = (0.0, 0.0, 1.0 as Real);
+    for run in &runs {
+        let (s, cpu, f) = pilot(run, budget);
+        steps += s;
+        cpu_s += cpu;
+        fraction = fraction.min(f);
+    }
+    let node_steps = steps * scenario.model.nodes() as Real;
+    (
+        steps.ceil() as u64,
+        cpu_s * 1e9 / node_steps.max(1.0),
+        fraction,
+    )
+}
+
+/// The integrator steps and CPU time [s] of `scenario`'s whole run (without
+/// an error estimate) from its pilot of at most `budget` [s], and the
+/// fraction of the simulated time the pilot covered.
+fn pilot(scenario: &Scenario, budget: Real) -> (Real, Real, Real) {
+    let end = scenario.plan.end_time;
+    let stop = AtomicBool::new(false);
+    let (done, timer) = std::sync::mpsc::channel::<()>();
+    let report = std::thread::scope(|scope| {
+        let stop = &stop;
+        scope.spawn(move || {
+            if timer.recv_timeout(Duration::from_secs_f64(budget)) == Err(RecvTimeoutError::Timeout)
+            {
+                stop.store(true, Ordering::Relaxed);
+            }
+        });
+        let report = Run::new(scenario)
+            .without_error_estimate()
+            .execute(&mut [], stop);
+        drop(done);
+        report
+    });
+    let o = &report.outcome;
+    if o.t_end <= 0.0 || o.integrator_steps == 0 {
+        // nothing to extrapolate from: the steps counted at the first step
+        let steps = scenario.plan.expected_steps(0.0) as Real;
+        return (steps, Real::NAN, 0.0);
+    }
+    let scale = end / o.t_end;
+    (
+        o.integrator_steps as Real * scale,
+        o.cpu.as_secs_f64() * scale,
+        o.t_end / end,
+    )
 }
 
 /// Wall time of running `costs` [s] on `jobs` workers, each run given to the

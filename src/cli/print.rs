@@ -197,19 +197,21 @@ pub fn plan(scenarios: &[Scenario], estimate: &GridEstimate) {
         scenarios.len()
     );
     println!(
-        "{:<12} {:<34} {:>12} {:>14} {:>9} {:>10} {:>10}",
-        "run_id", "point", "steps", "node-steps", "ns/n-s", "CPU s", "output MB"
+        "{:<12} {:<34} {:>12} {:>14} {:>9} {:>10} {:>10} {:>8}",
+        "run_id", "point", "steps", "node-steps", "ns/n-s", "CPU s", "output MB", "piloted"
     );
     for (s, r) in scenarios.iter().zip(&estimate.runs) {
         println!(
-            "{:<12} {:<34} {:>12} {:>14} {:>9.1} {:>10.1} {:>10.1}",
+            "{:<12} {:<34} {:>12} {:>14} {:>9.1} {:>10.1} {:>10.1} {:>8}",
             r.run_id,
             point_text(s),
             r.steps,
             r.node_steps,
             r.ns_per_node_step,
             r.cpu_s,
-            r.output_bytes / 1e6
+            r.output_bytes / 1e6,
+            r.piloted
+                .map_or("-".into(), |f| format!("{:.0} %", 100.0 * f))
         );
     }
     println!(
