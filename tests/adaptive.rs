@@ -5,13 +5,13 @@
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
-use unspool::model::metrics::compare_series;
 use unspool::batch::Run;
 use unspool::integrate::tableau::{SDIRK2, SDIRK3, Tableau};
 use unspool::integrate::{
     DescentEvents, ErrorScales, Method, MethodKind, NewtonSettings, Stepper, Stepping,
 };
 use unspool::math::Real;
+use unspool::model::metrics::compare_series;
 use unspool::model::stability::StabilityBounds;
 use unspool::model::state::State;
 use unspool::model::{Model, cases};
@@ -333,7 +333,8 @@ fn each_runs_error_estimate_is_within_three_times_its_error_against_a_fine_refer
         let s = &report.summary;
         assert_eq!(s.status, Status::Completed, "{}", s.message);
         eprintln!("{setting:?}:");
-        let (dv_error, _, _) = compare_series(&report.record.dv_deg, &reference.record.dv_deg).unwrap();
+        let (dv_error, _, _) =
+            compare_series(&report.record.dv_deg, &reference.record.dv_deg).unwrap();
         within_3("dv RMS [deg]", s.dv_err_est_deg.unwrap(), dv_error);
         within_3(
             "final spin rate [rad/s]",

@@ -16,9 +16,9 @@ use std::panic::AssertUnwindSafe;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
+use crate::integrate::Stepping;
 use crate::math::Real;
 use crate::model::state::State;
-use crate::integrate::Stepping;
 use crate::run::estimate::{Companion, ErrorEstimate, EstimateReport};
 use crate::run::record::{RunRecord, Summary};
 use crate::run::{
@@ -150,9 +150,8 @@ impl<'s> Run<'s> {
                     &mut [],
                     stop,
                 );
-                let estimate = (outcome.termination.status() == Status::Completed).then(|| {
-                    ErrorEstimate::of(&record, &companion_record, companion.error_ratio)
-                });
+                let estimate = (outcome.termination.status() == Status::Completed)
+                    .then(|| ErrorEstimate::of(&record, &companion_record, companion.error_ratio));
                 EstimateReport {
                     companion,
                     outcome,

@@ -136,7 +136,8 @@ pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
         .iter()
         .filter(|s| s.plan.interpolates_samples())
         .count();
-    let budget = (PILOT_GRID_WALL_S / adaptive.max(1) as Real).clamp(PILOT_MIN_WALL_S, PILOT_WALL_S);
+    let budget =
+        (PILOT_GRID_WALL_S / adaptive.max(1) as Real).clamp(PILOT_MIN_WALL_S, PILOT_WALL_S);
     let runs: Vec<RunEstimate> = scenarios
         .iter()
         .map(|s| {

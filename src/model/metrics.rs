@@ -56,7 +56,10 @@ pub fn max_offline(model: &Model, state: &State, descended: usize) -> Real {
 /// list of `(t [s], value)` in time order (the reference interpolated
 /// linearly between its samples): the RMS and the largest difference (in
 /// the values' unit) and the samples compared (`None` if none could be).
-pub fn compare_series(run: &[(Real, Real)], reference: &[(Real, Real)]) -> Option<(Real, Real, usize)> {
+pub fn compare_series(
+    run: &[(Real, Real)],
+    reference: &[(Real, Real)],
+) -> Option<(Real, Real, usize)> {
     let (mut sum_sq, mut max, mut count) = (0.0, 0.0 as Real, 0usize);
     let mut k = 0;
     for &(t, dv) in run {

@@ -6,8 +6,8 @@
 use crate::integrate::{DescentEvents, Method, NewtonSettings, Stepping};
 use crate::math::Real;
 use crate::model::metrics::compare_series;
-use crate::run::plan::StepPlan;
 use crate::run::Outcome;
+use crate::run::plan::StepPlan;
 use crate::run::record::RunRecord;
 
 /// An adaptive run's companion holds the local error to the tolerance over this.

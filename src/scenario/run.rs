@@ -2,10 +2,10 @@
 
 use super::keys::{Default, Key, POSITIVE, ValueKind, scenario_table};
 use super::{Checker, ScenarioError};
+use crate::integrate::Stepping;
 use crate::math::Real;
 use crate::model::Model;
 use crate::run::RunPlan;
-use crate::integrate::Stepping;
 use crate::run::estimate::Companion;
 use crate::run::plan::StepPlan;
 
