@@ -231,7 +231,8 @@ impl Summary {
                 0.0
             },
         };
-        if outcome.termination.status() != Status::Completed {
+        // (a run interrupted in its error estimate's run is not done either)
+        if outcome.termination.status() != Status::Completed || end.status == Status::Interrupted {
             return summary;
         }
         summary.spin_rate_final = record.last_spin.map(|(w, _)| w);
