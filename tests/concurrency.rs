@@ -2,7 +2,8 @@
 //! each other, some killed (SIGKILL) at random moments, then a rerun: no file
 //! under its final name is corrupt (each opens in the Parquet and MCAP
 //! readers), no run is lost, and each run was computed to completion once
-//! (counted from its claims).
+//! (counted from its claims, and its marker for a holder killed between
+//! writing it and ending its claim).
 //!
 //! `UNSPOOL_STRESS_TRIALS` sets the number of trials (default 3; 50 take
 //! 100–300 s on a 2-core machine).
@@ -96,19 +97,13 @@ fn every_file_opens(dir: &Path) -> Result<usize, String> {
     Ok(checked)
 }
 
-/// How many times each run was computed to completion, from its claims.
+/// How many times each run of `dir` was computed to completion.
 fn completions(dir: &Path) -> Vec<usize> {
     std::fs::read_dir(dir.join("runs"))
         .unwrap()
         .map(|run| {
-            std::fs::read_dir(run.unwrap().path().join(".claims"))
-                .map(|claims| {
-                    claims
-                        .flatten()
-                        .filter(|c| c.file_name().to_string_lossy().ends_with(".completed"))
-                        .count()
-                })
-                .unwrap_or(0)
+            let run_id = run.unwrap().file_name().to_string_lossy().into_owned();
+            unspool::batch::directory::completions(dir, &run_id)
         })
         .collect()
 }

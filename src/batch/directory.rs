@@ -698,15 +698,61 @@ impl Drop for Claim {
     }
 }
 
-/// How many times each run of `dir` was computed to completion, from the
-/// claims (for the concurrency tests and for `verify`).
+/// How many times run `run_id` of `dir` was computed to completion, from the
+/// claims (for the concurrency tests and for `verify`): the claims ended as
+/// completed, and the one whose holder wrote the run's marker but was
+/// stopped before it could end its claim (the marker names its process).
 pub fn completions(dir: &Path, run_id: &str) -> usize {
-    std::fs::read_dir(run_dir(dir, run_id).join(CLAIMS))
-        .map(|entries| {
-            entries
-                .filter_map(Result::ok)
-                .filter(|e| e.file_name().to_string_lossy().ends_with(".completed"))
-                .count()
+    let run = run_dir(dir, run_id);
+    let claims = run.join(CLAIMS);
+    let Ok(entries) = std::fs::read_dir(&claims) else {
+        return 0;
+    };
+    let names: BTreeSet<String> = entries
+        .filter_map(Result::ok)
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    let completed = names.iter().filter(|n| n.ends_with(".completed")).count();
+    let marker_by = std::fs::read_to_string(run.join(MARKER))
+        .ok()
+        .and_then(|t| toml::from_str::<Marker>(&t).ok())
+        .map(|m| m.computed_by);
+    let unended_writer = marker_by.is_some_and(|token| {
+        names.iter().any(|n| {
+            n.parse::<u64>().is_ok()
+                && !names.contains(&format!("{n}.completed"))
+                && std::fs::read_to_string(claims.join(n))
+                    .ok()
+                    .and_then(|t| toml::from_str::<toml::Table>(&t).ok())
+                    .is_some_and(|h| h.get("token").and_then(|v| v.as_str()) == Some(&token))
         })
-        .unwrap_or(0)
+    });
+    completed + usize::from(unended_writer)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_whose_holder_was_stopped_after_its_marker_was_computed_once() {
+        let dir = tempfile::tempdir().unwrap();
+        let marked = |run_id: &str| {
+            let run = run_dir(dir.path(), run_id);
+            std::fs::create_dir_all(&run).unwrap();
+            let claim = Claims::new().claim(&run).unwrap().expect("the first claim");
+            assert_eq!(completions(dir.path(), run_id), 0);
+            Marker::of(&run, run_id, Status::Completed, "fully deployed")
+                .unwrap()
+                .write(&run)
+                .unwrap();
+            claim
+        };
+        // the process gone between writing the marker and ending its claim
+        std::mem::forget(marked("stopped"));
+        assert_eq!(completions(dir.path(), "stopped"), 1);
+        // ended as it should: counted once, not twice
+        marked("ended").complete().unwrap();
+        assert_eq!(completions(dir.path(), "ended"), 1);
+    }
 }
