@@ -66,6 +66,11 @@ const CASES: &[Case] = &[
         scenario: "sunlit-heliogyro.toml",
         args: &[],
     },
+    Case {
+        label: "spiral-film",
+        scenario: "spiral-film.toml",
+        args: &["--set", "run.end_time=300.0"],
+    },
 ];
 
 fn sha(bytes: &[u8]) -> String {

@@ -121,6 +121,7 @@ fn several_nodes_leaving_in_one_step_still_join_the_line() {
         Thread::new(0.01, 0.000735, 101, 1e-3),
         Bobbin {
             radius: 0.01,
+            pitch: 0.0,
             law: BobbinLaw::Constant { rate: 3.5 },
         },
         None,
@@ -199,6 +200,7 @@ fn nodes_on_the_bobbin_stay_on_the_circle_at_their_angle() {
         },
         Bobbin {
             radius: 0.01,
+            pitch: 0.0,
             law: BobbinLaw::Constant { rate: 3.5 },
         },
         None,

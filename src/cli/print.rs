@@ -292,6 +292,18 @@ pub fn check(path: &Path, file: &ScenarioFile, scenarios: &[Scenario]) {
         if n > 2 { m.mass[1] } else { f64::NAN },
         m.mass[n - 1]
     );
+    if m.bobbin.pitch > 0.0 {
+        let w = &m.winding;
+        println!(
+            "  winding: a spiral of {:.4e} m a turn from {:.6e} m (outer) to {:.6e} m (the core) in {:.4e} rad; node spacing {:.4e} rad outside, {:.4e} rad at the core",
+            w.pitch,
+            w.outer_radius,
+            w.core_radius,
+            m.full_deployment_angle(),
+            m.descent_angle(1),
+            m.full_deployment_angle() - m.descent_angle(n - 2),
+        );
+    }
     let b = &first.bounds;
     println!(
         "  stability: omega_max = {:.4e} rad/s; RK4 bound {:.4e} s; MODEL.md rules 2.8/omega = {:.4e} s, 2.7 m/(4d) = {:.4e} s",

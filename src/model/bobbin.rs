@@ -1,6 +1,8 @@
 //! The bobbin's rotation law `φ(t)` (MODEL.md §1): continuous,
 //! non-decreasing, `φ(0) = 0`, with its derivatives and the inverse
-//! `t(φ)` that locates the descent events.
+//! `t(φ)` that locates the descent events; and the geometry of the thread
+//! wound on it ([`Winding`]): one radius (the paper), or an Archimedean
+//! spiral.
 
 use crate::math::Real;
 use crate::model::expression::Expression;
@@ -13,6 +15,76 @@ named_enum! {
         Ramp = "ramp",
         Profile = "profile",
         Expression = "expression",
+        PayoutSpeed = "payout_speed",
+    }
+}
+
+/// The thread wound on the bobbin: an Archimedean spiral of `pitch` [m per
+/// turn] whose innermost turn is on the core of radius `core_radius` [m],
+/// unwound from the outside in; with `pitch = 0`, the paper's single radius.
+/// Each turn is taken as a circle at the spiral's radius (its tangent leaves
+/// the circle's by `atan(pitch/(2π·R))`, refused over 0.01 rad), so that
+/// the thread leaves along `+X` at the top of the current turn,
+/// `Q = (0, 0, R(φ))`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Winding {
+    /// Radius of the core, the innermost turn [m].
+    pub core_radius: Real,
+    /// Radial growth per turn [m].
+    pub pitch: Real,
+    /// Radius of the outermost turn, where the unwinding starts:
+    /// `√(r² + pitch·L/π)` [m] (`r` when `pitch = 0`).
+    pub outer_radius: Real,
+    /// `pitch/(4π)` [m/rad]: `R(φ) = outer_radius − 2·growth·φ`.
+    pub growth: Real,
+}
+
+impl Winding {
+    /// A thread of `length` [m] wound with `pitch` [m per turn] on a core of
+    /// `core_radius` [m].
+    pub fn new(core_radius: Real, pitch: Real, length: Real) -> Winding {
+        let outer_radius = if pitch == 0.0 {
+            core_radius
+        } else {
+            (core_radius * core_radius + pitch * length / std::f64::consts::PI).sqrt()
+        };
+        Winding {
+            core_radius,
+            pitch,
+            outer_radius,
+            growth: pitch / (4.0 * std::f64::consts::PI),
+        }
+    }
+
+    /// The radius [m] of the turn at `Q` once the bobbin has turned by `phi` [rad].
+    #[inline(always)]
+    pub fn radius(&self, phi: Real) -> Real {
+        self.outer_radius - 2.0 * self.growth * phi
+    }
+
+    /// The rate [m/s] at which `Q` moves along `Z` at bobbin rate `phi_dot` [rad/s].
+    #[inline(always)]
+    pub fn radius_rate(&self, phi_dot: Real) -> Real {
+        if self.growth == 0.0 {
+            0.0
+        } else {
+            -2.0 * self.growth * phi_dot
+        }
+    }
+
+    /// The thread paid out [m] between bobbin angles `from` and `to` [rad]:
+    /// `∫ R dφ = (to − from)·(R_out − growth·(to + from))` (`r·(to − from)`
+    /// at pitch 0), exact near `to = from`.
+    #[inline(always)]
+    pub fn paid_out_between(&self, from: Real, to: Real) -> Real {
+        (to - from) * (self.outer_radius - self.growth * (to + from))
+    }
+
+    /// The bobbin angle [rad] at which `length` [m] of thread has been paid
+    /// out: the root of `R_out·φ − growth·φ² = length`, in the stable form.
+    pub fn angle_of(&self, length: Real) -> Real {
+        let r = self.outer_radius;
+        2.0 * length / (r + (r * r - 4.0 * self.growth * length).max(0.0).sqrt())
     }
 }
 
@@ -27,6 +99,9 @@ pub enum BobbinLaw {
     Profile(RateProfile),
     /// `φ(t)` an expression; `φ̇`, `φ̈` its symbolic derivatives (by `exmex`).
     Expression(Box<PhiLaw>),
+    /// The thread paid out at `speed` [m/s] > 0 from `winding`:
+    /// `s(φ(t)) = speed·t`, `φ = 2·speed·t/(R_out + √(R_out² − 4·growth·speed·t))`.
+    PayoutSpeed { speed: Real, winding: Winding },
 }
 
 /// A table of bobbin rates: `φ̇` linear between the points, held after the last.
@@ -83,7 +158,9 @@ impl BobbinLaw {
     /// no step holds a kink of `φ̇`.
     pub fn next_breakpoint(&self, t: Real) -> Option<Real> {
         match self {
-            BobbinLaw::Constant { .. } | BobbinLaw::Expression(_) => None,
+            BobbinLaw::Constant { .. }
+            | BobbinLaw::Expression(_)
+            | BobbinLaw::PayoutSpeed { .. } => None,
             BobbinLaw::Ramp { ramp_time, .. } => (*ramp_time > t).then_some(*ramp_time),
             BobbinLaw::Profile(p) => p.times.iter().copied().find(|&tk| tk > t),
         }
@@ -138,6 +215,17 @@ impl BobbinLaw {
                 phi_dot: e.phi_dot.eval(&[t]),
                 phi_ddot: e.phi_ddot.eval(&[t]),
             },
+            BobbinLaw::PayoutSpeed { speed, winding } => {
+                // φ̇ = v/R(φ), φ̈ = 2·growth·v·φ̇/R²
+                let phi = winding.angle_of(speed * t);
+                let radius = winding.radius(phi);
+                let phi_dot = speed / radius;
+                BobbinKinematics {
+                    phi,
+                    phi_dot,
+                    phi_ddot: 2.0 * winding.growth * speed * phi_dot / (radius * radius),
+                }
+            }
         }
     }
 
@@ -196,6 +284,9 @@ impl BobbinLaw {
                 }
                 Some(hi)
             }
+            BobbinLaw::PayoutSpeed { speed, winding } => {
+                Some(winding.paid_out_between(0.0, angle) / speed)
+            }
         }
     }
 
@@ -205,6 +296,8 @@ impl BobbinLaw {
             BobbinLaw::Constant { rate } | BobbinLaw::Ramp { rate, .. } => rate.abs(),
             BobbinLaw::Profile(p) => p.rates.iter().copied().fold(0.0, Real::max),
             BobbinLaw::Expression(e) => e.max_rate,
+            // fastest at the core
+            BobbinLaw::PayoutSpeed { speed, winding } => speed / winding.core_radius,
         }
     }
 
@@ -215,6 +308,7 @@ impl BobbinLaw {
             BobbinLaw::Ramp { .. } => LawKind::Ramp,
             BobbinLaw::Profile(_) => LawKind::Profile,
             BobbinLaw::Expression(_) => LawKind::Expression,
+            BobbinLaw::PayoutSpeed { .. } => LawKind::PayoutSpeed,
         }
     }
 }

@@ -20,6 +20,7 @@ pub fn heliogyro(length: Real, nodes: usize, stiffness: Real, damping: Real) -> 
         },
         Bobbin {
             radius: 0.01,
+            pitch: 0.0,
             law: BobbinLaw::Constant { rate: 3.5 },
         },
         Some(Spacecraft {
@@ -35,16 +36,25 @@ pub fn heliogyro(length: Real, nodes: usize, stiffness: Real, damping: Real) -> 
 /// The exact solution of free unwinding with the tangent boundary (MODEL.md
 /// §10) at time `t` [s]: node `i` off the bobbin at `(r·(φ − (i−1)·Δφ), 0, r)`
 /// moving at `(r·φ̇, 0, 0)`, the others on the bobbin per (2); with a
-/// spacecraft, the body at its initial spin.
+/// spacecraft, the body at its initial spin. On a spiral, node `i` at the
+/// thread paid out since it left, on its own turn's height `R_i`, at the
+/// pay-out speed `R(φ)·φ̇`: exact when that speed is constant (the
+/// `payout_speed` law; then the thread between two nodes is a chord of
+/// height `R_i − R_{i+1}` over `l0`, stretched by `(R_i − R_{i+1})²/(2·l0)`
+/// at most).
 pub fn free_unwind_state(model: &Model, t: Real) -> State {
     let mut state = State::initial(model);
     let k = model.bobbin.law.kinematics(t);
-    let r = model.bobbin.radius;
+    let w = &model.winding;
     for i in 0..model.nodes() {
         let (p, v) = if i < model.descended_at(k.phi) {
             (
-                Vec3::new(r * (k.phi - model.descent_angle(i)), 0.0, r),
-                Vec3::new(r * k.phi_dot, 0.0, 0.0),
+                Vec3::new(
+                    w.paid_out_between(model.descent_angle(i), k.phi),
+                    0.0,
+                    model.node_radius[i],
+                ),
+                Vec3::new(w.radius(k.phi) * k.phi_dot, 0.0, 0.0),
             )
         } else {
             model.on_bobbin(i, t)
@@ -66,6 +76,7 @@ pub fn free_unwind(length: Real, nodes: usize, boundary: Boundary) -> Model {
         },
         Bobbin {
             radius: 0.01,
+            pitch: 0.0,
             law: BobbinLaw::Constant { rate: 3.5 },
         },
         None,

@@ -139,7 +139,7 @@ fn rhs<const SPINNING: bool>(
 ) {
     let n = model.nodes();
     let k = &phase.kinematics;
-    let r = model.bobbin.radius;
+    let radius = &model.node_radius[..n];
     let acc = &mut out.acc;
     // On the bobbin (2): θ_i = φ − (i−1)·Δφ, by the angle-difference identity so
     // that only one sin/cos is evaluated per time.
@@ -151,6 +151,7 @@ fn rhs<const SPINNING: bool>(
         let (cd, sd) = (descent_cos[i], descent_sin[i]);
         let cos_theta = c_phi * cd + s_phi * sd;
         let sin_theta = s_phi * cd - c_phi * sd;
+        let r = radius[i];
         ax[i] = r * (k.phi_ddot * cos_theta - centripetal * sin_theta);
         ay[i] = 0.0;
         az[i] = r * (-k.phi_ddot * sin_theta - centripetal * cos_theta);

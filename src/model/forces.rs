@@ -131,7 +131,7 @@ impl Force {
                 ..
             } => pressure * width * length * (1.0 + reflectivity),
             Force::LinearDrag { coefficient } => {
-                coefficient * model.bobbin.radius * model.bobbin.law.max_rate() * length
+                coefficient * model.winding.outer_radius * model.bobbin.law.max_rate() * length
             }
             Force::Expression(f) => {
                 states_a_run_passes(model, end_time)
@@ -284,7 +284,8 @@ pub fn states_a_run_passes(
     model: &Model,
     end_time: Option<Real>,
 ) -> [(&'static str, [Real; 7]); 2] {
-    let r = model.bobbin.radius;
+    let w = &model.winding;
+    let r = w.outer_radius;
     let start = model.bobbin.law.kinematics(0.0);
     let half = 0.5 * end_time.or(model.full_deployment_time()).unwrap_or(1.0);
     let k = model.bobbin.law.kinematics(half);
@@ -295,7 +296,15 @@ pub fn states_a_run_passes(
         ),
         (
             "the tip of the free-unwinding line at half the run",
-            [r * k.phi, 0.0, r, r * k.phi_dot, 0.0, 0.0, half],
+            [
+                model.paid_out(k.phi),
+                0.0,
+                r,
+                w.radius(k.phi) * k.phi_dot,
+                0.0,
+                0.0,
+                half,
+            ],
         ),
     ]
 }

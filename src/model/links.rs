@@ -203,7 +203,9 @@ pub struct BoundaryGeometry {
     pub anchor: Vec3,
     /// The far end's velocity [m/s] (by the bobbin law; not a state of the link).
     pub anchor_velocity: Vec3,
-    /// Rest length [m]: `l0(t) = r·(φ − (φ_D)_desc)` (10), or `l0` for the chord.
+    /// Rest length [m]: `l0(t) = r·(φ − (φ_D)_desc)` (10) (on a spiral the
+    /// thread paid out since the boundary node left, `s(φ) − s((φ_D)_desc)`),
+    /// or `l0` for the chord.
     pub rest_length: Real,
     degenerate: Degenerate,
 }
@@ -261,11 +263,13 @@ pub fn boundary_geometry(
     let b = descended - 1;
     Some(match model.thread.boundary {
         Boundary::Tangent => {
-            let r = model.bobbin.radius;
+            // Q at the top of the turn unwinding, moving with its radius
+            let w = &model.winding;
+            let r = w.radius(phi);
             BoundaryGeometry {
                 anchor: Vec3::new(0.0, 0.0, r),
-                anchor_velocity: Vec3::new(r * phi_dot, 0.0, 0.0),
-                rest_length: r * (phi - model.descent_angle(b)),
+                anchor_velocity: Vec3::new(r * phi_dot, 0.0, w.radius_rate(phi_dot)),
+                rest_length: w.paid_out_between(model.descent_angle(b), phi),
                 degenerate: Degenerate {
                     length: model.thread.epsilon,
                     direction: Vec3::new(-1.0, 0.0, 0.0),
@@ -291,7 +295,9 @@ pub struct BoundaryLink {
     /// Where the reaction `−force` acts on the bobbin [m]: `Q` for the tangent
     /// link, node `D+1` for the chord link (`Q`, with no force, once released).
     pub anchor: Vec3,
-    /// Rest length [m]: `l0(t) = r·(φ − (φ_D)_desc)` (10), or `l0` for the chord.
+    /// Rest length [m]: `l0(t) = r·(φ − (φ_D)_desc)` (10) (on a spiral the
+    /// thread paid out since the boundary node left, `s(φ) − s((φ_D)_desc)`),
+    /// or `l0` for the chord.
     pub rest_length: Real,
 }
 
@@ -309,7 +315,7 @@ pub fn boundary_link(
         return BoundaryLink {
             force: Vec3::zeros(),
             tension: 0.0,
-            anchor: model.tangent_point(),
+            anchor: model.tangent_point(phi),
             rest_length: 0.0,
         };
     };
@@ -341,7 +347,7 @@ pub fn boundary_link_jacobian(
     ends: &BoundaryEnds,
 ) -> (LinkJacobian, Vec3) {
     let Some(g) = boundary_geometry(model, descended, phi, phi_dot, ends) else {
-        return (LinkJacobian::ZERO, model.tangent_point());
+        return (LinkJacobian::ZERO, model.tangent_point(phi));
     };
     let jacobian = link_jacobian(
         &model.thread,

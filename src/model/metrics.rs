@@ -6,12 +6,13 @@ use crate::model::dynamics::from_spin_axis;
 use crate::model::state::State;
 use crate::model::{Model, Spacecraft};
 
-/// The angle `Δυ` (19) [rad] at `Q` between the `X1` axis and the line from `Q`
-/// to `p`, in `[0, π]`, and the signed in-plane lag `atan2(−y, x)` [rad]
-/// (positive when the blade trails the spin). At `Q` itself (closer than `ε`)
-/// both are 0: the thread leaves along `+X`.
-pub fn delta_upsilon(model: &Model, p: &Vec3) -> (Real, Real) {
-    let from_q = p - model.tangent_point();
+/// The angle `Δυ` (19) [rad] at `Q` (at bobbin angle `phi` [rad]: on a
+/// spiral `Q` moves in) between the `X1` axis and the line from `Q` to `p`,
+/// in `[0, π]`, and the signed in-plane lag `atan2(−y, x)` [rad] (positive
+/// when the blade trails the spin). At `Q` itself (closer than `ε`) both are
+/// 0: the thread leaves along `+X`.
+pub fn delta_upsilon(model: &Model, phi: Real, p: &Vec3) -> (Real, Real) {
+    let from_q = p - model.tangent_point(phi);
     let distance = from_q.norm();
     if distance < model.thread.epsilon {
         return (0.0, 0.0);
@@ -44,11 +45,11 @@ pub fn spin_rate_eq18(model: &Model, sc: &Spacecraft, h0: Real, deployed: Real) 
     h0 / (sc.inertia + sc.blades as Real * blade)
 }
 
-/// The largest distance [m] of a descended node from the line `y = 0, z = r`.
+/// The largest distance [m] of a descended node from the line it left along,
+/// `y = 0, z = r` (on a spiral, `z` = its turn's radius).
 pub fn max_offline(model: &Model, state: &State, descended: usize) -> Real {
-    let r = model.bobbin.radius;
     (0..descended)
-        .map(|i| state.pos.y()[i].hypot(state.pos.z()[i] - r))
+        .map(|i| state.pos.y()[i].hypot(state.pos.z()[i] - model.node_radius[i]))
         .fold(0.0, Real::max)
 }
 

@@ -15,7 +15,7 @@ pub mod metrics;
 pub mod stability;
 pub mod state;
 
-pub use bobbin::{BobbinKinematics, BobbinLaw, LawKind, PhiLaw, RateProfile};
+pub use bobbin::{BobbinKinematics, BobbinLaw, LawKind, PhiLaw, RateProfile, Winding};
 
 use crate::math::{Real, Vec3};
 use crate::model::forces::{Force, ForceJacobian};
@@ -104,11 +104,14 @@ impl Thread {
     }
 }
 
-/// The bobbin: radius and rotation law `φ(t)`.
+/// The bobbin: radius, winding and rotation law `φ(t)`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Bobbin {
-    /// Winding radius `r` [m].
+    /// Winding radius `r` [m]: the paper's single radius; with a pitch, the
+    /// core's (the innermost turn's).
     pub radius: Real,
+    /// Radial growth of the winding per turn [m] (0: the paper's single radius).
+    pub pitch: Real,
     /// Rotation law.
     pub law: BobbinLaw,
 }
@@ -161,8 +164,17 @@ pub struct Model {
     pub spacecraft: Option<Spacecraft>,
     /// Nominal spacing `l0 = L/(n − 1)` [m].
     pub l0: Real,
-    /// Angular node spacing on the bobbin `Δφ = L/(r·(n − 1))` [rad].
+    /// The thread's geometry on the bobbin.
+    pub winding: Winding,
+    /// Angular node spacing on the bobbin `Δφ = L/(r·(n − 1))` [rad]; with a
+    /// spiral, the first node's (on the outermost turn: the spacing grows
+    /// inwards).
     pub delta_phi: Real,
+    /// Each node's descent angle `(φ_i)_desc` [rad]: `(i − 1)·Δφ`; with a
+    /// spiral, where `i − 1` spacings `l0` have been paid out.
+    pub descent_angles: Vec<Real>,
+    /// Each node's radius on the bobbin [m]: `r`; with a spiral, its turn's.
+    pub node_radius: Vec<Real>,
     /// Node masses `m_i` [kg], node 1 (the tip) first (6).
     pub mass: Vec<Real>,
     /// `1/m_i` [1/kg].
@@ -189,7 +201,17 @@ impl Model {
         let n = thread.nodes;
         let segments = (n - 1) as Real;
         let l0 = thread.length / segments;
-        let delta_phi = thread.length / (bobbin.radius * segments);
+        let winding = Winding::new(bobbin.radius, bobbin.pitch, thread.length);
+        let (delta_phi, descent_angles): (Real, Vec<Real>) = if bobbin.pitch == 0.0 {
+            let delta_phi = thread.length / (bobbin.radius * segments);
+            (delta_phi, (0..n).map(|i| i as Real * delta_phi).collect())
+        } else {
+            let angles: Vec<Real> = (0..n)
+                .map(|i| winding.angle_of(thread.length * i as Real / segments))
+                .collect();
+            (angles[1], angles)
+        };
+        let node_radius = descent_angles.iter().map(|&a| winding.radius(a)).collect();
         let segment_mass = thread.linear_density * l0;
         let mass: Vec<Real> = (0..n)
             .map(|i| {
@@ -203,7 +225,7 @@ impl Model {
             })
             .collect();
         let inv_mass = mass.iter().map(|m| 1.0 / m).collect();
-        let (descent_sin, descent_cos) = (0..n).map(|i| (i as Real * delta_phi).sin_cos()).unzip();
+        let (descent_sin, descent_cos) = descent_angles.iter().map(|a| a.sin_cos()).unzip();
         let share = (0..n)
             .map(|i| if i == 0 || i == n - 1 { 0.5 * l0 } else { l0 })
             .collect();
@@ -212,7 +234,10 @@ impl Model {
             bobbin,
             spacecraft,
             l0,
+            winding,
             delta_phi,
+            descent_angles,
+            node_radius,
             mass,
             inv_mass,
             descent_cos,
@@ -228,14 +253,28 @@ impl Model {
         self.thread.nodes
     }
 
-    /// The tangent point `Q = (0, 0, r)` [m].
-    pub fn tangent_point(&self) -> Vec3 {
-        Vec3::new(0.0, 0.0, self.bobbin.radius)
+    /// The tangent point `Q = (0, 0, R(φ))` [m] at bobbin angle `phi` [rad]
+    /// (`(0, 0, r)` at pitch 0).
+    pub fn tangent_point(&self, phi: Real) -> Vec3 {
+        Vec3::new(0.0, 0.0, self.winding.radius(phi))
     }
 
-    /// Descent angle `(φ_i)_desc = (i − 1)·Δφ` [rad] of node `index` (0-based: the tip is 0).
+    /// Descent angle `(φ_i)_desc` [rad] of node `index` (0-based: the tip is
+    /// 0): `(i − 1)·Δφ`, or on a spiral where `(i − 1)·l0` is paid out.
+    #[inline(always)]
     pub fn descent_angle(&self, index: usize) -> Real {
-        index as Real * self.delta_phi
+        self.descent_angles[index]
+    }
+
+    /// The thread paid out [m] at bobbin angle `phi` [rad]: `r·φ`, or
+    /// `s(φ) = ∫ R dφ` on a spiral.
+    pub fn paid_out(&self, phi: Real) -> Real {
+        self.winding.paid_out_between(0.0, phi)
+    }
+
+    /// The fastest pay-out [m/s]: the outermost radius at the law's largest rate.
+    pub fn max_payout_speed(&self) -> Real {
+        self.winding.outer_radius * self.bobbin.law.max_rate()
     }
 
     /// Number of descended nodes `D` at bobbin angle `phi` (MODEL.md §4, criterion (1)):
@@ -283,7 +322,7 @@ impl Model {
     /// Position [m] and velocity [m/s] of a node carried by the bobbin at time `t` (2).
     pub fn on_bobbin(&self, index: usize, t: Real) -> (Vec3, Vec3) {
         let k = self.bobbin.law.kinematics(t);
-        let r = self.bobbin.radius;
+        let r = self.node_radius[index];
         let theta = k.phi - self.descent_angle(index);
         let (s, c) = theta.sin_cos();
         (
@@ -328,7 +367,7 @@ impl Model {
                     + th.linear_density * (outer.powi(2) - sc.hub_offset.powi(2)) / 2.0)
         });
         let node = self.mass.iter().copied().fold(0.0, Real::max);
-        let bobbin = node * self.bobbin.radius * self.bobbin.law.max_rate().powi(2);
+        let bobbin = node * self.winding.outer_radius * self.bobbin.law.max_rate().powi(2);
         self.forces
             .iter()
             .map(|f| f.bound(self, end_time))

@@ -333,7 +333,7 @@ impl McapRecorder {
         run_id: &str,
     ) -> McapRecorder {
         let n = scenario.model.nodes();
-        let r = scenario.model.bobbin.radius;
+        let r = scenario.model.winding.outer_radius;
         let hub_offset = scenario.model.spacecraft.as_ref().map(|s| s.hub_offset);
         let mut entities = vec![thread_entity("bobbin", "thread", r)];
         if hub_offset.is_some() {

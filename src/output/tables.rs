@@ -248,6 +248,18 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
             "the largest bobbin rate of the law (bobbin.rate for a constant law)",
             |r: &R| f(r.scenario.model.bobbin.law.max_rate()),
         ),
+        float(
+            "pitch",
+            "m",
+            "bobbin.pitch: radial growth of the winding per turn (0: one radius)",
+            |r: &R| f(r.scenario.model.bobbin.pitch),
+        ),
+        float(
+            "outer_radius",
+            "m",
+            "radius of the outermost turn, where the unwinding starts (bobbin.radius at pitch 0)",
+            |r: &R| f(r.scenario.model.winding.outer_radius),
+        ),
         Column::new(
             "forces",
             Kind::Utf8,

@@ -33,7 +33,7 @@ pub struct Sample<'a> {
 /// Quantities derived from a state at a sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Diagnostics {
-    /// Deployed length `r·φ` [m].
+    /// Deployed length `r·φ` [m] (on a spiral, the thread paid out `s(φ)`).
     pub deployed_length: Real,
     /// `Δυ` of the chosen node [rad], `None` while it is on the bobbin.
     pub delta_upsilon: Option<Real>,
@@ -41,7 +41,8 @@ pub struct Diagnostics {
     pub lag: Option<Real>,
     /// Axial tension of the boundary link [N].
     pub boundary_tension: Real,
-    /// Largest distance of a descended node from `y = 0, z = r` [m].
+    /// Largest distance of a descended node from `y = 0, z = r` [m] (on a
+    /// spiral, `z` = its turn's radius).
     pub max_offline: Real,
     /// Spacecraft quantities, when there is one.
     pub spin: Option<SpinDiagnostics>,

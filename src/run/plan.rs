@@ -92,7 +92,7 @@ impl StepPlan {
             first = first.min(FIRST_STEP_TURN / fastest_turn);
             max_step = max_step.min(std::f64::consts::FRAC_PI_2 / fastest_turn);
         }
-        let payout_speed = model.bobbin.radius * rate;
+        let payout_speed = model.winding.outer_radius * rate;
         if payout_speed > 0.0 {
             first = first.min(FIRST_STEP_PAYOUT * model.l0 / payout_speed);
         }

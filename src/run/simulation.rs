@@ -294,7 +294,7 @@ impl<'m> Simulation<'m> {
         let k = model.bobbin.law.kinematics(self.t);
         let (delta_upsilon, lag) = if self.metrics_node < self.descended {
             let (angle, lag) =
-                metrics::delta_upsilon(model, &self.state.pos.get(self.metrics_node));
+                metrics::delta_upsilon(model, k.phi, &self.state.pos.get(self.metrics_node));
             (Some(angle), Some(lag))
         } else {
             (None, None)
@@ -306,7 +306,7 @@ impl<'m> Simulation<'m> {
             k.phi_dot,
             &BoundaryEnds::of_components(self.descended, &self.state.pos, &self.state.vel),
         );
-        let deployed_length = model.bobbin.radius * k.phi;
+        let deployed_length = model.paid_out(k.phi);
         let spin = match (&model.spacecraft, self.angular_momentum()) {
             (Some(sc), Some(am)) => Some(SpinDiagnostics {
                 spin_rate: self.state.spin_rate,

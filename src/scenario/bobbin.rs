@@ -4,17 +4,29 @@ use super::keys::{Default, Key, NON_NEGATIVE, POSITIVE, ValueKind, choice, scena
 use super::{Checker, ScenarioError};
 use crate::math::Real;
 use crate::model::expression::Expression;
-use crate::model::{BobbinLaw, LawKind, PhiLaw, RateProfile};
+use crate::model::{BobbinLaw, LawKind, PhiLaw, RateProfile, Winding};
 
 scenario_table! {
     /// `[bobbin]`.
     RawBobbin = "bobbin" {
-        radius: f64 => Key::new(POSITIVE, "m", Default::Required, "winding radius r");
+        radius: f64 => Key::new(
+            POSITIVE,
+            "m",
+            Default::Required,
+            "winding radius r; with a pitch, the core's (the innermost turn's): the outer radius is then sqrt(r^2 + pitch*L/pi)",
+        );
+        pitch: f64 => Key::new(
+            NON_NEGATIVE,
+            "m",
+            Default::Number(0.0),
+            "radial growth of the winding per turn (the film's thickness): the thread is an Archimedean spiral on a core of radius r, unwound from the outside in, each node on its own turn, Q at the top of the turn unwinding; 0: one radius, the paper's model (left out of the resolved scenario when 0)",
+        )
+        .no_column();
         law: LawKind => Key::new(
             choice::<LawKind>(),
             "-",
             Default::Name("constant"),
-            "the bobbin law phi(t): constant (phi = rate*t), ramp (rate rising linearly over ramp_time, then constant), profile (rate interpolated in a table, phi its exact integral), expression (phi given, phi' and phi'' by exmex's symbolic derivative); it must be non-decreasing",
+            "the bobbin law phi(t): constant (phi = rate*t), ramp (rate rising linearly over ramp_time, then constant), profile (rate interpolated in a table, phi its exact integral), expression (phi given, phi' and phi'' by exmex's symbolic derivative), payout_speed (the thread paid out at bobbin.speed: s(phi(t)) = speed*t, phi in closed form); it must be non-decreasing",
         );
         rate: f64 => Key::new(
             NON_NEGATIVE,
@@ -23,6 +35,12 @@ scenario_table! {
             "constant: the rate; ramp: the top rate",
         )
         .no_column();
+        speed: f64 => Key::new(
+            POSITIVE,
+            "m/s",
+            Default::RequiredWhen("for payout_speed"),
+            "payout_speed: the speed the thread is paid out at (on a spiral the bobbin turns faster as the radius shrinks)",
+        );
         ramp_time: f64 => Key::new(
             POSITIVE,
             "s",
@@ -55,6 +73,7 @@ pub(super) fn law(
     ck: &Checker<'_>,
     bb: &mut RawBobbin,
     constants: &[(String, Real)],
+    winding: &Winding,
     full_angle: Real,
     end_time: Option<Real>,
 ) -> Result<BobbinLaw, ScenarioError> {
@@ -63,6 +82,11 @@ pub(super) fn law(
     ck.unused(
         RawBobbin::rate.path,
         bb.rate.is_some() && !matches!(kind, LawKind::Constant | LawKind::Ramp),
+        &why,
+    )?;
+    ck.unused(
+        RawBobbin::speed.path,
+        bb.speed.is_some() && kind != LawKind::PayoutSpeed,
         &why,
     )?;
     ck.unused(
@@ -96,7 +120,41 @@ pub(super) fn law(
             full_angle,
             end_time,
         ),
+        LawKind::PayoutSpeed => Ok(BobbinLaw::PayoutSpeed {
+            speed: ck.number(&RawBobbin::speed, &mut bb.speed)?,
+            winding: *winding,
+        }),
     }
+}
+
+/// The largest pitch over the core's circumference: each turn is taken as
+/// a circle, and the spiral's tangent leaves it by `atan(pitch/(2π·R))`.
+pub const MAX_PITCH_ANGLE: Real = 0.01;
+
+/// `bobbin.pitch` and the winding of a thread of `length` [m] on a core of
+/// `radius` [m]; the key is left out of the resolved scenario when 0 (the
+/// paper's model, whose run ids it keeps).
+pub(super) fn winding(
+    ck: &Checker<'_>,
+    bb: &mut RawBobbin,
+    radius: Real,
+    length: Real,
+) -> Result<Winding, ScenarioError> {
+    let pitch = ck.number(&RawBobbin::pitch, &mut bb.pitch)?;
+    if pitch == 0.0 {
+        bb.pitch = None;
+    }
+    let angle = pitch / (2.0 * std::f64::consts::PI * radius);
+    if angle > MAX_PITCH_ANGLE {
+        return Err(ck.fail(
+            RawBobbin::pitch.path,
+            format!(
+                "{pitch:e} m a turn on a core of {radius:e} m: the spiral leaves its turns' circles \
+                 by {angle:.3e} rad, over the {MAX_PITCH_ANGLE} rad the model's circular turns hold to"
+            ),
+        ));
+    }
+    Ok(Winding::new(radius, pitch, length))
 }
 
 /// A `"profile"` law through `points` (`[t, rate]`), checked: from t = 0,

@@ -444,6 +444,7 @@ fn validate(
         .as_mut()
         .ok_or_else(|| ck.fail("bobbin", "is required"))?;
     let radius = ck.number(&RawBobbin::radius, &mut bb.radius)?;
+    let winding = bobbin::winding(&ck, bb, radius, thread.length)?;
     let spacecraft = raw
         .spacecraft
         .as_mut()
@@ -453,8 +454,14 @@ fn validate(
     let run = raw.run.get_or_insert_with(RawRun::default);
     let end_time = ck.optional_number(&RawRun::end_time, run.end_time)?;
     let release = run::release(&ck, run, end_time)?;
-    let law = bobbin::law(&ck, bb, &constants, thread.length / radius, end_time)?;
-    let mut model = Model::new(thread, Bobbin { radius, law }, spacecraft);
+    let full_angle = if winding.pitch == 0.0 {
+        thread.length / radius
+    } else {
+        winding.angle_of(thread.length)
+    };
+    let law = bobbin::law(&ck, bb, &constants, &winding, full_angle, end_time)?;
+    let pitch = winding.pitch;
+    let mut model = Model::new(thread, Bobbin { radius, pitch, law }, spacecraft);
     model.release = release;
     model.forces = forces::validate(&ck, &mut raw.forces, &constants, &model, end_time)?;
     conditioning(&ck, &model, end_time)?;
