@@ -305,9 +305,10 @@ impl Dirk {
     /// last stage's iteration matrix, `(I − hγ·J)⁻¹·e` (Shampine; Hairer &
     /// Wanner II, IV.8, (8.19)), so that the stiff links' components, which
     /// the method damps, do not count at their unfiltered size; then the
-    /// largest over the descended nodes' positions and velocities (and the
-    /// spin rate, unfiltered) of `|e| / (tolerance·max(scale, |y|))`, with
-    /// `state` the step's result. 1 is at tolerance.
+    /// largest over the descended nodes' positions (and the spin rate,
+    /// unfiltered) of `|e| / (tolerance·max(scale, |y|))`, with `state` the
+    /// step's result; the velocities' error enters through the positions'
+    /// (`e′_x = e_x + hγ·e′_v`), not on its own. 1 is at tolerance.
     ///
     /// For `y = (x, v)`, `J = [[0, I], [K, D]]`: `(M − hγ·∂F/∂v −
     /// (hγ)²·∂F/∂x)·e′_v = M·e_v + hγ·(∂F/∂x)·e_x` (the chain's matrix, already
