@@ -103,6 +103,29 @@ fn the_payout_speed_law_is_its_closed_form() {
     }
 }
 
+#[test]
+fn past_the_core_the_payout_speed_law_holds_the_cores_rate() {
+    // a released thread flies on after the reel is empty: φ goes on at the
+    // core's rate instead of running into R = 0
+    let w = Winding::new(0.01, 1e-4, 1.0);
+    let speed = 0.035;
+    let law = BobbinLaw::PayoutSpeed { speed, winding: w };
+    let emptied = 1.0 / speed;
+    assert!((law.next_breakpoint(0.0).unwrap() - emptied).abs() < 1e-12);
+    let (before, after) = (
+        law.kinematics(emptied * (1.0 - 1e-12)),
+        law.kinematics(emptied),
+    );
+    assert!((before.phi - after.phi).abs() < 1e-9 && (before.phi_dot - after.phi_dot).abs() < 1e-9);
+    for k in 1..=5 {
+        let t = emptied * (1.0 + k as Real);
+        let kin = law.kinematics(t);
+        assert_eq!(kin.phi_dot, speed / 0.01);
+        assert_eq!(kin.phi_ddot, 0.0);
+        assert!((law.time_of_angle(kin.phi).unwrap() - t).abs() < 1e-12 * t);
+    }
+}
+
 /// The worst departures of a run of `model` from the spiral's
 /// free-unwinding solution.
 struct Departures<'m> {

@@ -80,6 +80,26 @@ impl Winding {
         (to - from) * (self.outer_radius - self.growth * (to + from))
     }
 
+    /// The thread wound [m]: `π·(R_out² − r²)/pitch` (infinite at pitch 0:
+    /// the single radius holds any length).
+    pub fn wound(&self) -> Real {
+        if self.growth == 0.0 {
+            Real::INFINITY
+        } else {
+            self.paid_out_between(0.0, self.core_angle())
+        }
+    }
+
+    /// The bobbin angle [rad] at which the unwinding reaches the core
+    /// (infinite at pitch 0: the radius never changes).
+    pub fn core_angle(&self) -> Real {
+        if self.growth == 0.0 {
+            Real::INFINITY
+        } else {
+            (self.outer_radius - self.core_radius) / (2.0 * self.growth)
+        }
+    }
+
     /// The bobbin angle [rad] at which `length` [m] of thread has been paid
     /// out: the root of `R_out·φ − growth·φ² = length`, in the stable form.
     pub fn angle_of(&self, length: Real) -> Real {
@@ -158,9 +178,12 @@ impl BobbinLaw {
     /// no step holds a kink of `φ̇`.
     pub fn next_breakpoint(&self, t: Real) -> Option<Real> {
         match self {
-            BobbinLaw::Constant { .. }
-            | BobbinLaw::Expression(_)
-            | BobbinLaw::PayoutSpeed { .. } => None,
+            BobbinLaw::Constant { .. } | BobbinLaw::Expression(_) => None,
+            // the reel empties: φ̈ drops to 0
+            BobbinLaw::PayoutSpeed { speed, winding } => {
+                let emptied = winding.wound() / speed;
+                (emptied > t && emptied.is_finite()).then_some(emptied)
+            }
             BobbinLaw::Ramp { ramp_time, .. } => (*ramp_time > t).then_some(*ramp_time),
             BobbinLaw::Profile(p) => p.times.iter().copied().find(|&tk| tk > t),
         }
@@ -215,6 +238,15 @@ impl BobbinLaw {
                 phi_dot: e.phi_dot.eval(&[t]),
                 phi_ddot: e.phi_ddot.eval(&[t]),
             },
+            BobbinLaw::PayoutSpeed { speed, winding } if speed * t >= winding.wound() => {
+                // the reel empty (a released thread flies on): the core's rate held
+                let core = winding.core_radius;
+                BobbinKinematics {
+                    phi: winding.core_angle() + (speed * t - winding.wound()) / core,
+                    phi_dot: speed / core,
+                    phi_ddot: 0.0,
+                }
+            }
             BobbinLaw::PayoutSpeed { speed, winding } => {
                 // φ̇ = v/R(φ), φ̈ = 2·growth·v·φ̇/R²
                 let phi = winding.angle_of(speed * t);
@@ -285,7 +317,12 @@ impl BobbinLaw {
                 Some(hi)
             }
             BobbinLaw::PayoutSpeed { speed, winding } => {
-                Some(winding.paid_out_between(0.0, angle) / speed)
+                let core = winding.core_angle();
+                Some(if angle <= core {
+                    winding.paid_out_between(0.0, angle) / speed
+                } else {
+                    (winding.wound() + (angle - core) * winding.core_radius) / speed
+                })
             }
         }
     }
