@@ -10,7 +10,7 @@ use std::sync::atomic::AtomicBool;
 use unspool::batch::Run;
 use unspool::math::{Real, Vec3};
 use unspool::model::cases::free_unwind_state;
-use unspool::model::{BobbinLaw, Model, Winding};
+use unspool::model::{BobbinLaw, Model, RateProfile, Winding};
 use unspool::run::{Observer, ObserverError, Sample, Status};
 use unspool::scenario::{Scenario, ScenarioFile};
 
@@ -77,7 +77,10 @@ fn the_spiral_pays_out_its_arc_length_and_ends_on_the_core() {
 fn the_payout_speed_law_is_its_closed_form() {
     let w = Winding::new(0.01, 1e-4, 1.0);
     let speed = 0.035;
-    let law = BobbinLaw::PayoutSpeed { speed, winding: w };
+    let law = BobbinLaw::PayoutSpeed {
+        speeds: RateProfile::constant(speed),
+        winding: w,
+    };
     let a = w.growth;
     for k in 0..=20 {
         let t = 28.0 * k as Real / 20.0;
@@ -104,12 +107,61 @@ fn the_payout_speed_law_is_its_closed_form() {
 }
 
 #[test]
+fn a_profile_of_payout_speeds_pays_out_its_integral() {
+    // the speed ramps from 0 to 5 cm/s over 10 s, then holds: s(t) = v·t²/(2·T)
+    // on the ramp, then v·(t − T/2)
+    let both = scenario(SPIRAL, &["bobbin.speed_profile=[[0.0, 0.0], [10.0, 0.05]]"]);
+    assert!(both.unwrap_err().contains("one or the other"));
+    let text = SPIRAL.replace(
+        "speed = 0.035",
+        "speed_profile = [[0.0, 0.0], [10.0, 0.05]]",
+    );
+    let s = scenario(&text, &[]).unwrap();
+    let m = &s.model;
+    let w = m.winding;
+    let paid = |t: Real| {
+        if t < 10.0 {
+            0.05 * t * t / 20.0
+        } else {
+            0.05 * (t - 5.0)
+        }
+    };
+    for k in 1..=40 {
+        let t = 0.5 * k as Real;
+        let kin = m.bobbin.law.kinematics(t);
+        assert!((m.paid_out(kin.phi) - paid(t)).abs() < 1e-14, "t = {t}");
+        let speed = if t < 10.0 { 0.005 * t } else { 0.05 };
+        assert!(
+            (w.radius(kin.phi) * kin.phi_dot - speed).abs() < 1e-15,
+            "t = {t}"
+        );
+        let back = m.bobbin.law.time_of_angle(kin.phi).unwrap();
+        assert!((back - t).abs() < 1e-9 * t, "t = {t}: {back}");
+    }
+    // the ramp's end is a breakpoint where adaptive steps end
+    assert_eq!(m.bobbin.law.next_breakpoint(3.0), Some(10.0));
+    // a negative speed would turn the reel backwards
+    let backwards = SPIRAL.replace(
+        "speed = 0.035",
+        "speed_profile = [[0.0, 0.01], [1.0, -0.01]]",
+    );
+    let e = scenario(&backwards, &[]).unwrap_err();
+    assert!(
+        e.contains("bobbin.speed_profile[1]") && e.contains("backwards"),
+        "{e}"
+    );
+}
+
+#[test]
 fn past_the_core_the_payout_speed_law_holds_the_cores_rate() {
     // a released thread flies on after the reel is empty: φ goes on at the
     // core's rate instead of running into R = 0
     let w = Winding::new(0.01, 1e-4, 1.0);
     let speed = 0.035;
-    let law = BobbinLaw::PayoutSpeed { speed, winding: w };
+    let law = BobbinLaw::PayoutSpeed {
+        speeds: RateProfile::constant(speed),
+        winding: w,
+    };
     let emptied = 1.0 / speed;
     assert!((law.next_breakpoint(0.0).unwrap() - emptied).abs() < 1e-12);
     let (before, after) = (

@@ -119,9 +119,13 @@ pub enum BobbinLaw {
     Profile(RateProfile),
     /// `φ(t)` an expression; `φ̇`, `φ̈` its symbolic derivatives (by `exmex`).
     Expression(Box<PhiLaw>),
-    /// The thread paid out at `speed` [m/s] > 0 from `winding`:
-    /// `s(φ(t)) = speed·t`, `φ = 2·speed·t/(R_out + √(R_out² − 4·growth·speed·t))`.
-    PayoutSpeed { speed: Real, winding: Winding },
+    /// The thread paid out from `winding` at the speeds [m/s] of `speeds`
+    /// (one point: a constant speed): `s(φ(t)) = ∫ v dt`, `φ` the root of
+    /// `R_out·φ − growth·φ² = s`, `2·s/(R_out + √(R_out² − 4·growth·s))`.
+    PayoutSpeed {
+        speeds: RateProfile,
+        winding: Winding,
+    },
 }
 
 /// A table of bobbin rates: `φ̇` linear between the points, held after the last.
@@ -147,10 +151,65 @@ impl RateProfile {
         RateProfile { times, rates, phis }
     }
 
+    /// A profile holding `value` from t = 0 on.
+    pub fn constant(value: Real) -> RateProfile {
+        RateProfile::new(vec![0.0], vec![value])
+    }
+
     /// The segment holding `t` (`None`: after the last point).
     fn segment(&self, t: Real) -> Option<usize> {
         let k = self.times.partition_point(|&tk| tk <= t);
         (k < self.times.len()).then(|| k.max(1) - 1)
+    }
+
+    /// At time `t` [s]: the integral from 0, the value and its slope (as
+    /// `φ`, `φ̇`, `φ̈` of a rate profile).
+    #[inline(always)]
+    pub fn at(&self, t: Real) -> BobbinKinematics {
+        match self.segment(t) {
+            Some(k) => {
+                let slope =
+                    (self.rates[k + 1] - self.rates[k]) / (self.times[k + 1] - self.times[k]);
+                let tau = t - self.times[k];
+                BobbinKinematics {
+                    phi: self.phis[k] + self.rates[k] * tau + 0.5 * slope * tau * tau,
+                    phi_dot: self.rates[k] + slope * tau,
+                    phi_ddot: slope,
+                }
+            }
+            None => {
+                let last = self.times.len() - 1;
+                BobbinKinematics {
+                    phi: self.phis[last] + self.rates[last] * (t - self.times[last]),
+                    phi_dot: self.rates[last],
+                    phi_ddot: 0.0,
+                }
+            }
+        }
+    }
+
+    /// The first time [s] at which the integral reaches `integral` (> 0),
+    /// `None` if never.
+    pub fn time_of(&self, integral: Real) -> Option<Real> {
+        for k in 0..self.times.len() - 1 {
+            if self.phis[k + 1] >= integral {
+                let slope =
+                    (self.rates[k + 1] - self.rates[k]) / (self.times[k + 1] - self.times[k]);
+                let rest = integral - self.phis[k];
+                let r0 = self.rates[k];
+                // φ_k + r0·τ + slope·τ²/2 = integral, in the stable form
+                let tau = 2.0 * rest / (r0 + (r0 * r0 + 2.0 * slope * rest).max(0.0).sqrt());
+                return Some(self.times[k] + tau);
+            }
+        }
+        let last = self.times.len() - 1;
+        (self.rates[last] > 0.0)
+            .then(|| self.times[last] + (integral - self.phis[last]) / self.rates[last])
+    }
+
+    /// The largest value.
+    pub fn max(&self) -> Real {
+        self.rates.iter().copied().fold(0.0, Real::max)
     }
 }
 
@@ -179,10 +238,19 @@ impl BobbinLaw {
     pub fn next_breakpoint(&self, t: Real) -> Option<Real> {
         match self {
             BobbinLaw::Constant { .. } | BobbinLaw::Expression(_) => None,
-            // the reel empties: φ̈ drops to 0
-            BobbinLaw::PayoutSpeed { speed, winding } => {
-                let emptied = winding.wound() / speed;
-                (emptied > t && emptied.is_finite()).then_some(emptied)
+            // the profile's points, and where the reel empties (φ̈ jumps)
+            BobbinLaw::PayoutSpeed { speeds, winding } => {
+                let point = speeds.times.iter().copied().find(|&tk| tk > t);
+                let emptied = winding
+                    .wound()
+                    .is_finite()
+                    .then(|| speeds.time_of(winding.wound()))
+                    .flatten()
+                    .filter(|&te| te > t);
+                match (point, emptied) {
+                    (Some(a), Some(b)) => Some(a.min(b)),
+                    (a, b) => a.or(b),
+                }
             }
             BobbinLaw::Ramp { ramp_time, .. } => (*ramp_time > t).then_some(*ramp_time),
             BobbinLaw::Profile(p) => p.times.iter().copied().find(|&tk| tk > t),
@@ -214,48 +282,32 @@ impl BobbinLaw {
                     }
                 }
             }
-            BobbinLaw::Profile(p) => match p.segment(t) {
-                Some(k) => {
-                    let slope = (p.rates[k + 1] - p.rates[k]) / (p.times[k + 1] - p.times[k]);
-                    let tau = t - p.times[k];
-                    BobbinKinematics {
-                        phi: p.phis[k] + p.rates[k] * tau + 0.5 * slope * tau * tau,
-                        phi_dot: p.rates[k] + slope * tau,
-                        phi_ddot: slope,
-                    }
-                }
-                None => {
-                    let last = p.times.len() - 1;
-                    BobbinKinematics {
-                        phi: p.phis[last] + p.rates[last] * (t - p.times[last]),
-                        phi_dot: p.rates[last],
-                        phi_ddot: 0.0,
-                    }
-                }
-            },
+            BobbinLaw::Profile(p) => p.at(t),
             BobbinLaw::Expression(e) => BobbinKinematics {
                 phi: e.phi.eval(&[t]),
                 phi_dot: e.phi_dot.eval(&[t]),
                 phi_ddot: e.phi_ddot.eval(&[t]),
             },
-            BobbinLaw::PayoutSpeed { speed, winding } if speed * t >= winding.wound() => {
-                // the reel empty (a released thread flies on): the core's rate held
-                let core = winding.core_radius;
-                BobbinKinematics {
-                    phi: winding.core_angle() + (speed * t - winding.wound()) / core,
-                    phi_dot: speed / core,
-                    phi_ddot: 0.0,
+            BobbinLaw::PayoutSpeed { speeds, winding } => {
+                let paid = speeds.at(t);
+                let (s, v, dv) = (paid.phi, paid.phi_dot, paid.phi_ddot);
+                if s >= winding.wound() {
+                    // the reel empty (a released thread flies on): the core's radius held
+                    let core = winding.core_radius;
+                    return BobbinKinematics {
+                        phi: winding.core_angle() + (s - winding.wound()) / core,
+                        phi_dot: v / core,
+                        phi_ddot: dv / core,
+                    };
                 }
-            }
-            BobbinLaw::PayoutSpeed { speed, winding } => {
-                // φ̇ = v/R(φ), φ̈ = 2·growth·v·φ̇/R²
-                let phi = winding.angle_of(speed * t);
+                // φ̇ = v/R(φ), φ̈ = v̇/R + 2·growth·v·φ̇/R²
+                let phi = winding.angle_of(s);
                 let radius = winding.radius(phi);
-                let phi_dot = speed / radius;
+                let phi_dot = v / radius;
                 BobbinKinematics {
                     phi,
                     phi_dot,
-                    phi_ddot: 2.0 * winding.growth * speed * phi_dot / (radius * radius),
+                    phi_ddot: dv / radius + 2.0 * winding.growth * v * phi_dot / (radius * radius),
                 }
             }
         }
@@ -276,22 +328,7 @@ impl BobbinLaw {
                     (*rate > 0.0).then(|| ramp_time + (angle - ramped) / rate)
                 }
             }
-            BobbinLaw::Profile(p) => {
-                for k in 0..p.times.len() - 1 {
-                    if p.phis[k + 1] >= angle {
-                        let slope = (p.rates[k + 1] - p.rates[k]) / (p.times[k + 1] - p.times[k]);
-                        let rest = angle - p.phis[k];
-                        let r0 = p.rates[k];
-                        // φ_k + r0·τ + slope·τ²/2 = angle, in the stable form
-                        let tau =
-                            2.0 * rest / (r0 + (r0 * r0 + 2.0 * slope * rest).max(0.0).sqrt());
-                        return Some(p.times[k] + tau);
-                    }
-                }
-                let last = p.times.len() - 1;
-                (p.rates[last] > 0.0)
-                    .then(|| p.times[last] + (angle - p.phis[last]) / p.rates[last])
-            }
+            BobbinLaw::Profile(p) => p.time_of(angle),
             BobbinLaw::Expression(e) => {
                 // φ is non-decreasing (checked at validation): bracket, then bisect
                 let phi = |t: Real| e.phi.eval(&[t]);
@@ -316,12 +353,12 @@ impl BobbinLaw {
                 }
                 Some(hi)
             }
-            BobbinLaw::PayoutSpeed { speed, winding } => {
+            BobbinLaw::PayoutSpeed { speeds, winding } => {
                 let core = winding.core_angle();
-                Some(if angle <= core {
-                    winding.paid_out_between(0.0, angle) / speed
+                speeds.time_of(if angle <= core {
+                    winding.paid_out_between(0.0, angle)
                 } else {
-                    (winding.wound() + (angle - core) * winding.core_radius) / speed
+                    winding.wound() + (angle - core) * winding.core_radius
                 })
             }
         }
@@ -331,10 +368,10 @@ impl BobbinLaw {
     pub fn max_rate(&self) -> Real {
         match self {
             BobbinLaw::Constant { rate } | BobbinLaw::Ramp { rate, .. } => rate.abs(),
-            BobbinLaw::Profile(p) => p.rates.iter().copied().fold(0.0, Real::max),
+            BobbinLaw::Profile(p) => p.max(),
             BobbinLaw::Expression(e) => e.max_rate,
             // fastest at the core
-            BobbinLaw::PayoutSpeed { speed, winding } => speed / winding.core_radius,
+            BobbinLaw::PayoutSpeed { speeds, winding } => speeds.max() / winding.core_radius,
         }
     }
 

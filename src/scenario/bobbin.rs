@@ -39,8 +39,15 @@ scenario_table! {
             POSITIVE,
             "m/s",
             Default::RequiredWhen("for payout_speed"),
-            "payout_speed: the speed the thread is paid out at (on a spiral the bobbin turns faster as the radius shrinks)",
+            "payout_speed: the speed the thread is paid out at (on a spiral the bobbin turns faster as the radius shrinks); or bobbin.speed_profile",
         );
+        speed_profile: Vec<[f64; 2]> => Key::new(
+            ValueKind::Pairs,
+            "s, m/s",
+            Default::RequiredWhen("for payout_speed without bobbin.speed"),
+            "payout_speed: [[t, speed], ...] from t = 0, times increasing, speeds >= 0, interpolated linearly (the paid-out length its exact integral); the last speed holds after the last time",
+        )
+        .fixed();
         ramp_time: f64 => Key::new(
             POSITIVE,
             "s",
@@ -90,6 +97,11 @@ pub(super) fn law(
         &why,
     )?;
     ck.unused(
+        RawBobbin::speed_profile.path,
+        bb.speed_profile.is_some() && kind != LawKind::PayoutSpeed,
+        &why,
+    )?;
+    ck.unused(
         RawBobbin::ramp_time.path,
         bb.ramp_time.is_some() && kind != LawKind::Ramp,
         &why,
@@ -112,7 +124,12 @@ pub(super) fn law(
             rate: ck.number(&RawBobbin::rate, &mut bb.rate)?,
             ramp_time: ck.number(&RawBobbin::ramp_time, &mut bb.ramp_time)?,
         }),
-        LawKind::Profile => profile(ck, &ck.required(&RawBobbin::profile, &bb.profile)?),
+        LawKind::Profile => Ok(BobbinLaw::Profile(profile(
+            ck,
+            RawBobbin::profile.path,
+            &ck.required(&RawBobbin::profile, &bb.profile)?,
+            "rad/s: the bobbin cannot reverse (rates must be >= 0)",
+        )?)),
         LawKind::Expression => expression(
             ck,
             &ck.required(&RawBobbin::phi, &bb.phi)?,
@@ -120,10 +137,27 @@ pub(super) fn law(
             full_angle,
             end_time,
         ),
-        LawKind::PayoutSpeed => Ok(BobbinLaw::PayoutSpeed {
-            speed: ck.number(&RawBobbin::speed, &mut bb.speed)?,
-            winding: *winding,
-        }),
+        LawKind::PayoutSpeed => {
+            let speeds = match (&bb.speed, &bb.speed_profile) {
+                (Some(_), Some(_)) => {
+                    return Err(ck.fail(
+                        RawBobbin::speed_profile.path,
+                        "is given with bobbin.speed: one or the other",
+                    ));
+                }
+                (None, Some(points)) => profile(
+                    ck,
+                    RawBobbin::speed_profile.path,
+                    points,
+                    "m/s: the reel would have to turn backwards (speeds must be >= 0)",
+                )?,
+                _ => RateProfile::constant(ck.number(&RawBobbin::speed, &mut bb.speed)?),
+            };
+            Ok(BobbinLaw::PayoutSpeed {
+                speeds,
+                winding: *winding,
+            })
+        }
     }
 }
 
@@ -157,35 +191,38 @@ pub(super) fn winding(
     Ok(Winding::new(radius, pitch, length))
 }
 
-/// A `"profile"` law through `points` (`[t, rate]`), checked: from t = 0,
-/// times increasing, rates finite and >= 0.
-fn profile(ck: &Checker<'_>, points: &[[f64; 2]]) -> Result<BobbinLaw, ScenarioError> {
+/// The profile at `key` through `points` (`[t, value]`), checked: from
+/// t = 0, times increasing, values finite and >= 0 (`negative`: the unit and
+/// the reason, for a negative value).
+fn profile(
+    ck: &Checker<'_>,
+    key: &str,
+    points: &[[f64; 2]],
+    negative: &str,
+) -> Result<RateProfile, ScenarioError> {
     if points.is_empty() {
-        return Err(ck.fail("bobbin.profile", "needs at least one [t, rate] point"));
+        return Err(ck.fail(key, "needs at least one [t, value] point"));
     }
-    for (k, &[t, rate]) in points.iter().enumerate() {
-        let key = format!("bobbin.profile[{k}]");
-        ck.in_range(NON_NEGATIVE, &key, t)?;
-        if rate < 0.0 || !rate.is_finite() {
-            return Err(ck.fail(
-                &key,
-                format!("rate {rate} rad/s: the bobbin cannot reverse (rates must be >= 0)"),
-            ));
+    for (k, &[t, value]) in points.iter().enumerate() {
+        let at = format!("{key}[{k}]");
+        ck.in_range(NON_NEGATIVE, &at, t)?;
+        if value < 0.0 || !value.is_finite() {
+            return Err(ck.fail(&at, format!("{value} {negative}")));
         }
         if k == 0 && t != 0.0 {
-            return Err(ck.fail(&key, format!("must start at t = 0, got {t}")));
+            return Err(ck.fail(&at, format!("must start at t = 0, got {t}")));
         }
         if k > 0 && t <= points[k - 1][0] {
             return Err(ck.fail(
-                &key,
+                &at,
                 format!("times must increase, got {t} after {}", points[k - 1][0]),
             ));
         }
     }
-    Ok(BobbinLaw::Profile(RateProfile::new(
+    Ok(RateProfile::new(
         points.iter().map(|p| p[0]).collect(),
         points.iter().map(|p| p[1]).collect(),
-    )))
+    ))
 }
 
 /// An `"expression"` law `φ(t) = text`, checked from 0 to the end
