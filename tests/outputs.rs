@@ -71,6 +71,11 @@ const CASES: &[Case] = &[
         scenario: "spiral-film.toml",
         args: &["--set", "run.end_time=300.0"],
     },
+    Case {
+        label: "spin-deploy-brake",
+        scenario: "spin-deploy-brake.toml",
+        args: &["--set", "run.end_time=2.0"],
+    },
 ];
 
 fn sha(bytes: &[u8]) -> String {

@@ -19,11 +19,15 @@ pub struct Rk4 {
     stage_pos: Components,
     stage_vel: Components,
     stage_spin_rate: Real,
+    /// A dynamic reel's `φ`, `φ̇` at the stage.
+    stage_reel: (Real, Real),
     /// The weighted sums of the stages' velocities and accelerations.
     sum_vel: Components,
     sum_acc: Components,
     sum_spin_rate: Real,
     sum_spin_accel: Real,
+    /// The weighted sums of a dynamic reel's stage rates and accelerations.
+    sum_reel: (Real, Real),
     rates: Accelerations,
     isa: Isa,
 }
@@ -56,10 +60,12 @@ impl Rk4 {
             stage_pos: Components::zeros(n),
             stage_vel: Components::zeros(n),
             stage_spin_rate: 0.0,
+            stage_reel: (0.0, 0.0),
             sum_vel: Components::zeros(n),
             sum_acc: Components::zeros(n),
             sum_spin_rate: 0.0,
             sum_spin_accel: 0.0,
+            sum_reel: (0.0, 0.0),
             rates: Accelerations::new(n),
             isa: Isa::best(),
         }
@@ -115,8 +121,17 @@ impl Rk4 {
         state: &mut State,
     ) {
         let half = 0.5 * h;
+        // a dynamic reel's phase is each stage's own
+        let reel = model.bobbin.law.reel().is_some();
+        let stage_phase = |at: &BobbinPhase, (phi, phi_dot): (Real, Real)| {
+            if reel {
+                BobbinPhase::of_reel(phi, phi_dot)
+            } else {
+                *at
+            }
+        };
         let phases = [
-            BobbinPhase::at(model, t),
+            BobbinPhase::of(model, t, (state.reel_angle, state.reel_rate)),
             BobbinPhase::at(model, t + half),
             BobbinPhase::at(model, t + h),
         ];
@@ -137,7 +152,7 @@ impl Rk4 {
                 self.isa,
                 model,
                 t + half,
-                &phases[1],
+                &stage_phase(&phases[1], self.stage_reel),
                 descended,
                 &self.stage_pos,
                 &self.stage_vel,
@@ -150,7 +165,7 @@ impl Rk4 {
             self.isa,
             model,
             t + h,
-            &phases[2],
+            &stage_phase(&phases[2], self.stage_reel),
             descended,
             &self.stage_pos,
             &self.stage_vel,
@@ -178,6 +193,8 @@ impl Rk4 {
         }
         state.spin_angle += sixth * (self.sum_spin_rate + self.stage_spin_rate);
         state.spin_rate += sixth * (self.sum_spin_accel + self.rates.spin_accel);
+        state.reel_angle += sixth * (self.sum_reel.0 + self.stage_reel.1);
+        state.reel_rate += sixth * (self.sum_reel.1 + self.rates.reel_accel);
     }
 
     /// Adds the stage just evaluated (velocity: the step's start on the first
@@ -219,6 +236,23 @@ impl Rk4 {
             self.sum_spin_accel += weight * spin_accel;
         }
         self.stage_spin_rate = state.spin_rate + dt * spin_accel;
+        let (reel_rate, reel_accel) = if FIRST {
+            (state.reel_rate, self.rates.reel_accel)
+        } else {
+            (self.stage_reel.1, self.rates.reel_accel)
+        };
+        self.sum_reel = if FIRST {
+            (reel_rate, reel_accel)
+        } else {
+            (
+                self.sum_reel.0 + weight * reel_rate,
+                self.sum_reel.1 + weight * reel_accel,
+            )
+        };
+        self.stage_reel = (
+            state.reel_angle + dt * reel_rate,
+            state.reel_rate + dt * reel_accel,
+        );
     }
 }
 

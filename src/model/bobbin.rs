@@ -16,6 +16,7 @@ named_enum! {
         Profile = "profile",
         Expression = "expression",
         PayoutSpeed = "payout_speed",
+        Dynamic = "dynamic",
     }
 }
 
@@ -126,6 +127,28 @@ pub enum BobbinLaw {
         speeds: RateProfile,
         winding: Winding,
     },
+    /// The reel a body of its own: `φ`, `φ̇` are state variables (the run's
+    /// state holds them); see [`Reel`].
+    Dynamic(Box<Reel>),
+}
+
+/// The names a reel's torque expression may use, in this order: time [s],
+/// the bobbin angle [rad] and rate [rad/s], the boundary link's tension [N].
+pub const TORQUE_INPUTS: [&str; 4] = ["t", "phi", "phi_dot", "tension"];
+
+/// A reel driven or braked by a torque (`bobbin.law = "dynamic"`):
+/// `(I + I_w)·φ̈ = τ(t, φ, φ̇, T) + Q`, `I_w` the wound thread's inertia (the
+/// nodes on the bobbin, each on its turn), `Q` the boundary link's
+/// generalised force on `φ` ([`crate::model::links::boundary_reel_torque`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reel {
+    /// The empty reel's moment of inertia about its axis [kg·m²] (> 0).
+    pub inertia: Real,
+    /// `φ̇(0)` [rad/s] (≥ 0).
+    pub initial_rate: Real,
+    /// The torque `τ` [N·m] on the reel about its axis, positive unwinding,
+    /// an expression of [`TORQUE_INPUTS`] and the constants.
+    pub torque: Expression,
 }
 
 /// A table of bobbin rates: `φ̇` linear between the points, held after the last.
@@ -237,7 +260,7 @@ impl BobbinLaw {
     /// no step holds a kink of `φ̇`.
     pub fn next_breakpoint(&self, t: Real) -> Option<Real> {
         match self {
-            BobbinLaw::Constant { .. } | BobbinLaw::Expression(_) => None,
+            BobbinLaw::Constant { .. } | BobbinLaw::Expression(_) | BobbinLaw::Dynamic(_) => None,
             // the profile's points, and where the reel empties (φ̈ jumps)
             BobbinLaw::PayoutSpeed { speeds, winding } => {
                 let point = speeds.times.iter().copied().find(|&tk| tk > t);
@@ -257,13 +280,21 @@ impl BobbinLaw {
         }
     }
 
-    /// The law's angle and its derivatives at time `t` [s].
+    /// The law's angle and its derivatives at time `t` [s]. A dynamic reel
+    /// has no law: this is then its motion without torques, `φ̇(0)` held —
+    /// right at `t = 0` (the initial conditions), a scale after; the run
+    /// takes `φ`, `φ̇` from its state ([`crate::model::Model::bobbin_at`]).
     #[inline(always)]
     pub fn kinematics(&self, t: Real) -> BobbinKinematics {
         match self {
             BobbinLaw::Constant { rate } => BobbinKinematics {
                 phi: rate * t,
                 phi_dot: *rate,
+                phi_ddot: 0.0,
+            },
+            BobbinLaw::Dynamic(reel) => BobbinKinematics {
+                phi: reel.initial_rate * t,
+                phi_dot: reel.initial_rate,
                 phi_ddot: 0.0,
             },
             BobbinLaw::Ramp { rate, ramp_time } => {
@@ -320,6 +351,8 @@ impl BobbinLaw {
         }
         match self {
             BobbinLaw::Constant { rate } => (*rate > 0.0).then(|| angle / rate),
+            // decided by the run
+            BobbinLaw::Dynamic(_) => None,
             BobbinLaw::Ramp { rate, ramp_time } => {
                 let ramped = 0.5 * rate * ramp_time;
                 if angle <= ramped {
@@ -364,10 +397,21 @@ impl BobbinLaw {
         }
     }
 
+    /// The reel, when the law is `"dynamic"`.
+    #[inline(always)]
+    pub fn reel(&self) -> Option<&Reel> {
+        match self {
+            BobbinLaw::Dynamic(reel) => Some(reel),
+            _ => None,
+        }
+    }
+
     /// The largest `|φ̇|` [rad/s] the law reaches.
     pub fn max_rate(&self) -> Real {
         match self {
             BobbinLaw::Constant { rate } | BobbinLaw::Ramp { rate, .. } => rate.abs(),
+            // not known before the run: the initial rate, as a scale
+            BobbinLaw::Dynamic(reel) => reel.initial_rate,
             BobbinLaw::Profile(p) => p.max(),
             BobbinLaw::Expression(e) => e.max_rate,
             // fastest at the core
@@ -383,6 +427,7 @@ impl BobbinLaw {
             BobbinLaw::Profile(_) => LawKind::Profile,
             BobbinLaw::Expression(_) => LawKind::Expression,
             BobbinLaw::PayoutSpeed { .. } => LawKind::PayoutSpeed,
+            BobbinLaw::Dynamic(_) => LawKind::Dynamic,
         }
     }
 }

@@ -6,10 +6,10 @@
 use crate::math::{Isa, Mat3, Real, Vec3, cross_z};
 use crate::model::links::{
     BoundaryEnds, BoundaryLink, LinkJacobian, boundary_link, boundary_link_jacobian,
-    inner_link_forces, inner_link_jacobian,
+    boundary_reel_torque, inner_link_forces, inner_link_jacobian,
 };
 use crate::model::state::{Components, Rates, State};
-use crate::model::{BobbinKinematics, Model, Spacecraft};
+use crate::model::{BobbinKinematics, Model, Reel, Spacecraft};
 
 /// Position [m] of a point relative to the spin axis, `ρ = (x + L0, y, z)`.
 #[inline(always)]
@@ -45,6 +45,51 @@ impl BobbinPhase {
             cos_phi,
         }
     }
+
+    /// The phase of a dynamic reel at angle `phi` [rad] and rate `phi_dot`
+    /// [rad/s] (its `φ̈` is the right-hand side's to find).
+    #[inline]
+    pub fn of_reel(phi: Real, phi_dot: Real) -> BobbinPhase {
+        let (sin_phi, cos_phi) = phi.sin_cos();
+        BobbinPhase {
+            kinematics: BobbinKinematics {
+                phi,
+                phi_dot,
+                phi_ddot: 0.0,
+            },
+            sin_phi,
+            cos_phi,
+        }
+    }
+
+    /// The phase of `model`'s bobbin at time `t` [s] with the reel's angle
+    /// and rate `reel` (used by a dynamic reel only).
+    #[inline]
+    pub fn of(model: &Model, t: Real, reel: (Real, Real)) -> BobbinPhase {
+        if model.bobbin.law.reel().is_some() {
+            BobbinPhase::of_reel(reel.0, reel.1)
+        } else {
+            BobbinPhase::at(model, t)
+        }
+    }
+}
+
+/// A dynamic reel's `φ̈` [rad/s²]: `(τ + Q)/(I + I_w)`, with `descended`
+/// nodes off (the rest wound, each on its turn), the boundary link `link`
+/// between `ends` at bobbin angle `phi` [rad] and rate `phi_dot` [rad/s].
+#[inline(always)]
+pub fn reel_acceleration(
+    model: &Model,
+    reel: &Reel,
+    t: Real,
+    descended: usize,
+    (phi, phi_dot): (Real, Real),
+    ends: &BoundaryEnds,
+    link: &BoundaryLink,
+) -> Real {
+    let torque = reel.torque.eval(&[t, phi, phi_dot, link.tension]);
+    let from_link = boundary_reel_torque(model, descended, phi, ends, link);
+    (torque + from_link) / (reel.inertia + model.wound_inertia[descended])
 }
 
 /// The node accelerations [m/s²] relative to the bobbin (body) frame,
@@ -54,6 +99,8 @@ impl BobbinPhase {
 pub struct Accelerations {
     pub acc: Components,
     pub spin_accel: Real,
+    /// A dynamic reel's `φ̈` [rad/s²] (0 under a prescribed law).
+    pub reel_accel: Real,
     /// The inner links' forces [N] on their first node.
     link_force: Components,
 }
@@ -64,6 +111,7 @@ impl Accelerations {
         Accelerations {
             acc: Components::zeros(nodes),
             spin_accel: 0.0,
+            reel_accel: 0.0,
             link_force: Components::zeros(nodes),
         }
     }
@@ -139,6 +187,35 @@ fn rhs<const SPINNING: bool>(
 ) {
     let n = model.nodes();
     let k = &phase.kinematics;
+    // The boundary link and the body's Ω̇ first: the frame's terms wait on
+    // them, and their latency (two divisions and a square root in a chain)
+    // then overlaps the links' loop; a dynamic reel's φ̈ waits on it too.
+    // Links between descended nodes (3), (4): each computed once, applied
+    // to both ends (node i gets −f_{i−1} + f_i, summed from zero in that order).
+    let b = descended - 1;
+    let ends = BoundaryEnds::of_components(descended, pos, vel);
+    let boundary = boundary_link(model, descended, k.phi, k.phi_dot, &ends);
+    let spin_accel = match &model.spacecraft {
+        Some(sc) if SPINNING => spin_acceleration(sc, &boundary),
+        _ => 0.0,
+    };
+    let (phi_ddot, reel_accel) = match model.bobbin.law.reel() {
+        Some(reel) => {
+            let a = reel_acceleration(
+                model,
+                reel,
+                t,
+                descended,
+                (k.phi, k.phi_dot),
+                &ends,
+                &boundary,
+            );
+            (a, a)
+        }
+        None => (k.phi_ddot, 0.0),
+    };
+    out.reel_accel = reel_accel;
+
     let radius = &model.node_radius[..n];
     let acc = &mut out.acc;
     // On the bobbin (2): θ_i = φ − (i−1)·Δφ, by the angle-difference identity so
@@ -152,23 +229,10 @@ fn rhs<const SPINNING: bool>(
         let cos_theta = c_phi * cd + s_phi * sd;
         let sin_theta = s_phi * cd - c_phi * sd;
         let r = radius[i];
-        ax[i] = r * (k.phi_ddot * cos_theta - centripetal * sin_theta);
+        ax[i] = r * (phi_ddot * cos_theta - centripetal * sin_theta);
         ay[i] = 0.0;
-        az[i] = r * (-k.phi_ddot * sin_theta - centripetal * cos_theta);
+        az[i] = r * (-phi_ddot * sin_theta - centripetal * cos_theta);
     }
-
-    // The boundary link and the body's Ω̇ first: the frame's terms wait on
-    // them, and their latency (two divisions and a square root in a chain)
-    // then overlaps the links' loop. Links between descended nodes (3), (4):
-    // each computed once, applied to both ends (node i gets −f_{i−1} + f_i,
-    // summed from zero in that order).
-    let b = descended - 1;
-    let ends = BoundaryEnds::of_components(descended, pos, vel);
-    let boundary = boundary_link(model, descended, k.phi, k.phi_dot, &ends);
-    let spin_accel = match &model.spacecraft {
-        Some(sc) if SPINNING => spin_acceleration(sc, &boundary),
-        _ => 0.0,
-    };
     inner_link_forces(model, b, pos, vel, &mut out.link_force);
     let f = &out.link_force;
     let from_links = |i: usize| {

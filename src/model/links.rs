@@ -334,6 +334,44 @@ pub fn boundary_link(
     }
 }
 
+/// The boundary link's generalised force on a dynamic reel's angle `φ`
+/// [N·m] at bobbin angle `phi` [rad], the link `link` between `ends` (the
+/// tangent link: `Q` on the turn unwinding). It is derived from the link's
+/// own energy and dissipation, so that the reel and the thread exchange
+/// exactly the work the link does: with `U = c·(ℓ − l0(φ))²/2`,
+/// `∂l0/∂φ = R`, `∂ℓ/∂φ = e·∂Q/∂φ = −2·growth·e_z` (`e` from the node to
+/// `Q`) the spring gives `T_el·(R + 2·growth·e_z)`; with the damper's
+/// `d·ζ²/2`, `ζ = (v_Q − v_D)·e`, `∂v_Q/∂φ̇ = (R, 0, −2·growth)`, it gives
+/// `−T_d·(R·e_x − 2·growth·e_z)`. Along the thread's nominal direction
+/// (`e = −X`) both are the moment `T·R`. Zero once released, and for a
+/// slack tension-only link.
+#[inline(always)]
+pub fn boundary_reel_torque(
+    model: &Model,
+    descended: usize,
+    phi: Real,
+    ends: &BoundaryEnds,
+    link: &BoundaryLink,
+) -> Real {
+    let thread = &model.thread;
+    if model.is_released(descended) || (thread.links == Links::TensionOnly && link.tension <= 0.0) {
+        return 0.0;
+    }
+    let w = &model.winding;
+    let radius = w.radius(phi);
+    let dr = link.anchor - ends.node.0;
+    let length = dr.norm();
+    let e = if length < thread.epsilon {
+        Vec3::new(-1.0, 0.0, 0.0)
+    } else {
+        dr / length
+    };
+    let elastic = thread.stiffness * (length - link.rest_length);
+    let damping = link.tension - elastic;
+    let slope = 2.0 * w.growth;
+    radius * (elastic - damping * e.x) + slope * e.z * (elastic + damping)
+}
+
 /// The Jacobian of the boundary link's force on the boundary node (its far
 /// end moves by the bobbin law, so it is a function of the boundary node
 /// alone), and the far end [m] where its reaction acts on the body (`Q`

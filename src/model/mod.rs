@@ -15,10 +15,13 @@ pub mod metrics;
 pub mod stability;
 pub mod state;
 
-pub use bobbin::{BobbinKinematics, BobbinLaw, LawKind, PhiLaw, RateProfile, Winding};
+pub use bobbin::{
+    BobbinKinematics, BobbinLaw, LawKind, PhiLaw, RateProfile, Reel, TORQUE_INPUTS, Winding,
+};
 
 use crate::math::{Real, Vec3};
 use crate::model::forces::{Force, ForceJacobian};
+use crate::model::state::State;
 use crate::names::named_enum;
 
 named_enum! {
@@ -186,6 +189,10 @@ pub struct Model {
     /// Each node's length of thread [m] for distributed forces: `l0/2` at the
     /// tip and the root, `l0` between.
     pub share: Vec<Real>,
+    /// The wound thread's moment of inertia about the bobbin axis [kg·m²]
+    /// with `D` nodes descended, at index `D`: `Σ_{i ≥ D} m_i·R_i²` over the
+    /// nodes on the bobbin (0-based), each on its turn (`n + 1` entries).
+    pub wound_inertia: Vec<Real>,
     /// The distributed forces on the descended nodes (none in the paper's cases).
     pub forces: Vec<Force>,
     /// Whether the root node leaves at full deployment and the thread flies free.
@@ -211,7 +218,7 @@ impl Model {
                 .collect();
             (angles[1], angles)
         };
-        let node_radius = descent_angles.iter().map(|&a| winding.radius(a)).collect();
+        let node_radius: Vec<Real> = descent_angles.iter().map(|&a| winding.radius(a)).collect();
         let segment_mass = thread.linear_density * l0;
         let mass: Vec<Real> = (0..n)
             .map(|i| {
@@ -229,6 +236,10 @@ impl Model {
         let share = (0..n)
             .map(|i| if i == 0 || i == n - 1 { 0.5 * l0 } else { l0 })
             .collect();
+        let mut wound_inertia = vec![0.0; n + 1];
+        for i in (0..n).rev() {
+            wound_inertia[i] = wound_inertia[i + 1] + mass[i] * node_radius[i] * node_radius[i];
+        }
         Model {
             thread,
             bobbin,
@@ -243,6 +254,7 @@ impl Model {
             descent_cos,
             descent_sin,
             share,
+            wound_inertia,
             forces: Vec::new(),
             release: false,
         }
@@ -317,6 +329,18 @@ impl Model {
     /// Time [s] of full deployment under the bobbin law, if it is ever reached.
     pub fn full_deployment_time(&self) -> Option<Real> {
         self.bobbin.law.time_of_angle(self.full_deployment_angle())
+    }
+
+    /// The bobbin angle `φ` [rad] and rate `φ̇` [rad/s] of `state` at time
+    /// `t` [s]: the law's, or a dynamic reel's state.
+    #[inline]
+    pub fn bobbin_at(&self, t: Real, state: &State) -> (Real, Real) {
+        if self.bobbin.law.reel().is_some() {
+            (state.reel_angle, state.reel_rate)
+        } else {
+            let k = self.bobbin.law.kinematics(t);
+            (k.phi, k.phi_dot)
+        }
     }
 
     /// Position [m] and velocity [m/s] of a node carried by the bobbin at time `t` (2).

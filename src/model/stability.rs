@@ -3,9 +3,10 @@
 //! The links' stiffness and damping matrices have the same chain (Laplacian)
 //! structure, so every mode of the linearised chain has `λ² + d·μ·λ + c·μ = 0`
 //! for an eigenvalue `μ` [1/kg] of `M⁻¹·L` (`L` the chain's Laplacian).
-//! Gershgorin bounds `μ ≤ μ_max = max(2/m_1, 4/m_int, 2·N·L0²/J_KA)`: the tip
-//! has one link, an interior node two, and the body (with a spacecraft) one
-//! link per blade at the lever arm `L0`. The step is stable when `h·λ` lies in
+//! Gershgorin bounds `μ ≤ μ_max = max(2/m_1, 4/m_int, 2·N·L0²/J_KA, 2·R²/I)`:
+//! the tip has one link, an interior node two, the body (with a spacecraft)
+//! one link per blade at the lever arm `L0`, and a dynamic reel one link at
+//! its radius `R` (`I` the reel's inertia with the nodes that stay wound). The step is stable when `h·λ` lies in
 //! RK4's region `|1 + z + z²/2 + z³/6 + z⁴/24| ≤ 1` for every `μ ∈ (0, μ_max]`.
 //!
 //! For `d = 0` that is `h ≤ 2√2/ω_max`, `ω_max = √(c·μ_max)`; for an overdamped
@@ -58,6 +59,12 @@ impl StabilityBounds {
         }
         if let Some(sc) = &model.spacecraft {
             mu_max = mu_max.max(2.0 * sc.blades as Real * sc.hub_offset.powi(2) / sc.inertia);
+        }
+        if let Some(reel) = model.bobbin.law.reel() {
+            // the reel, in its surface's length `R·φ`, a mass `I/R²` on the
+            // boundary link, at its lightest: the last nodes wound
+            let lightest = reel.inertia + model.wound_inertia[model.max_descended()];
+            mu_max = mu_max.max(2.0 * model.winding.outer_radius.powi(2) / lightest);
         }
         let omega_max = (c * mu_max).sqrt();
         StabilityBounds {

@@ -17,6 +17,10 @@ pub struct State {
     pub spin_angle: Real,
     /// Body spin rate `Ω` [rad/s] (0 without a spacecraft).
     pub spin_rate: Real,
+    /// A dynamic reel's angle `φ` [rad] (0 under a prescribed law: `φ(t)` is the law's).
+    pub reel_angle: Real,
+    /// A dynamic reel's rate `φ̇` [rad/s] (0 under a prescribed law).
+    pub reel_rate: Real,
 }
 
 impl State {
@@ -29,6 +33,8 @@ impl State {
             vel: Components::zeros(n),
             spin_angle: 0.0,
             spin_rate: model.spacecraft.as_ref().map_or(0.0, |s| s.spin_rate),
+            reel_angle: 0.0,
+            reel_rate: model.bobbin.law.reel().map_or(0.0, |r| r.initial_rate),
         };
         for i in 0..n {
             let (p, v) = model.on_bobbin(i, 0.0);
@@ -79,8 +85,12 @@ impl State {
     /// which is divergence anyway). It is summed in independent lanes, so
     /// that it is not a chain of dependent additions.
     pub fn first_non_finite(&self) -> Option<NonFinite> {
-        let total =
-            lane_sum(self.pos.all()) + lane_sum(self.vel.all()) + self.spin_angle + self.spin_rate;
+        let total = lane_sum(self.pos.all())
+            + lane_sum(self.vel.all())
+            + self.spin_angle
+            + self.spin_rate
+            + self.reel_angle
+            + self.reel_rate;
         if total.is_finite() {
             return None;
         }
@@ -89,8 +99,11 @@ impl State {
             .find(|&i| bad(self.pos.get(i)) || bad(self.vel.get(i)))
             .map(NonFinite::Node)
             .or_else(|| {
-                (!(self.spin_angle.is_finite() && self.spin_rate.is_finite()))
-                    .then_some(NonFinite::Body)
+                (!(self.spin_angle.is_finite()
+                    && self.spin_rate.is_finite()
+                    && self.reel_angle.is_finite()
+                    && self.reel_rate.is_finite()))
+                .then_some(NonFinite::Body)
             })
     }
 }
@@ -115,7 +128,7 @@ fn lane_sum(values: &[Real]) -> Real {
 pub enum NonFinite {
     /// Node, 0-based.
     Node(usize),
-    /// The body's spin angle or rate.
+    /// The body's spin angle or rate, or a dynamic reel's.
     Body,
 }
 
@@ -350,6 +363,8 @@ mod tests {
                 vel: Components::zeros(3),
                 spin_angle: x(t),
                 spin_rate: v(t),
+                reel_angle: 0.0,
+                reel_rate: 0.0,
             };
             let mut acc = Components::zeros(3);
             for i in 0..3 {

@@ -107,7 +107,7 @@ impl<'m> Simulation<'m> {
         state: State,
         metrics_node: usize,
     ) -> Simulation<'m> {
-        let descended = model.descended_at(model.bobbin.law.kinematics(t).phi);
+        let descended = model.descended_at(model.bobbin_at(t, &state).0);
         let ledger = model.spacecraft.as_ref().map(|sc| AngularMomentumLedger {
             initial: metrics::angular_momentum(model, sc, &state, descended),
             event_jumps: 0.0,
@@ -140,6 +140,20 @@ impl<'m> Simulation<'m> {
     /// The state.
     pub fn state(&self) -> &State {
         &self.state
+    }
+
+    /// The bobbin angle `φ` [rad] and rate `φ̇` [rad/s] now.
+    fn bobbin(&self) -> (Real, Real) {
+        self.model.bobbin_at(self.t, &self.state)
+    }
+
+    /// Whether a dynamic reel has paid the whole thread out, `φ ≥ (n − 1)·Δφ`
+    /// (a released thread flies on to the end time).
+    fn reel_paid_out(&self) -> bool {
+        let model = self.model;
+        model.bobbin.law.reel().is_some()
+            && !model.release
+            && self.state.reel_angle >= model.full_deployment_angle()
     }
 
     /// Number of descended nodes `D`.
@@ -175,8 +189,7 @@ impl<'m> Simulation<'m> {
     /// descent angle. Returns the number of nodes that left.
     fn settle_groups(&mut self, at_event: bool) -> usize {
         let model = self.model;
-        let mut now =
-            model.descended_since(self.descended, model.bobbin.law.kinematics(self.t).phi);
+        let mut now = model.descended_since(self.descended, self.bobbin().0);
         if at_event {
             now = now.max(self.descended + 1);
         }
@@ -291,10 +304,10 @@ impl<'m> Simulation<'m> {
     /// The diagnostics of the current state.
     pub fn diagnostics(&self) -> Diagnostics {
         let model = self.model;
-        let k = model.bobbin.law.kinematics(self.t);
+        let (phi, phi_dot) = self.bobbin();
         let (delta_upsilon, lag) = if self.metrics_node < self.descended {
             let (angle, lag) =
-                metrics::delta_upsilon(model, k.phi, &self.state.pos.get(self.metrics_node));
+                metrics::delta_upsilon(model, phi, &self.state.pos.get(self.metrics_node));
             (Some(angle), Some(lag))
         } else {
             (None, None)
@@ -302,11 +315,11 @@ impl<'m> Simulation<'m> {
         let link = boundary_link(
             model,
             self.descended,
-            k.phi,
-            k.phi_dot,
+            phi,
+            phi_dot,
             &BoundaryEnds::of_components(self.descended, &self.state.pos, &self.state.vel),
         );
-        let deployed_length = model.paid_out(k.phi);
+        let deployed_length = model.paid_out(phi);
         let spin = match (&model.spacecraft, self.angular_momentum()) {
             (Some(sc), Some(am)) => Some(SpinDiagnostics {
                 spin_rate: self.state.spin_rate,
@@ -348,7 +361,7 @@ impl<'m> Simulation<'m> {
         let sample = Sample {
             t: self.t,
             step,
-            phi: self.model.bobbin.law.kinematics(self.t).phi,
+            phi: self.bobbin().0,
             descended: self.descended,
             state: &self.state,
             diagnostics: &diagnostics,
@@ -510,6 +523,19 @@ impl<'m> Simulation<'m> {
                 next_sample += 1;
                 last_sample = sample_time;
                 if let Err(e) = self.notify(steps, observers) {
+                    termination = Some(Termination::ObserverFailed {
+                        t: self.t,
+                        message: e.to_string(),
+                    });
+                }
+            }
+            if termination.is_none() && self.reel_paid_out() {
+                // a dynamic reel's deployment ends at the step that reaches
+                // it, sampled there
+                termination = Some(Termination::FullyDeployed);
+                if last_sample < self.t
+                    && let Err(e) = self.notify(steps, observers)
+                {
                     termination = Some(Termination::ObserverFailed {
                         t: self.t,
                         message: e.to_string(),

@@ -4,7 +4,7 @@ use super::keys::{Default, Key, NON_NEGATIVE, POSITIVE, ValueKind, choice, scena
 use super::{Checker, ScenarioError};
 use crate::math::Real;
 use crate::model::expression::Expression;
-use crate::model::{BobbinLaw, LawKind, PhiLaw, RateProfile, Winding};
+use crate::model::{BobbinLaw, LawKind, PhiLaw, RateProfile, Reel, TORQUE_INPUTS, Winding};
 
 scenario_table! {
     /// `[bobbin]`.
@@ -26,15 +26,30 @@ scenario_table! {
             choice::<LawKind>(),
             "-",
             Default::Name("constant"),
-            "the bobbin law phi(t): constant (phi = rate*t), ramp (rate rising linearly over ramp_time, then constant), profile (rate interpolated in a table, phi its exact integral), expression (phi given, phi' and phi'' by exmex's symbolic derivative), payout_speed (the thread paid out at bobbin.speed: s(phi(t)) = speed*t, phi in closed form); it must be non-decreasing",
+            "the bobbin law phi(t): constant (phi = rate*t), ramp (rate rising linearly over ramp_time, then constant), profile (rate interpolated in a table, phi its exact integral), expression (phi given, phi' and phi'' by exmex's symbolic derivative), payout_speed (the thread paid out at bobbin.speed: s(phi(t)) = speed*t, phi in closed form), dynamic (the reel a body: phi and phi_dot integrated from its inertia, bobbin.torque and the thread's pull); it must be non-decreasing",
         );
         rate: f64 => Key::new(
             NON_NEGATIVE,
             "rad/s",
             Default::RequiredWhen("for constant and ramp"),
-            "constant: the rate; ramp: the top rate",
+            "constant: the rate; ramp: the top rate; dynamic: the initial rate (default 0)",
         )
         .no_column();
+        inertia: f64 => Key::new(
+            POSITIVE,
+            "kg*m^2",
+            Default::RequiredWhen("for dynamic"),
+            "dynamic: the empty reel's moment of inertia about its axis (the wound thread's is added, node by node on its turn)",
+        )
+        // `inertia` is the spacecraft's column
+        .column("reel_inertia");
+        torque: String => Key::new(
+            ValueKind::Text,
+            "N*m",
+            Default::Text("0"),
+            "dynamic: the torque on the reel about its axis, positive unwinding: an expression of t, phi, phi_dot, tension (the boundary link's, N) and the [constants], e.g. a brake \"-b*phi_dot\"",
+        )
+        .fixed();
         speed: f64 => Key::new(
             POSITIVE,
             "m/s",
@@ -88,7 +103,7 @@ pub(super) fn law(
     let why = format!("bobbin.law = \"{kind}\"");
     ck.unused(
         RawBobbin::rate.path,
-        bb.rate.is_some() && !matches!(kind, LawKind::Constant | LawKind::Ramp),
+        bb.rate.is_some() && !matches!(kind, LawKind::Constant | LawKind::Ramp | LawKind::Dynamic),
         &why,
     )?;
     ck.unused(
@@ -101,6 +116,12 @@ pub(super) fn law(
         bb.speed_profile.is_some() && kind != LawKind::PayoutSpeed,
         &why,
     )?;
+    for (key, given) in [
+        (RawBobbin::inertia.path, bb.inertia.is_some()),
+        (RawBobbin::torque.path, bb.torque.is_some()),
+    ] {
+        ck.unused(key, given && kind != LawKind::Dynamic, &why)?;
+    }
     ck.unused(
         RawBobbin::ramp_time.path,
         bb.ramp_time.is_some() && kind != LawKind::Ramp,
@@ -137,6 +158,19 @@ pub(super) fn law(
             full_angle,
             end_time,
         ),
+        LawKind::Dynamic => {
+            let inertia = ck.number(&RawBobbin::inertia, &mut bb.inertia)?;
+            let initial_rate = *bb.rate.get_or_insert(0.0);
+            ck.in_range(NON_NEGATIVE, RawBobbin::rate.path, initial_rate)?;
+            let text = bb.torque.get_or_insert_with(|| "0".into()).clone();
+            let torque = Expression::parse(&text, &TORQUE_INPUTS, constants)
+                .map_err(|e| ck.fail(RawBobbin::torque.path, e))?;
+            Ok(BobbinLaw::Dynamic(Box::new(Reel {
+                inertia,
+                initial_rate,
+                torque,
+            })))
+        }
         LawKind::PayoutSpeed => {
             let speeds = match (&bb.speed, &bb.speed_profile) {
                 (Some(_), Some(_)) => {

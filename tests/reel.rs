@@ -1,0 +1,243 @@
+//! A reel driven by its own dynamics (`bobbin.law = "dynamic"`), with known
+//! answers: an Atwood reel (a free reel, a heavy tip under gravity along
+//! the thread) and the same reel against a brake `−b·φ̇`, in closed form.
+//!
+//! With a taut thread along `+X` every node moves at the pay-out speed
+//! `v = r·φ̇` (the free ones along X, the wound ones on the circle), so the
+//! kinetic energy is `(M + m_th + I/r²)·v²/2` and the power of gravity
+//! `(M + m_free)·g·v`: `a = (M + m_free)·g/(M + m_th + I/r²)` (minus the
+//! brake's `b·v/r²`), the thread's own mass `m_free` (the descended nodes')
+//! between the tip node's and the whole thread's `m_th`.
+
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+use unspool::batch::Run;
+use unspool::math::Real;
+use unspool::run::{Observer, ObserverError, Sample, Status};
+use unspool::scenario::{Scenario, ScenarioFile};
+
+/// A reel of inertia 5e-6 kg·m² (`I/r² = 0.05` kg, the tip's mass) with
+/// 1 m of light thread (1e-4 kg) and a 50 g tip, gravity 9.81 m/s² along
+/// `+X`, starting at rest.
+const ATWOOD: &str = r#"
+name = "atwood"
+[thread]
+length = 1.0
+linear_density = 1e-4
+tip_mass = 0.05
+nodes = 11
+stiffness = 1e5
+damping = 0.0
+[bobbin]
+radius = 0.01
+law = "dynamic"
+inertia = 5e-6
+[integrator]
+method = "rk4"
+[[forces]]
+kind = "gravity"
+acceleration = [9.81, 0.0, 0.0]
+[run]
+end_time = 0.5
+[output]
+sample_interval = 0.01
+"#;
+
+const G: Real = 9.81;
+const TIP: Real = 0.05;
+const THREAD: Real = 1e-4;
+const RADIUS: Real = 0.01;
+
+fn scenario(text: &str, overrides: &[&str]) -> Result<Scenario, String> {
+    let overrides: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    ScenarioFile::parse(Path::new("reel.toml"), text, &overrides)
+        .and_then(|f| f.expand())
+        .map(|mut s| s.remove(0))
+        .map_err(|e| e.to_string())
+}
+
+/// The paid-out length `s(t)` [m] (from the sampled `φ`) at every sample.
+#[derive(Default)]
+struct PaidOut(Vec<(Real, Real)>);
+
+impl Observer for PaidOut {
+    fn sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
+        self.0.push((s.t, RADIUS * s.phi));
+        Ok(())
+    }
+}
+
+fn paid_out(s: &Scenario) -> PaidOut {
+    let mut p = PaidOut::default();
+    let report = Run::new(s).execute(&mut [&mut p], &AtomicBool::new(false));
+    assert_eq!(report.summary.status, Status::Completed);
+    p
+}
+
+/// `s(t)` [m] of the one-dimensional motion with the thread's mass where it
+/// is: `(M + m_th + I/r²)·s̈ = m_free(s)·g − b·ṡ/r²`, `m_free` the masses of
+/// the nodes paid out (node `i`, 0-based, off once `s ≥ i·l0`), by RK4 at
+/// 1 µs (the jumps of `m_free` cost O(1 µs) each), at the times `at`.
+fn one_dimensional(s: &Scenario, b: Real, at: &[Real]) -> Vec<Real> {
+    let m = &s.model;
+    let effective = masses(s).0;
+    let free = |x: Real| -> Real {
+        (0..m.nodes())
+            .filter(|&i| x >= i as Real * m.l0)
+            .map(|i| m.mass[i])
+            .sum()
+    };
+    let accel = |x: Real, v: Real| (free(x) * G - b * v / (RADIUS * RADIUS)) / effective;
+    let dt = 1e-6;
+    let (mut t, mut x, mut v) = (0.0, 0.0, 0.0);
+    at.iter()
+        .map(|&end| {
+            while t < end - 0.5 * dt {
+                let (k1x, k1v) = (v, accel(x, v));
+                let (k2x, k2v) = (
+                    v + 0.5 * dt * k1v,
+                    accel(x + 0.5 * dt * k1x, v + 0.5 * dt * k1v),
+                );
+                let (k3x, k3v) = (
+                    v + 0.5 * dt * k2v,
+                    accel(x + 0.5 * dt * k2x, v + 0.5 * dt * k2v),
+                );
+                let (k4x, k4v) = (v + dt * k3v, accel(x + dt * k3x, v + dt * k3v));
+                x += dt / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x);
+                v += dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
+                t += dt;
+            }
+            x
+        })
+        .collect()
+}
+
+/// The most the elastic thread can move the reel off the rigid motion [m]:
+/// its whole stretch under the tip's weight, `(n − 1)·M·g/c` (4.9e-5 m; the
+/// reel trails the rigid motion by about `M/(M + I/r²)` of the stretch of
+/// the links paid out).
+fn stretch(s: &Scenario) -> Real {
+    let m = &s.model;
+    (m.nodes() - 1) as Real * TIP * G / m.thread.stiffness
+}
+
+/// The effective mass `M + m_th + I/r²` [kg] and the tip node's mass [kg]
+/// (the tip with half a segment).
+fn masses(s: &Scenario) -> (Real, Real) {
+    let inertia = s.model.bobbin.law.reel().unwrap().inertia;
+    (TIP + THREAD + inertia / (RADIUS * RADIUS), s.model.mass[0])
+}
+
+#[test]
+fn an_atwood_reel_pays_out_at_its_closed_form_acceleration() {
+    // as heavy as the tip, and 1e-6 of that: lighter than the wound thread,
+    // the tip then nearly falls freely, a = g·(M + m_free)/(M + m_th)
+    for inertia in ["5e-6", "5e-12"] {
+        atwood(&scenario(ATWOOD, &[&format!("bobbin.inertia={inertia}")]).unwrap());
+    }
+}
+
+fn atwood(s: &Scenario) {
+    let (effective, tip_node) = masses(s);
+    let (a_lo, a_hi) = (tip_node * G / effective, (TIP + THREAD) * G / effective);
+    let bound = stretch(s);
+    let p = paid_out(s);
+    for &(t, s) in p.0.iter().skip(1) {
+        let (lo, hi) = (0.5 * a_lo * t * t, 0.5 * a_hi * t * t);
+        assert!(
+            s > lo - bound && s < hi + bound,
+            "t = {t}: s = {s} outside [{lo}, {hi}] ± {bound:e}"
+        );
+    }
+    let times: Vec<Real> = p.0.iter().map(|&(t, _)| t).collect();
+    let exact = one_dimensional(s, 0.0, &times);
+    let worst =
+        p.0.iter()
+            .zip(&exact)
+            .map(|(&(_, s), e)| (s - e).abs())
+            .fold(0.0, Real::max);
+    eprintln!("atwood: largest |s - s_1d| = {worst:e} m");
+    assert!(worst < bound, "{worst:e}");
+    let &(t, s_end) = p.0.last().unwrap();
+    eprintln!(
+        "atwood: s({t}) = {s_end:.9} m, closed form {:.9} .. {:.9}",
+        0.5 * a_lo * t * t,
+        0.5 * a_hi * t * t
+    );
+}
+
+#[test]
+fn a_braked_reel_approaches_its_terminal_speed() {
+    // b = 1e-4 N·m·s: v∞ = M·g·r²/b = 0.49 m/s, time constant
+    // (M + m_th + I/r²)·r²/b = 0.1 s; s(t) = v∞·(t − τ·(1 − e^(−t/τ)))
+    let b = 1e-4;
+    let text = ATWOOD.replace(
+        "inertia = 5e-6",
+        "inertia = 5e-6\ntorque = \"-b*phi_dot\"\n[constants]\nb = 1e-4",
+    );
+    let s = scenario(&text, &[]).unwrap();
+    let (effective, tip_node) = masses(&s);
+    let tau = effective * RADIUS * RADIUS / b;
+    let closed = |weight: Real, t: Real| {
+        let terminal = weight * G * RADIUS * RADIUS / b;
+        terminal * (t - tau * (1.0 - (-t / tau).exp()))
+    };
+    let bound = stretch(&s);
+    let p = paid_out(&s);
+    for &(t, s) in p.0.iter().skip(1) {
+        let (lo, hi) = (closed(tip_node, t), closed(TIP + THREAD, t));
+        assert!(
+            s > lo - bound && s < hi + bound,
+            "t = {t}: s = {s} outside [{lo}, {hi}] ± {bound:e}"
+        );
+    }
+    let times: Vec<Real> = p.0.iter().map(|&(t, _)| t).collect();
+    let exact = one_dimensional(&s, b, &times);
+    let worst =
+        p.0.iter()
+            .zip(&exact)
+            .map(|(&(_, s), e)| (s - e).abs())
+            .fold(0.0, Real::max);
+    eprintln!("brake: largest |s - s_1d| = {worst:e} m");
+    assert!(worst < bound, "{worst:e}");
+    let &(t, s_end) = p.0.last().unwrap();
+    eprintln!(
+        "brake: s(0.5) = {s_end:.9} m, closed form {:.9} .. {:.9}",
+        closed(tip_node, t),
+        closed(TIP + THREAD, t)
+    );
+}
+
+#[test]
+fn a_reel_is_refused_where_its_dynamics_are_not_modelled() {
+    let refused = |sets: &[&str], key: &str, why: &str| {
+        let e = scenario(ATWOOD, sets).unwrap_err();
+        assert!(e.contains(key) && e.contains(why), "{sets:?}: {e}");
+    };
+    refused(&["bobbin.inertia=0.0"], "bobbin.inertia", "");
+    refused(&["bobbin.inertia=-1e-6"], "bobbin.inertia", "");
+    refused(
+        &["bobbin.torque=\"-k*phi_dot\""],
+        "bobbin.torque",
+        "unknown name `k`",
+    );
+    refused(
+        &["integrator.method=\"sdirk2\""],
+        "integrator.method",
+        "rk4",
+    );
+    refused(
+        &["integrator.descent_events=\"exact\""],
+        "integrator.descent_events",
+        "end_of_step",
+    );
+    refused(&["thread.boundary=\"chord\""], "thread.boundary", "tangent");
+    // the run's end is not known before it: an end time is required
+    let no_end = ATWOOD.replace("end_time = 0.5", "");
+    let e = scenario(&no_end, &[]).unwrap_err();
+    assert!(e.contains("run.end_time"), "{e}");
+    // a reel's keys under a prescribed law say so
+    let e = scenario(ATWOOD, &["bobbin.law=\"constant\"", "bobbin.rate=1.0"]).unwrap_err();
+    assert!(e.contains("bobbin.inertia"), "{e}");
+}
