@@ -40,8 +40,9 @@ use crate::model::Model;
 use crate::model::dynamics::{
     VectorRhs, chain_jacobian, inertial_jacobian, inertial_spin_derivatives, spin_acceleration_row,
 };
+use crate::model::energy::{self, Work};
 use crate::model::links::{BoundaryEnds, LinkJacobian, boundary_geometry};
-use crate::model::state::{Rates, State};
+use crate::model::state::{Components, Rates, State};
 
 /// An iteration whose update shrinks by less than this factor refactors its matrix.
 const REFACTOR_CONTRACTION: Real = 0.1;
@@ -153,6 +154,10 @@ pub struct Dirk {
     /// `∂Ω̇/∂A` of the boundary node, with a spacecraft.
     torque_row: Vec3,
     stats: NewtonStats,
+    /// The energy account's power at each solved stage [W], and the stage
+    /// state component by component for it (with the forces' scratch).
+    stage_power: [Work; MAX_STAGES],
+    energy_buffers: [Components; 3],
 }
 
 impl Dirk {
@@ -188,6 +193,8 @@ impl Dirk {
             spin_column: zeros,
             torque_row: Vec3::zeros(),
             stats: NewtonStats::default(),
+            stage_power: [Work::default(); MAX_STAGES],
+            energy_buffers: std::array::from_fn(|_| Components::zeros(n)),
         }
     }
 
@@ -254,6 +261,9 @@ impl Dirk {
             self.stage_acc[i].copy_from_slice(&self.acc);
             self.stage_spin_rate[i] = self.stage.spin_rate;
             self.stage_spin_accel[i] = spin_accel;
+            if model.energy_account {
+                self.stage_power[i] = self.power(model, t_stage, descended);
+            }
         }
         // Stiffly accurate: the new state is the last stage.
         let last = tableau.stages - 1;
@@ -264,11 +274,35 @@ impl Dirk {
             turn += h * tableau.weight(j) * self.stage_spin_rate[j];
         }
         state.spin_angle += turn;
+        if model.energy_account {
+            for j in 0..tableau.stages {
+                state.work = state.work.add(h * tableau.weight(j), &self.stage_power[j]);
+            }
+        }
         state.spin_rate = self.stage_spin_rate[last];
         self.rates.spin_accel = self.stage_spin_accel[last];
         self.last_step = h;
         self.last_descended = descended;
         Ok(())
+    }
+
+    /// The energy account's power [W] at the stage just solved (time `t`
+    /// [s]; the bobbin by its law: a dynamic reel is not integrated here).
+    fn power(&mut self, model: &Model, t: Real, descended: usize) -> Work {
+        let [pos, vel, scratch] = &mut self.energy_buffers;
+        pos.load(&self.stage.pos);
+        vel.load(&self.stage.vel);
+        let k = model.bobbin.law.kinematics(t);
+        energy::power(
+            model,
+            t,
+            (k.phi, k.phi_dot),
+            descended,
+            pos,
+            vel,
+            self.stage.spin_rate,
+            scratch,
+        )
     }
 
     /// The first guess of stage `i`'s `A` (into `acc`) and `Ω̇` (returned):

@@ -10,6 +10,7 @@
 use crate::math::{Isa, Real};
 use crate::model::Model;
 use crate::model::dynamics::{Accelerations, BobbinPhase, accelerations};
+use crate::model::energy::{self, Work};
 use crate::model::state::{Components, State};
 
 /// Preallocated workspace of the RK4 stepper; one per run.
@@ -29,6 +30,10 @@ pub struct Rk4 {
     /// The weighted sums of a dynamic reel's stage rates and accelerations.
     sum_reel: (Real, Real),
     rates: Accelerations,
+    /// The weighted sum of the stages' power of the energy account's work
+    /// [W], and the forces' scratch.
+    sum_power: Work,
+    forces_scratch: Components,
     isa: Isa,
 }
 
@@ -67,6 +72,8 @@ impl Rk4 {
             sum_spin_accel: 0.0,
             sum_reel: (0.0, 0.0),
             rates: Accelerations::new(n),
+            sum_power: Work::default(),
+            forces_scratch: Components::zeros(n),
             isa: Isa::best(),
         }
     }
@@ -146,32 +153,53 @@ impl Rk4 {
             state.spin_rate,
             &mut self.rates,
         );
+        if model.energy_account {
+            self.sum_power = energy::power(
+                model,
+                t,
+                phases[0].angle_and_rate(),
+                descended,
+                &state.pos,
+                &state.vel,
+                state.spin_rate,
+                &mut self.forces_scratch,
+            );
+        }
         self.absorb::<true>(state, 1.0, half);
         for (weight, dt) in [(2.0, half), (2.0, h)] {
+            let phase = stage_phase(&phases[1], self.stage_reel);
             accelerations::<SPINNING>(
                 self.isa,
                 model,
                 t + half,
-                &stage_phase(&phases[1], self.stage_reel),
+                &phase,
                 descended,
                 &self.stage_pos,
                 &self.stage_vel,
                 self.stage_spin_rate,
                 &mut self.rates,
             );
+            if model.energy_account {
+                self.add_stage_power(model, t + half, &phase, descended, weight);
+            }
             self.absorb::<false>(state, weight, dt);
         }
+        let phase = stage_phase(&phases[2], self.stage_reel);
         accelerations::<SPINNING>(
             self.isa,
             model,
             t + h,
-            &stage_phase(&phases[2], self.stage_reel),
+            &phase,
             descended,
             &self.stage_pos,
             &self.stage_vel,
             self.stage_spin_rate,
             &mut self.rates,
         );
+        if model.energy_account {
+            self.add_stage_power(model, t + h, &phase, descended, 1.0);
+            state.work = state.work.add(h / 6.0, &self.sum_power);
+        }
         let sixth = h / 6.0;
         for (out, sum, last) in [
             (
@@ -195,6 +223,29 @@ impl Rk4 {
         state.spin_rate += sixth * (self.sum_spin_accel + self.rates.spin_accel);
         state.reel_angle += sixth * (self.sum_reel.0 + self.stage_reel.1);
         state.reel_rate += sixth * (self.sum_reel.1 + self.rates.reel_accel);
+    }
+
+    /// Adds `weight` times the power of the energy account's work at the
+    /// stage (time `t` [s], the bobbin at `phase`) to its weighted sum.
+    fn add_stage_power(
+        &mut self,
+        model: &Model,
+        t: Real,
+        phase: &BobbinPhase,
+        descended: usize,
+        weight: Real,
+    ) {
+        let power = energy::power(
+            model,
+            t,
+            phase.angle_and_rate(),
+            descended,
+            &self.stage_pos,
+            &self.stage_vel,
+            self.stage_spin_rate,
+            &mut self.forces_scratch,
+        );
+        self.sum_power = self.sum_power.add(weight, &power);
     }
 
     /// Adds the stage just evaluated (velocity: the step's start on the first

@@ -46,6 +46,12 @@ impl BobbinPhase {
         }
     }
 
+    /// `(φ, φ̇)` [rad, rad/s].
+    #[inline]
+    pub fn angle_and_rate(&self) -> (Real, Real) {
+        (self.kinematics.phi, self.kinematics.phi_dot)
+    }
+
     /// The phase of a dynamic reel at angle `phi` [rad] and rate `phi_dot`
     /// [rad/s] (its `φ̈` is the right-hand side's to find).
     #[inline]

@@ -8,6 +8,7 @@
 pub mod bobbin;
 pub mod cases;
 pub mod dynamics;
+pub mod energy;
 pub mod expression;
 pub mod forces;
 pub mod links;
@@ -197,6 +198,9 @@ pub struct Model {
     pub forces: Vec<Force>,
     /// Whether the root node leaves at full deployment and the thread flies free.
     pub release: bool,
+    /// Whether the methods integrate the work of the energy account
+    /// (`run.energy_account`; see [`energy`]).
+    pub energy_account: bool,
 }
 
 impl Model {
@@ -257,6 +261,7 @@ impl Model {
             wound_inertia,
             forces: Vec::new(),
             release: false,
+            energy_account: false,
         }
     }
 

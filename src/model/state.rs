@@ -3,6 +3,7 @@
 
 use crate::math::{Real, Vec3};
 use crate::model::Model;
+use crate::model::energy::Work;
 
 /// The integrated state: every node all the time (MODEL.md §1), plus the body's
 /// spin when there is a spacecraft. Positions and velocities are stored
@@ -21,6 +22,8 @@ pub struct State {
     pub reel_angle: Real,
     /// A dynamic reel's rate `φ̇` [rad/s] (0 under a prescribed law).
     pub reel_rate: Real,
+    /// The energy account's work since the start [J] (0 when it is off).
+    pub work: Work,
 }
 
 impl State {
@@ -35,6 +38,7 @@ impl State {
             spin_rate: model.spacecraft.as_ref().map_or(0.0, |s| s.spin_rate),
             reel_angle: 0.0,
             reel_rate: model.bobbin.law.reel().map_or(0.0, |r| r.initial_rate),
+            work: Work::default(),
         };
         for i in 0..n {
             let (p, v) = model.on_bobbin(i, 0.0);
@@ -365,6 +369,7 @@ mod tests {
                 spin_rate: v(t),
                 reel_angle: 0.0,
                 reel_rate: 0.0,
+                work: Work::default(),
             };
             let mut acc = Components::zeros(3);
             for i in 0..3 {

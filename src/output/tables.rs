@@ -389,6 +389,36 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
             |r: &R| opt(r.summary.angmom_event_jumps),
         ),
         float(
+            "energy_drift_max",
+            "1",
+            "run.energy_account: largest |E - E(0) - W - jumps| over the samples, over the account's largest size |E(0)| + |E - E(0)| + |W_drive| + |W_damping| + |W_forces| + |jumps|: the integration error (and a method's numerical dissipation); E the inertial kinetic + elastic + gravity's potential (fixed frame) + a dynamic reel's energy (null when off)",
+            |r: &R| opt(r.summary.energy_drift_max),
+        ),
+        float(
+            "drive_work",
+            "J",
+            "run.energy_account: work put in by the bobbin's drive through the boundary link (prescribed law: -Q*phi_dot integrated) or by a dynamic reel's torque (tau*phi_dot), all blades, to the end",
+            |r: &R| opt(r.summary.drive_work),
+        ),
+        float(
+            "damping_work",
+            "J",
+            "run.energy_account: work of the links' damping (-d*zeta^2 integrated, <= 0), all blades, to the end",
+            |r: &R| opt(r.summary.damping_work),
+        ),
+        float(
+            "forces_work",
+            "J",
+            "run.energy_account: work of the forces without a potential (drag, sunlight, expressions, uniform loads, gravity on a spinning body) at the nodes' inertial velocities, all blades, to the end",
+            |r: &R| opt(r.summary.forces_work),
+        ),
+        float(
+            "energy_event_jumps",
+            "J",
+            "run.energy_account: sum of the energy's jumps at descent events (the node joining, the velocity turn, the links regrouped)",
+            |r: &R| opt(r.summary.energy_event_jumps),
+        ),
+        float(
             "dv_final_deg",
             "deg",
             "angle dv (19) of the chosen node at the end",

@@ -5,6 +5,7 @@
 //! writes; one dropped without [`Observer::finish`] leaves nothing behind.
 
 use crate::math::Real;
+use crate::model::energy::EnergyAccount;
 use crate::model::state::State;
 use crate::run::Status;
 use crate::run::simulation::AngularMomentum;
@@ -46,6 +47,8 @@ pub struct Diagnostics {
     pub max_offline: Real,
     /// Spacecraft quantities, when there is one.
     pub spin: Option<SpinDiagnostics>,
+    /// The energy account (`run.energy_account`).
+    pub energy: Option<EnergyAccount>,
 }
 
 /// The spacecraft part of [`Diagnostics`].

@@ -3,6 +3,7 @@
 //! are written.
 
 use crate::math::Real;
+use crate::model::energy::EnergyAccount;
 use crate::model::metrics::angle_stats;
 use crate::run::estimate::EstimateReport;
 use crate::run::{Observer, ObserverError, Outcome, RunEnd, Sample, Status};
@@ -86,6 +87,11 @@ pub struct RunRecord {
     pub angmom_drift: Vec<(Real, Real)>,
     /// Largest distance of a descended node from `y = 0, z = r` over the samples [m].
     pub max_offline_max: Real,
+    /// Largest `|E − E(0) − W − Σ jumps|` [J] and largest size of the
+    /// account [J] over the samples (`run.energy_account`).
+    pub energy_drift: Option<(Real, Real)>,
+    /// The energy account at the last sample (`run.energy_account`).
+    pub last_energy: Option<EnergyAccount>,
 }
 
 impl Observer for RunRecord {
@@ -103,6 +109,11 @@ impl Observer for RunRecord {
             self.angmom_drift_max = Some(self.angmom_drift_max.map_or(size, |m| m.max(size)));
         }
         self.max_offline_max = self.max_offline_max.max(d.max_offline);
+        if let Some(account) = d.energy {
+            let (drift, size) = self.energy_drift.unwrap_or_default();
+            self.energy_drift = Some((drift.max(account.drift().abs()), size.max(account.size())));
+        }
+        self.last_energy = d.energy;
         Ok(())
     }
 }
@@ -151,6 +162,17 @@ pub struct Summary {
     pub angmom_drift_max: Option<Real>,
     /// `Σ jumps/|H(0)|` over the run.
     pub angmom_event_jumps: Option<Real>,
+    /// Largest `|E − E(0) − W − Σ jumps|` over the samples, over the
+    /// account's largest size (`run.energy_account`).
+    pub energy_drift_max: Option<Real>,
+    /// Work of the drive or the reel's torque to the end [J].
+    pub drive_work: Option<Real>,
+    /// Work of the links' damping to the end [J].
+    pub damping_work: Option<Real>,
+    /// Work of the forces without a potential to the end [J].
+    pub forces_work: Option<Real>,
+    /// Sum of the energy's jumps at descents [J].
+    pub energy_event_jumps: Option<Real>,
     /// `Δυ` at the end [deg].
     pub dv_final_deg: Option<Real>,
     /// Mean `Δυ` after the transient [deg].
@@ -214,6 +236,11 @@ impl Summary {
             spin_rate_rel_err: None,
             angmom_drift_max: None,
             angmom_event_jumps: None,
+            energy_drift_max: None,
+            drive_work: None,
+            damping_work: None,
+            forces_work: None,
+            energy_event_jumps: None,
             dv_final_deg: None,
             dv_mean_deg: None,
             dv_max_deg: None,
@@ -243,6 +270,15 @@ impl Summary {
         };
         summary.angmom_drift_max = record.angmom_drift_max;
         summary.angmom_event_jumps = outcome.angular_momentum.map(|am| am.relative_event_jumps());
+        summary.energy_drift_max = record
+            .energy_drift
+            .map(|(drift, size)| if size > 0.0 { drift / size } else { drift });
+        if let Some(e) = record.last_energy {
+            summary.drive_work = Some(e.work.drive);
+            summary.damping_work = Some(e.work.damping);
+            summary.forces_work = Some(e.work.forces);
+            summary.energy_event_jumps = Some(e.event_jumps);
+        }
         let stats = angle_stats(&record.dv_deg, metrics.amplitude_window, metrics.transient);
         summary.dv_final_deg = stats.last;
         summary.dv_mean_deg = stats.mean;

@@ -9,9 +9,10 @@ use crate::integrate::{
 };
 use crate::math::{Isa, Real};
 use crate::model::dynamics::{Accelerations, accelerations_of};
+use crate::model::energy::{self, EnergyAccount, Work};
 use crate::model::links::{BoundaryEnds, boundary_link, link_tension};
 use crate::model::metrics;
-use crate::model::state::{Endpoint, NonFinite, State};
+use crate::model::state::{Components, Endpoint, NonFinite, State};
 use crate::model::{Model, VelocityTurn};
 use crate::run::clock::thread_cpu_time;
 use crate::run::{
@@ -63,6 +64,14 @@ fn relative(x: Real, scale: Real) -> Real {
     if scale != 0.0 { x / scale.abs() } else { x }
 }
 
+/// What the runner books of the energy as it goes: `E(0)` (less the work
+/// the state starts with) and the events' jumps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct EnergyLedger {
+    initial: Real,
+    event_jumps: Real,
+}
+
 /// One simulation: the model, its state and the stepper's workspace.
 #[derive(Debug, Clone)]
 pub struct Simulation<'m> {
@@ -84,6 +93,8 @@ pub struct Simulation<'m> {
     /// step began (a step is split at descents).
     step_error: Real,
     ledger: Option<AngularMomentumLedger>,
+    /// The energy account's `E(0)` and jumps (`run.energy_account`).
+    energy_ledger: Option<EnergyLedger>,
     metrics_node: usize,
     /// The free nodes' link tensions at the last sample [N] (a buffer for the samples).
     link_tensions: Vec<Real>,
@@ -112,6 +123,11 @@ impl<'m> Simulation<'m> {
             initial: metrics::angular_momentum(model, sc, &state, descended),
             event_jumps: 0.0,
         });
+        let energy_ledger = model.energy_account.then(|| EnergyLedger {
+            initial: energy::energy(model, &state, descended, model.bobbin_at(t, &state))
+                - state.work.total(),
+            event_jumps: 0.0,
+        });
         Simulation {
             model,
             integrator: Stepper::new(&stepping.method, &state),
@@ -126,6 +142,7 @@ impl<'m> Simulation<'m> {
             t,
             descended,
             ledger,
+            energy_ledger,
             metrics_node,
             link_tensions: Vec::with_capacity(model.nodes()),
             interpolated: None,
@@ -264,6 +281,7 @@ impl<'m> Simulation<'m> {
     fn descend(&mut self, now: usize) {
         let model = self.model;
         let before = self.current_angular_momentum(self.descended);
+        let energy_before = self.current_energy(self.descended);
         if model.thread.velocity_turn == VelocityTurn::Follow {
             for i in self.descended.max(1)..now {
                 let previous = self.state.vel.get(i - 1);
@@ -279,6 +297,34 @@ impl<'m> Simulation<'m> {
         if let (Some(ledger), Some(before), Some(after)) = (&mut self.ledger, before, after) {
             ledger.event_jumps += after - before;
         }
+        let energy_after = self.current_energy(now);
+        if let (Some(ledger), Some(before), Some(after)) =
+            (&mut self.energy_ledger, energy_before, energy_after)
+        {
+            ledger.event_jumps += after - before;
+        }
+    }
+
+    /// The energy now with `descended` nodes off, when it is accounted.
+    fn current_energy(&self, descended: usize) -> Option<Real> {
+        self.energy_ledger?;
+        Some(energy::energy(
+            self.model,
+            &self.state,
+            descended,
+            self.bobbin(),
+        ))
+    }
+
+    /// The energy account now (`run.energy_account`).
+    pub fn energy_account(&self) -> Option<EnergyAccount> {
+        let ledger = self.energy_ledger?;
+        Some(EnergyAccount {
+            initial: ledger.initial,
+            current: self.current_energy(self.descended)?,
+            work: self.state.work,
+            event_jumps: ledger.event_jumps,
+        })
     }
 
     fn current_angular_momentum(&self, descended: usize) -> Option<Real> {
@@ -337,6 +383,7 @@ impl<'m> Simulation<'m> {
             boundary_tension: link.tension,
             max_offline: metrics::max_offline(model, &self.state, self.descended),
             spin,
+            energy: self.energy_account(),
         }
     }
 
@@ -587,6 +634,8 @@ impl<'m> Simulation<'m> {
                 start: Accelerations::new(model.nodes()),
                 end: Accelerations::new(model.nodes()),
                 step: (Real::NAN, Real::NAN),
+                power: (Work::default(), Work::default()),
+                forces_scratch: Components::zeros(model.nodes()),
             })
         });
         if between.step != (t0, self.t) {
@@ -607,6 +656,21 @@ impl<'m> Simulation<'m> {
                 &self.state,
                 &mut between.end,
             );
+            if model.energy_account {
+                let mut power = |t: Real, state: &State| {
+                    energy::power(
+                        model,
+                        t,
+                        model.bobbin_at(t, state),
+                        self.descended,
+                        &state.pos,
+                        &state.vel,
+                        state.spin_rate,
+                        &mut between.forces_scratch,
+                    )
+                };
+                between.power = (power(t0, start), power(self.t, &self.state));
+            }
         }
         let Interpolation {
             state: interpolated,
@@ -635,6 +699,25 @@ impl<'m> Simulation<'m> {
                 interpolated.pos.set(i, p);
                 interpolated.vel.set(i, v);
             }
+        }
+        if model.energy_account {
+            // the work by the cubic through its values and its power at both ends
+            let s = (t_sample - t0) / h;
+            let (p0, p1) = between.power;
+            let (w0, w1) = (start.work, self.state.work);
+            let cubic = |w0: Real, p0: Real, w1: Real, p1: Real| {
+                let s2 = s * s;
+                let s3 = s2 * s;
+                (2.0 * s3 - 3.0 * s2 + 1.0) * w0
+                    + (s3 - 2.0 * s2 + s) * h * p0
+                    + (3.0 * s2 - 2.0 * s3) * w1
+                    + (s3 - s2) * h * p1
+            };
+            between.state.work = Work {
+                drive: cubic(w0.drive, p0.drive, w1.drive, p1.drive),
+                damping: cubic(w0.damping, p0.damping, w1.damping, p1.damping),
+                forces: cubic(w0.forces, p0.forces, w1.forces, p1.forces),
+            };
         }
         std::mem::swap(&mut self.state, &mut between.state);
         let t_end = std::mem::replace(&mut self.t, t_sample);
@@ -682,6 +765,10 @@ struct Interpolation {
     end: Accelerations,
     /// The start and end [s] of the step they are of.
     step: (Real, Real),
+    /// The energy account's power [W] at the step's start and end, and the
+    /// forces' scratch (`run.energy_account`).
+    power: (Work, Work),
+    forces_scratch: Components,
 }
 
 /// The simulation before a step, for a step control that may reject it.

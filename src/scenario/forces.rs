@@ -9,11 +9,11 @@ use super::keys::{
 };
 use super::{Checker, ScenarioError};
 use crate::math::{Real, Vec3};
-use crate::model::Model;
 use crate::model::expression::Expression;
 use crate::model::forces::{
     Component, FORCE_INPUTS, Force, ForceKind, SOLAR_PRESSURE_1AU, states_a_run_passes,
 };
+use crate::model::{Model, TORQUE_INPUTS};
 
 scenario_table! {
     /// One `[[forces]]` entry; which fields apply depends on `kind`.
@@ -102,12 +102,13 @@ pub(super) fn constants(
         .flatten()
         .map(|(name, &value)| {
             let key = format!("constants.{name}");
-            if FORCE_INPUTS.contains(&name.as_str()) {
+            if FORCE_INPUTS.contains(&name.as_str()) || TORQUE_INPUTS.contains(&name.as_str()) {
                 return Err(ck.fail(
                     &key,
                     format!(
-                        "`{name}` is the name of an input of the expressions ({}): a constant cannot take it",
-                        FORCE_INPUTS.join(", ")
+                        "`{name}` is the name of an input of the expressions ({}; a reel's torque: {}): a constant cannot take it",
+                        FORCE_INPUTS.join(", "),
+                        TORQUE_INPUTS.join(", ")
                     ),
                 ));
             }

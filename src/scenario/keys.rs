@@ -347,20 +347,24 @@ pub fn json_schema() -> String {
         );
     }
     let sweepable: Vec<&str> = super::all_keys()
-        .filter(|k| k.sweepable)
+        .filter(|k| k.sweepable && k.path != CONSTANT_PATH)
         .map(|k| k.path)
         .collect();
+    // a constant is swept by its own name
+    let constant = json!({ "type": "string", "pattern": r"^constants\.[^.]+$" });
+    let names = json!({ "anyOf": [{ "enum": sweepable.iter().copied().chain(["zip"]).collect::<Vec<_>>() }, constant] });
+    let zipped = json!({ "anyOf": [{ "enum": sweepable }, constant] });
     let list = json!({ "type": "array", "minItems": 1 });
     top.insert(
         "sweep".into(),
         json!({
             "description": "the grid: each key (a dotted parameter path) maps to a list of values; the runs are the cartesian product",
             "type": "object",
-            "propertyNames": { "enum": sweepable.iter().copied().chain(["zip"]).collect::<Vec<_>>() },
+            "propertyNames": names,
             "properties": { "zip": {
                 "description": "groups of keys whose lists (of one length) vary together",
                 "type": "array",
-                "items": { "type": "object", "propertyNames": { "enum": sweepable }, "additionalProperties": list }
+                "items": { "type": "object", "propertyNames": zipped, "additionalProperties": list }
             } },
             "additionalProperties": list
         }),

@@ -464,6 +464,7 @@ fn validate(
     let mut model = Model::new(thread, Bobbin { radius, pitch, law }, spacecraft);
     model.release = release;
     model.forces = forces::validate(&ck, &mut raw.forces, &constants, &model, end_time)?;
+    model.energy_account = run::energy_account(&ck, run, &model)?;
     conditioning(&ck, &model, end_time)?;
 
     let (end, ends_fully_deployed) = run::end(&model, end_time, release)

@@ -4,7 +4,7 @@ use super::keys::{Default, Key, POSITIVE, ValueKind, scenario_table};
 use super::{Checker, ScenarioError};
 use crate::integrate::Stepping;
 use crate::math::Real;
-use crate::model::Model;
+use crate::model::{Boundary, FrameTerms, Model};
 use crate::run::RunPlan;
 use crate::run::estimate::Companion;
 use crate::run::plan::StepPlan;
@@ -40,7 +40,43 @@ scenario_table! {
             "also integrate each run at a tighter setting (half a fixed step; adaptive steps: a tenth of integrator.tolerance) and report the run's global error from the difference: summary columns dv_err_est_deg, spin_rate_final_err_est, angmom_drift_err_est (about 1.5-2.5x the run's CPU time; left out of the resolved scenario when false)",
         )
         .no_column();
+        energy_account: bool => Key::new(
+            ValueKind::Boolean,
+            "-",
+            Default::Bool(false),
+            "also integrate the work of the bobbin's drive (or a dynamic reel's torque), of the links' damping and of the forces without a potential, with the motion, and book the energy's jumps at descents: summary columns energy_drift_max, drive_work, damping_work, forces_work, energy_event_jumps (about 1.3x the run's CPU time with RK4; left out of the resolved scenario when false)",
+        )
+        .no_column();
     }
+}
+
+/// `run.energy_account`, refused where the account has no balance to
+/// close. Left out of the resolved scenario when false.
+pub(super) fn energy_account(
+    ck: &Checker<'_>,
+    raw: &mut RawRun,
+    model: &Model,
+) -> Result<bool, ScenarioError> {
+    let on = ck.flag(&RawRun::energy_account, &mut raw.energy_account)?;
+    if !on {
+        raw.energy_account = None;
+        return Ok(false);
+    }
+    if model.thread.boundary == Boundary::Chord {
+        return Err(ck.fail(
+            RawRun::energy_account.path,
+            "with thread.boundary = \"chord\": the drive's work through the chord link is not booked; use \"tangent\"",
+        ));
+    }
+    if let Some(sc) = &model.spacecraft
+        && sc.terms != FrameTerms::ALL
+    {
+        return Err(ck.fail(
+            RawRun::energy_account.path,
+            "with a rotating-frame term switched off (spacecraft.centrifugal, coriolis, euler): the motion is then not a body's in a rotating frame, and its energy has no balance",
+        ));
+    }
+    Ok(true)
 }
 
 /// `run.release`, which needs an end time.
