@@ -165,6 +165,8 @@ const PARAMETERS: &[&str] = &[
     "pitch",
     "rate",
     "speed",
+    "reel_inertia",
+    "constants",
     "inertia",
     "spin_rate_initial",
     "hub_offset",
@@ -363,7 +365,11 @@ fn load_runs(dir: &Path, select: &[String]) -> Result<(String, Vec<Run>), PlotEr
         } else {
             varying
                 .iter()
-                .map(|p| format!("{p} = {}", get(p, row)))
+                .map(|&p| match p {
+                    // already name=value
+                    "constants" => get(p, row),
+                    _ => format!("{p} = {}", get(p, row)),
+                })
                 .collect::<Vec<_>>()
                 .join(", ")
         };

@@ -268,6 +268,13 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
             |r: &R| Cell::Str(r.scenario.force_kinds()),
         ),
         Column::new(
+            "constants",
+            Kind::Utf8,
+            "-",
+            "the [constants] as name=value, comma-separated in name order (\"\" for none): a swept constant tells the runs apart here",
+            |r: &R| Cell::Str(r.scenario.constants_text()),
+        ),
+        Column::new(
             "step_auto",
             Kind::Boolean,
             "-",

@@ -543,6 +543,18 @@ impl Scenario {
         Some(value)
     }
 
+    /// The `[constants]` as `name=value`, comma-separated in name order
+    /// ("" for none).
+    pub fn constants_text(&self) -> String {
+        self.resolved
+            .constants
+            .iter()
+            .flatten()
+            .map(|(name, value)| format!("{name}={value}"))
+            .collect::<Vec<_>>()
+            .join(",")
+    }
+
     /// The `[[forces]]` kinds, comma-separated ("" for none).
     pub fn force_kinds(&self) -> String {
         self.model

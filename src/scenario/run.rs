@@ -44,7 +44,7 @@ scenario_table! {
             ValueKind::Boolean,
             "-",
             Default::Bool(false),
-            "also integrate the work of the bobbin's drive (or a dynamic reel's torque), of the links' damping and of the forces without a potential, with the motion, and book the energy's jumps at descents: summary columns energy_drift_max, drive_work, damping_work, forces_work, energy_event_jumps (about 1.3x the run's CPU time with RK4; left out of the resolved scenario when false)",
+            "also integrate the work of the bobbin's drive (or a dynamic reel's torque), of the links' damping and of the forces without a potential, with the motion, and book the energy's jumps at descents: summary columns energy_drift_max, drive_work, damping_work, forces_work, energy_event_jumps (about 1.4-1.5x the run's CPU time with RK4; left out of the resolved scenario when false)",
         )
         .no_column();
     }
