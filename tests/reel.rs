@@ -129,6 +129,31 @@ fn masses(s: &Scenario) -> (Real, Real) {
     (TIP + THREAD + inertia / (RADIUS * RADIUS), s.model.mass[0])
 }
 
+/// Runs `s` (brake `b` [N·m·s]) and checks its `s(t)` within the thread's
+/// stretch of the closed-form band `band(t)` (the thread's mass all at the
+/// tip or all free) and of the one-dimensional motion; returns the samples.
+fn checked(s: &Scenario, b: Real, band: impl Fn(Real) -> (Real, Real)) -> PaidOut {
+    let bound = stretch(s);
+    let p = paid_out(s);
+    for &(t, s) in p.0.iter().skip(1) {
+        let (lo, hi) = band(t);
+        assert!(
+            s > lo - bound && s < hi + bound,
+            "t = {t}: s = {s} outside [{lo}, {hi}] ± {bound:e}"
+        );
+    }
+    let times: Vec<Real> = p.0.iter().map(|&(t, _)| t).collect();
+    let exact = one_dimensional(s, b, &times);
+    let worst =
+        p.0.iter()
+            .zip(&exact)
+            .map(|(&(_, s), e)| (s - e).abs())
+            .fold(0.0, Real::max);
+    eprintln!("b = {b}: largest |s - s_1d| = {worst:e} m, bound {bound:e} m");
+    assert!(worst < bound, "{worst:e}");
+    p
+}
+
 #[test]
 fn an_atwood_reel_pays_out_at_its_closed_form_acceleration() {
     // as heavy as the tip, and 1e-6 of that: lighter than the wound thread,
@@ -141,24 +166,7 @@ fn an_atwood_reel_pays_out_at_its_closed_form_acceleration() {
 fn atwood(s: &Scenario) {
     let (effective, tip_node) = masses(s);
     let (a_lo, a_hi) = (tip_node * G / effective, (TIP + THREAD) * G / effective);
-    let bound = stretch(s);
-    let p = paid_out(s);
-    for &(t, s) in p.0.iter().skip(1) {
-        let (lo, hi) = (0.5 * a_lo * t * t, 0.5 * a_hi * t * t);
-        assert!(
-            s > lo - bound && s < hi + bound,
-            "t = {t}: s = {s} outside [{lo}, {hi}] ± {bound:e}"
-        );
-    }
-    let times: Vec<Real> = p.0.iter().map(|&(t, _)| t).collect();
-    let exact = one_dimensional(s, 0.0, &times);
-    let worst =
-        p.0.iter()
-            .zip(&exact)
-            .map(|(&(_, s), e)| (s - e).abs())
-            .fold(0.0, Real::max);
-    eprintln!("atwood: largest |s - s_1d| = {worst:e} m");
-    assert!(worst < bound, "{worst:e}");
+    let p = checked(s, 0.0, |t| (0.5 * a_lo * t * t, 0.5 * a_hi * t * t));
     let &(t, s_end) = p.0.last().unwrap();
     eprintln!(
         "atwood: s({t}) = {s_end:.9} m, closed form {:.9} .. {:.9}",
@@ -183,24 +191,7 @@ fn a_braked_reel_approaches_its_terminal_speed() {
         let terminal = weight * G * RADIUS * RADIUS / b;
         terminal * (t - tau * (1.0 - (-t / tau).exp()))
     };
-    let bound = stretch(&s);
-    let p = paid_out(&s);
-    for &(t, s) in p.0.iter().skip(1) {
-        let (lo, hi) = (closed(tip_node, t), closed(TIP + THREAD, t));
-        assert!(
-            s > lo - bound && s < hi + bound,
-            "t = {t}: s = {s} outside [{lo}, {hi}] ± {bound:e}"
-        );
-    }
-    let times: Vec<Real> = p.0.iter().map(|&(t, _)| t).collect();
-    let exact = one_dimensional(&s, b, &times);
-    let worst =
-        p.0.iter()
-            .zip(&exact)
-            .map(|(&(_, s), e)| (s - e).abs())
-            .fold(0.0, Real::max);
-    eprintln!("brake: largest |s - s_1d| = {worst:e} m");
-    assert!(worst < bound, "{worst:e}");
+    let p = checked(&s, b, |t| (closed(tip_node, t), closed(TIP + THREAD, t)));
     let &(t, s_end) = p.0.last().unwrap();
     eprintln!(
         "brake: s(0.5) = {s_end:.9} m, closed form {:.9} .. {:.9}",

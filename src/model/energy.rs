@@ -19,7 +19,9 @@
 use crate::math::{Real, Vec3};
 use crate::model::dynamics::from_spin_axis;
 use crate::model::forces::{Force, add_external_forces};
-use crate::model::links::{BoundaryEnds, boundary_geometry, boundary_link, boundary_reel_torque};
+use crate::model::links::{
+    BoundaryEnds, boundary_geometry, boundary_link, boundary_reel_torque, tangent_direction,
+};
 use crate::model::state::{Components, State};
 use crate::model::{Links, Model};
 
@@ -168,13 +170,7 @@ pub fn power(
     if thread.damping > 0.0
         && let Some(g) = boundary_geometry(model, descended, phi, phi_dot, &ends)
     {
-        let dr = g.anchor - ends.node.0;
-        let length = dr.norm();
-        let e = if length < thread.epsilon {
-            Vec3::new(-1.0, 0.0, 0.0)
-        } else {
-            dr / length
-        };
+        let (length, e) = tangent_direction(model, &g.anchor, &ends.node.0);
         let zeta = (g.anchor_velocity - ends.node.1).dot(&e);
         damping -= dissipation(model, length - g.rest_length, zeta);
     }

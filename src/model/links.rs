@@ -334,6 +334,20 @@ pub fn boundary_link(
     }
 }
 
+/// The tangent link's length [m] from the boundary node at `node` to `Q` at
+/// `anchor`, and its unit vector from the node to `Q` (`−X` where the two
+/// are closer than `ε`, (11)).
+#[inline(always)]
+pub fn tangent_direction(model: &Model, anchor: &Vec3, node: &Vec3) -> (Real, Vec3) {
+    let dr = anchor - node;
+    let length = dr.norm();
+    if length < model.thread.epsilon {
+        (length, Vec3::new(-1.0, 0.0, 0.0))
+    } else {
+        (length, dr / length)
+    }
+}
+
 /// The boundary link's generalised force on a dynamic reel's angle `φ`
 /// [N·m] at bobbin angle `phi` [rad], the link `link` between `ends` (the
 /// tangent link: `Q` on the turn unwinding). It is derived from the link's
@@ -359,13 +373,7 @@ pub fn boundary_reel_torque(
     }
     let w = &model.winding;
     let radius = w.radius(phi);
-    let dr = link.anchor - ends.node.0;
-    let length = dr.norm();
-    let e = if length < thread.epsilon {
-        Vec3::new(-1.0, 0.0, 0.0)
-    } else {
-        dr / length
-    };
+    let (length, e) = tangent_direction(model, &link.anchor, &ends.node.0);
     let elastic = thread.stiffness * (length - link.rest_length);
     let damping = link.tension - elastic;
     let slope = 2.0 * w.growth;
