@@ -141,6 +141,19 @@ fn the_account_closes_with_descents_damping_drag_a_spinning_body_and_a_reel() {
             ][..],
             1e-7,
         ),
+        // the same with sdirk2 at a fixed step: its drift is the vibration
+        // it removes (1.3e-8 at 0.01 s, 6.2e-9 at 2.5 ms)
+        (
+            "scenarios/paper-heliogyro.toml",
+            &[
+                "thread.damping=0.0",
+                "thread.stiffness=1e5",
+                "run.end_time=10.0",
+                "integrator.method=\"sdirk2\"",
+                "integrator.step=0.01",
+            ][..],
+            1e-7,
+        ),
         // damped, with drag and a ramp, RK4
         (
             "scenarios/ground-test-gravity.toml",

@@ -591,6 +591,18 @@ pub fn timeseries_columns() -> Vec<Column<Sampled>> {
             |s: &Sampled| opt(s.row.angmom_drift),
         ),
         float(
+            "energy",
+            "J",
+            "run.energy_account: the energy E (inertial kinetic + elastic + gravity's potential in a fixed frame + a dynamic reel's), all blades (null when off)",
+            |s: &Sampled| opt(s.row.energy),
+        ),
+        float(
+            "energy_drift",
+            "J",
+            "run.energy_account: E - E(0) - W - sum of event jumps so far, the integration error (null when off)",
+            |s: &Sampled| opt(s.row.energy_drift),
+        ),
+        float(
             "tip_x",
             "m",
             "x of node 1 (the tip) in the bobbin frame",

@@ -37,6 +37,10 @@ pub struct Row {
     pub angmom: Option<Real>,
     /// `(H − H(0) − Σ jumps)/|H(0)|`.
     pub angmom_drift: Option<Real>,
+    /// The energy `E` [J] (`run.energy_account`).
+    pub energy: Option<Real>,
+    /// `E − E(0) − W − Σ jumps` [J] (`run.energy_account`).
+    pub energy_drift: Option<Real>,
     /// Tip position [m].
     pub tip: [Real; 3],
     /// Boundary-link tension [N].
@@ -65,6 +69,8 @@ impl Row {
             lag_deg: d.lag.map(Real::to_degrees),
             angmom: spin.map(|x| x.angular_momentum.current),
             angmom_drift: spin.map(|x| x.angular_momentum.relative_drift()),
+            energy: d.energy.map(|e| e.current),
+            energy_drift: d.energy.map(|e| e.drift()),
             tip: [tip.x, tip.y, tip.z],
             boundary_tension: d.boundary_tension,
             max_offline: d.max_offline,
