@@ -232,3 +232,20 @@ fn a_reel_is_refused_where_its_dynamics_are_not_modelled() {
     let e = scenario(ATWOOD, &["bobbin.law=\"constant\"", "bobbin.rate=1.0"]).unwrap_err();
     assert!(e.contains("bobbin.inertia"), "{e}");
 }
+
+#[test]
+fn a_reel_turned_back_past_its_boundary_node_is_not_a_completed_run() {
+    // a motor winding the thread back on (-2e-3 N·m): at rest at t = 0,
+    // before the tip's weight stretches the link, nothing holds it, and the
+    // reel turns back past the tip's descent angle (the boundary link's
+    // rest length would go negative)
+    let s = scenario(ATWOOD, &["bobbin.torque=\"-2e-3\""]).unwrap();
+    let report = Run::new(&s).execute(&mut [], &AtomicBool::new(false));
+    assert_eq!(report.summary.status, Status::Diverged);
+    assert!(
+        report.summary.message.contains("turned back"),
+        "{}",
+        report.summary.message
+    );
+    assert!(report.summary.spin_rate_final.is_none() && report.summary.dv_mean_deg.is_none());
+}

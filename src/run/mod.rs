@@ -60,6 +60,14 @@ pub enum Termination {
     ObserverFailed { t: Real, message: String },
     /// The run panicked (a defect of the simulator, isolated to this run).
     Panicked { message: String },
+    /// A dynamic reel turned back past the boundary node's descent angle
+    /// (`phi` < `descent_angle`, rad) in the step ending at `t` [s]: the
+    /// model pays thread out, it does not wind it back on.
+    Rewound {
+        t: Real,
+        phi: Real,
+        descent_angle: Real,
+    },
 }
 
 impl Termination {
@@ -69,7 +77,8 @@ impl Termination {
             Termination::FullyDeployed | Termination::EndTime => Status::Completed,
             Termination::Diverged { .. }
             | Termination::SolverFailed { .. }
-            | Termination::StepTooSmall { .. } => Status::Diverged,
+            | Termination::StepTooSmall { .. }
+            | Termination::Rewound { .. } => Status::Diverged,
             Termination::Interrupted { .. } => Status::Interrupted,
             Termination::ObserverFailed { .. } | Termination::Panicked { .. } => Status::Error,
         }
@@ -104,6 +113,15 @@ impl Termination {
                 format!("output failed at t = {t:.6} s: {message}")
             }
             Termination::Panicked { message } => format!("internal error (panic): {message}"),
+            Termination::Rewound {
+                t,
+                phi,
+                descent_angle,
+            } => format!(
+                "the reel turned back to phi = {phi:.9} rad, before the boundary node's descent \
+                 angle {descent_angle:.9} rad, in the step ending at t = {t:.9} s: the model pays \
+                 thread out and does not wind it back on; bobbin.torque turns the reel backwards"
+            ),
         }
     }
 }

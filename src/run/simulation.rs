@@ -164,6 +164,22 @@ impl<'m> Simulation<'m> {
         self.model.bobbin_at(self.t, &self.state)
     }
 
+    /// A dynamic reel turned back past the boundary node's descent angle
+    /// (its link's rest length would be negative), as the run's end.
+    fn reel_rewound(&self) -> Option<Termination> {
+        let model = self.model;
+        model.bobbin.law.reel()?;
+        let descent_angle = model.descent_angle(self.descended - 1);
+        let phi = self.state.reel_angle;
+        (phi < descent_angle && !model.is_released(self.descended)).then_some(
+            Termination::Rewound {
+                t: self.t,
+                phi,
+                descent_angle,
+            },
+        )
+    }
+
     /// Whether a dynamic reel has paid the whole thread out, `φ ≥ (n − 1)·Δφ`
     /// (a released thread flies on to the end time).
     fn reel_paid_out(&self) -> bool {
@@ -537,6 +553,11 @@ impl<'m> Simulation<'m> {
                         NonFinite::Body => None,
                     },
                 });
+                break;
+            }
+            // (not sampled: its boundary link would have a negative rest length)
+            if let Some(rewound) = self.reel_rewound() {
+                termination = Some(rewound);
                 break;
             }
             if interpolating && let Some(start) = &before {
