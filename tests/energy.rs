@@ -80,7 +80,7 @@ fn rk4_closes_the_account_to_its_own_error_falling_as_h5() {
     // vibrating about its static stretch, and RK4 damps that vibration by
     // |R(iωh)|² = 1 − (ωh)⁶/72 + … a step: the account's drift per unit
     // time falls as h⁵, to round-off.
-    let mut last: Option<Real> = None;
+    let mut last: Option<(Real, Real)> = None;
     for step in ["2.5e-5", "1.25e-5", "6.25e-6"] {
         let d = drift(&scenario(
             "hanging.toml",
@@ -88,12 +88,14 @@ fn rk4_closes_the_account_to_its_own_error_falling_as_h5() {
             &[&format!("integrator.step={step}")],
         ));
         eprintln!("h = {step} s: drift {:.3e} J of {:.3e} J", d.drift, d.size);
-        if let Some(before) = last {
+        if let Some((before, _)) = last {
             assert!(d.drift < before / 16.0, "{:e} after {before:e}", d.drift);
         }
-        last = Some(d.drift);
+        last = Some((d.drift, d.size));
     }
-    assert!(last.unwrap() < 1e-10 * 1e-3, "{last:?}");
+    // to round-off at the finest step: 1e-10 of the account
+    let (drift, size) = last.unwrap();
+    assert!(drift < 1e-10 * size, "{drift:e} of {size:e}");
 }
 
 #[test]

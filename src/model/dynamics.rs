@@ -17,6 +17,14 @@ pub fn from_spin_axis(sc: &Spacecraft, p: &Vec3) -> Vec3 {
     Vec3::new(p.x + sc.hub_offset, p.y, p.z)
 }
 
+/// Velocity [m/s] in the inertial frame of a point at `p` [m] moving at `v`
+/// [m/s] in the body frame spinning at `spin_rate` [rad/s]: `v + Ω ẑ × ρ`.
+#[inline(always)]
+pub fn inertial_velocity(sc: &Spacecraft, p: &Vec3, v: &Vec3, spin_rate: Real) -> Vec3 {
+    let rho = from_spin_axis(sc, p);
+    Vec3::new(v.x - spin_rate * rho.y, v.y + spin_rate * rho.x, v.z)
+}
+
 /// Body angular acceleration `Ω̇ = M/J_KA` (15), (16) from the boundary link.
 #[inline(always)]
 pub fn spin_acceleration(sc: &Spacecraft, link: &BoundaryLink) -> Real {

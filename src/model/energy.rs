@@ -17,7 +17,7 @@
 //! works at `F·u` on each node (`u` its inertial velocity).
 
 use crate::math::{Real, Vec3};
-use crate::model::dynamics::from_spin_axis;
+use crate::model::dynamics::inertial_velocity;
 use crate::model::forces::{Force, add_external_forces};
 use crate::model::links::{
     BoundaryEnds, boundary_geometry, boundary_link, boundary_reel_torque, tangent_direction,
@@ -73,10 +73,7 @@ fn blades(model: &Model) -> Real {
 #[inline]
 fn inertial(model: &Model, p: &Vec3, v: &Vec3, spin_rate: Real) -> Vec3 {
     match &model.spacecraft {
-        Some(sc) => {
-            let rho = from_spin_axis(sc, p);
-            Vec3::new(v.x - spin_rate * rho.y, v.y + spin_rate * rho.x, v.z)
-        }
+        Some(sc) => inertial_velocity(sc, p, v, spin_rate),
         None => *v,
     }
 }

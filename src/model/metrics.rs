@@ -2,7 +2,7 @@
 //! the summary statistics of a run's samples.
 
 use crate::math::{Real, Vec3, cross_z};
-use crate::model::dynamics::from_spin_axis;
+use crate::model::dynamics::{from_spin_axis, inertial_velocity};
 use crate::model::state::State;
 use crate::model::{Model, Spacecraft};
 
@@ -27,10 +27,9 @@ pub fn angular_momentum(model: &Model, sc: &Spacecraft, state: &State, descended
     let omega = state.spin_rate;
     let thread: Real = (0..descended)
         .map(|i| {
-            let rho = from_spin_axis(sc, &state.pos.get(i));
-            let v = state.vel.get(i);
-            let inertial_velocity = Vec3::new(v.x - omega * rho.y, v.y + omega * rho.x, v.z);
-            model.mass[i] * cross_z(&rho, &inertial_velocity)
+            let p = state.pos.get(i);
+            let u = inertial_velocity(sc, &p, &state.vel.get(i), omega);
+            model.mass[i] * cross_z(&from_spin_axis(sc, &p), &u)
         })
         .sum();
     sc.inertia * omega + sc.blades as Real * thread
