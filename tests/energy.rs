@@ -173,6 +173,19 @@ fn the_account_closes_with_descents_damping_drag_a_spinning_body_and_a_reel() {
             ][..],
             1e-5,
         ),
+        // the same with sdirk2 at its default tolerance (the reel's φ̈ a
+        // bordered unknown; 3.1e-7 measured)
+        (
+            "scenarios/spin-deploy-brake.toml",
+            &[
+                "constants.b=1.5e-5",
+                "thread.damping=0.0",
+                "thread.stiffness=1e5",
+                "run.end_time=30.0",
+                "integrator.method=\"sdirk2\"",
+            ][..],
+            1e-6,
+        ),
     ] {
         let s = scenario(file, None, sets);
         let d = drift(&s);

@@ -8,6 +8,10 @@
 //! `(M + m_free)·g·v`: `a = (M + m_free)·g/(M + m_th + I/r²)` (minus the
 //! brake's `b·v/r²`), the thread's own mass `m_free` (the descended nodes')
 //! between the tip node's and the whole thread's `m_th`.
+//!
+//! Each answer is asked of RK4 (the reference, groups at the end of each
+//! step) and of the implicit methods at their default tolerance (the reel's
+//! `φ̈` a bordered unknown, exact descents located on the step's interpolant).
 
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
@@ -16,6 +20,13 @@ use unspool::batch::Run;
 use unspool::math::Real;
 use unspool::run::{Observer, ObserverError, Sample, Status};
 use unspool::scenario::{Scenario, ScenarioFile};
+
+/// The methods each answer is asked of.
+const METHODS: [&str; 3] = [
+    "integrator.method=\"rk4\"",
+    "integrator.method=\"sdirk2\"",
+    "integrator.method=\"sdirk3\"",
+];
 
 /// A reel of inertia 5e-6 kg·m² (`I/r² = 0.05` kg, the tip's mass) with
 /// 1 m of light thread (1e-4 kg) and a 50 g tip, gravity 9.81 m/s² along
@@ -71,7 +82,12 @@ impl Observer for PaidOut {
 fn paid_out(s: &Scenario) -> PaidOut {
     let mut p = PaidOut::default();
     let report = Run::new(s).execute(&mut [&mut p], &AtomicBool::new(false));
-    assert_eq!(report.summary.status, Status::Completed);
+    assert_eq!(
+        report.summary.status,
+        Status::Completed,
+        "{}",
+        report.summary.message
+    );
     p
 }
 
@@ -149,7 +165,10 @@ fn checked(s: &Scenario, b: Real, band: impl Fn(Real) -> (Real, Real)) -> PaidOu
             .zip(&exact)
             .map(|(&(_, s), e)| (s - e).abs())
             .fold(0.0, Real::max);
-    eprintln!("b = {b}: largest |s - s_1d| = {worst:e} m, bound {bound:e} m");
+    eprintln!(
+        "{}, b = {b}: largest |s - s_1d| = {worst:e} m, bound {bound:e} m",
+        s.stepping.method.kind()
+    );
     assert!(worst < bound, "{worst:e}");
     p
 }
@@ -158,8 +177,10 @@ fn checked(s: &Scenario, b: Real, band: impl Fn(Real) -> (Real, Real)) -> PaidOu
 fn an_atwood_reel_pays_out_at_its_closed_form_acceleration() {
     // as heavy as the tip, and 1e-6 of that: lighter than the wound thread,
     // the tip then nearly falls freely, a = g·(M + m_free)/(M + m_th)
-    for inertia in ["5e-6", "5e-12"] {
-        atwood(&scenario(ATWOOD, &[&format!("bobbin.inertia={inertia}")]).unwrap());
+    for method in METHODS {
+        for inertia in ["5e-6", "5e-12"] {
+            atwood(&scenario(ATWOOD, &[method, &format!("bobbin.inertia={inertia}")]).unwrap());
+        }
     }
 }
 
@@ -184,14 +205,19 @@ fn a_braked_reel_approaches_its_terminal_speed() {
         "inertia = 5e-6",
         "inertia = 5e-6\ntorque = \"-b*phi_dot\"\n[constants]\nb = 1e-4",
     );
-    let s = scenario(&text, &[]).unwrap();
-    let (effective, tip_node) = masses(&s);
+    for method in METHODS {
+        brake(&scenario(&text, &[method]).unwrap(), b);
+    }
+}
+
+fn brake(s: &Scenario, b: Real) {
+    let (effective, tip_node) = masses(s);
     let tau = effective * RADIUS * RADIUS / b;
     let closed = |weight: Real, t: Real| {
         let terminal = weight * G * RADIUS * RADIUS / b;
         terminal * (t - tau * (1.0 - (-t / tau).exp()))
     };
-    let p = checked(&s, b, |t| (closed(tip_node, t), closed(TIP + THREAD, t)));
+    let p = checked(s, b, |t| (closed(tip_node, t), closed(TIP + THREAD, t)));
     let &(t, s_end) = p.0.last().unwrap();
     eprintln!(
         "brake: s(0.5) = {s_end:.9} m, closed form {:.9} .. {:.9}",
@@ -212,16 +238,6 @@ fn a_reel_is_refused_where_its_dynamics_are_not_modelled() {
         &["bobbin.torque=\"-k*phi_dot\""],
         "bobbin.torque",
         "unknown name `k`",
-    );
-    refused(
-        &["integrator.method=\"sdirk2\""],
-        "integrator.method",
-        "rk4",
-    );
-    refused(
-        &["integrator.descent_events=\"exact\""],
-        "integrator.descent_events",
-        "end_of_step",
     );
     refused(&["thread.boundary=\"chord\""], "thread.boundary", "tangent");
     // the run's end is not known before it: an end time is required
@@ -248,4 +264,55 @@ fn a_reel_turned_back_past_its_boundary_node_is_not_a_completed_run() {
         report.summary.message
     );
     assert!(report.summary.spin_rate_final.is_none() && report.summary.dv_mean_deg.is_none());
+}
+
+/// `run.energy_account`'s booked jumps and largest drift (relative) of `s`.
+fn energy_jumps(s: &Scenario) -> (Real, Real) {
+    let report = Run::new(s).execute(&mut [], &AtomicBool::new(false));
+    assert_eq!(report.summary.status, Status::Completed);
+    let summary = &report.summary;
+    (
+        summary.energy_event_jumps.unwrap(),
+        summary.energy_drift_max.unwrap(),
+    )
+}
+
+#[test]
+fn exact_descents_leave_the_reel_where_the_node_joins_without_a_jump() {
+    // At its descent angle the node is at Q with the reel's surface velocity
+    // and the boundary link's rest length is l0: the node joins the thread
+    // without a change of energy (its kinetic energy moves from the reel's
+    // wound inertia to the node; the link becomes an inner one at the same
+    // stretch). Located on the step's interpolant, exact descents book none
+    // to round-off; a descent at the end of a 5 ms step books the stretch of
+    // a node carried past Q.
+    let sets = |method: &str, events: &str, step: &str| {
+        scenario(
+            ATWOOD,
+            &[
+                &format!("integrator.method=\"{method}\""),
+                &format!("integrator.descent_events=\"{events}\""),
+                &format!("integrator.step={step}"),
+                "run.energy_account=true",
+            ],
+        )
+        .unwrap()
+    };
+    for (method, step) in [
+        ("rk4", "\"auto\""),
+        ("sdirk2", "0.005"),
+        ("sdirk2", "\"auto\""),
+        ("sdirk3", "\"auto\""),
+    ] {
+        let s = sets(method, "exact", step);
+        let (jumps, drift) = energy_jumps(&s);
+        eprintln!("{method} at {step}, exact: jumps {jumps:e} J, drift {drift:e}");
+        // 0.3 J turn from potential into kinetic energy over the run
+        assert!(jumps.abs() < 1e-10, "{method} {step}: {jumps:e} J");
+        assert!(drift < 1e-5, "{method} {step}: {drift:e}");
+    }
+    let late = sets("sdirk2", "end_of_step", "0.005");
+    let (jumps, _) = energy_jumps(&late);
+    eprintln!("sdirk2 at 0.005, end of step: jumps {jumps:e} J");
+    assert!(jumps.abs() > 1e-3, "{jumps:e}");
 }

@@ -28,6 +28,12 @@
 //! complement), so the Newton iteration is the full one except that the
 //! matrix is frozen over the stage (refactored when the iteration contracts
 //! slowly), and damped where a stiff link is much shorter than the update.
+//! A dynamic reel's `φ̈` borders the system the same way: it is coupled to
+//! the boundary node (through the link, whose far end and rest length move
+//! with the reel) and to `Ω̇`; its column and row are the boundary link's
+//! derivatives by the reel's angle and rate ([`reel_coupling`]), and the two
+//! scalar unknowns are found from a 2×2 Schur complement, so that the stiff
+//! vibration of the reel against the link is as implicit as the chain's.
 //!
 //! L-stability damps the axial vibration of a stiff chain (the link stretch
 //! follows its quasi-static value) instead of resolving it: the step is then
@@ -38,7 +44,8 @@ use crate::integrate::tableau::{MAX_STAGES, Tableau};
 use crate::math::{Mat3, Real, Vec3};
 use crate::model::Model;
 use crate::model::dynamics::{
-    VectorRhs, chain_jacobian, inertial_jacobian, inertial_spin_derivatives, spin_acceleration_row,
+    ReelCoupling, VectorRhs, chain_jacobian, inertial_jacobian, inertial_spin_derivatives,
+    reel_coupling, spin_acceleration_row,
 };
 use crate::model::energy::{self, Work};
 use crate::model::links::{BoundaryEnds, LinkJacobian, boundary_geometry};
@@ -96,12 +103,16 @@ pub struct ErrorScales {
     pub position: Real,
     /// Spin-rate floor [rad/s].
     pub spin_rate: Real,
+    /// A dynamic reel's angle floor [rad] (0 under a prescribed law: the
+    /// angle is not integrated).
+    pub reel_angle: Real,
 }
 
 impl ErrorScales {
     /// The scales of `integrator.tolerance` on `model`: positions by the
     /// thread's length `L`, the spin rate by `|Ω0|` (by the rate that moves
-    /// the tip by `L` a second when `Ω0 = 0`).
+    /// the tip by `L` a second when `Ω0 = 0`), a dynamic reel's angle by
+    /// the turn that pays `L` out at the outer radius, `L/R`.
     pub fn of(model: &Model, tolerance: Real) -> ErrorScales {
         let length = model.thread.length;
         ErrorScales {
@@ -114,6 +125,11 @@ impl ErrorScales {
                     length / (sc.hub_offset + length)
                 }
             }),
+            reel_angle: model
+                .bobbin
+                .law
+                .reel()
+                .map_or(0.0, |_| length / model.winding.outer_radius),
         }
     }
 }
@@ -123,7 +139,7 @@ impl ErrorScales {
 pub struct Dirk {
     tableau: &'static Tableau,
     settings: NewtonSettings,
-    /// The stage being solved (positions, velocities, spin rate).
+    /// The stage being solved (positions, velocities, spin rate, reel).
     stage: StageState,
     /// The step's start: positions, velocities.
     start_pos: Vec<Vec3>,
@@ -135,12 +151,11 @@ pub struct Dirk {
     acc: Vec<Vec3>,
     /// `A` at the start of the step (the last stage of the previous one).
     start_acc: Vec<Vec3>,
-    /// Each solved stage's velocities and accelerations (`K_j`), spin rate
-    /// and angular acceleration.
+    /// Each solved stage's velocities and accelerations (`K_j`), and its
+    /// body's and reel's rates and accelerations.
     stage_vel: Vec<Vec<Vec3>>,
     stage_acc: Vec<Vec<Vec3>>,
-    stage_spin_rate: [Real; MAX_STAGES],
-    stage_spin_accel: [Real; MAX_STAGES],
+    stage_scalars: [StageScalars; MAX_STAGES],
     /// The last step's size [s] and descended nodes, for its error estimate.
     last_step: Real,
     last_descended: usize,
@@ -153,6 +168,8 @@ pub struct Dirk {
     spin_column: Vec<Vec3>,
     /// `∂Ω̇/∂A` of the boundary node, with a spacecraft.
     torque_row: Vec3,
+    /// A dynamic reel's border of the iteration matrix.
+    reel: ReelBorder,
     stats: NewtonStats,
     /// The energy account's power at each solved stage [W], and the stage
     /// state component by component for it (with the forces' scratch).
@@ -172,6 +189,8 @@ impl Dirk {
                 pos: zeros.clone(),
                 vel: zeros.clone(),
                 spin_rate: 0.0,
+                reel_angle: 0.0,
+                reel_rate: 0.0,
             },
             start_pos: zeros.clone(),
             start_vel: zeros.clone(),
@@ -181,8 +200,7 @@ impl Dirk {
             start_acc: zeros.clone(),
             stage_vel: vec![zeros.clone(); tableau.stages],
             stage_acc: vec![zeros.clone(); tableau.stages],
-            stage_spin_rate: [0.0; MAX_STAGES],
-            stage_spin_accel: [0.0; MAX_STAGES],
+            stage_scalars: [StageScalars::default(); MAX_STAGES],
             last_step: 0.0,
             last_descended: 0,
             rates: Rates::new(n),
@@ -190,8 +208,15 @@ impl Dirk {
             links: vec![LinkJacobian::ZERO; n],
             factor: ChainFactor::new(n),
             residual: zeros.clone(),
-            spin_column: zeros,
+            spin_column: zeros.clone(),
             torque_row: Vec3::zeros(),
+            reel: ReelBorder {
+                coupling: ReelCoupling::ZERO,
+                column: zeros,
+                spin: 0.0,
+                row: Vec3::zeros(),
+                own: 0.0,
+            },
             stats: NewtonStats::default(),
             stage_power: [Work::default(); MAX_STAGES],
             energy_buffers: std::array::from_fn(|_| Components::zeros(n)),
@@ -221,10 +246,17 @@ impl Dirk {
         state.pos.store(&mut self.start_pos);
         state.vel.store(&mut self.start_vel);
         self.start_acc.copy_from_slice(&self.acc);
-        let start_guess = self.rates.spin_accel;
+        let start_guess = Border {
+            spin_accel: self.rates.spin_accel,
+            reel_accel: self.rates.reel_accel,
+        };
         for i in 0..tableau.stages {
             // The known part: y_n + h·Σ_j a_ij·K_j.
-            let mut spin_rate_known = state.spin_rate;
+            let mut known = Known {
+                spin_rate: state.spin_rate,
+                reel_angle: state.reel_angle,
+                reel_rate: state.reel_rate,
+            };
             if i == 0 {
                 self.known_pos.copy_from_slice(&self.start_pos);
                 self.known_vel.copy_from_slice(&self.start_vel);
@@ -241,28 +273,34 @@ impl Dirk {
                     self.known_vel[k] = vel;
                 }
                 for j in 0..i {
-                    spin_rate_known += h * tableau.a[i][j] * self.stage_spin_accel[j];
+                    let w = h * tableau.a[i][j];
+                    let earlier = &self.stage_scalars[j];
+                    known.spin_rate += w * earlier.accel.spin_accel;
+                    known.reel_angle += w * earlier.reel_rate;
+                    known.reel_rate += w * earlier.accel.reel_accel;
                 }
             }
             let guess = self.guess(i, start_guess);
-            let t_stage = t + tableau.c[i] * h;
-            self.factor::<SPINNING>(model, t_stage, hg, descended, spin_rate_known, guess);
             let stage = Stage {
-                t: t_stage,
+                t: t + tableau.c[i] * h,
                 hg,
                 descended,
-                spin_rate_known,
+                known,
                 number: i as u32 + 1,
             };
-            let spin_accel = self
+            self.factor::<SPINNING>(model, &stage, guess);
+            let border = self
                 .solve_stage::<SPINNING>(model, &stage, guess)
                 .inspect_err(|_| self.restore_guess(start_guess))?;
             self.stage_vel[i].copy_from_slice(&self.stage.vel);
             self.stage_acc[i].copy_from_slice(&self.acc);
-            self.stage_spin_rate[i] = self.stage.spin_rate;
-            self.stage_spin_accel[i] = spin_accel;
+            self.stage_scalars[i] = StageScalars {
+                spin_rate: self.stage.spin_rate,
+                reel_rate: self.stage.reel_rate,
+                accel: border,
+            };
             if model.energy_account {
-                self.stage_power[i] = self.power(model, t_stage, descended);
+                self.stage_power[i] = self.power(model, stage.t, descended);
             }
         }
         // Stiffly accurate: the new state is the last stage.
@@ -271,7 +309,7 @@ impl Dirk {
         state.vel.load(&self.stage.vel);
         let mut turn = 0.0;
         for j in 0..tableau.stages {
-            turn += h * tableau.weight(j) * self.stage_spin_rate[j];
+            turn += h * tableau.weight(j) * self.stage_scalars[j].spin_rate;
         }
         state.spin_angle += turn;
         if model.energy_account {
@@ -279,24 +317,39 @@ impl Dirk {
                 state.work = state.work.add(h * tableau.weight(j), &self.stage_power[j]);
             }
         }
-        state.spin_rate = self.stage_spin_rate[last];
-        self.rates.spin_accel = self.stage_spin_accel[last];
+        state.spin_rate = self.stage_scalars[last].spin_rate;
+        if model.bobbin.law.reel().is_some() {
+            state.reel_angle = self.stage.reel_angle;
+            state.reel_rate = self.stage.reel_rate;
+        }
+        self.rates.spin_accel = self.stage_scalars[last].accel.spin_accel;
+        self.rates.reel_accel = self.stage_scalars[last].accel.reel_accel;
         self.last_step = h;
         self.last_descended = descended;
         Ok(())
     }
 
-    /// The energy account's power [W] at the stage just solved (time `t`
-    /// [s]; the bobbin by its law: a dynamic reel is not integrated here).
+    /// The bobbin's angle and rate [rad, rad/s] at the stage being solved
+    /// (time `t` [s]): a dynamic reel's stage values, or the law's.
+    fn stage_bobbin(&self, model: &Model, t: Real) -> (Real, Real) {
+        if model.bobbin.law.reel().is_some() {
+            (self.stage.reel_angle, self.stage.reel_rate)
+        } else {
+            let k = model.bobbin.law.kinematics(t);
+            (k.phi, k.phi_dot)
+        }
+    }
+
+    /// The energy account's power [W] at the stage just solved (time `t` [s]).
     fn power(&mut self, model: &Model, t: Real, descended: usize) -> Work {
+        let bobbin = self.stage_bobbin(model, t);
         let [pos, vel, scratch] = &mut self.energy_buffers;
         pos.load(&self.stage.pos);
         vel.load(&self.stage.vel);
-        let k = model.bobbin.law.kinematics(t);
         energy::power(
             model,
             t,
-            (k.phi, k.phi_dot),
+            bobbin,
             descended,
             pos,
             vel,
@@ -305,33 +358,36 @@ impl Dirk {
         )
     }
 
-    /// The first guess of stage `i`'s `A` (into `acc`) and `Ω̇` (returned):
-    /// for the first stage, the last stage of the previous step (the
-    /// acceleration at this state, to the tolerance); then extrapolated
+    /// The first guess of stage `i`'s `A` (into `acc`) and `Ω̇`, `φ̈`
+    /// (returned): for the first stage, the last stage of the previous step
+    /// (the acceleration at this state, to the tolerance); then extrapolated
     /// linearly in time through the last two known points, the step's start
     /// (`c = 0`, that same guess) and the stages solved.
-    fn guess(&mut self, i: usize, start_spin_accel: Real) -> Real {
+    fn guess(&mut self, i: usize, start: Border) -> Border {
         let tableau = self.tableau;
         if i == 0 {
-            return start_spin_accel;
+            return start;
         }
         // the earlier point: the start, or the stage before the last
         let (c0, a0, s0) = if i >= 2 {
             (
                 tableau.c[i - 2],
                 &self.stage_acc[i - 2],
-                self.stage_spin_accel[i - 2],
+                self.stage_scalars[i - 2].accel,
             )
         } else {
-            (0.0, &self.start_acc, start_spin_accel)
+            (0.0, &self.start_acc, start)
         };
         let c1 = tableau.c[i - 1];
-        let (a1, s1) = (&self.stage_acc[i - 1], self.stage_spin_accel[i - 1]);
+        let (a1, s1) = (&self.stage_acc[i - 1], self.stage_scalars[i - 1].accel);
         let extrapolate = (tableau.c[i] - c0) / (c1 - c0);
         for ((acc, a0), a1) in self.acc.iter_mut().zip(a0).zip(a1) {
             *acc = a0 + (a1 - a0) * extrapolate;
         }
-        s0 + (s1 - s0) * extrapolate
+        Border {
+            spin_accel: s0.spin_accel + (s1.spin_accel - s0.spin_accel) * extrapolate,
+            reel_accel: s0.reel_accel + (s1.reel_accel - s0.reel_accel) * extrapolate,
+        }
     }
 
     /// The local error of the last step in the norm of `scales`: the
@@ -347,6 +403,9 @@ impl Dirk {
     /// For `y = (x, v)`, `J = [[0, I], [K, D]]`: `(M − hγ·∂F/∂v −
     /// (hγ)²·∂F/∂x)·e′_v = M·e_v + hγ·(∂F/∂x)·e_x` (the chain's matrix, already
     /// factored; `∂F/∂x` from the links' Jacobians) and `e′_x = e_x + hγ·e′_v`.
+    /// A dynamic reel's angle and rate are one more position and velocity
+    /// of that system (its row and column those of the Newton iteration),
+    /// its angle's error counted against `tolerance·max(L/R, |φ|)`.
     pub fn local_error(&mut self, model: &Model, scales: &ErrorScales, state: &State) -> Real {
         let tableau = self.tableau;
         let h = self.last_step;
@@ -376,7 +435,30 @@ impl Dirk {
             }
             self.residual[k] += force * hg;
         }
+        let reel = model.bobbin.law.reel().is_some();
+        let (mut reel_angle_error, mut reel_rate_error) = (0.0, 0.0);
+        if reel {
+            for j in 0..tableau.stages {
+                let w = h * tableau.error_weight(j);
+                reel_angle_error += w * self.stage_scalars[j].reel_rate;
+                reel_rate_error += w * self.stage_scalars[j].accel.reel_accel;
+            }
+            let c = &self.reel.coupling;
+            self.residual[b] += c.force_wrt_angle * (hg * reel_angle_error);
+            reel_rate_error += hg
+                * (c.reel_wrt_position.dot(&self.known_pos[b])
+                    + c.reel_wrt_angle * reel_angle_error);
+        }
         self.factor.solve(b, &mut self.residual);
+        if reel {
+            let r = &self.reel;
+            let filtered = (reel_rate_error + r.row.dot(&self.residual[b]))
+                / (1.0 - r.own - r.row.dot(&r.column[b]));
+            for k in 0..=b {
+                self.residual[k] += r.column[k] * filtered;
+            }
+            reel_angle_error += hg * filtered;
+        }
         let mut worst: Real = 0.0;
         for k in 0..=b {
             let vel = self.residual[k];
@@ -385,9 +467,15 @@ impl Dirk {
                 pos.norm() / (scales.tolerance * scales.position.max(state.pos.get(k).norm())),
             );
         }
+        if scales.reel_angle > 0.0 {
+            worst = worst.max(
+                reel_angle_error.abs()
+                    / (scales.tolerance * scales.reel_angle.max(state.reel_angle.abs())),
+            );
+        }
         if scales.spin_rate > 0.0 {
             let spin: Real = (0..tableau.stages)
-                .map(|j| h * tableau.error_weight(j) * self.stage_spin_accel[j])
+                .map(|j| h * tableau.error_weight(j) * self.stage_scalars[j].accel.spin_accel)
                 .sum();
             worst = worst
                 .max(spin.abs() / (scales.tolerance * scales.spin_rate.max(state.spin_rate.abs())));
@@ -397,37 +485,36 @@ impl Dirk {
 
     /// After a failed step: the guesses of the step's start again (a failed
     /// iteration may have left them far off, or non-finite), for the retry.
-    fn restore_guess(&mut self, spin_accel: Real) {
+    fn restore_guess(&mut self, start: Border) {
         self.acc.copy_from_slice(&self.start_acc);
-        self.rates.spin_accel = spin_accel;
+        self.rates.spin_accel = start.spin_accel;
+        self.rates.reel_accel = start.reel_accel;
     }
 
-    /// Forms the stage `X, V, Ω` from the known part and the unknowns `A`, `Ω̇`.
-    fn form_stage(&mut self, hg: Real, spin_rate_known: Real, spin_accel: Real) {
+    /// Forms the stage `X, V, Ω` (and a reel's `φ`, `φ̇`) from the known
+    /// part and the unknowns `A`, `Ω̇`, `φ̈`.
+    fn form_stage(&mut self, hg: Real, known: &Known, border: Border) {
         let hg2 = hg * hg;
         for i in 0..self.acc.len() {
             let a = self.acc[i];
             self.stage.vel[i] = self.known_vel[i] + hg * a;
             self.stage.pos[i] = self.known_pos[i] + hg * self.known_vel[i] + hg2 * a;
         }
-        self.stage.spin_rate = spin_rate_known + hg * spin_accel;
+        self.stage.spin_rate = known.spin_rate + hg * border.spin_accel;
+        self.stage.reel_rate = known.reel_rate + hg * border.reel_accel;
+        self.stage.reel_angle = known.reel_angle + hg * known.reel_rate + hg2 * border.reel_accel;
     }
 
     /// Assembles and factors the iteration matrix at the current guess of a stage.
-    fn factor<const SPINNING: bool>(
-        &mut self,
-        model: &Model,
-        t_stage: Real,
-        hg: Real,
-        descended: usize,
-        spin_rate_known: Real,
-        spin_accel: Real,
-    ) {
-        self.form_stage(hg, spin_rate_known, spin_accel);
+    fn factor<const SPINNING: bool>(&mut self, model: &Model, stage: &Stage, border: Border) {
+        let (hg, descended) = (stage.hg, stage.descended);
+        let spin_accel = border.spin_accel;
+        self.form_stage(hg, &stage.known, border);
         let b = descended - 1;
+        let bobbin = self.stage_bobbin(model, stage.t);
         let anchor = chain_jacobian(
             model,
-            t_stage,
+            bobbin,
             descended,
             &self.stage.pos,
             &self.stage.vel,
@@ -464,17 +551,38 @@ impl Dirk {
                 .expect("SPINNING requires a spacecraft");
             self.torque_row = spin_acceleration_row(sc, &anchor, self.factor.coupling(b));
         }
+        if let Some(reel) = model.bobbin.law.reel() {
+            let ends = BoundaryEnds::of(descended, &self.stage.pos, &self.stage.vel);
+            let c = reel_coupling(model, reel, stage.t, descended, bobbin, &ends, hg);
+            let column = &mut self.reel.column;
+            column[..b].fill(Vec3::zeros());
+            column[b] = (c.force_wrt_angle * hg + c.force_wrt_rate) * hg;
+            self.factor.solve(b, column);
+            self.reel.spin = (c.spin_wrt_angle * hg + c.spin_wrt_rate) * hg;
+            self.reel.row = (c.reel_wrt_position * hg + c.reel_wrt_velocity) * hg;
+            self.reel.own = (c.reel_wrt_angle * hg + c.reel_wrt_rate) * hg;
+            self.reel.coupling = c;
+        }
     }
 
     /// The factor (≤ 1) of the Newton update in `residual` that moves no
     /// descended node by more than [`MAX_UPDATE_PER_LINK`] of its shortest link
-    /// (the boundary link measured to its anchor, at least `ε`).
-    fn update_damping(&self, model: &Model, t_stage: Real, hg: Real, b: usize) -> Real {
+    /// (the boundary link measured to its anchor, at least `ε`); a dynamic
+    /// reel's update `reel_update` [rad/s²] moves the anchor by `R·(hγ)²`
+    /// times it, bounded the same way by the boundary link.
+    fn update_damping(
+        &self,
+        model: &Model,
+        t_stage: Real,
+        hg: Real,
+        b: usize,
+        reel_update: Real,
+    ) -> Real {
         let hg2 = hg * hg;
         let pos = &self.stage.pos;
-        let k = model.bobbin.law.kinematics(t_stage);
+        let (phi, phi_dot) = self.stage_bobbin(model, t_stage);
         let ends = BoundaryEnds::of(b + 1, pos, &self.stage.vel);
-        let anchor = boundary_geometry(model, b + 1, k.phi, k.phi_dot, &ends)
+        let anchor = boundary_geometry(model, b + 1, phi, phi_dot, &ends)
             .map_or(Vec3::repeat(Real::INFINITY), |g| g.anchor);
         let mut damping: Real = 1.0;
         let mut previous_link = Real::INFINITY;
@@ -491,17 +599,64 @@ impl Dirk {
             }
             previous_link = next_link;
         }
+        let reel_move = hg2 * model.winding.radius(phi) * reel_update.abs();
+        let reach = MAX_UPDATE_PER_LINK * previous_link;
+        if reel_move > reach {
+            damping = damping.min(reach / reel_move);
+        }
         damping
     }
 
+    /// The updates of `Ω̇` and `φ̈` [rad/s²] of an iteration with a dynamic
+    /// reel, from the chain's solve in `residual` (and in `spin_column`,
+    /// when `SPINNING`, `K⁻¹` times `Ω̇`'s column), with `spin_residual` the
+    /// iterate's `Ω̇` less the right-hand side's and `reel_residual` the
+    /// right-hand side's `φ̈` less the iterate's; `residual` then holds the
+    /// nodes' update. The Schur complement of the chain: with `ΔA = y +
+    /// z_Ω·ΔΩ̇ + z_φ·Δφ̈`, `ΔΩ̇ − q_Ω·ΔA_b − (∂Ω̇/∂φ̈)·Δφ̈ = −spin_residual`
+    /// and `Δφ̈ − q_φ·ΔA_b − (∂φ̈/∂φ̈)·Δφ̈ = φ̈_rhs − φ̈`.
+    fn border_update<const SPINNING: bool>(
+        &mut self,
+        b: usize,
+        spin_residual: Real,
+        reel_residual: Real,
+    ) -> (Real, Real) {
+        let r = &self.reel;
+        let y = self.residual[b];
+        let (z_reel, q_reel) = (r.column[b], r.row);
+        let (spin_update, reel_update) = if SPINNING {
+            let (z_spin, q_spin) = (self.spin_column[b], self.torque_row);
+            let a11 = 1.0 - q_spin.dot(&z_spin);
+            let a12 = -(r.spin + q_spin.dot(&z_reel));
+            let a21 = -q_reel.dot(&z_spin);
+            let a22 = 1.0 - r.own - q_reel.dot(&z_reel);
+            let r1 = q_spin.dot(&y) - spin_residual;
+            let r2 = reel_residual + q_reel.dot(&y);
+            let det = a11 * a22 - a12 * a21;
+            ((r1 * a22 - a12 * r2) / det, (a11 * r2 - a21 * r1) / det)
+        } else {
+            let a22 = 1.0 - r.own - q_reel.dot(&z_reel);
+            (0.0, (reel_residual + q_reel.dot(&y)) / a22)
+        };
+        for i in 0..=b {
+            let mut delta = r.column[i] * reel_update;
+            if SPINNING {
+                delta += self.spin_column[i] * spin_update;
+            }
+            self.residual[i] += delta;
+        }
+        (spin_update, reel_update)
+    }
+
     /// Newton's method on one stage; on return `acc` and `stage` hold the
-    /// solution. Returns the stage's `Ω̇`.
+    /// solution. Returns the stage's `Ω̇` and `φ̈`.
     fn solve_stage<const SPINNING: bool>(
         &mut self,
         model: &Model,
         stage: &Stage,
-        mut spin_accel: Real,
-    ) -> Result<Real, NewtonFailure> {
+        mut border: Border,
+    ) -> Result<Border, NewtonFailure> {
+        let reel = model.bobbin.law.reel().is_some();
         let n = self.acc.len();
         let b = stage.descended - 1;
         let hg = stage.hg;
@@ -513,18 +668,11 @@ impl Dirk {
             // current iterate: the full Newton method from there on.
             let contracting = last_update < REFACTOR_CONTRACTION * previous_update;
             if iteration > 2 && !contracting {
-                self.factor::<SPINNING>(
-                    model,
-                    stage.t,
-                    hg,
-                    stage.descended,
-                    stage.spin_rate_known,
-                    spin_accel,
-                );
+                self.factor::<SPINNING>(model, stage, border);
                 self.stats.refactorisations += 1;
             }
             previous_update = last_update;
-            self.form_stage(hg, stage.spin_rate_known, spin_accel);
+            self.form_stage(hg, &stage.known, border);
             self.rhs.evaluate::<SPINNING>(
                 model,
                 stage.t,
@@ -532,10 +680,12 @@ impl Dirk {
                 &self.stage.pos,
                 &self.stage.vel,
                 self.stage.spin_rate,
+                (self.stage.reel_angle, self.stage.reel_rate),
                 &mut self.rates,
             );
-            // Nodes on the bobbin: a(t) does not depend on the state, so one
-            // update is exact.
+            // Nodes on the bobbin: a(t) does not depend on the state (under
+            // a prescribed law), so one update is exact; on a dynamic reel
+            // they follow its φ̈ (they act on nothing) and converge with it.
             let mut update = 0.0f64;
             for i in stage.descended..n {
                 update = update.max((self.rates.acc[i] - self.acc[i]).amax());
@@ -545,12 +695,12 @@ impl Dirk {
             for i in 0..=b {
                 self.residual[i] = (self.rates.acc[i] - self.acc[i]) * model.mass[i];
             }
-            let spin_update = if SPINNING {
+            let spin_residual = border.spin_accel - self.rates.spin_accel;
+            if SPINNING {
                 let sc = model
                     .spacecraft
                     .as_ref()
                     .expect("SPINNING requires a spacecraft");
-                let spin_residual = spin_accel - self.rates.spin_accel;
                 let omega = self.stage.spin_rate;
                 for i in 0..=b {
                     // the columns of Ω̇ (the Euler term) and of Ω (centrifugal
@@ -567,28 +717,40 @@ impl Dirk {
                 }
                 self.factor
                     .solve_pair(b, &mut self.residual, &mut self.spin_column);
+            } else {
+                self.factor.solve(b, &mut self.residual);
+            }
+            let (spin_update, reel_update) = if reel {
+                let reel_residual = self.rates.reel_accel - border.reel_accel;
+                self.border_update::<SPINNING>(b, spin_residual, reel_residual)
+            } else if SPINNING {
                 let q = &self.torque_row;
                 let spin_update = (q.dot(&self.residual[b]) - spin_residual)
                     / (1.0 - q.dot(&self.spin_column[b]));
                 for i in 0..=b {
                     self.residual[i] += self.spin_column[i] * spin_update;
                 }
-                spin_update
+                (spin_update, 0.0)
             } else {
-                self.factor.solve(b, &mut self.residual);
-                0.0
+                (0.0, 0.0)
             };
             // Damped Newton: no node moves by more than a quarter of its
             // shortest link in one update. A stiff link much shorter than the
             // update (the boundary link just after a descent) is the case where
             // the linearisation's basin is small: the length is quadratic in a
             // sideways move.
-            let damping = self.update_damping(model, stage.t, hg, b);
+            let damping = self.update_damping(model, stage.t, hg, b, reel_update);
             for i in 0..=b {
                 update = update.max(self.residual[i].amax());
                 self.acc[i] += self.residual[i] * damping;
             }
-            spin_accel += spin_update * damping;
+            if reel {
+                // the anchor's move, as a node's
+                let radius = model.winding.radius(self.stage.reel_angle);
+                update = update.max(radius * reel_update.abs());
+            }
+            border.spin_accel += spin_update * damping;
+            border.reel_accel += reel_update * damping;
             // Converged when the full Newton step (not the damped one: a
             // damped step is short because the iterate is far) moves no node
             // by more than the tolerance, and, after the first, when the
@@ -609,8 +771,8 @@ impl Dirk {
                 self.stats.stages += 1;
                 self.stats.iterations += u64::from(iteration);
                 self.stats.max_iterations = self.stats.max_iterations.max(iteration);
-                self.form_stage(hg, stage.spin_rate_known, spin_accel);
-                return Ok(spin_accel);
+                self.form_stage(hg, &stage.known, border);
+                return Ok(border);
             }
         }
         Err(NewtonFailure {
@@ -622,12 +784,57 @@ impl Dirk {
 }
 
 /// A stage's positions, velocities and spin rate, one vector per node (the
-/// layout of the chain's 3×3 blocks).
+/// layout of the chain's 3×3 blocks), and a dynamic reel's angle and rate.
 #[derive(Debug, Clone)]
 struct StageState {
     pos: Vec<Vec3>,
     vel: Vec<Vec3>,
     spin_rate: Real,
+    reel_angle: Real,
+    reel_rate: Real,
+}
+
+/// The scalar unknowns bordering the chain's: the body's `Ω̇` and a dynamic
+/// reel's `φ̈` [rad/s²] (each 0 where there is none).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Border {
+    spin_accel: Real,
+    reel_accel: Real,
+}
+
+/// A solved stage's body and reel: rates [rad/s] and accelerations.
+#[derive(Debug, Clone, Copy, Default)]
+struct StageScalars {
+    spin_rate: Real,
+    reel_rate: Real,
+    accel: Border,
+}
+
+/// The known part of a stage's body and reel: spin rate [rad/s], reel
+/// angle [rad] and rate [rad/s].
+#[derive(Debug, Clone, Copy)]
+struct Known {
+    spin_rate: Real,
+    reel_angle: Real,
+    reel_rate: Real,
+}
+
+/// A dynamic reel's border of a stage's iteration matrix, from the last
+/// factorisation: with `A_b` the boundary node's unknown and `φ̈` the reel's
+/// (which move positions by `(hγ)²` and velocities by `hγ` times themselves).
+#[derive(Debug, Clone)]
+struct ReelBorder {
+    /// The boundary link's derivatives by the reel and node.
+    coupling: ReelCoupling,
+    /// `K⁻¹·g`: `g` the chain's column of `φ̈` (nonzero at the boundary
+    /// node: `∂F/∂φ̈`), `K` the chain's matrix.
+    column: Vec<Vec3>,
+    /// `∂Ω̇/∂φ̈`.
+    spin: Real,
+    /// `∂φ̈/∂A_b` (the reel's row).
+    row: Vec3,
+    /// `∂φ̈/∂φ̈` through the stage's `φ` and `φ̇`.
+    own: Real,
 }
 
 /// One stage's fixed data.
@@ -638,8 +845,8 @@ struct Stage {
     /// `hγ` [s].
     hg: Real,
     descended: usize,
-    /// Known part of the stage's spin rate [rad/s].
-    spin_rate_known: Real,
+    /// Known part of the stage's body and reel.
+    known: Known,
     /// 1-based.
     number: u32,
 }

@@ -87,7 +87,12 @@ named_enum! {
         /// at the descent.
         Integrated = "integrated",
         /// Integrated, then set to the law's position and velocity (2) at the end
-        /// of every step: exact while `φ(t)` is prescribed.
+        /// of every step: exact while `φ(t)` is prescribed; on a dynamic reel,
+        /// set from the reel's own `φ`, `φ̇` (the wound thread turns with it).
+        /// The default of the implicit methods: an L-stable method damps a
+        /// node's circular motion (sdirk2 drew a wound node 2e-5 m inside
+        /// its 1 cm turn by the first descent of `spin-deploy-brake.toml`),
+        /// which the stiff link then turns into a kick.
         Law = "law",
     }
 }

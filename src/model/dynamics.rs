@@ -444,7 +444,9 @@ impl VectorRhs {
         }
     }
 
-    /// [`accelerations`] at time `t` of the nodes at `pos`, `vel`, into `out`.
+    /// [`accelerations`] at time `t` of the nodes at `pos`, `vel`, with
+    /// the body at `spin_rate` and a dynamic reel at angle and rate `reel`
+    /// (unused under a prescribed law), into `out`.
     #[allow(clippy::too_many_arguments)]
     pub fn evaluate<const SPINNING: bool>(
         &mut self,
@@ -454,11 +456,12 @@ impl VectorRhs {
         pos: &[Vec3],
         vel: &[Vec3],
         spin_rate: Real,
+        reel: (Real, Real),
         out: &mut Rates,
     ) {
         self.pos.load(pos);
         self.vel.load(vel);
-        let phase = BobbinPhase::at(model, t);
+        let phase = BobbinPhase::of(model, t, reel);
         accelerations::<SPINNING>(
             self.isa,
             model,
@@ -472,6 +475,7 @@ impl VectorRhs {
         );
         self.out.acc.store(&mut out.acc);
         out.spin_accel = self.out.spin_accel;
+        out.reel_accel = self.out.reel_accel;
     }
 }
 
@@ -484,7 +488,7 @@ pub fn accelerations_of(
     state: &State,
     out: &mut Accelerations,
 ) {
-    let phase = BobbinPhase::at(model, t);
+    let phase = BobbinPhase::of(model, t, (state.reel_angle, state.reel_rate));
     let (pos, vel, spin) = (&state.pos, &state.vel, state.spin_rate);
     if model.spacecraft.is_some() {
         accelerations::<true>(isa, model, t, &phase, descended, pos, vel, spin, out);
@@ -493,15 +497,17 @@ pub fn accelerations_of(
     }
 }
 
-/// The link Jacobians of the descended chain at time `t` with `descended`
-/// nodes off the bobbin, for an implicit method: `out[i]` for the link
-/// from node `i` to `i + 1` (`i < D − 1`, 0-based), `out[D − 1]` for the
-/// boundary link, whose far end (`Q`, or a node on the bobbin) moves by the
-/// bobbin law and so does not depend on the state. Returns the far end of the
-/// boundary link [m] (where its reaction acts on the body).
+/// The link Jacobians of the descended chain with the bobbin at angle and
+/// rate `(phi, phi_dot)` [rad, rad/s] and `descended` nodes off it, for an
+/// implicit method: `out[i]` for the link from node `i` to `i + 1`
+/// (`i < D − 1`, 0-based), `out[D − 1]` for the boundary link, whose far end
+/// (`Q`, or a node on the bobbin) moves with the bobbin and so does not
+/// depend on the nodes' state (a dynamic reel's own coupling:
+/// [`reel_coupling`]). Returns the far end of the boundary link [m] (where
+/// its reaction acts on the body).
 pub fn chain_jacobian(
     model: &Model,
-    t: Real,
+    (phi, phi_dot): (Real, Real),
     descended: usize,
     pos: &[Vec3],
     vel: &[Vec3],
@@ -511,11 +517,106 @@ pub fn chain_jacobian(
     for (i, jacobian) in out[..b].iter_mut().enumerate() {
         *jacobian = inner_link_jacobian(model, i, pos, vel);
     }
-    let k = model.bobbin.law.kinematics(t);
     let ends = BoundaryEnds::of(descended, pos, vel);
-    let (boundary, anchor) = boundary_link_jacobian(model, descended, k.phi, k.phi_dot, &ends);
+    let (boundary, anchor) = boundary_link_jacobian(model, descended, phi, phi_dot, &ends);
     out[b] = boundary;
     anchor
+}
+
+/// How the boundary link's force on the boundary node, the body's `Ω̇` and
+/// a dynamic reel's `φ̈` change with the boundary node's position and
+/// velocity and with the reel's angle and rate: the rows and columns that
+/// border the chain's iteration matrix with the reel's unknown in the
+/// implicit methods (the chain's own block and `∂Ω̇/∂x_b`: [`chain_jacobian`],
+/// [`spin_acceleration_row`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReelCoupling {
+    /// `∂F/∂φ` [N/rad] of the link's force on the boundary node.
+    pub force_wrt_angle: Vec3,
+    /// `∂F/∂φ̇` [N·s/rad].
+    pub force_wrt_rate: Vec3,
+    /// `∂Ω̇/∂φ` [1/s²] (0 without a spacecraft).
+    pub spin_wrt_angle: Real,
+    /// `∂Ω̇/∂φ̇` [1/s].
+    pub spin_wrt_rate: Real,
+    /// `∂φ̈/∂x_b` [1/(m·s²)].
+    pub reel_wrt_position: Vec3,
+    /// `∂φ̈/∂v_b` [1/(m·s)].
+    pub reel_wrt_velocity: Vec3,
+    /// `∂φ̈/∂φ` [1/s²].
+    pub reel_wrt_angle: Real,
+    /// `∂φ̈/∂φ̇` [1/s].
+    pub reel_wrt_rate: Real,
+}
+
+impl ReelCoupling {
+    pub const ZERO: ReelCoupling = ReelCoupling {
+        force_wrt_angle: Vec3::new(0.0, 0.0, 0.0),
+        force_wrt_rate: Vec3::new(0.0, 0.0, 0.0),
+        spin_wrt_angle: 0.0,
+        spin_wrt_rate: 0.0,
+        reel_wrt_position: Vec3::new(0.0, 0.0, 0.0),
+        reel_wrt_velocity: Vec3::new(0.0, 0.0, 0.0),
+        reel_wrt_angle: 0.0,
+        reel_wrt_rate: 0.0,
+    };
+}
+
+/// [`ReelCoupling`] of a dynamic reel at angle and rate `reel` [rad,
+/// rad/s] and time `t` [s] with `descended` nodes off, the boundary link
+/// between `ends`, by forward differences of the link's force, the body's
+/// `Ω̇` (16) and the reel's `φ̈` ([`reel_acceleration`], its torque
+/// expression included): the boundary node moved by `δx = √ε·ℓ` (`ℓ` the
+/// link's length, at least the tangent link's `ε`), its velocity by
+/// `δx/time_scale`, the reel by `δx/R` and `δx/(R·time_scale)`
+/// (`time_scale` [s]: the stage's `hγ`, over which a move `δx` is a
+/// velocity `δx/hγ`). A finite difference costs a Newton iteration its
+/// quadratic convergence only in the terms of order `√ε` (measured:
+/// `tests/reel.rs`); it covers every torque expression and the spiral
+/// without a derivative of its own.
+pub fn reel_coupling(
+    model: &Model,
+    reel: &Reel,
+    t: Real,
+    descended: usize,
+    (phi, phi_dot): (Real, Real),
+    ends: &BoundaryEnds,
+    time_scale: Real,
+) -> ReelCoupling {
+    let respond = |(phi, phi_dot): (Real, Real), ends: &BoundaryEnds| {
+        let link = boundary_link(model, descended, phi, phi_dot, ends);
+        let spin = model
+            .spacecraft
+            .as_ref()
+            .map_or(0.0, |sc| spin_acceleration(sc, &link));
+        let reel_accel = reel_acceleration(model, reel, t, descended, (phi, phi_dot), ends, &link);
+        (link, spin, reel_accel)
+    };
+    let (link, spin, reel_accel) = respond((phi, phi_dot), ends);
+    let root_eps = Real::EPSILON.sqrt();
+    let length = (link.anchor - ends.node.0).norm();
+    let dx = root_eps * length.max(model.thread.epsilon);
+    let dv = dx / time_scale;
+    let d_phi = dx / model.winding.radius(phi);
+    let d_phi_dot = d_phi / time_scale;
+    let mut c = ReelCoupling::ZERO;
+    for k in 0..3 {
+        let mut moved = *ends;
+        moved.node.0[k] += dx;
+        c.reel_wrt_position[k] = (respond((phi, phi_dot), &moved).2 - reel_accel) / dx;
+        let mut moved = *ends;
+        moved.node.1[k] += dv;
+        c.reel_wrt_velocity[k] = (respond((phi, phi_dot), &moved).2 - reel_accel) / dv;
+    }
+    let (by_angle, spin_by_angle, reel_by_angle) = respond((phi + d_phi, phi_dot), ends);
+    c.force_wrt_angle = (by_angle.force - link.force) / d_phi;
+    c.spin_wrt_angle = (spin_by_angle - spin) / d_phi;
+    c.reel_wrt_angle = (reel_by_angle - reel_accel) / d_phi;
+    let (by_rate, spin_by_rate, reel_by_rate) = respond((phi, phi_dot + d_phi_dot), ends);
+    c.force_wrt_rate = (by_rate.force - link.force) / d_phi_dot;
+    c.spin_wrt_rate = (spin_by_rate - spin) / d_phi_dot;
+    c.reel_wrt_rate = (reel_by_rate - reel_accel) / d_phi_dot;
+    c
 }
 
 /// `∂a/∂x` and `∂a/∂v` of the rotating-frame terms (14) per unit mass at spin

@@ -100,6 +100,24 @@ fn dissipation(model: &Model, stretch: Real, zeta: Real) -> Real {
     d * zeta * zeta
 }
 
+/// The system's energy [J], in its three kinds.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Energy {
+    /// Of the body, the descended nodes (inertial) and a dynamic reel.
+    pub kinetic: Real,
+    /// Of the links.
+    pub elastic: Real,
+    /// Of the forces that have one (gravity in a fixed frame).
+    pub potential: Real,
+}
+
+impl Energy {
+    /// The sum of the three [J].
+    pub fn total(&self) -> Real {
+        self.kinetic + self.elastic + self.potential
+    }
+}
+
 /// The energy [J] of `state` with `descended` nodes off the bobbin at
 /// bobbin angle and rate `(phi, phi_dot)`.
 pub fn energy(
@@ -107,32 +125,38 @@ pub fn energy(
     state: &State,
     descended: usize,
     (phi, phi_dot): (Real, Real),
-) -> Real {
+) -> Energy {
     let (pos, vel) = (&state.pos, &state.vel);
-    let mut blade = 0.0;
+    let mut blade = Energy::default();
     for i in 0..descended {
         let (p, v) = (pos.get(i), vel.get(i));
-        blade += 0.5 * model.mass[i] * inertial(model, &p, &v, state.spin_rate).norm_squared();
+        blade.kinetic +=
+            0.5 * model.mass[i] * inertial(model, &p, &v, state.spin_rate).norm_squared();
         if i + 1 < descended {
-            blade += elastic(model, (pos.get(i + 1) - p).norm(), model.l0);
+            blade.elastic += elastic(model, (pos.get(i + 1) - p).norm(), model.l0);
         }
         for force in model.forces.iter().filter(|f| has_potential(model, f)) {
             if let Force::Gravity { acceleration } = force {
-                blade -= model.mass[i] * acceleration.dot(&p);
+                blade.potential -= model.mass[i] * acceleration.dot(&p);
             }
         }
     }
     let ends = BoundaryEnds::of_components(descended, pos, vel);
     if let Some(g) = boundary_geometry(model, descended, phi, phi_dot, &ends) {
-        blade += elastic(model, (g.anchor - ends.node.0).norm(), g.rest_length);
+        blade.elastic += elastic(model, (g.anchor - ends.node.0).norm(), g.rest_length);
     }
     if let Some(reel) = model.bobbin.law.reel() {
-        blade += 0.5 * (reel.inertia + model.wound_inertia[descended]) * phi_dot * phi_dot;
+        blade.kinetic += 0.5 * (reel.inertia + model.wound_inertia[descended]) * phi_dot * phi_dot;
     }
     let body = model.spacecraft.as_ref().map_or(0.0, |sc| {
         0.5 * sc.inertia * state.spin_rate * state.spin_rate
     });
-    body + blades(model) * blade
+    let n = blades(model);
+    Energy {
+        kinetic: body + n * blade.kinetic,
+        elastic: n * blade.elastic,
+        potential: n * blade.potential,
+    }
 }
 
 /// The power [W] of the booked work at time `t` [s] of the nodes at `pos`,
@@ -210,10 +234,14 @@ pub fn power(
 /// The energy account at one time.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EnergyAccount {
-    /// `E(0)` [J].
+    /// `E(0)` [J] (less the work the state started with).
     pub initial: Real,
+    /// `E(0)` by kind [J].
+    pub initial_parts: Energy,
     /// `E(t)` [J].
     pub current: Real,
+    /// `E(t)` by kind [J].
+    pub current_parts: Energy,
     /// The work booked since the start [J].
     pub work: Work,
     /// The sum of the jumps of `E` at descent events [J] (the node joining
@@ -228,12 +256,17 @@ impl EnergyAccount {
         self.current - self.initial - self.work.total() - self.event_jumps
     }
 
-    /// The size of the account [J], the sum of the magnitudes of its terms:
-    /// `|E(0)| + |E − E(0)| + |W_drive| + |W_damping| + |W_forces| + |Σ jumps|`.
+    /// The size of the account [J], the sum of the magnitudes of its terms,
+    /// the energy by kind (so that potential energy turned kinetic counts):
+    /// `Σ_kind (|E_k(0)| + |E_k − E_k(0)|) + |W_drive| + |W_damping| +
+    /// |W_forces| + |Σ jumps|`.
     pub fn size(&self) -> Real {
         let w = &self.work;
-        self.initial.abs()
-            + (self.current - self.initial).abs()
+        let (e0, e) = (&self.initial_parts, &self.current_parts);
+        let kind = |initial: Real, current: Real| initial.abs() + (current - initial).abs();
+        kind(e0.kinetic, e.kinetic)
+            + kind(e0.elastic, e.elastic)
+            + kind(e0.potential, e.potential)
             + w.drive.abs()
             + w.damping.abs()
             + w.forces.abs()

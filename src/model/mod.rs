@@ -351,12 +351,19 @@ impl Model {
     /// Position [m] and velocity [m/s] of a node carried by the bobbin at time `t` (2).
     pub fn on_bobbin(&self, index: usize, t: Real) -> (Vec3, Vec3) {
         let k = self.bobbin.law.kinematics(t);
+        self.on_bobbin_at(index, (k.phi, k.phi_dot))
+    }
+
+    /// Position [m] and velocity [m/s] (2) of a node carried by the bobbin
+    /// at angle and rate `(phi, phi_dot)` [rad, rad/s] (a dynamic reel's
+    /// wound nodes turn with it).
+    pub fn on_bobbin_at(&self, index: usize, (phi, phi_dot): (Real, Real)) -> (Vec3, Vec3) {
         let r = self.node_radius[index];
-        let theta = k.phi - self.descent_angle(index);
+        let theta = phi - self.descent_angle(index);
         let (s, c) = theta.sin_cos();
         (
             Vec3::new(r * s, 0.0, r * c),
-            Vec3::new(r * k.phi_dot * c, 0.0, -r * k.phi_dot * s),
+            Vec3::new(r * phi_dot * c, 0.0, -r * phi_dot * s),
         )
     }
 

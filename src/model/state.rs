@@ -3,6 +3,7 @@
 
 use crate::math::{Real, Vec3};
 use crate::model::Model;
+use crate::model::dynamics::Accelerations;
 use crate::model::energy::Work;
 
 /// The integrated state: every node all the time (MODEL.md §1), plus the body's
@@ -55,15 +56,15 @@ impl State {
 
     /// Sets `self` to the Hermite interpolant between `start` and `end`,
     /// `h` [s] apart, at the fraction `s` ∈ [0, 1] of the way: positions
-    /// (and the spin angle) from the values, first and second derivatives at
+    /// (and the spin and reel angles) from the values, first and second derivatives at
     /// both ends, a quintic (exact for polynomials of degree 5, local error
     /// `O(h⁶)`), or without the start's second derivatives a quartic
-    /// (`O(h⁵)`); the velocities (and spin rate) its derivative.
+    /// (`O(h⁵)`); the velocities (and spin and reel rates) its derivative.
     pub fn interpolate(&mut self, start: Endpoint<'_>, end: Endpoint<'_>, h: Real, s: Real) {
         let end_acc = end.acc.expect("the end of a step has its accelerations");
         let (x0, v0) = (start.state.pos.all(), start.state.vel.all());
-        let (x1, v1, a1) = (end.state.pos.all(), end.state.vel.all(), end_acc.0.all());
-        let start_acc = start.acc.map(|(acc, _)| acc.all());
+        let (x1, v1, a1) = (end.state.pos.all(), end.state.vel.all(), end_acc.acc.all());
+        let start_acc = start.acc.map(|a| a.acc.all());
         for (k, (x, v)) in self
             .pos
             .all_mut()
@@ -78,8 +79,23 @@ impl State {
             h,
             s,
             [start.state.spin_angle, start.state.spin_rate],
-            start.acc.map(|(_, spin_accel)| spin_accel),
-            [end.state.spin_angle, end.state.spin_rate, end_acc.1],
+            start.acc.map(|a| a.spin_accel),
+            [
+                end.state.spin_angle,
+                end.state.spin_rate,
+                end_acc.spin_accel,
+            ],
+        );
+        (self.reel_angle, self.reel_rate) = hermite(
+            h,
+            s,
+            [start.state.reel_angle, start.state.reel_rate],
+            start.acc.map(|a| a.reel_accel),
+            [
+                end.state.reel_angle,
+                end.state.reel_rate,
+                end_acc.reel_accel,
+            ],
         );
     }
 
@@ -137,11 +153,11 @@ pub enum NonFinite {
 }
 
 /// One end of an interpolated step: the state, and its node accelerations
-/// [m/s²] and `Ω̇` [rad/s²] where they are known.
+/// [m/s²], `Ω̇` and a dynamic reel's `φ̈` [rad/s²] where they are known.
 #[derive(Debug, Clone, Copy)]
 pub struct Endpoint<'a> {
     pub state: &'a State,
-    pub acc: Option<(&'a Components, Real)>,
+    pub acc: Option<&'a Accelerations>,
 }
 
 /// The Hermite polynomial through `x0, v0` (and `a0`, when given) at 0 and
@@ -187,6 +203,8 @@ pub struct Rates {
     pub acc: Vec<Vec3>,
     /// Body angular acceleration `Ω̇` [rad/s²].
     pub spin_accel: Real,
+    /// A dynamic reel's `φ̈` [rad/s²] (0 under a prescribed law).
+    pub reel_accel: Real,
 }
 
 impl Rates {
@@ -195,6 +213,7 @@ impl Rates {
         Rates {
             acc: vec![Vec3::zeros(); nodes],
             spin_accel: 0.0,
+            reel_accel: 0.0,
         }
     }
 }
@@ -367,17 +386,19 @@ mod tests {
                 vel: Components::zeros(3),
                 spin_angle: x(t),
                 spin_rate: v(t),
-                reel_angle: 0.0,
-                reel_rate: 0.0,
+                reel_angle: -3.0 * x(t),
+                reel_rate: -3.0 * v(t),
                 work: Work::default(),
             };
-            let mut acc = Components::zeros(3);
+            let mut acc = Accelerations::new(3);
             for i in 0..3 {
                 let f = Vec3::new(1.0, -2.0, 0.5) * (i as Real + 1.0);
                 state.pos.set(i, f * x(t));
                 state.vel.set(i, f * v(t));
-                acc.set(i, f * a(t));
+                acc.acc.set(i, f * a(t));
             }
+            acc.spin_accel = a(t);
+            acc.reel_accel = -3.0 * a(t);
             (state, acc)
         };
         let (t0, t1) = (0.5, 0.8);
@@ -387,11 +408,11 @@ mod tests {
             between.interpolate(
                 Endpoint {
                     state: &s0,
-                    acc: Some((&a0, a(t0))),
+                    acc: Some(&a0),
                 },
                 Endpoint {
                     state: &s1,
-                    acc: Some((&a1, a(t1))),
+                    acc: Some(&a1),
                 },
                 t1 - t0,
                 s,
@@ -409,6 +430,8 @@ mod tests {
             }
             assert!((between.spin_angle - exact.spin_angle).abs() < 1e-14);
             assert!((between.spin_rate - exact.spin_rate).abs() < 1e-13);
+            assert!((between.reel_angle - exact.reel_angle).abs() < 1e-13);
+            assert!((between.reel_rate - exact.reel_rate).abs() < 1e-12);
         }
     }
 }

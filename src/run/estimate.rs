@@ -186,6 +186,7 @@ mod tests {
             tolerance: 1e-10,
             position: 1.0,
             spin_rate: 1.0,
+            reel_angle: 0.0,
         };
         let run = StepPlan::Adaptive {
             scales,

@@ -9,7 +9,7 @@ use crate::integrate::{
 };
 use crate::math::{Isa, Real};
 use crate::model::dynamics::{Accelerations, accelerations_of};
-use crate::model::energy::{self, EnergyAccount, Work};
+use crate::model::energy::{self, Energy, EnergyAccount, Work};
 use crate::model::links::{BoundaryEnds, boundary_link, link_tension};
 use crate::model::metrics;
 use crate::model::state::{Components, Endpoint, NonFinite, State};
@@ -69,6 +69,7 @@ fn relative(x: Real, scale: Real) -> Real {
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct EnergyLedger {
     initial: Real,
+    initial_parts: Energy,
     event_jumps: Real,
 }
 
@@ -100,6 +101,11 @@ pub struct Simulation<'m> {
     link_tensions: Vec<Real>,
     /// The workspace of the samples between step ends (an adaptive plan).
     interpolated: Option<Box<Interpolation>>,
+    /// The state at a fixed step's start, for a dynamic reel's exact
+    /// descents (the step is taken again to the event).
+    event_start: Option<Box<State>>,
+    /// A dynamic reel's exact event reached the full deployment angle.
+    deployed_at_event: bool,
 }
 
 impl<'m> Simulation<'m> {
@@ -123,10 +129,13 @@ impl<'m> Simulation<'m> {
             initial: metrics::angular_momentum(model, sc, &state, descended),
             event_jumps: 0.0,
         });
-        let energy_ledger = model.energy_account.then(|| EnergyLedger {
-            initial: energy::energy(model, &state, descended, model.bobbin_at(t, &state))
-                - state.work.total(),
-            event_jumps: 0.0,
+        let energy_ledger = model.energy_account.then(|| {
+            let parts = energy::energy(model, &state, descended, model.bobbin_at(t, &state));
+            EnergyLedger {
+                initial: parts.total() - state.work.total(),
+                initial_parts: parts,
+                event_jumps: 0.0,
+            }
         });
         Simulation {
             model,
@@ -146,6 +155,8 @@ impl<'m> Simulation<'m> {
             metrics_node,
             link_tensions: Vec::with_capacity(model.nodes()),
             interpolated: None,
+            event_start: None,
+            deployed_at_event: false,
         }
     }
 
@@ -181,12 +192,70 @@ impl<'m> Simulation<'m> {
     }
 
     /// Whether a dynamic reel has paid the whole thread out, `φ ≥ (n − 1)·Δφ`
-    /// (a released thread flies on to the end time).
+    /// or a step ended on that angle as an exact event (a released thread
+    /// flies on to the end time).
     fn reel_paid_out(&self) -> bool {
         let model = self.model;
         model.bobbin.law.reel().is_some()
             && !model.release
-            && self.state.reel_angle >= model.full_deployment_angle()
+            && (self.deployed_at_event || self.state.reel_angle >= model.full_deployment_angle())
+    }
+
+    /// The angle [rad] of a dynamic reel's next event with exact descents:
+    /// the next node's descent angle, or the full deployment's.
+    fn next_reel_event_angle(&self) -> Option<Real> {
+        let model = self.model;
+        if self.descent_events != DescentEvents::Exact || model.bobbin.law.reel().is_none() {
+            return None;
+        }
+        if self.descended < model.max_descended() {
+            Some(model.descent_angle(self.descended))
+        } else {
+            (!model.release && !self.deployed_at_event).then(|| model.full_deployment_angle())
+        }
+    }
+
+    /// Where in the step just taken from `t0` [s] (state `start`) to now a
+    /// dynamic reel first reaches its next event angle: the time [s] at
+    /// which the cubic Hermite interpolant of `φ` through both ends' `φ`
+    /// and `φ̇` reaches it (bisection to round-off; the interpolant's error
+    /// is `O(h⁴)`), or `None` when the step ends short of it.
+    fn reel_event_time(&self, start: &State, t0: Real) -> Option<Real> {
+        let angle = self.next_reel_event_angle()?;
+        let h = self.t - t0;
+        let (p0, p1) = (start.reel_angle, self.state.reel_angle);
+        if p1 < angle || h <= 0.0 {
+            return None;
+        }
+        if p0 >= angle {
+            return Some(t0);
+        }
+        let (m0, m1) = (h * start.reel_rate, h * self.state.reel_rate);
+        let cubic = |s: Real| {
+            let (s2, s3) = (s * s, s * s * s);
+            (2.0 * s3 - 3.0 * s2 + 1.0) * p0
+                + (s3 - 2.0 * s2 + s) * m0
+                + (3.0 * s2 - 2.0 * s3) * p1
+                + (s3 - s2) * m1
+        };
+        let (mut below, mut above) = (0.0, 1.0);
+        while above - below > Real::EPSILON {
+            let mid = 0.5 * (below + above);
+            if cubic(mid) < angle {
+                below = mid;
+            } else {
+                above = mid;
+            }
+        }
+        Some(t0 + above * h)
+    }
+
+    /// After a step reached a dynamic reel's event: the full deployment is
+    /// booked (the descents are the groups' to settle).
+    fn book_reel_event(&mut self) {
+        if self.descended >= self.model.max_descended() {
+            self.deployed_at_event = true;
+        }
     }
 
     /// Number of descended nodes `D`.
@@ -204,6 +273,28 @@ impl<'m> Simulation<'m> {
     /// addition.
     pub fn step_to(&mut self, t_next: Real) -> Result<usize, NewtonFailure> {
         let mut left = 0;
+        if self.next_reel_event_angle().is_some() {
+            // the step, then again to the event where it reached one
+            let mut start = self
+                .event_start
+                .take()
+                .unwrap_or_else(|| Box::new(self.state.clone()));
+            while self.t < t_next && !self.reel_paid_out() {
+                start.as_mut().clone_from(&self.state);
+                let t0 = self.t;
+                self.integrate_to(t_next)?;
+                let Some(t_event) = self.reel_event_time(&start, t0) else {
+                    break;
+                };
+                self.state.clone_from(&*start);
+                self.t = t0;
+                self.integrate_to(t_event)?;
+                self.book_reel_event();
+                left += self.settle_groups(self.descended < self.model.max_descended());
+            }
+            self.event_start = Some(start);
+            return Ok(left + self.settle_groups(false));
+        }
         if self.descent_events == DescentEvents::Exact {
             while let Some(t_event) = self.next_descent_time()
                 && t_event <= t_next
@@ -283,8 +374,9 @@ impl<'m> Simulation<'m> {
         }
         self.t = t1;
         if self.bobbin_nodes == BobbinNodes::Law {
+            let bobbin = self.model.bobbin_at(t1, &self.state);
             for i in self.descended..self.model.nodes() {
-                let (p, v) = self.model.on_bobbin(i, t1);
+                let (p, v) = self.model.on_bobbin_at(i, bobbin);
                 self.state.pos.set(i, p);
                 self.state.vel.set(i, v);
             }
@@ -317,12 +409,12 @@ impl<'m> Simulation<'m> {
         if let (Some(ledger), Some(before), Some(after)) =
             (&mut self.energy_ledger, energy_before, energy_after)
         {
-            ledger.event_jumps += after - before;
+            ledger.event_jumps += after.total() - before.total();
         }
     }
 
     /// The energy now with `descended` nodes off, when it is accounted.
-    fn current_energy(&self, descended: usize) -> Option<Real> {
+    fn current_energy(&self, descended: usize) -> Option<Energy> {
         self.energy_ledger?;
         Some(energy::energy(
             self.model,
@@ -335,9 +427,12 @@ impl<'m> Simulation<'m> {
     /// The energy account now (`run.energy_account`).
     pub fn energy_account(&self) -> Option<EnergyAccount> {
         let ledger = self.energy_ledger?;
+        let current = self.current_energy(self.descended)?;
         Some(EnergyAccount {
             initial: ledger.initial,
-            current: self.current_energy(self.descended)?,
+            initial_parts: ledger.initial_parts,
+            current: current.total(),
+            current_parts: current,
             work: self.state.work,
             event_jumps: ledger.event_jumps,
         })
@@ -514,11 +609,25 @@ impl<'m> Simulation<'m> {
                 self.save(before);
             }
             self.step_error = 0.0;
-            let advanced = if interpolating {
+            let mut advanced = if interpolating {
                 self.integrate_to(t_next).map(|()| 0)
             } else {
                 self.step_to(t_next)
             };
+            // a dynamic reel's exact event within the step: the step again, to it
+            let mut reel_event = false;
+            if interpolating
+                && advanced.is_ok()
+                && let Some(start) = &before
+                && let Some(t_event) = self.reel_event_time(&start.state, t)
+            {
+                self.restore(start);
+                t_next = t_event;
+                at_event = self.descended < self.model.max_descended();
+                reel_event = true;
+                self.step_error = 0.0;
+                advanced = self.integrate_to(t_next).map(|()| 0);
+            }
             let mut left = match advanced {
                 Ok(left) => left,
                 Err(_) if control.newton_failed(t, t_next) => {
@@ -582,8 +691,11 @@ impl<'m> Simulation<'m> {
                         });
                     }
                 }
+                if reel_event {
+                    self.book_reel_event();
+                }
                 left = self.settle_groups(at_event);
-                smooth_start = left == 0;
+                smooth_start = left == 0 && !reel_event;
             }
             descents += left;
             let sample_time = clock.time(next_sample);
@@ -705,18 +817,19 @@ impl<'m> Simulation<'m> {
         interpolated.interpolate(
             Endpoint {
                 state: start,
-                acc: smooth_start.then_some((&start_acc.acc, start_acc.spin_accel)),
+                acc: smooth_start.then_some(&*start_acc),
             },
             Endpoint {
                 state: &self.state,
-                acc: Some((&end_acc.acc, end_acc.spin_accel)),
+                acc: Some(&*end_acc),
             },
             h,
             (t_sample - t0) / h,
         );
         if self.bobbin_nodes == BobbinNodes::Law {
+            let bobbin = model.bobbin_at(t_sample, interpolated);
             for i in self.descended..model.nodes() {
-                let (p, v) = model.on_bobbin(i, t_sample);
+                let (p, v) = model.on_bobbin_at(i, bobbin);
                 interpolated.pos.set(i, p);
                 interpolated.vel.set(i, v);
             }

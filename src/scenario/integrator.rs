@@ -202,7 +202,7 @@ pub(super) fn validate(
         ));
     }
     if model.bobbin.law.reel().is_some() {
-        dynamic_reel(ck, raw, model, kind)?;
+        dynamic_reel(ck, model)?;
     }
     let descent_events = *raw.descent_events.get_or_insert(if implicit {
         DescentEvents::Exact
@@ -290,38 +290,10 @@ pub(super) fn validate(
     })
 }
 
-/// What a dynamic reel (`bobbin.law = "dynamic"`) is integrated with in this
-/// version: RK4, groups at the end of each step, the nodes on the bobbin
-/// integrated (their law is the state's), the tangent link (whose reaction
-/// on the reel is derived).
-fn dynamic_reel(
-    ck: &Checker<'_>,
-    raw: &RawIntegrator,
-    model: &Model,
-    kind: MethodKind,
-) -> Result<(), ScenarioError> {
+/// What a dynamic reel (`bobbin.law = "dynamic"`) needs of the
+/// integration: the tangent link (whose reaction on the reel is derived).
+fn dynamic_reel(ck: &Checker<'_>, model: &Model) -> Result<(), ScenarioError> {
     let why = "with bobbin.law = \"dynamic\"";
-    if kind != MethodKind::Rk4 {
-        return Err(ck.fail(
-            RawIntegrator::method.path,
-            format!(
-                "\"{kind}\" {why}: the reel's angle is not yet an unknown of the implicit \
-                 methods' Newton iteration; use \"rk4\""
-            ),
-        ));
-    }
-    if raw.descent_events == Some(DescentEvents::Exact) {
-        return Err(ck.fail(
-            RawIntegrator::descent_events.path,
-            format!("\"exact\" {why}: the descent times are not known before the step; use \"end_of_step\""),
-        ));
-    }
-    if raw.bobbin_nodes == Some(BobbinNodes::Law) {
-        return Err(ck.fail(
-            RawIntegrator::bobbin_nodes.path,
-            format!("\"law\" {why}: there is no law to set them to; use \"integrated\""),
-        ));
-    }
     if model.thread.boundary == Boundary::Chord {
         return Err(ck.fail(
             "thread.boundary",
