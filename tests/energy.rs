@@ -166,6 +166,7 @@ fn the_account_closes_with_descents_damping_drag_a_spinning_body_and_a_reel() {
         (
             "scenarios/spin-deploy-brake.toml",
             &[
+                "integrator.method=\"rk4\"",
                 "constants.b=1.5e-5",
                 "thread.damping=0.0",
                 "thread.stiffness=1e5",

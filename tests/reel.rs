@@ -283,9 +283,10 @@ fn exact_descents_leave_the_reel_where_the_node_joins_without_a_jump() {
     // and the boundary link's rest length is l0: the node joins the thread
     // without a change of energy (its kinetic energy moves from the reel's
     // wound inertia to the node; the link becomes an inner one at the same
-    // stretch). Located on the step's interpolant, exact descents book none
-    // to round-off; a descent at the end of a 5 ms step books the stretch of
-    // a node carried past Q.
+    // stretch). Located on the step's interpolant and landed by Newton's
+    // method on the integrated phi, exact descents book none to round-off
+    // (1.1e-14 J measured with RK4, below 1e-16 J with the SDIRKs); a descent
+    // at the end of a 5 ms step books the stretch of a node carried past Q.
     let sets = |method: &str, events: &str, step: &str| {
         scenario(
             ATWOOD,
@@ -308,7 +309,7 @@ fn exact_descents_leave_the_reel_where_the_node_joins_without_a_jump() {
         let (jumps, drift) = energy_jumps(&s);
         eprintln!("{method} at {step}, exact: jumps {jumps:e} J, drift {drift:e}");
         // 0.3 J turn from potential into kinetic energy over the run
-        assert!(jumps.abs() < 1e-10, "{method} {step}: {jumps:e} J");
+        assert!(jumps.abs() < 1e-12, "{method} {step}: {jumps:e} J");
         assert!(drift < 1e-5, "{method} {step}: {drift:e}");
     }
     let late = sets("sdirk2", "end_of_step", "0.005");

@@ -567,17 +567,10 @@ impl Dirk {
 
     /// The factor (≤ 1) of the Newton update in `residual` that moves no
     /// descended node by more than [`MAX_UPDATE_PER_LINK`] of its shortest link
-    /// (the boundary link measured to its anchor, at least `ε`); a dynamic
-    /// reel's update `reel_update` [rad/s²] moves the anchor by `R·(hγ)²`
-    /// times it, bounded the same way by the boundary link.
-    fn update_damping(
-        &self,
-        model: &Model,
-        t_stage: Real,
-        hg: Real,
-        b: usize,
-        reel_update: Real,
-    ) -> Real {
+    /// (the boundary link measured to its anchor, at least `ε`). (A dynamic
+    /// reel's update moves the link's rest length, not its geometry: `Q`
+    /// stays at the top of the turn.)
+    fn update_damping(&self, model: &Model, t_stage: Real, hg: Real, b: usize) -> Real {
         let hg2 = hg * hg;
         let pos = &self.stage.pos;
         let (phi, phi_dot) = self.stage_bobbin(model, t_stage);
@@ -598,11 +591,6 @@ impl Dirk {
                 damping = damping.min(reach / displacement);
             }
             previous_link = next_link;
-        }
-        let reel_move = hg2 * model.winding.radius(phi) * reel_update.abs();
-        let reach = MAX_UPDATE_PER_LINK * previous_link;
-        if reel_move > reach {
-            damping = damping.min(reach / reel_move);
         }
         damping
     }
@@ -684,11 +672,19 @@ impl Dirk {
                 &mut self.rates,
             );
             // Nodes on the bobbin: a(t) does not depend on the state (under
-            // a prescribed law), so one update is exact; on a dynamic reel
-            // they follow its φ̈ (they act on nothing) and converge with it.
+            // a prescribed law), so one update is exact. On a dynamic reel
+            // they follow its φ̈ and act on nothing, so they do not count
+            // for convergence: the right-hand side's φ̈ carries the stiff
+            // link's round-off (its stretch, 1e-10 m at c = 1e7, is the
+            // difference of two lengths of 0.3 m: 1.7e-6 of φ̈ measured),
+            // which the bordered solve divides by the link's stiffness for
+            // the reel but the nodes would take raw (they held the iteration
+            // at 2.4e-13 m against a tolerance of 5e-14 m).
             let mut update = 0.0f64;
             for i in stage.descended..n {
-                update = update.max((self.rates.acc[i] - self.acc[i]).amax());
+                if !reel {
+                    update = update.max((self.rates.acc[i] - self.acc[i]).amax());
+                }
                 self.acc[i] = self.rates.acc[i];
             }
             // The chain, rows scaled by m_i: right-hand side m·(a − A).
@@ -739,7 +735,7 @@ impl Dirk {
             // update (the boundary link just after a descent) is the case where
             // the linearisation's basin is small: the length is quadratic in a
             // sideways move.
-            let damping = self.update_damping(model, stage.t, hg, b, reel_update);
+            let damping = self.update_damping(model, stage.t, hg, b);
             for i in 0..=b {
                 update = update.max(self.residual[i].amax());
                 self.acc[i] += self.residual[i] * damping;

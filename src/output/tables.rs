@@ -398,7 +398,7 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
         float(
             "energy_drift_max",
             "1",
-            "run.energy_account: largest |E - E(0) - W - jumps| over the samples, over the account's largest size |E(0)| + |E - E(0)| + |W_drive| + |W_damping| + |W_forces| + |jumps|: the integration error (and a method's numerical dissipation); E the inertial kinetic + elastic + gravity's potential (fixed frame) + a dynamic reel's energy (null when off)",
+            "run.energy_account: largest |E - E(0) - W - jumps| over the samples, over the account's largest size, the sum of its terms' magnitudes (the energy by kind: kinetic, elastic, potential, each |E_k(0)| + |E_k - E_k(0)|; |W_drive|, |W_damping|, |W_forces|, |jumps|): the integration error (and a method's numerical dissipation); E the inertial kinetic + elastic + gravity's potential (fixed frame) + a dynamic reel's energy (null when off)",
             |r: &R| opt(r.summary.energy_drift_max),
         ),
         float(

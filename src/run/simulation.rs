@@ -23,6 +23,10 @@ use crate::run::{
 /// How many times a failing implicit step is halved before the run fails.
 pub const MAX_HALVINGS: u32 = 10;
 
+/// How many steps a dynamic reel's exact event may be taken again to land
+/// `φ` on its angle after the interpolant's estimate.
+pub const EVENT_CORRECTIONS: u32 = 3;
+
 /// The account of the angular momentum `H` (MODEL.md §9) at one time.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AngularMomentum {
@@ -250,6 +254,45 @@ impl<'m> Simulation<'m> {
         Some(t0 + above * h)
     }
 
+    /// Integrates again from `start` at `t0` [s] to where a dynamic reel
+    /// reaches its next event angle: to `t_event` [s] (the step's
+    /// interpolant's estimate), then to times corrected by Newton's method
+    /// on the integrated `φ`, `δt = (angle − φ)/φ̇`, within `[t0, t_max]`,
+    /// until `φ` lands on the angle to round-off or
+    /// [`EVENT_CORRECTIONS`] more steps are spent (the energy a node
+    /// joins with grows as the square of the miss). Returns the time reached.
+    fn integrate_to_reel_event(
+        &mut self,
+        start: &State,
+        t0: Real,
+        mut t_event: Real,
+        t_max: Real,
+    ) -> Result<Real, NewtonFailure> {
+        let angle = self
+            .next_reel_event_angle()
+            .expect("a dynamic reel with exact events");
+        for correction in 0..=EVENT_CORRECTIONS {
+            self.state.clone_from(start);
+            self.t = t0;
+            self.step_error = 0.0;
+            self.integrate_to(t_event)?;
+            let (phi, phi_dot) = (self.state.reel_angle, self.state.reel_rate);
+            let miss = angle - phi;
+            if correction == EVENT_CORRECTIONS
+                || miss.abs() <= 4.0 * Real::EPSILON * angle.abs()
+                || phi_dot <= 0.0
+            {
+                break;
+            }
+            let corrected = (t_event + miss / phi_dot).clamp(t0, t_max);
+            if corrected == t_event {
+                break;
+            }
+            t_event = corrected;
+        }
+        Ok(t_event)
+    }
+
     /// After a step reached a dynamic reel's event: the full deployment is
     /// booked (the descents are the groups' to settle).
     fn book_reel_event(&mut self) {
@@ -286,9 +329,7 @@ impl<'m> Simulation<'m> {
                 let Some(t_event) = self.reel_event_time(&start, t0) else {
                     break;
                 };
-                self.state.clone_from(&*start);
-                self.t = t0;
-                self.integrate_to(t_event)?;
+                self.integrate_to_reel_event(&start, t0, t_event, t_next)?;
                 self.book_reel_event();
                 left += self.settle_groups(self.descended < self.model.max_descended());
             }
@@ -621,12 +662,14 @@ impl<'m> Simulation<'m> {
                 && let Some(start) = &before
                 && let Some(t_event) = self.reel_event_time(&start.state, t)
             {
-                self.restore(start);
-                t_next = t_event;
                 at_event = self.descended < self.model.max_descended();
                 reel_event = true;
-                self.step_error = 0.0;
-                advanced = self.integrate_to(t_next).map(|()| 0);
+                advanced = self
+                    .integrate_to_reel_event(&start.state, t, t_event, t_next)
+                    .map(|t_reached| {
+                        t_next = t_reached;
+                        0
+                    });
             }
             let mut left = match advanced {
                 Ok(left) => left,
