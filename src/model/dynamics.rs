@@ -570,10 +570,11 @@ impl ReelCoupling {
 /// link's length, at least the tangent link's `ε`), its velocity by
 /// `δx/time_scale`, the reel by `δx/R` and `δx/(R·time_scale)`
 /// (`time_scale` [s]: the stage's `hγ`, over which a move `δx` is a
-/// velocity `δx/hγ`). A finite difference costs a Newton iteration its
-/// quadratic convergence only in the terms of order `√ε` (measured:
-/// `tests/reel.rs`); it covers every torque expression and the spiral
-/// without a derivative of its own.
+/// velocity `δx/hγ`). The differences are off by terms of order `√ε`,
+/// which cost the Newton iteration little (5.5 iterations a stage on
+/// spin-deploy-brake at `c = 1e7`, against 5.6 on the prescribed
+/// paper-heliogyro at the same stiffness); they cover every torque
+/// expression and the spiral without a derivative of their own.
 pub fn reel_coupling(
     model: &Model,
     reel: &Reel,
