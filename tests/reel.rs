@@ -317,3 +317,25 @@ fn exact_descents_leave_the_reel_where_the_node_joins_without_a_jump() {
     eprintln!("sdirk2 at 0.005, end of step: jumps {jumps:e} J");
     assert!(jumps.abs() > 1e-3, "{jumps:e}");
 }
+
+#[test]
+fn plan_counts_a_reel_that_deploys_before_its_end_time_by_running_it() {
+    // the light reel deploys its metre at 0.45 s of the 2 s asked for: a
+    // pilot that ran it whole took exactly its steps (it is not extrapolated
+    // to the end time)
+    let s = scenario(
+        ATWOOD,
+        &[
+            "integrator.method=\"sdirk2\"",
+            "bobbin.inertia=5e-12",
+            "run.end_time=2.0",
+        ],
+    )
+    .unwrap();
+    let estimate = unspool::batch::plan::estimate(std::slice::from_ref(&s), 1);
+    let run = Run::new(&s).execute(&mut [], &AtomicBool::new(false));
+    assert_eq!(run.summary.status, Status::Completed);
+    assert!(run.outcome.t_end < 0.5, "{}", run.outcome.t_end);
+    assert_eq!(estimate.runs[0].piloted, Some(1.0));
+    assert_eq!(estimate.runs[0].steps, run.outcome.integrator_steps);
+}

@@ -15,7 +15,7 @@ use crate::model::state::State;
 use crate::output::atomic::Owner;
 use crate::output::run_sinks;
 use crate::output::tables::{SummaryRecord, write_summary};
-use crate::run::RunPlan;
+use crate::run::{RunPlan, Termination};
 use crate::scenario::{McapSettings, Scenario};
 
 /// A grid that would run longer than this [s] on the chosen workers is warned
@@ -297,11 +297,16 @@ fn pilot(scenario: &Scenario, budget: Real) -> (Real, Real, Real) {
         let steps = scenario.plan.expected_steps(0.0) as Real;
         return (steps, Real::NAN, 0.0);
     }
-    let scale = end / o.t_end;
+    // a run that ended by itself before the end time (a dynamic reel's
+    // full deployment, a divergence) took exactly these steps
+    let fraction = match o.termination {
+        Termination::Interrupted { .. } => o.t_end / end,
+        _ => 1.0,
+    };
     (
-        o.integrator_steps as Real * scale,
-        o.cpu.as_secs_f64() * scale,
-        o.t_end / end,
+        o.integrator_steps as Real / fraction,
+        o.cpu.as_secs_f64() / fraction,
+        fraction,
     )
 }
 

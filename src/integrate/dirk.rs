@@ -29,8 +29,8 @@
 //! matrix is frozen over the stage (refactored when the iteration contracts
 //! slowly), and damped where a stiff link is much shorter than the update.
 //! A dynamic reel's `φ̈` borders the system the same way: it is coupled to
-//! the boundary node (through the link, whose far end and rest length move
-//! with the reel) and to `Ω̇`; its column and row are the boundary link's
+//! the boundary node (through the link, whose rest length and far end's
+//! velocity move with the reel, and on a spiral its far end) and to `Ω̇`; its column and row are the boundary link's
 //! derivatives by the reel's angle and rate ([`reel_coupling`]), and the two
 //! scalar unknowns are found from a 2×2 Schur complement, so that the stiff
 //! vibration of the reel against the link is as implicit as the chain's.
@@ -741,7 +741,7 @@ impl Dirk {
                 self.acc[i] += self.residual[i] * damping;
             }
             if reel {
-                // the anchor's move, as a node's
+                // the paid-out length's change, R·(hγ)²·Δφ̈, as a node's move
                 let radius = model.winding.radius(self.stage.reel_angle);
                 update = update.max(radius * reel_update.abs());
             }
