@@ -370,3 +370,63 @@ fn plan_counts_a_short_adaptive_run_by_running_it() {
     let estimate = unspool::batch::plan::estimate(std::slice::from_ref(&estimating), 1);
     assert!(estimate.runs[0].steps > 2 * run.outcome.integrator_steps);
 }
+
+/// The boundary tension [N] at every sample after `after` [s].
+struct BoundaryTension {
+    after: Real,
+    samples: Vec<(Real, Real)>,
+}
+
+impl Observer for BoundaryTension {
+    fn sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
+        if s.t > self.after {
+            self.samples.push((s.t, s.diagnostics.boundary_tension));
+        }
+        Ok(())
+    }
+}
+
+#[test]
+fn samples_between_steps_report_the_tension_of_the_motion() {
+    // The fixed-frame thread under 1 g along +X, paid out at a constant
+    // 3.5 cm/s, stiff (c = 1e7 N/m), up to before its first descent: the tip
+    // hangs from its link, which pulls m_1·g once the vibration the start
+    // sets off is damped (sdirk2 removes it in a few steps). The stretch,
+    // m_1·g/c = 8e-10 m, is far below what the interpolant between adaptive
+    // steps resolves; the samples take the step ends' tensions.
+    let text = format!(
+        "{}\n[[forces]]\nkind = \"gravity\"\nacceleration = [9.81, 0.0, 0.0]\n",
+        common::small_fixed()
+    );
+    let overrides = [
+        "integrator.method=\"sdirk2\"",
+        "thread.stiffness=1e7",
+        "run.end_time=2.5",
+        "output.sample_interval=0.01",
+    ]
+    .map(String::from);
+    let s = ScenarioFile::parse(Path::new("hanging.toml"), &text, &overrides)
+        .and_then(|f| f.expand())
+        .unwrap_or_else(|e| panic!("{e}"))
+        .remove(0);
+    let weight = s.model.mass[0] * 9.81;
+    let mut tension = BoundaryTension {
+        after: 0.5,
+        samples: Vec::new(),
+    };
+    let report = Run::new(&s).execute(&mut [&mut tension], &AtomicBool::new(false));
+    assert_eq!(report.summary.status, Status::Completed);
+    let worst = tension
+        .samples
+        .iter()
+        .map(|&(_, t)| (t - weight).abs())
+        .fold(0.0, Real::max);
+    eprintln!(
+        "{} samples over {} steps: largest |T - m1 g| = {worst:e} N of {weight:e} N",
+        tension.samples.len(),
+        report.outcome.steps
+    );
+    assert!(tension.samples.len() > 150);
+    assert!(report.outcome.steps < tension.samples.len() as u64);
+    assert!(worst < 1e-6 * weight, "{worst:e}");
+}

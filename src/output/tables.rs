@@ -563,7 +563,7 @@ pub fn timeseries_columns() -> Vec<Column<Sampled>> {
         float(
             "torque",
             "N*m",
-            "torque of the blades on the body (15) (null without a spacecraft)",
+            "torque of the blades on the body (15) (null without a spacecraft; between adaptive steps linear between the step ends', as boundary_tension)",
             |s: &Sampled| opt(s.row.torque),
         ),
         float(
@@ -613,7 +613,7 @@ pub fn timeseries_columns() -> Vec<Column<Sampled>> {
         float(
             "boundary_tension",
             "N",
-            "axial force of the boundary node's link, positive in tension",
+            "axial force of the boundary node's link, positive in tension (at samples between adaptive steps: linear in time between the step ends' tensions; a stiff link's stretch is below the interpolant's error)",
             |s: &Sampled| f(s.row.boundary_tension),
         ),
         float(
@@ -1163,7 +1163,7 @@ pub fn nodes_columns() -> Vec<Column<NodeRow>> {
         float(
             "tension",
             "N",
-            "axial force of the node's link towards the bobbin, positive in tension: to the next node for a free node, to Q for the boundary node (null on the bobbin, and for the root once every node is off)",
+            "axial force of the node's link towards the bobbin, positive in tension: to the next node for a free node, to Q for the boundary node (null on the bobbin, and for the root once every node is off; between adaptive steps linear between the step ends', as boundary_tension)",
             |r: &R| opt(r.tension),
         ),
     ]

@@ -544,19 +544,32 @@ impl<'m> Simulation<'m> {
         step: u64,
         observers: &mut [&mut dyn Observer],
     ) -> Result<(), ObserverError> {
-        let diagnostics = self.diagnostics();
-        let n = self.state.nodes();
-        // the free nodes: those before the boundary node, or all but the
-        // root once every node is off (the root's link is the boundary one, gone)
-        let free = if self.descended == n {
-            n - 1
-        } else {
-            self.descended - 1
-        };
-        self.link_tensions.clear();
-        self.link_tensions.extend(
-            (0..free).map(|i| link_tension(self.model, i, &self.state.pos, &self.state.vel)),
-        );
+        self.notify_with(step, observers, None)
+    }
+
+    /// [`notify`](Self::notify), with the sample's tensions (and the body's
+    /// torque) `tensions` where given instead of the state's own.
+    fn notify_with(
+        &mut self,
+        step: u64,
+        observers: &mut [&mut dyn Observer],
+        tensions: Option<&Tensions>,
+    ) -> Result<(), ObserverError> {
+        let mut diagnostics = self.diagnostics();
+        match tensions {
+            Some(given) => {
+                diagnostics.boundary_tension = given.boundary;
+                if let Some(spin) = &mut diagnostics.spin {
+                    spin.torque = given.torque;
+                }
+                self.link_tensions.clone_from(&given.links);
+            }
+            None => {
+                let mut links = std::mem::take(&mut self.link_tensions);
+                self.free_link_tensions(&self.state, &mut links);
+                self.link_tensions = links;
+            }
+        }
         let sample = Sample {
             t: self.t,
             step,
@@ -786,12 +799,51 @@ impl<'m> Simulation<'m> {
         }
     }
 
+    /// The tensions [N] of the free nodes' links of `state` (with the
+    /// current groups) into `out`: the links before the boundary node, or
+    /// all but the root's once every node is off (the root's link is the
+    /// boundary one, gone).
+    fn free_link_tensions(&self, state: &State, out: &mut Vec<Real>) {
+        let n = state.nodes();
+        let free = if self.descended == n {
+            n - 1
+        } else {
+            self.descended - 1
+        };
+        out.clear();
+        out.extend((0..free).map(|i| link_tension(self.model, i, &state.pos, &state.vel)));
+    }
+
+    /// The tensions and the body's torque of `state` at time `t` [s] (a
+    /// step's end), into `out`.
+    fn step_end_tensions(&self, t: Real, state: &State, out: &mut Tensions) {
+        let model = self.model;
+        let (phi, phi_dot) = model.bobbin_at(t, state);
+        let link = boundary_link(
+            model,
+            self.descended,
+            phi,
+            phi_dot,
+            &BoundaryEnds::of_components(self.descended, &state.pos, &state.vel),
+        );
+        out.boundary = link.tension;
+        out.torque = model.spacecraft.as_ref().map_or(0.0, |sc| {
+            crate::model::dynamics::spin_acceleration(sc, &link) * sc.inertia
+        });
+        self.free_link_tensions(state, &mut out.links);
+    }
+
     /// Feeds the observers the sample at `t_sample` [s], between the step's
     /// start `t0` (state `start`) and its end (the current state), by the
     /// Hermite interpolant of the two states and their accelerations (the
     /// start's only where `smooth_start`: not after a descent); the groups
     /// are those of the whole step (a step ends at a descent); the nodes on
-    /// the bobbin at their law's place when [`BobbinNodes::Law`] holds.
+    /// the bobbin at their law's place when [`BobbinNodes::Law`] holds. The
+    /// tensions (and the body's torque) are the step ends' own, linear in
+    /// time between them: the stiff links' stretch (1e-10 m at `c = 1e7`)
+    /// is below the interpolant's error, and the tension of the interpolated
+    /// positions would be noise (on paper-heliogyro with sdirk2, −1.32 to
+    /// +0.18 N where RK4 samples −0.001 to 0.021 N).
     fn notify_between(
         &mut self,
         start: &State,
@@ -810,12 +862,16 @@ impl<'m> Simulation<'m> {
                 start: Accelerations::new(model.nodes()),
                 end: Accelerations::new(model.nodes()),
                 step: (Real::NAN, Real::NAN),
+                tensions: Default::default(),
                 power: (Work::default(), Work::default()),
                 forces_scratch: Components::zeros(model.nodes()),
             })
         });
         if between.step != (t0, self.t) {
             between.step = (t0, self.t);
+            let [start_tensions, end_tensions, _] = &mut between.tensions;
+            self.step_end_tensions(t0, start, start_tensions);
+            self.step_end_tensions(self.t, &self.state, end_tensions);
             accelerations_of(
                 between.isa,
                 model,
@@ -896,9 +952,22 @@ impl<'m> Simulation<'m> {
                 forces: cubic(w0.forces, p0.forces, w1.forces, p1.forces),
             };
         }
+        let s = (t_sample - t0) / h;
+        let [start_tensions, end_tensions, sampled_tensions] = &mut between.tensions;
+        let linear = |a: Real, b: Real| a + (b - a) * s;
+        sampled_tensions.boundary = linear(start_tensions.boundary, end_tensions.boundary);
+        sampled_tensions.torque = linear(start_tensions.torque, end_tensions.torque);
+        sampled_tensions.links.clear();
+        sampled_tensions.links.extend(
+            start_tensions
+                .links
+                .iter()
+                .zip(&end_tensions.links)
+                .map(|(&a, &b)| linear(a, b)),
+        );
         std::mem::swap(&mut self.state, &mut between.state);
         let t_end = std::mem::replace(&mut self.t, t_sample);
-        let sampled = self.notify(step, observers);
+        let sampled = self.notify_with(step, observers, Some(&between.tensions[2]));
         std::mem::swap(&mut self.state, &mut between.state);
         self.t = t_end;
         self.interpolated = Some(between);
@@ -942,10 +1011,21 @@ struct Interpolation {
     end: Accelerations,
     /// The start and end [s] of the step they are of.
     step: (Real, Real),
+    /// The tensions at the step's start and end, and at the sample.
+    tensions: [Tensions; 3],
     /// The energy account's power [W] at the step's start and end, and the
     /// forces' scratch (`run.energy_account`).
     power: (Work, Work),
     forces_scratch: Components,
+}
+
+/// The tensions a sample reports: the boundary link's [N], the body's
+/// torque from it [N·m] (0 without a spacecraft), the free nodes' links [N].
+#[derive(Debug, Clone, Default)]
+struct Tensions {
+    boundary: Real,
+    torque: Real,
+    links: Vec<Real>,
 }
 
 /// The simulation before a step, for a step control that may reject it.
