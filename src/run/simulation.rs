@@ -10,10 +10,10 @@ use crate::integrate::{
 use crate::math::{Isa, Real};
 use crate::model::dynamics::{Accelerations, accelerations_of};
 use crate::model::energy::{self, Energy, EnergyAccount, Work};
-use crate::model::links::{BoundaryEnds, boundary_link, link_tension};
+use crate::model::links::{BoundaryEnds, BoundaryLink, boundary_link, link_tension};
 use crate::model::metrics;
 use crate::model::state::{Components, Endpoint, NonFinite, State};
-use crate::model::{Model, VelocityTurn};
+use crate::model::{Model, Spacecraft, VelocityTurn};
 use crate::run::clock::thread_cpu_time;
 use crate::run::{
     Diagnostics, Observer, ObserverError, Outcome, RunPlan, Sample, SampleClock, SpinDiagnostics,
@@ -61,6 +61,11 @@ impl AngularMomentum {
     pub fn relative_event_jumps(&self) -> Real {
         relative(self.event_jumps, self.initial)
     }
+}
+
+/// The blades' torque on the body (15) [N·m] from the boundary link `link`.
+fn body_torque(sc: &Spacecraft, link: &BoundaryLink) -> Real {
+    crate::model::dynamics::spin_acceleration(sc, link) * sc.inertia
 }
 
 /// `x / |scale|`, or `x` itself when the scale is zero.
@@ -502,7 +507,7 @@ impl<'m> Simulation<'m> {
     /// The diagnostics of the current state.
     pub fn diagnostics(&self) -> Diagnostics {
         let model = self.model;
-        let (phi, phi_dot) = self.bobbin();
+        let (phi, _) = self.bobbin();
         let (delta_upsilon, lag) = if self.metrics_node < self.descended {
             let (angle, lag) =
                 metrics::delta_upsilon(model, phi, &self.state.pos.get(self.metrics_node));
@@ -510,20 +515,14 @@ impl<'m> Simulation<'m> {
         } else {
             (None, None)
         };
-        let link = boundary_link(
-            model,
-            self.descended,
-            phi,
-            phi_dot,
-            &BoundaryEnds::of_components(self.descended, &self.state.pos, &self.state.vel),
-        );
+        let link = self.boundary_link_of(self.t, &self.state);
         let deployed_length = model.paid_out(phi);
         let spin = match (&model.spacecraft, self.angular_momentum()) {
             (Some(sc), Some(am)) => Some(SpinDiagnostics {
                 spin_rate: self.state.spin_rate,
                 spin_angle: self.state.spin_angle,
                 spin_rate_eq18: metrics::spin_rate_eq18(model, sc, am.initial, deployed_length),
-                torque: crate::model::dynamics::spin_acceleration(sc, &link) * sc.inertia,
+                torque: body_torque(sc, &link),
                 angular_momentum: am,
             }),
             _ => None,
@@ -814,22 +813,28 @@ impl<'m> Simulation<'m> {
         out.extend((0..free).map(|i| link_tension(self.model, i, &state.pos, &state.vel)));
     }
 
-    /// The tensions and the body's torque of `state` at time `t` [s] (a
-    /// step's end), into `out`.
-    fn step_end_tensions(&self, t: Real, state: &State, out: &mut Tensions) {
-        let model = self.model;
-        let (phi, phi_dot) = model.bobbin_at(t, state);
-        let link = boundary_link(
-            model,
+    /// The boundary link of `state` at time `t` [s] with the current groups.
+    fn boundary_link_of(&self, t: Real, state: &State) -> BoundaryLink {
+        let (phi, phi_dot) = self.model.bobbin_at(t, state);
+        boundary_link(
+            self.model,
             self.descended,
             phi,
             phi_dot,
             &BoundaryEnds::of_components(self.descended, &state.pos, &state.vel),
-        );
+        )
+    }
+
+    /// The tensions and the body's torque of `state` at time `t` [s] (a
+    /// step's end), into `out`.
+    fn step_end_tensions(&self, t: Real, state: &State, out: &mut Tensions) {
+        let link = self.boundary_link_of(t, state);
         out.boundary = link.tension;
-        out.torque = model.spacecraft.as_ref().map_or(0.0, |sc| {
-            crate::model::dynamics::spin_acceleration(sc, &link) * sc.inertia
-        });
+        out.torque = self
+            .model
+            .spacecraft
+            .as_ref()
+            .map_or(0.0, |sc| body_torque(sc, &link));
         self.free_link_tensions(state, &mut out.links);
     }
 
