@@ -238,8 +238,6 @@ pub struct EnergyAccount {
     pub initial: Real,
     /// `E(0)` by kind [J].
     pub initial_parts: Energy,
-    /// `E(t)` [J].
-    pub current: Real,
     /// `E(t)` by kind [J].
     pub current_parts: Energy,
     /// The work booked since the start [J].
@@ -253,7 +251,12 @@ impl EnergyAccount {
     /// `E(t) − E(0) − W − Σ jumps` [J]: the integration error alone (and a
     /// method's numerical dissipation).
     pub fn drift(&self) -> Real {
-        self.current - self.initial - self.work.total() - self.event_jumps
+        self.current() - self.initial - self.work.total() - self.event_jumps
+    }
+
+    /// `E(t)` [J].
+    pub fn current(&self) -> Real {
+        self.current_parts.total()
     }
 
     /// The size of the account [J], the sum of the magnitudes of its terms,

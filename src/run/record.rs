@@ -69,7 +69,7 @@ impl Row {
             lag_deg: d.lag.map(Real::to_degrees),
             angmom: spin.map(|x| x.angular_momentum.current),
             angmom_drift: spin.map(|x| x.angular_momentum.relative_drift()),
-            energy: d.energy.map(|e| e.current),
+            energy: d.energy.map(|e| e.current()),
             energy_drift: d.energy.map(|e| e.drift()),
             tip: [tip.x, tip.y, tip.z],
             boundary_tension: d.boundary_tension,

@@ -477,7 +477,6 @@ impl<'m> Simulation<'m> {
         Some(EnergyAccount {
             initial: ledger.initial,
             initial_parts: ledger.initial_parts,
-            current: current.total(),
             current_parts: current,
             work: self.state.work,
             event_jumps: ledger.event_jumps,
