@@ -9,7 +9,8 @@ use std::sync::atomic::AtomicBool;
 use crate::batch::Run;
 use crate::math::Real;
 use crate::model::cases;
-use crate::run::Status;
+use crate::model::state::State;
+use crate::run::{Observer, ObserverError, Sample, Status};
 use crate::scenario::{Scenario, ScenarioFile};
 
 /// The cost of a node-step [ns]: CPU time of the thread, and wall time.
@@ -19,14 +20,35 @@ pub struct Cost {
     pub wall_ns: Real,
 }
 
+/// Where a timed stretch starts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Start {
+    /// The exact free-unwind state at its time: cheap to make, and all an
+    /// explicit method's cost needs (it does not depend on the state).
+    FreeUnwind,
+    /// The run's own state at that time, integrated there (untimed) with
+    /// the scenario's method: what an implicit method's Newton iteration
+    /// meets in a run. (From the free-unwind state a spinning thread starts
+    /// straight at the initial spin rate, a transient the run never has and
+    /// whose extra Newton iterations made sdirk2 look up to 2.4 times
+    /// dearer than a run.)
+    Trajectory,
+}
+
 /// The cost per node per step of `repeats` stretches of `node_steps`
 /// node-steps (rounded to whole steps) of `scenario` at its step, each
-/// starting at deployed fraction `deployed` (0 ≤ · < 1) from the exact
-/// free-unwind state, or for `deployed = 1` ending at the full deployment
-/// (the thread fully paid out: every node but the root off the bobbin, when
-/// the stretch is shorter than a node's pay-out): the stretch of median CPU
-/// time. NaN if a stretch does not complete.
-pub fn step_cost(scenario: &Scenario, deployed: Real, node_steps: u64, repeats: usize) -> Cost {
+/// starting at deployed fraction `deployed` (0 ≤ · < 1) from `start`, or
+/// for `deployed = 1` ending at the full deployment (the thread fully paid
+/// out: every node but the root off the bobbin, when the stretch is shorter
+/// than a node's pay-out): the stretch of median CPU time. NaN if a stretch
+/// (or the run to its start) does not complete.
+pub fn step_cost(
+    scenario: &Scenario,
+    start: Start,
+    deployed: Real,
+    node_steps: u64,
+    repeats: usize,
+) -> Cost {
     let model = &scenario.model;
     let nodes = model.nodes();
     let h = scenario.plan.step();
@@ -40,19 +62,35 @@ pub fn step_cost(scenario: &Scenario, deployed: Real, node_steps: u64, repeats: 
         ((deployed * end) / h).floor() * h
     };
     let never = AtomicBool::new(false);
+    let failed = Cost {
+        cpu_ns: Real::NAN,
+        wall_ns: Real::NAN,
+    };
+    let start_state = match start {
+        Start::FreeUnwind => cases::free_unwind_state(model, t0),
+        Start::Trajectory if t0 == 0.0 => State::initial(model),
+        Start::Trajectory => {
+            let mut last = LastState(None);
+            let report = Run::new(scenario)
+                .without_error_estimate()
+                .until(t0)
+                .execute(&mut [&mut last], &never);
+            match last.0 {
+                Some(state) if report.summary.status == Status::Completed => state,
+                _ => return failed,
+            }
+        }
+    };
     let mut samples: Vec<Cost> = (0..repeats.max(1))
         .map(|_| {
-            let state = cases::free_unwind_state(model, t0);
+            let state = start_state.clone();
             let report = Run::new(scenario)
                 .without_error_estimate()
                 .from_state(t0, state)
                 .until(t0 + steps as Real * h)
                 .execute(&mut [], &never);
             if report.summary.status != Status::Completed {
-                return Cost {
-                    cpu_ns: Real::NAN,
-                    wall_ns: Real::NAN,
-                };
+                return failed;
             }
             let o = &report.outcome;
             let node_steps = o.steps as Real * nodes as Real;
@@ -64,6 +102,19 @@ pub fn step_cost(scenario: &Scenario, deployed: Real, node_steps: u64, repeats: 
         .collect();
     samples.sort_by(|a, b| a.cpu_ns.total_cmp(&b.cpu_ns));
     samples[samples.len() / 2]
+}
+
+/// Keeps the state of the last sample (a run's end).
+struct LastState(Option<State>);
+
+impl Observer for LastState {
+    fn sample(&mut self, sample: &Sample<'_>) -> Result<(), ObserverError> {
+        match &mut self.0 {
+            Some(state) => state.clone_from(sample.state),
+            None => self.0 = Some(sample.state.clone()),
+        }
+        Ok(())
+    }
 }
 
 /// What `unspool bench` measures.
@@ -99,7 +150,8 @@ pub fn paper_scenario(case: BenchCase, nodes: usize) -> Scenario {
         .expect("the benchmark's scenario is valid for any node count >= 2 and step > 0")
 }
 
-/// [`step_cost`] on [`paper_scenario`].
+/// [`step_cost`] on [`paper_scenario`]: RK4 from the free-unwind state,
+/// sdirk2 on the run's trajectory.
 pub fn paper_step_cost(
     case: BenchCase,
     nodes: usize,
@@ -107,7 +159,17 @@ pub fn paper_step_cost(
     node_steps: u64,
     repeats: usize,
 ) -> Cost {
-    step_cost(&paper_scenario(case, nodes), deployed, node_steps, repeats)
+    let start = match case.sdirk2_step {
+        None => Start::FreeUnwind,
+        Some(_) => Start::Trajectory,
+    };
+    step_cost(
+        &paper_scenario(case, nodes),
+        start,
+        deployed,
+        node_steps,
+        repeats,
+    )
 }
 
 #[cfg(test)]

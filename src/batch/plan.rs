@@ -8,7 +8,7 @@ use std::sync::mpsc::RecvTimeoutError;
 use std::time::Duration;
 
 use crate::batch::Run;
-use crate::batch::bench::step_cost;
+use crate::batch::bench::{Start, step_cost};
 use crate::math::Real;
 use crate::model::cases;
 use crate::model::state::State;
@@ -156,7 +156,7 @@ pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
                     None => {
                         let ns = [0.1, 0.5, 0.9]
                             .iter()
-                            .map(|&f| step_cost(s, f, 3_000_000, 1).cpu_ns)
+                            .map(|&f| step_cost(s, Start::FreeUnwind, f, 3_000_000, 1).cpu_ns)
                             .sum::<Real>()
                             / 3.0;
                         calibrated.push((key, ns));
