@@ -9,6 +9,7 @@ use std::time::Duration;
 
 use crate::batch::Run;
 use crate::batch::bench::{Start, step_cost};
+use crate::integrate::Method;
 use crate::math::Real;
 use crate::model::cases;
 use crate::model::state::State;
@@ -35,10 +36,10 @@ pub struct RunEstimate {
     /// Steps expected: the run's, and its error estimate's run's.
     pub steps: u64,
     pub node_steps: u64,
-    /// Calibrated cost [ns per node-step].
+    /// Cost [ns per node-step]: calibrated (RK4) or the pilot's (implicit).
     pub ns_per_node_step: Real,
-    /// Adaptive steps: the fraction of the simulated time its pilot ran
-    /// (1: the whole run, its steps exact); `None` for a fixed step.
+    /// Implicit methods: the fraction of the simulated time its pilot ran
+    /// (1: the whole run, its steps and cost exact); `None` for RK4.
     pub piloted: Option<Real>,
     /// Estimated CPU time [s].
     pub cpu_s: Real,
@@ -122,22 +123,22 @@ fn bytes_under(dir: &Path) -> std::io::Result<Real> {
     Ok(total)
 }
 
-/// Calibrates the cost per node-step once per node count, frame and method
-/// (the cost depends on these, and on the deployed fraction: it is averaged
-/// over 10 %, 50 % and 90 %), and the bytes per run and per sample once per
-/// node count, frame and recording; then estimates every run.
+/// Calibrates RK4's cost per node-step once per node count and frame (the
+/// cost depends on these, and on the deployed fraction: it is averaged over
+/// 10 %, 50 % and 90 %), pilots each implicit run (their cost follows the
+/// Newton iterations, which follow the run's state), and measures the bytes
+/// per run and per sample once per node count, frame and recording; then
+/// estimates every run.
 pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
-    // keyed by (nodes, spinning, method) and (nodes, spinning, MCAP settings, node table)
-    type Calibrated<'a> = Vec<((usize, bool, &'a str), Real)>;
+    // keyed by (nodes, spinning) and (nodes, spinning, MCAP settings, node table)
+    type Calibrated = Vec<((usize, bool), Real)>;
     type Recorded = Vec<((usize, bool, Option<McapSettings>, bool), (Real, Real))>;
     let mut calibrated: Calibrated = Vec::new();
     let mut recorded: Recorded = Vec::new();
-    let adaptive = scenarios
-        .iter()
-        .filter(|s| s.plan.interpolates_samples())
-        .count();
-    let budget =
-        (PILOT_GRID_WALL_S / adaptive.max(1) as Real).clamp(PILOT_MIN_WALL_S, PILOT_WALL_S);
+    let implicit = |s: &Scenario| matches!(s.stepping.method, Method::Implicit { .. });
+    let budget = (PILOT_GRID_WALL_S
+        / scenarios.iter().filter(|s| implicit(s)).count().max(1) as Real)
+        .clamp(PILOT_MIN_WALL_S, PILOT_WALL_S);
     let runs: Vec<RunEstimate> = scenarios
         .iter()
         .map(|s| {
@@ -145,12 +146,14 @@ pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
                 // adaptive steps: what a pilot of the run took, and cost
                 let (steps, ns, fraction) = piloted(s, budget);
                 (steps, ns, Some(fraction))
+            } else if implicit(s) {
+                // a fixed implicit step: its steps exactly, their cost from
+                // a pilot (Newton's iterations follow the run's own state,
+                // which a stretch from the free-unwind state would not)
+                let (_, ns, fraction) = piloted(s, budget);
+                (fixed_steps(s), ns, Some(fraction))
             } else {
-                let key = (
-                    s.model.nodes(),
-                    s.model.spacecraft.is_some(),
-                    s.stepping.method.kind().name(),
-                );
+                let key = (s.model.nodes(), s.model.spacecraft.is_some());
                 let ns = match calibrated.iter().find(|(k, _)| *k == key) {
                     Some(&(_, ns)) => ns,
                     None => {
@@ -163,15 +166,7 @@ pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
                         ns
                     }
                 };
-                // with run.error_estimate, its run at half the step too
-                let companion = s.error_estimate.map_or(0, |c| {
-                    RunPlan {
-                        steps: c.steps,
-                        ..s.plan
-                    }
-                    .expected_steps(0.0)
-                });
-                (s.plan.expected_steps(0.0) + companion, ns, None)
+                (fixed_steps(s), ns, None)
             };
             let node_steps = steps * s.model.nodes() as u64;
             let samples = (s.plan.end_time / s.plan.sample_interval()).floor() + 2.0;
@@ -228,7 +223,20 @@ pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
     }
 }
 
-/// The wall time [s] the pilots of a grid's adaptive runs share...
+/// The steps of a fixed-step run of `scenario`, with run.error_estimate its
+/// run at half the step too.
+fn fixed_steps(scenario: &Scenario) -> u64 {
+    let companion = scenario.error_estimate.map_or(0, |c| {
+        RunPlan {
+            steps: c.steps,
+            ..scenario.plan
+        }
+        .expected_steps(0.0)
+    });
+    scenario.plan.expected_steps(0.0) + companion
+}
+
+/// The wall time [s] the pilots of a grid's implicit runs share...
 pub const PILOT_GRID_WALL_S: Real = 60.0;
 
 /// ... each run's pilot (and its error estimate's) stopping after at most
@@ -239,7 +247,7 @@ pub const PILOT_WALL_S: Real = 2.0;
 pub const PILOT_MIN_WALL_S: Real = 0.1;
 
 /// The steps, the CPU cost [ns per node-step] and the fraction of the
-/// simulated time piloted of an adaptive run of `scenario`, and of its error
+/// simulated time piloted of an implicit run of `scenario`, and of its error
 /// estimate's run if it has one: each run from its start for at most
 /// `budget` [s] of wall time; whole if it ends within it (then its steps are
 /// exact), else its steps and CPU time extrapolated in proportion to the
