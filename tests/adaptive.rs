@@ -362,13 +362,26 @@ fn plan_counts_a_short_adaptive_run_by_running_it() {
     assert_eq!(run.summary.status, Status::Completed);
     assert_eq!(estimate.runs[0].piloted, Some(1.0));
     assert_eq!(estimate.runs[0].steps, run.outcome.integrator_steps);
-    // an estimate's second run, at a tenth of the tolerance, takes more
+    // with an error estimate, its second run (sdirk3 at a tenth of the
+    // tolerance) is counted too, as exactly
     let estimating = small(&[
         "integrator.method=\"sdirk2\"".into(),
         "run.error_estimate=true".into(),
     ]);
+    let companion = estimating.error_estimate.expect("a companion");
+    assert_eq!(companion.stepping.method.kind(), MethodKind::Sdirk3);
+    let mut second = estimating.clone();
+    second.plan.steps = companion.steps;
+    second.stepping = companion.stepping;
+    let second = Run::new(&second)
+        .without_error_estimate()
+        .execute(&mut [], &never);
+    assert_eq!(second.summary.status, Status::Completed);
     let estimate = unspool::batch::plan::estimate(std::slice::from_ref(&estimating), 1);
-    assert!(estimate.runs[0].steps > 2 * run.outcome.integrator_steps);
+    assert_eq!(
+        estimate.runs[0].steps,
+        run.outcome.integrator_steps + second.outcome.integrator_steps
+    );
 }
 
 /// The boundary tension [N] at every sample after `after` [s].

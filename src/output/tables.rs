@@ -464,7 +464,7 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
         float(
             "dv_err_est_deg",
             "deg",
-            "run.error_estimate: estimated RMS over the samples of the error of dv(t): the RMS difference from the run at the tighter setting (half the fixed step; a tenth of the tolerance) over 1 - the error ratio it is expected to bring (2^-order, 1/2 with end-of-step descents; 1/10) (null when off or when that run did not complete)",
+            "run.error_estimate: estimated RMS over the samples of the error of dv(t): the RMS difference from the run at the tighter setting (half the fixed step; a tenth of the tolerance, with sdirk3 for sdirk2) over 1 - the error ratio it is expected to bring (2^-order, 1/2 with end-of-step descents; 1/10) (null when off or when that run did not complete)",
             |r: &R| opt(r.summary.dv_err_est_deg),
         ),
         float(

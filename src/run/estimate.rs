@@ -3,7 +3,7 @@
 //! difference of what users read off the two is the estimate, scaled by how
 //! much the companion is expected to cut the error (Richardson's argument).
 
-use crate::integrate::{DescentEvents, Method, NewtonSettings, Stepping};
+use crate::integrate::{DescentEvents, Method, MethodKind, NewtonSettings, Stepping};
 use crate::math::Real;
 use crate::model::metrics::compare_series;
 use crate::run::Outcome;
@@ -22,8 +22,8 @@ pub const NEWTON_MARGIN: Real = 100.0;
 pub struct Companion {
     /// Its steps: half the fixed step, or a tenth of the tolerance.
     pub steps: StepPlan,
-    /// Its method: the run's, with a Newton tolerance that stays under its
-    /// tolerance.
+    /// Its method: the run's (sdirk3 for an adaptive sdirk2 run), with a
+    /// Newton tolerance that stays under its tolerance.
     pub stepping: Stepping,
     /// The companion's global error over the run's, as expected: `2^−p` at
     /// half a fixed step (`p` the method's order; 1 with end-of-step
@@ -58,7 +58,12 @@ impl Companion {
             } => {
                 scales.tolerance /= TOLERANCE_DIVISOR;
                 let mut stepping = *stepping;
+                let mut error_order = error_order;
                 if let Method::Implicit { kind, newton } = stepping.method {
+                    let kind = companion_method(kind);
+                    if let Some(tableau) = kind.tableau() {
+                        error_order = tableau.embedded_order + 1;
+                    }
                     stepping.method = Method::Implicit {
                         kind,
                         newton: NewtonSettings {
@@ -86,10 +91,28 @@ impl Companion {
     pub fn describe(&self) -> String {
         match self.steps {
             StepPlan::Fixed { step, .. } => format!("at half the step, {step:e} s"),
-            StepPlan::Adaptive { scales, .. } => {
-                format!("at a tenth of the tolerance, {:e}", scales.tolerance)
-            }
+            StepPlan::Adaptive { scales, .. } => format!(
+                "with {} at a tenth of the tolerance, {:e}",
+                self.stepping.method.kind().name(),
+                scales.tolerance
+            ),
         }
+    }
+}
+
+/// The method of an adaptive run's companion: sdirk3 for sdirk2. At a tenth
+/// of the tolerance it has 0.15–0.33 of the error of sdirk2 at the
+/// tolerance in `Δυ`, 0.02–0.12 in `Ω_final` (above the floor the two
+/// share, see the README), and costs about what sdirk2
+/// there costs, much less at tight tolerances: node-steps × stages × Newton
+/// iterations at 1e-7 1.19e6, 2.06e5 and 6.15e5 against sdirk2's 1.06e6,
+/// 2.90e5 and 8.10e5 (paper-stiffness at c = 1e9 and two validation
+/// scenes); at 1e-9 on the 2 m scene 0.64 s against 17.6 s. A method is its
+/// own companion otherwise.
+fn companion_method(kind: MethodKind) -> MethodKind {
+    match kind {
+        MethodKind::Sdirk2 => MethodKind::Sdirk3,
+        other => other,
     }
 }
 

@@ -37,7 +37,7 @@ scenario_table! {
             ValueKind::Boolean,
             "-",
             Default::Bool(false),
-            "also integrate each run at a tighter setting (half a fixed step; adaptive steps: a tenth of integrator.tolerance) and report the run's global error from the difference: summary columns dv_err_est_deg, spin_rate_final_err_est, angmom_drift_err_est (about 1.5-2.5x the run's CPU time; left out of the resolved scenario when false)",
+            "also integrate each run at a tighter setting (half a fixed step; adaptive steps: a tenth of integrator.tolerance, with sdirk3 for sdirk2) and report the run's global error from the difference: summary columns dv_err_est_deg, spin_rate_final_err_est, angmom_drift_err_est (at the default tolerance about 1.2-1.8x the run's CPU time; left out of the resolved scenario when false)",
         )
         .no_column();
         energy_account: bool => Key::new(
