@@ -368,14 +368,9 @@ fn plan_counts_a_short_adaptive_run_by_running_it() {
         "integrator.method=\"sdirk2\"".into(),
         "run.error_estimate=true".into(),
     ]);
-    let companion = estimating.error_estimate.expect("a companion");
-    assert_eq!(companion.stepping.method.kind(), MethodKind::Sdirk3);
-    let mut second = estimating.clone();
-    second.plan.steps = companion.steps;
-    second.stepping = companion.stepping;
-    let second = Run::new(&second)
-        .without_error_estimate()
-        .execute(&mut [], &never);
+    let second = estimating.companion_run().expect("a companion");
+    assert_eq!(second.stepping.method.kind(), MethodKind::Sdirk3);
+    let second = Run::new(&second).execute(&mut [], &never);
     assert_eq!(second.summary.status, Status::Completed);
     let estimate = unspool::batch::plan::estimate(std::slice::from_ref(&estimating), 1);
     assert_eq!(

@@ -68,7 +68,6 @@ pub fn step_cost(
     };
     let start_state = match start {
         Start::FreeUnwind => cases::free_unwind_state(model, t0),
-        Start::Trajectory if t0 == 0.0 => State::initial(model),
         Start::Trajectory => {
             let mut last = LastState(None);
             let report = Run::new(scenario)

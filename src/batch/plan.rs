@@ -16,7 +16,7 @@ use crate::model::state::State;
 use crate::output::atomic::Owner;
 use crate::output::run_sinks;
 use crate::output::tables::{SummaryRecord, write_summary};
-use crate::run::{RunPlan, Termination};
+use crate::run::Termination;
 use crate::scenario::{McapSettings, Scenario};
 
 /// A grid that would run longer than this [s] on the chosen workers is warned
@@ -226,13 +226,9 @@ pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
 /// The steps of a fixed-step run of `scenario`, with run.error_estimate its
 /// run at half the step too.
 fn fixed_steps(scenario: &Scenario) -> u64 {
-    let companion = scenario.error_estimate.map_or(0, |c| {
-        RunPlan {
-            steps: c.steps,
-            ..scenario.plan
-        }
-        .expected_steps(0.0)
-    });
+    let companion = scenario
+        .companion_run()
+        .map_or(0, |c| c.plan.expected_steps(0.0));
     scenario.plan.expected_steps(0.0) + companion
 }
 
@@ -256,15 +252,9 @@ pub const PILOT_MIN_WALL_S: Real = 0.1;
 /// scenes; where the steps grow denser later, as under sunlight, an
 /// underestimate: 0.2–0.5 ×).
 fn piloted(scenario: &Scenario, budget: Real) -> (u64, Real, Real) {
-    let mut runs = vec![scenario.clone()];
-    if let Some(companion) = scenario.error_estimate {
-        let mut tighter = scenario.clone();
-        tighter.plan.steps = companion.steps;
-        tighter.stepping = companion.stepping;
-        runs.push(tighter);
-    }
+    let companion = scenario.companion_run();
     let (mut steps, mut cpu_s, mut fraction) = (0.0, 0.0, 1.0 as Real);
-    for run in &runs {
+    for run in std::iter::once(scenario).chain(companion.as_ref()) {
         let (s, cpu, f) = pilot(run, budget);
         steps += s;
         cpu_s += cpu;

@@ -29,6 +29,11 @@ pub struct Tableau {
 }
 
 impl Tableau {
+    /// The order `k` of the local error estimate, `O(h^k)`: `p̂ + 1`.
+    pub fn error_order(&self) -> u32 {
+        self.embedded_order + 1
+    }
+
     /// The weight `b_j` (the last row of `a`, the diagonal `γ` last).
     pub fn weight(&self, j: usize) -> Real {
         if j + 1 == self.stages {

@@ -62,7 +62,7 @@ impl Companion {
                 if let Method::Implicit { kind, newton } = stepping.method {
                     let kind = companion_method(kind);
                     if let Some(tableau) = kind.tableau() {
-                        error_order = tableau.embedded_order + 1;
+                        error_order = tableau.error_order();
                     }
                     stepping.method = Method::Implicit {
                         kind,

@@ -98,7 +98,7 @@ impl StepPlan {
         }
         StepPlan::Adaptive {
             scales: ErrorScales::of(model, tolerance),
-            error_order: tableau.embedded_order + 1,
+            error_order: tableau.error_order(),
             initial_step: first,
             max_step,
             sample_interval,

@@ -522,6 +522,19 @@ fn validate(
 }
 
 impl Scenario {
+    /// With `run.error_estimate`, the second run it estimates its error
+    /// against (its companion's steps and method, no estimate of its own),
+    /// to be run: its resolved form and run id stay the run's.
+    pub fn companion_run(&self) -> Option<Scenario> {
+        self.error_estimate.map(|companion| {
+            let mut run = self.clone();
+            run.plan.steps = companion.steps;
+            run.stepping = companion.stepping;
+            run.error_estimate = None;
+            run
+        })
+    }
+
     /// The scenario with every value resolved (defaults filled in, the step
     /// as used), in raw form.
     pub fn resolved(&self) -> &RawScenario {
