@@ -379,6 +379,37 @@ fn plan_counts_a_short_adaptive_run_by_running_it() {
     );
 }
 
+#[test]
+fn plan_warns_of_a_run_its_pilot_saw_fail() {
+    // one Newton iteration a stage at a 10 ms fixed step cannot converge at
+    // the start: the pilot fails as the run would, and plan says which run
+    let never = AtomicBool::new(false);
+    let failing = small(&[
+        "integrator.method=\"sdirk2\"".into(),
+        "integrator.step=0.01".into(),
+        "integrator.newton_max_iterations=1".into(),
+    ]);
+    let run = Run::new(&failing).execute(&mut [], &never);
+    assert_eq!(run.summary.status, Status::Diverged);
+    let estimate = unspool::batch::plan::estimate(std::slice::from_ref(&failing), 1);
+    let id = failing.run_id();
+    assert!(
+        estimate
+            .warnings
+            .iter()
+            .any(|w| w.contains(&id) && w.contains("diverged")),
+        "{:?}",
+        estimate.warnings
+    );
+    // and a run that completes is not warned of
+    let fine = small(&[
+        "integrator.method=\"sdirk2\"".into(),
+        "integrator.step=0.01".into(),
+    ]);
+    let estimate = unspool::batch::plan::estimate(std::slice::from_ref(&fine), 1);
+    assert!(estimate.warnings.is_empty(), "{:?}", estimate.warnings);
+}
+
 /// The boundary tension [N] at every sample after `after` [s].
 struct BoundaryTension {
     after: Real,

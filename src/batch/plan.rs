@@ -16,7 +16,7 @@ use crate::model::state::State;
 use crate::output::atomic::Owner;
 use crate::output::run_sinks;
 use crate::output::tables::{SummaryRecord, write_summary};
-use crate::run::Termination;
+use crate::run::{Status, Termination};
 use crate::scenario::{McapSettings, Scenario};
 
 /// A grid that would run longer than this [s] on the chosen workers is warned
@@ -139,19 +139,25 @@ pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
     let budget = (PILOT_GRID_WALL_S
         / scenarios.iter().filter(|s| implicit(s)).count().max(1) as Real)
         .clamp(PILOT_MIN_WALL_S, PILOT_WALL_S);
+    let mut failed_pilots = Vec::new();
     let runs: Vec<RunEstimate> = scenarios
         .iter()
         .map(|s| {
-            let (steps, ns, piloted) = if s.plan.interpolates_samples() {
-                // adaptive steps: what a pilot of the run took, and cost
-                let (steps, ns, fraction) = piloted(s, budget);
-                (steps, ns, Some(fraction))
-            } else if implicit(s) {
-                // a fixed implicit step: its steps exactly, their cost from
-                // a pilot (Newton's iterations follow the run's own state,
-                // which a stretch from the free-unwind state would not)
-                let (_, ns, fraction) = piloted(s, budget);
-                (fixed_steps(s), ns, Some(fraction))
+            let (steps, ns, piloted) = if implicit(s) {
+                let pilot = piloted(s, budget);
+                if let Some(failure) = pilot.failure {
+                    failed_pilots.push(format!("run {}: its pilot {failure}", s.run_id()));
+                }
+                // adaptive steps as the pilot took them; a fixed implicit
+                // step's exactly, their cost from the pilot all the same
+                // (Newton's iterations follow the run's own state, which a
+                // stretch from the free-unwind state would not)
+                let steps = if s.plan.interpolates_samples() {
+                    pilot.steps
+                } else {
+                    fixed_steps(s)
+                };
+                (steps, pilot.ns, Some(pilot.fraction))
             } else {
                 let key = (s.model.nodes(), s.model.spacecraft.is_some());
                 let ns = match calibrated.iter().find(|(k, _)| *k == key) {
@@ -198,7 +204,7 @@ pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
     let cpu_s = runs.iter().map(|r| r.cpu_s).sum();
     let output_bytes = runs.iter().map(|r| r.output_bytes).sum();
     let wall_s = longest_first_makespan(runs.iter().map(|r| r.cpu_s).collect(), jobs);
-    let mut warnings = Vec::new();
+    let mut warnings = failed_pilots;
     if wall_s > WALL_LIMIT_S {
         warnings.push(format!(
             "the grid would take about {:.1} h on {jobs} worker(s), more than the {:.0} h of a night",
@@ -251,27 +257,52 @@ pub const PILOT_MIN_WALL_S: Real = 0.1;
 /// an overestimate as a rule: 0.7–2.6 × from the first 10 % on the bundled
 /// scenes; where the steps grow denser later, as under sunlight, an
 /// underestimate: 0.2–0.5 ×).
-fn piloted(scenario: &Scenario, budget: Real) -> (u64, Real, Real) {
+fn piloted(scenario: &Scenario, budget: Real) -> Piloted {
     let companion = scenario.companion_run();
     let (mut steps, mut cpu_s, mut fraction) = (0.0, 0.0, 1.0 as Real);
+    let mut failure = None;
     for run in std::iter::once(scenario).chain(companion.as_ref()) {
-        let (s, cpu, f) = pilot(run, budget);
-        steps += s;
-        cpu_s += cpu;
-        fraction = fraction.min(f);
+        let pilot = pilot(run, budget);
+        steps += pilot.steps;
+        cpu_s += pilot.cpu_s;
+        fraction = fraction.min(pilot.fraction);
+        failure = failure.or(pilot.failure);
     }
     let node_steps = steps * scenario.model.nodes() as Real;
-    (
-        steps.ceil() as u64,
-        cpu_s * 1e9 / node_steps.max(1.0),
+    Piloted {
+        steps: steps.ceil() as u64,
+        ns: cpu_s * 1e9 / node_steps.max(1.0),
         fraction,
-    )
+        failure,
+    }
+}
+
+/// What [`piloted`] found of a run.
+struct Piloted {
+    /// Integrator steps, its error estimate's run's too.
+    steps: u64,
+    /// CPU cost [ns per node-step].
+    ns: Real,
+    /// The least fraction of the simulated time a pilot covered.
+    fraction: Real,
+    /// How a pilot ended when it failed (diverged, the solver, the step
+    /// control): the run will end so too.
+    failure: Option<String>,
+}
+
+/// One pilot of [`pilot`]: integrator steps and CPU time [s] of the whole
+/// run, the fraction of the simulated time it covered, and how it failed.
+struct Pilot {
+    steps: Real,
+    cpu_s: Real,
+    fraction: Real,
+    failure: Option<String>,
 }
 
 /// The integrator steps and CPU time [s] of `scenario`'s whole run (without
-/// an error estimate) from its pilot of at most `budget` [s], and the
-/// fraction of the simulated time the pilot covered.
-fn pilot(scenario: &Scenario, budget: Real) -> (Real, Real, Real) {
+/// an error estimate) from its pilot of at most `budget` [s], the fraction
+/// of the simulated time the pilot covered, and how it failed if it did.
+fn pilot(scenario: &Scenario, budget: Real) -> Pilot {
     let end = scenario.plan.end_time;
     let stop = AtomicBool::new(false);
     let (done, timer) = std::sync::mpsc::channel::<()>();
@@ -290,10 +321,22 @@ fn pilot(scenario: &Scenario, budget: Real) -> (Real, Real, Real) {
         report
     });
     let o = &report.outcome;
+    let failure = match o.termination.status() {
+        Status::Completed | Status::Interrupted => None,
+        _ => Some(format!(
+            "ended {}: {}",
+            o.termination.status(),
+            o.termination.message()
+        )),
+    };
     if o.t_end <= 0.0 || o.integrator_steps == 0 {
         // nothing to extrapolate from: the steps counted at the first step
-        let steps = scenario.plan.expected_steps(0.0) as Real;
-        return (steps, Real::NAN, 0.0);
+        return Pilot {
+            steps: scenario.plan.expected_steps(0.0) as Real,
+            cpu_s: Real::NAN,
+            fraction: 0.0,
+            failure,
+        };
     }
     // a run that ended by itself before the end time (a dynamic reel's
     // full deployment, a divergence) took exactly these steps
@@ -301,11 +344,12 @@ fn pilot(scenario: &Scenario, budget: Real) -> (Real, Real, Real) {
         Termination::Interrupted { .. } => o.t_end / end,
         _ => 1.0,
     };
-    (
-        o.integrator_steps as Real / fraction,
-        o.cpu.as_secs_f64() / fraction,
+    Pilot {
+        steps: o.integrator_steps as Real / fraction,
+        cpu_s: o.cpu.as_secs_f64() / fraction,
         fraction,
-    )
+        failure,
+    }
 }
 
 /// Wall time of running `costs` [s] on `jobs` workers, each run given to the
