@@ -171,6 +171,9 @@ pub struct Dirk {
     /// A dynamic reel's border of the iteration matrix.
     reel: ReelBorder,
     stats: NewtonStats,
+    /// Each descended node's reach [m]: [`MAX_UPDATE_PER_LINK`] of its
+    /// shortest link.
+    reach: Vec<Real>,
     /// The energy account's power at each solved stage [W], and the stage
     /// state component by component for it (with the forces' scratch).
     stage_power: [Work; MAX_STAGES],
@@ -218,6 +221,7 @@ impl Dirk {
                 own: 0.0,
             },
             stats: NewtonStats::default(),
+            reach: vec![0.0; n],
             stage_power: [Work::default(); MAX_STAGES],
             energy_buffers: std::array::from_fn(|_| Components::zeros(n)),
         }
@@ -226,6 +230,25 @@ impl Dirk {
     /// The Newton counts so far.
     pub fn stats(&self) -> NewtonStats {
         self.stats
+    }
+
+    /// Nodes `left` (0-based) left the bobbin where the last step ended:
+    /// the next step's first guess of each, its acceleration, is its free
+    /// neighbour's (the node before it: the velocity turn gives it that
+    /// neighbour's direction of motion). The last stage's is the bobbin's
+    /// acceleration, whose centripetal `r·φ̇²` toward the axis is gone once
+    /// it moves free: on the paper's blade at c = 1e10 N/m in a fixed frame
+    /// that guess put the new boundary node 2e-3 m off the straight line in
+    /// a 0.45 s step, and Newton's iteration went from there in 12
+    /// iterations to a root 4.7e-7 m off it (the compressed short link
+    /// buckles), which the straight thread then kept as a sideways drift of
+    /// 1.8e-6 m/s. (Projecting the centripetal part out instead leaves the
+    /// round-off of the projection, which the iterations then shrink into
+    /// subnormal numbers: 1.7 times the time per node-step measured.)
+    pub fn nodes_left(&mut self, left: std::ops::Range<usize>) {
+        for i in left.start.max(1)..left.end {
+            self.acc[i] = self.acc[i - 1];
+        }
     }
 
     /// Advances `state` from `t` to `t + h` [s] with `descended` nodes off the bobbin.
@@ -288,6 +311,7 @@ impl Dirk {
                 known,
                 number: i as u32 + 1,
             };
+            self.limit_guess(model, &stage, guess);
             self.factor::<SPINNING>(model, &stage, guess);
             let border = self
                 .solve_stage::<SPINNING>(model, &stage, guess)
@@ -565,19 +589,17 @@ impl Dirk {
         }
     }
 
-    /// The factor (≤ 1) of the Newton update in `residual` that moves no
-    /// descended node by more than [`MAX_UPDATE_PER_LINK`] of its shortest link
-    /// (the boundary link measured to its anchor, at least `ε`). (A dynamic
-    /// reel's update moves the link's rest length, not its geometry: `Q`
-    /// stays at the top of the turn.)
-    fn update_damping(&self, model: &Model, t_stage: Real, hg: Real, b: usize) -> Real {
-        let hg2 = hg * hg;
+    /// Each descended node's reach at the stage being solved, into `reach`:
+    /// [`MAX_UPDATE_PER_LINK`] of its shortest link (the boundary link
+    /// measured to its anchor, at least `ε`). (A dynamic reel's update
+    /// moves the link's rest length, not its geometry: `Q` stays at the top
+    /// of the turn.)
+    fn link_reach(&mut self, model: &Model, t_stage: Real, b: usize) {
         let pos = &self.stage.pos;
         let (phi, phi_dot) = self.stage_bobbin(model, t_stage);
         let ends = BoundaryEnds::of(b + 1, pos, &self.stage.vel);
         let anchor = boundary_geometry(model, b + 1, phi, phi_dot, &ends)
             .map_or(Vec3::repeat(Real::INFINITY), |g| g.anchor);
-        let mut damping: Real = 1.0;
         let mut previous_link = Real::INFINITY;
         for i in 0..=b {
             let next_link = if i < b {
@@ -585,14 +607,55 @@ impl Dirk {
             } else {
                 (anchor - pos[b]).norm().max(model.thread.epsilon)
             };
-            let reach = MAX_UPDATE_PER_LINK * previous_link.min(next_link);
-            let displacement = hg2 * self.residual[i].norm();
-            if displacement > reach {
-                damping = damping.min(reach / displacement);
-            }
+            self.reach[i] = MAX_UPDATE_PER_LINK * previous_link.min(next_link);
             previous_link = next_link;
         }
+    }
+
+    /// The factor (≤ 1) of the Newton update in `residual` that moves no
+    /// descended node by more than its reach ([`link_reach`](Self::link_reach)).
+    fn update_damping(&mut self, model: &Model, t_stage: Real, hg: Real, b: usize) -> Real {
+        let hg2 = hg * hg;
+        self.link_reach(model, t_stage, b);
+        let mut damping: Real = 1.0;
+        for i in 0..=b {
+            let displacement = hg2 * self.residual[i].norm();
+            if displacement > self.reach[i] {
+                damping = damping.min(self.reach[i] / displacement);
+            }
+        }
         damping
+    }
+
+    /// Limits a stage's first guess of `A` (in `acc`) node by node: no
+    /// descended node is put further than its reach from where `A = 0`
+    /// would (the damping of Newton's updates, applied to the guess as an
+    /// update from 0). A guess comes from the step before, and where that
+    /// step was a sliver to an event it carries what the sliver resolved:
+    /// on the Atwood reel of `tests/reel.rs` at a fixed 5 ms step, the 70 μs
+    /// to the grid after a descent left the new boundary node at
+    /// −6308 m/s² (its stiff link's vibration), which put it 1.4e-2 m off
+    /// across a boundary link paid out for 70 μs; Newton's damped
+    /// iteration went from there to a state from which the run failed at
+    /// 0.354 s (the iteration not converging, the step halved 10 times).
+    /// Limited, the run completes, at 2.15 iterations a stage (2.61 with
+    /// the guess the node had on the bobbin).
+    fn limit_guess(&mut self, model: &Model, stage: &Stage, border: Border) {
+        let b = stage.descended - 1;
+        let hg2 = stage.hg * stage.hg;
+        self.residual[..=b].copy_from_slice(&self.acc[..=b]);
+        self.acc[..=b].fill(Vec3::zeros());
+        self.form_stage(stage.hg, &stage.known, border);
+        self.link_reach(model, stage.t, b);
+        for i in 0..=b {
+            let guess = self.residual[i];
+            let displacement = hg2 * guess.norm();
+            self.acc[i] = if displacement > self.reach[i] {
+                guess * (self.reach[i] / displacement)
+            } else {
+                guess
+            };
+        }
     }
 
     /// The updates of `Ω̇` and `φ̈` [rad/s²] of an iteration with a dynamic

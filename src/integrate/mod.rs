@@ -161,6 +161,15 @@ impl Stepper {
         }
     }
 
+    /// Nodes `left` (0-based) left the bobbin where the last step ended: an
+    /// implicit method's first guess of them is set again
+    /// ([`Dirk::nodes_left`]); RK4 keeps nothing across steps.
+    pub fn nodes_left(&mut self, left: std::ops::Range<usize>) {
+        if let Stepper::Implicit(s) = self {
+            s.nodes_left(left);
+        }
+    }
+
     /// The Newton counts, for an implicit method.
     pub fn newton_stats(&self) -> Option<NewtonStats> {
         match self {
@@ -205,6 +214,9 @@ pub trait StepControl {
     fn newton_failed(&mut self, _t: Real, _t_next: Real) -> bool {
         false
     }
+    /// Nodes left the bobbin where the last step ended: a control that learns
+    /// the step from the error starts over.
+    fn restart(&mut self) {}
     /// After a rejection: the step [s] the control would try next, when it
     /// is too short to go on with (the tolerance cannot be met), else `None`.
     fn exhausted(&self) -> Option<Real> {
@@ -218,11 +230,17 @@ pub trait StepControl {
 /// change limited to [0.2, 5] (no growth right after a rejection); a step
 /// with `e > 1` is rejected and retried at `h·max(0.2, 0.9·e^(−1/k))`; a
 /// failed Newton iteration retries a quarter of the step. A step cut short
-/// by the runner (a sample, the end) leaves the proposal as it was.
+/// by the runner (a sample, the end) leaves the proposal as it was. A
+/// descent starts the control over from its initial step: the equations
+/// change there (a node joins the free thread by a boundary link of zero
+/// length), and the error of the steps before says nothing of the steps
+/// after (the codes restart their step selection at a discontinuity).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AdaptiveSteps {
     /// The step [s] the next proposal takes.
     step: Real,
+    /// The step [s] the control starts with, and starts over with.
+    initial_step: Real,
     /// The end [s] of the last proposal.
     proposed: Real,
     /// `1/k`.
@@ -250,6 +268,7 @@ impl AdaptiveSteps {
     pub fn new(error_order: u32, initial_step: Real, max_step: Real, span: Real) -> AdaptiveSteps {
         AdaptiveSteps {
             step: initial_step.min(max_step),
+            initial_step: initial_step.min(max_step),
             proposed: Real::NEG_INFINITY,
             exponent: 1.0 / Real::from(error_order),
             previous_error: 1.0,
@@ -304,6 +323,12 @@ impl StepControl for AdaptiveSteps {
         self.step = 0.25 * (t_next - t);
         self.rejected_last = true;
         self.step >= self.min_step
+    }
+
+    fn restart(&mut self) {
+        self.step = self.step.min(self.initial_step);
+        self.previous_error = 1.0;
+        self.rejected_last = false;
     }
 
     fn exhausted(&self) -> Option<Real> {

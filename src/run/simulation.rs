@@ -446,6 +446,7 @@ impl<'m> Simulation<'m> {
                 }
             }
         }
+        self.integrator.nodes_left(self.descended..now);
         self.descended = now;
         let after = self.current_angular_momentum(now);
         if let (Some(ledger), Some(before), Some(after)) = (&mut self.ledger, before, after) {
@@ -750,6 +751,9 @@ impl<'m> Simulation<'m> {
                 }
                 left = self.settle_groups(at_event);
                 smooth_start = left == 0 && !reel_event;
+            }
+            if left > 0 {
+                control.restart();
             }
             descents += left;
             let sample_time = clock.time(next_sample);
