@@ -10,14 +10,80 @@
 
 use crate::math::{Mat3, Real, Vec3};
 
+/// A 3×3 block factored by Gaussian elimination, `A = L·U` (`L` unit lower
+/// triangular), in its natural order: the pivots are positive-real (a
+/// mass, the links' stiffness and damping, which are symmetric positive
+/// semi-definite, less the rotating frame's small centrifugal and skew
+/// Coriolis terms), for which elimination needs no pivoting (for a
+/// symmetric positive definite block its growth factor is at most 1).
+/// Solving with the factors instead of multiplying by an explicit inverse
+/// matters for a stiff chain: an inverse's error is relative to its
+/// largest entry, `1/m`, which swamps the stiff links' `1/(c·(hγ)²)` the
+/// next pivot's Schur complement is made of.
+#[derive(Debug, Clone, Copy)]
+struct BlockLu {
+    /// `L`'s multipliers `l₁₀`, `l₂₀`, `l₂₁`.
+    lower: [Real; 3],
+    /// `U`'s entries above the diagonal, `u₀₁`, `u₀₂`, `u₁₂`.
+    upper: [Real; 3],
+    /// The reciprocals of `U`'s diagonal (infinite for a zero pivot: the
+    /// solve is then non-finite).
+    inv_diagonal: [Real; 3],
+}
+
+impl BlockLu {
+    #[inline(always)]
+    fn of(a: &Mat3) -> BlockLu {
+        let inv0 = 1.0 / a[(0, 0)];
+        let (l10, l20) = (a[(1, 0)] * inv0, a[(2, 0)] * inv0);
+        let (u01, u02) = (a[(0, 1)], a[(0, 2)]);
+        let a11 = a[(1, 1)] - l10 * u01;
+        let u12 = a[(1, 2)] - l10 * u02;
+        let a21 = a[(2, 1)] - l20 * u01;
+        let a22 = a[(2, 2)] - l20 * u02;
+        let inv1 = 1.0 / a11;
+        let l21 = a21 * inv1;
+        BlockLu {
+            lower: [l10, l20, l21],
+            upper: [u01, u02, u12],
+            inv_diagonal: [inv0, inv1, 1.0 / (a22 - l21 * u12)],
+        }
+    }
+
+    /// `A⁻¹·b`.
+    #[inline(always)]
+    fn solve(&self, b: &Vec3) -> Vec3 {
+        let [l10, l20, l21] = self.lower;
+        let [u01, u02, u12] = self.upper;
+        let [d0, d1, d2] = self.inv_diagonal;
+        let y1 = b.y - l10 * b.x;
+        let y2 = b.z - l20 * b.x - l21 * y1;
+        let x2 = y2 * d2;
+        let x1 = (y1 - u12 * x2) * d1;
+        let x0 = (b.x - u01 * x1 - u02 * x2) * d0;
+        Vec3::new(x0, x1, x2)
+    }
+
+    /// `A⁻¹·B`.
+    #[inline(always)]
+    fn solve_matrix(&self, b: &Mat3) -> Mat3 {
+        Mat3::from_columns(&[
+            self.solve(&b.column(0).into_owned()),
+            self.solve(&b.column(1).into_owned()),
+            self.solve(&b.column(2).into_owned()),
+        ])
+    }
+}
+
 /// The factored block-tridiagonal matrix of a chain.
 #[derive(Debug, Clone)]
 pub struct ChainFactor {
     coupling: Vec<Mat3>,
-    /// Inverses of the pivots of the block Thomas factorisation.
+    /// Inverses of the pivots of the block Thomas factorisation, for the
+    /// solves (their error there is relative to the solution, `ε·κ`).
     pivot_inv: Vec<Mat3>,
-    /// The lower factors `−S_{i−1}·pivot_{i−1}⁻¹`.
-    lower: Vec<Mat3>,
+    /// The upper factors `pivot_i⁻¹·S_i`, by [`BlockLu`] solves.
+    upper: Vec<Mat3>,
 }
 
 impl ChainFactor {
@@ -27,7 +93,7 @@ impl ChainFactor {
         ChainFactor {
             coupling: blocks.clone(),
             pivot_inv: blocks.clone(),
-            lower: blocks,
+            upper: blocks,
         }
     }
 
@@ -45,15 +111,26 @@ impl ChainFactor {
     /// block `D_i` (its own terms and its link's coupling). A singular pivot
     /// (only from non-finite input: the blocks are diagonally dominant for
     /// positive masses) makes its inverse NaN, and the solve then non-finite.
+    ///
+    /// The pivots' Schur complements, `S − S·pivot⁻¹·S` with `S` a stiff
+    /// link's `c·(hγ)²`, are formed from LU solves, not from the explicit
+    /// inverse: an inverse's error is relative to its largest entry, the
+    /// soft directions' `1/m`, and times `S` twice that is `ε·c·(hγ)²·κ`,
+    /// against a complement of the order of `m` (κ = c·(hγ)²/m). On the
+    /// paper's heliogyro at c = 1e9 N/m the inverse's complements left the
+    /// solve 5–50 % off a dense LU solve of the same matrix, and Newton's
+    /// iteration contracting only by that: 8.4 iterations a stage, 6.2 with
+    /// these (sdirk2 at the default tolerance).
     pub fn factor(&mut self, b: usize, diagonal: impl Fn(usize, &Mat3) -> Mat3) {
         for i in 0..=b {
             let mut pivot = diagonal(i, &self.coupling[i]);
             if i > 0 {
-                pivot += self.coupling[i - 1];
-                // L_i = U_{i−1} = −S_{i−1}
-                let lower = -self.coupling[i - 1] * self.pivot_inv[i - 1];
-                pivot += lower * self.coupling[i - 1];
-                self.lower[i] = lower;
+                // B_i − L·pivot_{i−1}⁻¹·U with L = U = −S_{i−1}
+                let s = &self.coupling[i - 1];
+                pivot += s - s * self.upper[i - 1];
+            }
+            if i < b {
+                self.upper[i] = BlockLu::of(&pivot).solve_matrix(&self.coupling[i]);
             }
             self.pivot_inv[i] = pivot
                 .try_inverse()
@@ -67,32 +144,32 @@ impl ChainFactor {
     /// right-hand sides, one routine for both, measured 4–6 % slower on the
     /// sdirk2 bench at 50–100 % deployed.)
     pub fn solve_pair(&self, b: usize, first: &mut [Vec3], second: &mut [Vec3]) {
+        first[0] = self.pivot_inv[0] * first[0];
+        second[0] = self.pivot_inv[0] * second[0];
         for i in 1..=b {
-            let lower = &self.lower[i];
+            let (s, pivot_inv) = (&self.coupling[i - 1], &self.pivot_inv[i]);
             let (p, q) = (first[i - 1], second[i - 1]);
-            first[i] -= lower * p;
-            second[i] -= lower * q;
+            first[i] = pivot_inv * (first[i] + s * p);
+            second[i] = pivot_inv * (second[i] + s * q);
         }
-        first[b] = self.pivot_inv[b] * first[b];
-        second[b] = self.pivot_inv[b] * second[b];
         for i in (0..b).rev() {
-            let (pivot_inv, coupling) = (&self.pivot_inv[i], &self.coupling[i]);
+            let upper = &self.upper[i];
             let (p, q) = (first[i + 1], second[i + 1]);
-            first[i] = pivot_inv * (first[i] + coupling * p);
-            second[i] = pivot_inv * (second[i] + coupling * q);
+            first[i] += upper * p;
+            second[i] += upper * q;
         }
     }
 
     /// Solves for `rhs` in place, nodes `0..=b`.
     pub fn solve(&self, b: usize, rhs: &mut [Vec3]) {
+        rhs[0] = self.pivot_inv[0] * rhs[0];
         for i in 1..=b {
             let prev = rhs[i - 1];
-            rhs[i] -= self.lower[i] * prev;
+            rhs[i] = self.pivot_inv[i] * (rhs[i] + self.coupling[i - 1] * prev);
         }
-        rhs[b] = self.pivot_inv[b] * rhs[b];
         for i in (0..b).rev() {
             let next = rhs[i + 1];
-            rhs[i] = self.pivot_inv[i] * (rhs[i] + self.coupling[i] * next);
+            rhs[i] += self.upper[i] * next;
         }
     }
 }
@@ -100,6 +177,70 @@ impl ChainFactor {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The dense matrix of `f`'s chain of nodes `0..=b` with node blocks `own`.
+    fn assembled(f: &ChainFactor, b: usize, own: impl Fn(usize, &Mat3) -> Mat3) -> nalgebra::DMatrix<Real> {
+        let n = 3 * (b + 1);
+        let mut dense = nalgebra::DMatrix::<Real>::zeros(n, n);
+        for i in 0..=b {
+            let mut d = own(i, f.coupling(i));
+            if i > 0 {
+                d += f.coupling(i - 1);
+                dense
+                    .view_mut((3 * i, 3 * (i - 1)), (3, 3))
+                    .copy_from(&(-f.coupling(i - 1)));
+                dense
+                    .view_mut((3 * (i - 1), 3 * i), (3, 3))
+                    .copy_from(&(-f.coupling(i - 1)));
+            }
+            dense.view_mut((3 * i, 3 * i), (3, 3)).copy_from(&d);
+        }
+        dense
+    }
+
+    /// A stiff chain, as the paper's blade at c = 1e9 N/m and a 0.1 s step
+    /// makes it (c·(hγ)² = 8.6e5 N/m along each link against a node mass
+    /// of 1.8e-4 kg, κ ≈ 5e9, slightly kinked links, a skew Coriolis part
+    /// and a small geometric stiffness), is solved within 1 % of a dense LU
+    /// solve with partial pivoting: the solve serves Newton's iteration,
+    /// which then contracts by at least a hundredfold an iteration (an
+    /// inexact Newton iteration contracts by its linear solve's relative
+    /// error). Schur complements from the pivots' explicit inverses were
+    /// 7.1e-2 off here, and 5–50 % on the paper's blade; these are 1.0e-3
+    /// off (the explicit inverses of the forward sweep: LU solves there
+    /// too, 1e-6 and below, cost 30 % more per node-step at c = 1e7 N/m,
+    /// where Newton's iteration gains nothing from them).
+    #[test]
+    fn block_thomas_solves_a_stiff_kinked_chain_within_a_percent_of_dense_lu() {
+        let b = 15;
+        let (mass, axial, sideways, coriolis) = (1.8e-4, 8.6e5, 5e-6, 1e-2);
+        let mut f = ChainFactor::new(b + 1);
+        for (i, s) in f.couplings_mut(b).iter_mut().enumerate() {
+            let angle = 0.2 + 0.03 * (i as Real).sin();
+            let tilt = 1e-3 * (i as Real * 0.7).cos();
+            let e = Vec3::new(angle.cos(), angle.sin(), tilt).normalize();
+            let axial_part = e * e.transpose();
+            *s = axial_part * axial + (Mat3::identity() - axial_part) * sideways;
+        }
+        let skew = Mat3::new(0.0, 1.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let own = |_: usize, s: &Mat3| Mat3::identity() * mass + s - skew * (mass * coriolis);
+        f.factor(b, own);
+        let dense = assembled(&f, b, own);
+        let rhs: Vec<Vec3> = (0..=b)
+            .map(|i| Vec3::new((i as Real).cos(), 1e-3 * i as Real, -0.5) * 1e-6)
+            .collect();
+        let mut x = rhs.clone();
+        f.solve(b, &mut x);
+        let flat = nalgebra::DVector::from_iterator(3 * (b + 1), rhs.iter().flat_map(|v| [v.x, v.y, v.z]));
+        let direct = dense.lu().solve(&flat).unwrap();
+        let largest = direct.amax();
+        for i in 0..=b {
+            for k in 0..3 {
+                let error = (x[i][k] - direct[3 * i + k]).abs() / largest;
+                assert!(error < 1e-2, "node {i}, component {k}: {error:e} of the solution");
+            }
+        }
+    }
 
     /// The factored solve reproduces a direct solve of the assembled matrix.
     #[test]
@@ -121,22 +262,8 @@ mod tests {
         }
         let own = |i: usize, s: &Mat3| Mat3::identity() * (1.0 + i as Real) + s;
         f.factor(b, own);
-        // the dense matrix
+        let dense = assembled(&f, b, own);
         let n = 3 * (b + 1);
-        let mut dense = nalgebra::DMatrix::<Real>::zeros(n, n);
-        for i in 0..=b {
-            let mut d = own(i, f.coupling(i));
-            if i > 0 {
-                d += f.coupling(i - 1);
-                dense
-                    .view_mut((3 * i, 3 * (i - 1)), (3, 3))
-                    .copy_from(&(-f.coupling(i - 1)));
-                dense
-                    .view_mut((3 * (i - 1), 3 * i), (3, 3))
-                    .copy_from(&(-f.coupling(i - 1)));
-            }
-            dense.view_mut((3 * i, 3 * i), (3, 3)).copy_from(&d);
-        }
         let rhs: Vec<Vec3> = (0..=b)
             .map(|i| Vec3::new(1.0, -(i as Real), 0.5 * i as Real))
             .collect();
