@@ -179,7 +179,11 @@ mod tests {
     use super::*;
 
     /// The dense matrix of `f`'s chain of nodes `0..=b` with node blocks `own`.
-    fn assembled(f: &ChainFactor, b: usize, own: impl Fn(usize, &Mat3) -> Mat3) -> nalgebra::DMatrix<Real> {
+    fn assembled(
+        f: &ChainFactor,
+        b: usize,
+        own: impl Fn(usize, &Mat3) -> Mat3,
+    ) -> nalgebra::DMatrix<Real> {
         let n = 3 * (b + 1);
         let mut dense = nalgebra::DMatrix::<Real>::zeros(n, n);
         for i in 0..=b {
@@ -231,13 +235,17 @@ mod tests {
             .collect();
         let mut x = rhs.clone();
         f.solve(b, &mut x);
-        let flat = nalgebra::DVector::from_iterator(3 * (b + 1), rhs.iter().flat_map(|v| [v.x, v.y, v.z]));
+        let flat =
+            nalgebra::DVector::from_iterator(3 * (b + 1), rhs.iter().flat_map(|v| [v.x, v.y, v.z]));
         let direct = dense.lu().solve(&flat).unwrap();
         let largest = direct.amax();
         for i in 0..=b {
             for k in 0..3 {
                 let error = (x[i][k] - direct[3 * i + k]).abs() / largest;
-                assert!(error < 1e-2, "node {i}, component {k}: {error:e} of the solution");
+                assert!(
+                    error < 1e-2,
+                    "node {i}, component {k}: {error:e} of the solution"
+                );
             }
         }
     }
