@@ -518,8 +518,14 @@ impl Dirk {
     /// Forms the stage `X, V, Ω` (and a reel's `φ`, `φ̇`) from the known
     /// part and the unknowns `A`, `Ω̇`, `φ̈`.
     fn form_stage(&mut self, hg: Real, known: &Known, border: Border) {
+        self.form_nodes(hg, known, border, self.acc.len());
+    }
+
+    /// [`form_stage`](Self::form_stage) for nodes `0..nodes` only (the
+    /// others keep what they had).
+    fn form_nodes(&mut self, hg: Real, known: &Known, border: Border, nodes: usize) {
         let hg2 = hg * hg;
-        for i in 0..self.acc.len() {
+        for i in 0..nodes {
             let a = self.acc[i];
             self.stage.vel[i] = self.known_vel[i] + hg * a;
             self.stage.pos[i] = self.known_pos[i] + hg * self.known_vel[i] + hg2 * a;
@@ -645,7 +651,11 @@ impl Dirk {
         let hg2 = stage.hg * stage.hg;
         self.residual[..=b].copy_from_slice(&self.acc[..=b]);
         self.acc[..=b].fill(Vec3::zeros());
-        self.form_stage(stage.hg, &stage.known, border);
+        // the reach reads the descended nodes and the boundary link's far
+        // end (node b + 1 at most): the nodes on the bobbin beyond it are
+        // formed again with the stage's matrix
+        let reached = (b + 2).min(self.acc.len());
+        self.form_nodes(stage.hg, &stage.known, border, reached);
         self.link_reach(model, stage.t, b);
         for i in 0..=b {
             let guess = self.residual[i];
