@@ -9,7 +9,10 @@
 //! them and the recorded checksum of those tables. The claims (`.claims/`)
 //! name processes and are left out.
 //! `UNSPOOL_BLESS=1 cargo test --release --test outputs` rewrites the digests
-//! after an intended change; the commit that does so says why.
+//! after an intended change; the commit that does so says why. It refuses
+//! where a run's outputs changed under the same run id: a change of what a
+//! run writes bumps `MODEL_VERSION`, which is in every run id, so that a
+//! directory written before it is not resumed or merged with the new runs.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -198,29 +201,62 @@ fn digests(dir: &Path, prefix: &str, out: &mut BTreeMap<String, String>) {
     }
 }
 
+/// The files of a digest table that changed (or came or went) from `old` to `new`.
+fn changed_files<'a>(old: &'a str, new: &'a str) -> Vec<&'a str> {
+    let parse = |text: &'a str| -> BTreeMap<&'a str, &'a str> {
+        text.lines().filter_map(|l| l.split_once(' ')).collect()
+    };
+    let (old, new) = (parse(old), parse(new));
+    let mut changed: Vec<&str> = old
+        .keys()
+        .chain(new.keys())
+        .filter(|k| old.get(*k) != new.get(*k))
+        .copied()
+        .collect();
+    changed.sort_unstable();
+    changed.dedup();
+    changed
+}
+
+/// The files of one run (under `/runs/<id>/`, or its `/timeseries/<id>.parquet`)
+/// whose digest differs between `old` and `new` while the run id is the
+/// same in both: outputs that changed under an unchanged run id.
+fn changed_under_same_run_id<'a>(old: &'a str, new: &'a str) -> Vec<&'a str> {
+    let kept: BTreeMap<&str, &str> = new.lines().filter_map(|l| l.split_once(' ')).collect();
+    old.lines()
+        .filter_map(|l| l.split_once(' '))
+        .filter(|(file, digest)| {
+            (file.starts_with("/runs/") || file.starts_with("/timeseries/"))
+                && kept.get(file).is_some_and(|d| d != digest)
+        })
+        .map(|(file, _)| file)
+        .collect()
+}
+
 fn check(out: &Path, expected: &Path, what: String) {
     let mut table = BTreeMap::new();
     digests(out, "", &mut table);
     let text: String = table.iter().map(|(k, v)| format!("{k} {v}\n")).collect();
-    if std::env::var_os("UNSPOOL_BLESS").is_some() {
-        std::fs::write(expected, &text).unwrap();
-    }
     let committed = std::fs::read_to_string(expected).unwrap_or_default();
+    if std::env::var_os("UNSPOOL_BLESS").is_some() && committed != text {
+        // A run id names one run's outputs (resumed sweeps and `merge` keep
+        // what a directory holds under it): outputs that change must come
+        // with a new MODEL_VERSION, which changes every run id.
+        let same_id = changed_under_same_run_id(&committed, &text);
+        assert!(
+            same_id.is_empty(),
+            "{what}: not blessed: {same_id:?} changed under the same run ids; a change of a run's outputs \
+             bumps MODEL_VERSION (src/scenario/mod.rs), so that directories written before it are not \
+             resumed or merged with these"
+        );
+        std::fs::write(expected, &text).unwrap();
+        return;
+    }
     if committed != text {
-        let old: BTreeMap<&str, &str> = committed
-            .lines()
-            .filter_map(|l| l.split_once(' '))
-            .collect();
-        let new: BTreeMap<&str, &str> = text.lines().filter_map(|l| l.split_once(' ')).collect();
-        let changed: Vec<&str> = old
-            .keys()
-            .chain(new.keys())
-            .filter(|k| old.get(*k) != new.get(*k))
-            .copied()
-            .collect();
         panic!(
-            "{what}: outputs differ from {} in {changed:?} (UNSPOOL_BLESS=1 rewrites it after an intended change)",
-            expected.display()
+            "{what}: outputs differ from {} in {:?} (UNSPOOL_BLESS=1 rewrites it after an intended change)",
+            expected.display(),
+            changed_files(&committed, &text)
         );
     }
 }

@@ -46,8 +46,16 @@ pub use run::RawRun;
 pub use spacecraft::RawSpacecraft;
 pub use thread::RawThread;
 
-/// The version of the model equations; part of every `run_id`.
-pub const MODEL_VERSION: &str = "unspool-model-1";
+/// The version of what a run computes and writes; part of every `run_id`,
+/// so a directory written by a binary of another version is not resumed or
+/// merged with this one's runs. It changes whenever a run's outputs would:
+/// the model's equations, the methods' arithmetic, the files' contents
+/// (`tests/outputs.rs` refuses to bless changed outputs under unchanged ids).
+///
+/// 2: the implicit methods' results since 0.1.0 (adaptive steps, the
+/// chain's Schur complements by LU solves, the first guesses after a
+/// descent) and the outputs' new columns.
+pub const MODEL_VERSION: &str = "unspool-model-2";
 
 /// Why a scenario was refused.
 #[derive(Debug, thiserror::Error)]
