@@ -286,11 +286,12 @@ fn check(corner: &Corner, method: &str, expect: &Expect) -> Result<String, Strin
     }
     // H between events: RK4 conserves it to round-off at its stable step
     // (1e-6 bounds it). The implicit methods conserve it to their truncation
-    // at the default tolerance: ~1e-6 at most corners, but at the fast ones
-    // (r = 1 m, the bobbin at 1e3 rad/s under a 60 rad/s spin) up to 2e-3
-    // (the README's table); 1 % bounds that.
+    // at the default tolerance: ~1e-6 at most corners, but at r = 1 m
+    // sdirk2 drifts by 3.7e-4 and sdirk3 by 1.1e-3 (the ringing after each
+    // descent carries H between the body and the thread there, and the
+    // methods damp it: the README's corners); 3e-3 bounds that.
     let rk4 = scenario.stepping.method.kind() == MethodKind::Rk4;
-    let drift_bound = if rk4 { 1e-6 } else { 1e-2 };
+    let drift_bound = if rk4 { 1e-6 } else { 3e-3 };
     if invariants.spinning && invariants.worst_drift > drift_bound {
         return Err(format!("H drift {:e}", invariants.worst_drift));
     }
