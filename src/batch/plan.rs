@@ -16,7 +16,7 @@ use crate::model::state::State;
 use crate::output::atomic::Owner;
 use crate::output::run_sinks;
 use crate::output::tables::{SummaryRecord, write_summary};
-use crate::run::{Status, Termination};
+use crate::run::{Observer, ObserverError, Sample, Status, Termination};
 use crate::scenario::{McapSettings, Scenario};
 
 /// A grid that would run longer than this [s] on the chosen workers is warned
@@ -139,15 +139,16 @@ pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
     let budget = (PILOT_GRID_WALL_S
         / scenarios.iter().filter(|s| implicit(s)).count().max(1) as Real)
         .clamp(PILOT_MIN_WALL_S, PILOT_WALL_S);
-    let mut failed_pilots = Vec::new();
+    let mut pilot_warnings = Vec::new();
     let runs: Vec<RunEstimate> = scenarios
         .iter()
         .map(|s| {
             let (steps, ns, piloted) = if implicit(s) {
                 let pilot = piloted(s, budget);
-                if let Some(failure) = pilot.failure {
-                    failed_pilots.push(format!("run {}: its pilot {failure}", s.run_id()));
+                if let Some(failure) = &pilot.failure {
+                    pilot_warnings.push(format!("run {}: its pilot {failure}", s.run_id()));
                 }
+                pilot_warnings.extend(extrapolation_warnings(s, &pilot));
                 // adaptive steps as the pilot took them; a fixed implicit
                 // step's exactly, their cost from the pilot all the same
                 // (Newton's iterations follow the run's own state, which a
@@ -204,7 +205,7 @@ pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
     let cpu_s = runs.iter().map(|r| r.cpu_s).sum();
     let output_bytes = runs.iter().map(|r| r.output_bytes).sum();
     let wall_s = longest_first_makespan(runs.iter().map(|r| r.cpu_s).collect(), jobs);
-    let mut warnings = failed_pilots;
+    let mut warnings = pilot_warnings;
     if wall_s > WALL_LIMIT_S {
         warnings.push(format!(
             "the grid would take about {:.1} h on {jobs} worker(s), more than the {:.0} h of a night",
@@ -261,12 +262,19 @@ fn piloted(scenario: &Scenario, budget: Real) -> Piloted {
     let companion = scenario.companion_run();
     let (mut steps, mut cpu_s, mut fraction) = (0.0, 0.0, 1.0 as Real);
     let mut failure = None;
+    let mut density_change: Option<Real> = None;
     for run in std::iter::once(scenario).chain(companion.as_ref()) {
         let pilot = pilot(run, budget);
         steps += pilot.steps;
         cpu_s += pilot.cpu_s;
         fraction = fraction.min(pilot.fraction);
         failure = failure.or(pilot.failure);
+        // the change furthest from 1, either way
+        if let Some(change) = pilot.density_change
+            && density_change.is_none_or(|d| change.ln().abs() > d.ln().abs())
+        {
+            density_change = Some(change);
+        }
     }
     let node_steps = steps * scenario.model.nodes() as Real;
     Piloted {
@@ -274,7 +282,45 @@ fn piloted(scenario: &Scenario, budget: Real) -> Piloted {
         ns: cpu_s * 1e9 / node_steps.max(1.0),
         fraction,
         failure,
+        density_change,
     }
+}
+
+/// How far an extrapolated pilot's step density may change within it
+/// (either way) before `plan` warns that its extrapolation is uncertain.
+const DENSITY_CHANGE_WARNED: Real = 2.0;
+
+/// What `plan` says of a pilot it extrapolated: that the steps came at a
+/// changing density within it ([`Pilot::density_change`] beyond a factor
+/// [`DENSITY_CHANGE_WARNED`]), and, with a dynamic reel, that the run may
+/// end before its end time. Measured: spin-deploy-brake at b = 1.5e-5 and a
+/// tolerance of 1e-8 was planned at 15 M steps and 70 s for 0.90 M and
+/// 4.4 s; its pilot (27 s of the 900 s end time) ran into the whipping
+/// phase, 15–45 s, which holds 92 % of the run's steps; the run ended at
+/// 255 s with the thread out.
+fn extrapolation_warnings(scenario: &Scenario, pilot: &Piloted) -> Vec<String> {
+    let mut warnings = Vec::new();
+    if pilot.fraction >= 1.0 {
+        return warnings;
+    }
+    let (id, percent) = (scenario.run_id(), 100.0 * pilot.fraction);
+    if let Some(change) = pilot.density_change
+        && !(1.0 / DENSITY_CHANGE_WARNED..=DENSITY_CHANGE_WARNED).contains(&change)
+    {
+        warnings.push(format!(
+            "run {id}: its pilot took {change:.2} times as many steps per simulated second in \
+             the second half of its {percent:.1} % of the run as in the first; its steps and CPU \
+             time, extrapolated in proportion to the simulated time, may be off by a factor of that order"
+        ));
+    }
+    if scenario.model.bobbin.law.reel().is_some() {
+        warnings.push(format!(
+            "run {id}: planned as if it ran to run.end_time = {} s from its pilot's {percent:.1} %; \
+             a dynamic reel's run ends sooner if the thread is all out before",
+            scenario.plan.end_time
+        ));
+    }
+    warnings
 }
 
 /// What [`piloted`] found of a run.
@@ -288,6 +334,8 @@ struct Piloted {
     /// How a pilot ended when it failed (diverged, the solver, the step
     /// control): the run will end so too.
     failure: Option<String>,
+    /// The largest [`Pilot::density_change`] (either way) of its pilots.
+    density_change: Option<Real>,
 }
 
 /// One pilot of [`pilot`]: integrator steps and CPU time [s] of the whole
@@ -297,6 +345,38 @@ struct Pilot {
     cpu_s: Real,
     fraction: Real,
     failure: Option<String>,
+    /// The steps per simulated second in the second half of the piloted
+    /// time over those in the first half, from the samples (`None` when
+    /// the pilot ran the whole run, or over fewer than two samples).
+    density_change: Option<Real>,
+}
+
+/// The pilot's observer: the steps taken by each sample time.
+#[derive(Default)]
+struct PilotSteps {
+    /// `(t [s], steps)` at each sample.
+    samples: Vec<(Real, u64)>,
+}
+
+impl Observer for PilotSteps {
+    fn sample(&mut self, sample: &Sample<'_>) -> Result<(), ObserverError> {
+        self.samples.push((sample.t, sample.step));
+        Ok(())
+    }
+}
+
+impl PilotSteps {
+    /// [`Pilot::density_change`] of these samples.
+    fn density_change(&self) -> Option<Real> {
+        let &(t_end, steps_end) = self.samples.last()?;
+        let (t_half, steps_half) = *self.samples.iter().rev().find(|(t, _)| *t <= 0.5 * t_end)?;
+        if t_half <= 0.0 || t_half >= t_end || steps_half == 0 {
+            return None;
+        }
+        let first = steps_half as Real / t_half;
+        let second = (steps_end - steps_half) as Real / (t_end - t_half);
+        Some(second / first)
+    }
 }
 
 /// The integrator steps and CPU time [s] of `scenario`'s whole run (without
@@ -314,12 +394,14 @@ fn pilot(scenario: &Scenario, budget: Real) -> Pilot {
                 stop.store(true, Ordering::Relaxed);
             }
         });
+        let mut steps = PilotSteps::default();
         let report = Run::new(scenario)
             .without_error_estimate()
-            .execute(&mut [], stop);
+            .execute(&mut [&mut steps], stop);
         drop(done);
-        report
+        (report, steps)
     });
+    let (report, steps) = report;
     let o = &report.outcome;
     let failure = match o.termination.status() {
         Status::Completed | Status::Interrupted => None,
@@ -336,6 +418,7 @@ fn pilot(scenario: &Scenario, budget: Real) -> Pilot {
             cpu_s: Real::NAN,
             fraction: 0.0,
             failure,
+            density_change: None,
         };
     }
     // a run that ended by itself before the end time (a dynamic reel's
@@ -349,6 +432,7 @@ fn pilot(scenario: &Scenario, budget: Real) -> Pilot {
         cpu_s: o.cpu.as_secs_f64() / fraction,
         fraction,
         failure,
+        density_change: (fraction < 1.0).then(|| steps.density_change()).flatten(),
     }
 }
 
@@ -369,7 +453,31 @@ fn longest_first_makespan(mut costs: Vec<Real>, jobs: usize) -> Real {
 
 #[cfg(test)]
 mod tests {
-    use super::longest_first_makespan;
+    use super::{PilotSteps, longest_first_makespan};
+
+    #[test]
+    fn a_pilots_density_change_compares_the_halves_of_its_time() {
+        // 10 steps a second to t = 5 s, then 40 a second to t = 10 s
+        let samples = (0..=10)
+            .map(|k| {
+                let t = k as f64;
+                let steps = if k <= 5 { 10 * k } else { 50 + 40 * (k - 5) };
+                (t, steps as u64)
+            })
+            .collect();
+        let pilot = PilotSteps { samples };
+        assert_eq!(pilot.density_change(), Some(4.0));
+        // steady steps: no change
+        let steady = PilotSteps {
+            samples: (0..=7).map(|k| (0.5 * k as f64, 3 * k as u64)).collect(),
+        };
+        assert_eq!(steady.density_change(), Some(1.0));
+        // a single sample past the start cannot be halved
+        let short = PilotSteps {
+            samples: vec![(0.0, 0), (1.0, 100)],
+        };
+        assert_eq!(short.density_change(), None);
+    }
 
     #[test]
     fn makespan_of_longest_first() {
