@@ -201,12 +201,14 @@ fn digests(dir: &Path, prefix: &str, out: &mut BTreeMap<String, String>) {
     }
 }
 
+/// A digest table's text as file → digest.
+fn parse_digests(text: &str) -> BTreeMap<&str, &str> {
+    text.lines().filter_map(|l| l.split_once(' ')).collect()
+}
+
 /// The files of a digest table that changed (or came or went) from `old` to `new`.
 fn changed_files<'a>(old: &'a str, new: &'a str) -> Vec<&'a str> {
-    let parse = |text: &'a str| -> BTreeMap<&'a str, &'a str> {
-        text.lines().filter_map(|l| l.split_once(' ')).collect()
-    };
-    let (old, new) = (parse(old), parse(new));
+    let (old, new) = (parse_digests(old), parse_digests(new));
     let mut changed: Vec<&str> = old
         .keys()
         .chain(new.keys())
@@ -222,12 +224,12 @@ fn changed_files<'a>(old: &'a str, new: &'a str) -> Vec<&'a str> {
 /// whose digest differs between `old` and `new` while the run id is the
 /// same in both: outputs that changed under an unchanged run id.
 fn changed_under_same_run_id<'a>(old: &'a str, new: &'a str) -> Vec<&'a str> {
-    let kept: BTreeMap<&str, &str> = new.lines().filter_map(|l| l.split_once(' ')).collect();
-    old.lines()
-        .filter_map(|l| l.split_once(' '))
+    let new = parse_digests(new);
+    parse_digests(old)
+        .into_iter()
         .filter(|(file, digest)| {
             (file.starts_with("/runs/") || file.starts_with("/timeseries/"))
-                && kept.get(file).is_some_and(|d| d != digest)
+                && new.get(file).is_some_and(|d| d != digest)
         })
         .map(|(file, _)| file)
         .collect()

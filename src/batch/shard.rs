@@ -2,8 +2,13 @@
 //! on the command line or read from a Slurm job array or a Kubernetes
 //! Indexed Job.
 
-/// Which runs of the grid this process does: those with
-/// `hash(run_id) mod count == index`.
+/// Which runs of the grid this process does: the grid's runs taken in the
+/// order of their ids and dealt out in turn, the k-th to shard `k mod
+/// count`, so that each of the `count` shards gets `⌊R/count⌋` or
+/// `⌈R/count⌉` of the grid's `R` runs. (Every shard expands the same grid,
+/// which `grid.toml` holds it to, and so deals the same hand. The first
+/// rule, `hash(run_id) mod count`, gave the 12 runs of `scripts/slurm-test`
+/// 7, 3, 2 and 0 runs in 4 shards: the array's wall time that of the 7.)
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Shard {
     pub index: u64,
@@ -24,10 +29,16 @@ pub enum ShardError {
 }
 
 impl Shard {
-    /// Whether this shard runs `run_id` (a hex hash; its first 16 digits are the hash).
-    pub fn owns(&self, run_id: &str) -> bool {
-        let digits = &run_id[..run_id.len().min(16)];
-        u64::from_str_radix(digits, 16).unwrap_or(0) % self.count == self.index
+    /// Whether this shard runs each of the grid's runs `run_ids` (in grid
+    /// order; distinct).
+    pub fn owned(&self, run_ids: &[String]) -> Vec<bool> {
+        let mut by_id: Vec<usize> = (0..run_ids.len()).collect();
+        by_id.sort_by(|&a, &b| run_ids[a].cmp(&run_ids[b]));
+        let mut owned = vec![false; run_ids.len()];
+        for (k, &i) in by_id.iter().enumerate() {
+            owned[i] = k as u64 % self.count == self.index;
+        }
+        owned
     }
 
     /// The shard from `--shard-index`/`--shard-count` (both or neither), else
@@ -87,6 +98,33 @@ mod tests {
                 .find(|(k, _)| *k == name)
                 .map(|(_, v)| v.to_string())
         }
+    }
+
+    #[test]
+    fn each_run_is_in_one_shard_and_the_shards_are_even() {
+        // run ids as the grid has them: hex digests, in no particular order
+        let ids: Vec<String> = (0..14u64)
+            .map(|k| format!("{:012x}", k.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 16))
+            .collect();
+        let count = 4;
+        let owned: Vec<Vec<bool>> = (0..count)
+            .map(|index| Shard { index, count }.owned(&ids))
+            .collect();
+        for i in 0..ids.len() {
+            assert_eq!(owned.iter().filter(|o| o[i]).count(), 1, "run {i}");
+        }
+        let sizes: Vec<usize> = owned
+            .iter()
+            .map(|o| o.iter().filter(|&&x| x).count())
+            .collect();
+        assert_eq!(sizes, [4, 4, 3, 3]);
+        // the grid's order does not matter, only its runs
+        let mut reversed = ids.clone();
+        reversed.reverse();
+        let shard = Shard { index: 1, count };
+        let mut again = shard.owned(&reversed);
+        again.reverse();
+        assert_eq!(again, shard.owned(&ids));
     }
 
     #[test]

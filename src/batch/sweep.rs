@@ -365,8 +365,9 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
     // What to run: this shard's runs, less those already done.
     let mut fates: Vec<Option<RunFate>> = vec![None; run_ids.len()];
     let mut todo = Vec::new();
+    let owned = sweep.shard.map(|s| s.owned(&run_ids));
     for (i, id) in run_ids.iter().enumerate() {
-        if sweep.shard.is_some_and(|s| !s.owns(id)) {
+        if owned.as_ref().is_some_and(|owned| !owned[i]) {
             fates[i] = Some(RunFate::OtherShard);
             continue;
         }

@@ -169,7 +169,8 @@ pub enum Command {
         /// (its runs of other parameters stay, outside the summary).
         #[arg(long)]
         replace_grid: bool,
-        /// Run only the runs with hash(run_id) mod COUNT == INDEX [default: from
+        /// Run only shard INDEX of COUNT: the grid's runs in the order of their
+        /// ids, the k-th to shard k mod COUNT [default: from
         /// SLURM_ARRAY_TASK_ID or JOB_COMPLETION_INDEX, see the README].
         #[arg(long, requires = "shard_count")]
         shard_index: Option<u64>,
