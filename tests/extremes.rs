@@ -286,10 +286,11 @@ fn check(corner: &Corner, method: &str, expect: &Expect) -> Result<String, Strin
     }
     // H between events: RK4 conserves it to round-off at its stable step
     // (1e-6 bounds it). The implicit methods conserve it to their truncation
-    // at the default tolerance: ~1e-6 at most corners, but at r = 1 m
-    // sdirk2 drifts by 3.7e-4 and sdirk3 by 1.1e-3 (the ringing after each
-    // descent carries H between the body and the thread there, and the
-    // methods damp it: the README's corners); 3e-3 bounds that.
+    // at the default tolerance: ~1e-6 at most corners, but up to 1.8e-3
+    // (sdirk3, Coriolis-dominated; r = 1 m: sdirk2 3.9e-4, sdirk3 1.1e-3,
+    // where the ringing after each descent carries H between the body and
+    // the thread and the methods damp it: the README's corners); 3e-3
+    // bounds that.
     let rk4 = scenario.stepping.method.kind() == MethodKind::Rk4;
     let drift_bound = if rk4 { 1e-6 } else { 3e-3 };
     if invariants.spinning && invariants.worst_drift > drift_bound {

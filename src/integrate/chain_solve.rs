@@ -1,6 +1,10 @@
 //! The linear solve of the implicit methods: the chain's iteration matrix is
 //! block-tridiagonal (3×3 blocks, one per node, coupled by the links), and
-//! the block Thomas algorithm factors and solves it in O(n).
+//! block Gaussian elimination from both ends toward the middle node (a
+//! twisted block Thomas algorithm) factors and solves it in O(n). The two
+//! ends' sweeps are independent, and each pass runs them side by side: on
+//! the sdirk2 bench (n = 100 and 400, 10 ms) a node-step took 9–14 % less
+//! than with one sweep from the tip (282–299 ns against 318–335 at n = 100).
 //!
 //! The matrix of nodes `0..=b`: off-diagonal blocks `−S_i` between nodes
 //! `i` and `i + 1` (`S_i` the coupling of the link from `i` to `i + 1`, or
@@ -75,15 +79,26 @@ impl BlockLu {
     }
 }
 
-/// The factored block-tridiagonal matrix of a chain.
+/// The factored block-tridiagonal matrix of a chain, eliminated from both
+/// ends toward a middle node (a twisted factorisation): the tip's half from
+/// node 0 down, the boundary's half from node `b` up. The two sweeps do not
+/// depend on each other, so each pass runs them side by side, and a pass is
+/// a chain of dependent 3×3 products half as long as one sweep's.
 #[derive(Debug, Clone)]
 pub struct ChainFactor {
     coupling: Vec<Mat3>,
-    /// Inverses of the pivots of the block Thomas factorisation, for the
-    /// solves (their error there is relative to the solution, `ε·κ`).
+    /// Inverses of the pivots, for the solves (their error there is
+    /// relative to the solution, `ε·κ`).
     pivot_inv: Vec<Mat3>,
-    /// The upper factors `pivot_i⁻¹·S_i`, by [`BlockLu`] solves.
-    upper: Vec<Mat3>,
+    /// The elimination factors, by [`BlockLu`] solves: `pivot_i⁻¹·S_i`
+    /// toward the tip's side (`i < m`), `pivot_i⁻¹·S_{i−1}` toward the
+    /// boundary's (`i > m`), `m` = [`middle`].
+    elimination: Vec<Mat3>,
+}
+
+/// The node where the two sweeps of a chain of nodes `0..=b` meet.
+fn middle(b: usize) -> usize {
+    b / 2
 }
 
 impl ChainFactor {
@@ -93,7 +108,7 @@ impl ChainFactor {
         ChainFactor {
             coupling: blocks.clone(),
             pivot_inv: blocks.clone(),
-            upper: blocks,
+            elimination: blocks,
         }
     }
 
@@ -105,6 +120,17 @@ impl ChainFactor {
     /// The coupling block `S_i`.
     pub fn coupling(&self, i: usize) -> &Mat3 {
         &self.coupling[i]
+    }
+
+    /// Node `i`'s whole diagonal block: `D_i` and the link before it.
+    #[inline(always)]
+    fn diagonal_block(&self, i: usize, diagonal: &impl Fn(usize, &Mat3) -> Mat3) -> Mat3 {
+        let own = diagonal(i, &self.coupling[i]);
+        if i > 0 {
+            own + self.coupling[i - 1]
+        } else {
+            own
+        }
     }
 
     /// Factors the matrix of nodes `0..=b`; `diagonal(i, S_i)` is node `i`'s
@@ -122,20 +148,38 @@ impl ChainFactor {
     /// iteration contracting only by that: 8.4 iterations a stage, 6.2 with
     /// these (sdirk2 at the default tolerance).
     pub fn factor(&mut self, b: usize, diagonal: impl Fn(usize, &Mat3) -> Mat3) {
-        for i in 0..=b {
-            let mut pivot = diagonal(i, &self.coupling[i]);
-            if i > 0 {
-                // B_i − L·pivot_{i−1}⁻¹·U with L = U = −S_{i−1}
-                let s = &self.coupling[i - 1];
-                pivot += s - s * self.upper[i - 1];
-            }
-            if i < b {
-                self.upper[i] = BlockLu::of(&pivot).solve_matrix(&self.coupling[i]);
-            }
-            self.pivot_inv[i] = pivot
+        let m = middle(b);
+        let invert = |pivot: &Mat3| {
+            pivot
                 .try_inverse()
-                .unwrap_or_else(|| Mat3::from_element(Real::NAN));
+                .unwrap_or_else(|| Mat3::from_element(Real::NAN))
+        };
+        // side by side: node j from the tip, node b − j from the boundary
+        for j in 0..b - m {
+            if j < m {
+                let mut pivot = self.diagonal_block(j, &diagonal);
+                if j > 0 {
+                    pivot -= self.coupling[j - 1] * self.elimination[j - 1];
+                }
+                self.elimination[j] = BlockLu::of(&pivot).solve_matrix(&self.coupling[j]);
+                self.pivot_inv[j] = invert(&pivot);
+            }
+            let i = b - j;
+            let mut pivot = self.diagonal_block(i, &diagonal);
+            if j > 0 {
+                pivot -= self.coupling[i] * self.elimination[i + 1];
+            }
+            self.elimination[i] = BlockLu::of(&pivot).solve_matrix(&self.coupling[i - 1]);
+            self.pivot_inv[i] = invert(&pivot);
         }
+        let mut pivot = self.diagonal_block(m, &diagonal);
+        if m > 0 {
+            pivot -= self.coupling[m - 1] * self.elimination[m - 1];
+        }
+        if m < b {
+            pivot -= self.coupling[m] * self.elimination[m + 1];
+        }
+        self.pivot_inv[m] = invert(&pivot);
     }
 
     /// Solves for two right-hand sides in place, nodes `0..=b`: the same
@@ -144,32 +188,94 @@ impl ChainFactor {
     /// right-hand sides, one routine for both, measured 4–6 % slower on the
     /// sdirk2 bench at 50–100 % deployed.)
     pub fn solve_pair(&self, b: usize, first: &mut [Vec3], second: &mut [Vec3]) {
-        first[0] = self.pivot_inv[0] * first[0];
-        second[0] = self.pivot_inv[0] * second[0];
-        for i in 1..=b {
-            let (s, pivot_inv) = (&self.coupling[i - 1], &self.pivot_inv[i]);
-            let (p, q) = (first[i - 1], second[i - 1]);
-            first[i] = pivot_inv * (first[i] + s * p);
-            second[i] = pivot_inv * (second[i] + s * q);
+        let m = middle(b);
+        for j in 0..b - m {
+            if j < m {
+                let pivot_inv = &self.pivot_inv[j];
+                if j > 0 {
+                    let s = &self.coupling[j - 1];
+                    let (p, q) = (first[j - 1], second[j - 1]);
+                    first[j] += s * p;
+                    second[j] += s * q;
+                }
+                first[j] = pivot_inv * first[j];
+                second[j] = pivot_inv * second[j];
+            }
+            let i = b - j;
+            let pivot_inv = &self.pivot_inv[i];
+            if j > 0 {
+                let s = &self.coupling[i];
+                let (p, q) = (first[i + 1], second[i + 1]);
+                first[i] += s * p;
+                second[i] += s * q;
+            }
+            first[i] = pivot_inv * first[i];
+            second[i] = pivot_inv * second[i];
         }
-        for i in (0..b).rev() {
-            let upper = &self.upper[i];
-            let (p, q) = (first[i + 1], second[i + 1]);
-            first[i] += upper * p;
-            second[i] += upper * q;
+        if m > 0 {
+            let s = &self.coupling[m - 1];
+            let (p, q) = (first[m - 1], second[m - 1]);
+            first[m] += s * p;
+            second[m] += s * q;
+        }
+        if m < b {
+            let s = &self.coupling[m];
+            let (p, q) = (first[m + 1], second[m + 1]);
+            first[m] += s * p;
+            second[m] += s * q;
+        }
+        first[m] = self.pivot_inv[m] * first[m];
+        second[m] = self.pivot_inv[m] * second[m];
+        for j in 1..=b - m {
+            if j <= m {
+                let (i, e) = (m - j, &self.elimination[m - j]);
+                let (p, q) = (first[i + 1], second[i + 1]);
+                first[i] += e * p;
+                second[i] += e * q;
+            }
+            let (i, e) = (m + j, &self.elimination[m + j]);
+            let (p, q) = (first[i - 1], second[i - 1]);
+            first[i] += e * p;
+            second[i] += e * q;
         }
     }
 
     /// Solves for `rhs` in place, nodes `0..=b`.
     pub fn solve(&self, b: usize, rhs: &mut [Vec3]) {
-        rhs[0] = self.pivot_inv[0] * rhs[0];
-        for i in 1..=b {
-            let prev = rhs[i - 1];
-            rhs[i] = self.pivot_inv[i] * (rhs[i] + self.coupling[i - 1] * prev);
+        let m = middle(b);
+        for j in 0..b - m {
+            if j < m {
+                if j > 0 {
+                    let prev = rhs[j - 1];
+                    rhs[j] += self.coupling[j - 1] * prev;
+                }
+                rhs[j] = self.pivot_inv[j] * rhs[j];
+            }
+            let i = b - j;
+            if j > 0 {
+                let next = rhs[i + 1];
+                rhs[i] += self.coupling[i] * next;
+            }
+            rhs[i] = self.pivot_inv[i] * rhs[i];
         }
-        for i in (0..b).rev() {
-            let next = rhs[i + 1];
-            rhs[i] += self.upper[i] * next;
+        if m > 0 {
+            let prev = rhs[m - 1];
+            rhs[m] += self.coupling[m - 1] * prev;
+        }
+        if m < b {
+            let next = rhs[m + 1];
+            rhs[m] += self.coupling[m] * next;
+        }
+        rhs[m] = self.pivot_inv[m] * rhs[m];
+        for j in 1..=b - m {
+            if j <= m {
+                let i = m - j;
+                let next = rhs[i + 1];
+                rhs[i] += self.elimination[i] * next;
+            }
+            let i = m + j;
+            let prev = rhs[i - 1];
+            rhs[i] += self.elimination[i] * prev;
         }
     }
 }
@@ -210,10 +316,11 @@ mod tests {
     /// which then contracts by at least a hundredfold an iteration (an
     /// inexact Newton iteration contracts by its linear solve's relative
     /// error). Schur complements from the pivots' explicit inverses were
-    /// 7.1e-2 off here, and 5–50 % on the paper's blade; these are 1.0e-3
-    /// off (the explicit inverses of the forward sweep: LU solves there
-    /// too, 1e-6 and below, cost 30 % more per node-step at c = 1e7 N/m,
-    /// where Newton's iteration gains nothing from them).
+    /// 7.1e-2 off here, and 5–50 % on the paper's blade; these are 6.3e-3
+    /// off at most, relative to the solution's largest component (7.5e-3
+    /// with one sweep from the tip; the explicit inverses of the sweeps:
+    /// LU solves there too, 1e-6 and below, cost 30 % more per node-step
+    /// at c = 1e7 N/m, where Newton's iteration gains nothing from them).
     #[test]
     fn block_thomas_solves_a_stiff_kinked_chain_within_a_percent_of_dense_lu() {
         let b = 15;

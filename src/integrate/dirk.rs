@@ -18,10 +18,13 @@
 //! part of the stage, `x_n + h·Σ a_ij·V_j` and `v_n + h·Σ a_ij·A_j` over the
 //! earlier stages), by Newton's method. The iteration matrix
 //! `I − hγ·∂a/∂v − (hγ)²·∂a/∂x` of the thread is block-tridiagonal (3×3
-//! blocks, the links of the chain) and is factored by the block Thomas
-//! algorithm, O(n), at each stage's first guess (once per step was measured:
-//! on the paper's case at h = 10 ms the second stage then took 3.1 iterations
-//! on average instead of 2.2, and more time). With a spacecraft
+//! blocks, the links of the chain) and is factored by block elimination
+//! from both ends ([`ChainFactor`]), O(n), at each stage's first guess
+//! (once per step was measured, and measured again with the LU-solved
+//! Schur complements: on the paper's heliogyro at n = 100 and h = 10 ms,
+//! 3.05 iterations a stage instead of 2.64 and 8 269 refactorisations
+//! instead of 2 561; on paper-stiffness at c = 1e9, 3 567 steps, 474 of
+//! them rejected, instead of 1 620 and 4). With a spacecraft
 //! the body's `Ω̇` is one more unknown, coupled to every node (the Euler and
 //! Coriolis terms) and to the boundary link (the torque): a bordered system,
 //! solved exactly with one more back-substitution per iteration (Schur

@@ -54,8 +54,9 @@ pub use thread::RawThread;
 ///
 /// 2: the implicit methods' results since 0.1.0 (adaptive steps, the
 /// chain's Schur complements by LU solves, the first guesses after a
-/// descent) and the outputs' new columns.
-pub const MODEL_VERSION: &str = "unspool-model-2";
+/// descent) and the outputs' new columns. 3: the chain solved from both
+/// ends (the implicit methods' round-off).
+pub const MODEL_VERSION: &str = "unspool-model-3";
 
 /// Why a scenario was refused.
 #[derive(Debug, thiserror::Error)]
