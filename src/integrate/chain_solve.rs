@@ -360,45 +360,53 @@ mod tests {
     /// The factored solve reproduces a direct solve of the assembled matrix.
     #[test]
     fn block_thomas_solves_the_assembled_chain() {
-        let b = 3;
-        let mut f = ChainFactor::new(5);
-        for (i, s) in f.couplings_mut(b).iter_mut().enumerate() {
-            *s = Mat3::new(
-                2.0 + i as Real,
-                0.3,
-                -0.1,
-                0.3,
-                1.5,
-                0.2,
-                -0.1,
-                0.2,
-                1.0 + 0.5 * i as Real,
+        // every split of the two sweeps: the middle alone (b = 0), no tip
+        // half (b = 1), halves of equal and of unequal length
+        for b in 0..=5 {
+            let mut f = ChainFactor::new(7);
+            for (i, s) in f.couplings_mut(b).iter_mut().enumerate() {
+                *s = Mat3::new(
+                    2.0 + i as Real,
+                    0.3,
+                    -0.1,
+                    0.3,
+                    1.5,
+                    0.2,
+                    -0.1,
+                    0.2,
+                    1.0 + 0.5 * i as Real,
+                );
+            }
+            let own = |i: usize, s: &Mat3| Mat3::identity() * (1.0 + i as Real) + s;
+            f.factor(b, own);
+            let dense = assembled(&f, b, own);
+            let n = 3 * (b + 1);
+            let rhs: Vec<Vec3> = (0..=b)
+                .map(|i| Vec3::new(1.0, -(i as Real), 0.5 * i as Real))
+                .collect();
+            let mut x = rhs.clone();
+            f.solve(b, &mut x);
+            // the pair solve is the same arithmetic, bitwise
+            let other: Vec<Vec3> = rhs.iter().map(|v| v * -2.5 + Vec3::repeat(0.125)).collect();
+            let (mut first, mut second) = (rhs.clone(), other.clone());
+            f.solve_pair(b, &mut first, &mut second);
+            let mut alone = other.clone();
+            f.solve(b, &mut alone);
+            assert_eq!(
+                (first.as_slice(), second.as_slice()),
+                (x.as_slice(), alone.as_slice()),
+                "b = {b}"
             );
-        }
-        let own = |i: usize, s: &Mat3| Mat3::identity() * (1.0 + i as Real) + s;
-        f.factor(b, own);
-        let dense = assembled(&f, b, own);
-        let n = 3 * (b + 1);
-        let rhs: Vec<Vec3> = (0..=b)
-            .map(|i| Vec3::new(1.0, -(i as Real), 0.5 * i as Real))
-            .collect();
-        let mut x = rhs.clone();
-        f.solve(b, &mut x);
-        // the pair solve is the same arithmetic, bitwise
-        let other: Vec<Vec3> = rhs.iter().map(|v| v * -2.5 + Vec3::repeat(0.125)).collect();
-        let (mut first, mut second) = (rhs.clone(), other.clone());
-        f.solve_pair(b, &mut first, &mut second);
-        let mut alone = other.clone();
-        f.solve(b, &mut alone);
-        assert_eq!(
-            (first.as_slice(), second.as_slice()),
-            (x.as_slice(), alone.as_slice())
-        );
-        let flat = nalgebra::DVector::from_iterator(n, rhs.iter().flat_map(|v| [v.x, v.y, v.z]));
-        let direct = dense.lu().solve(&flat).unwrap();
-        for i in 0..=b {
-            for k in 0..3 {
-                assert!((x[i][k] - direct[3 * i + k]).abs() < 1e-13, "{i} {k}");
+            let flat =
+                nalgebra::DVector::from_iterator(n, rhs.iter().flat_map(|v| [v.x, v.y, v.z]));
+            let direct = dense.lu().solve(&flat).unwrap();
+            for i in 0..=b {
+                for k in 0..3 {
+                    assert!(
+                        (x[i][k] - direct[3 * i + k]).abs() < 1e-13,
+                        "b = {b}: {i} {k}"
+                    );
+                }
             }
         }
     }
