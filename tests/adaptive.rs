@@ -410,6 +410,41 @@ fn plan_warns_of_a_run_its_pilot_saw_fail() {
     assert!(estimate.warnings.is_empty(), "{:?}", estimate.warnings);
 }
 
+#[test]
+fn plan_names_a_run_whose_implicit_steps_are_shorter_than_rk4s() {
+    // the paper's blade (c = 1e7 N/m, n = 20) spinning: on a 1 m bobbin each
+    // descent sets the links ringing, the torque on the body rings with
+    // them, and sdirk2's steps shrink below RK4's stable step to resolve it
+    // (extremes' r = 1 m corner); on the paper's 1 cm bobbin they do not
+    let blade = |radius: &str, end: &str| {
+        let text = format!(
+            "[thread]\nlength = 5.0\nlinear_density = 0.000735\ntip_mass = 0.0005\n\
+             nodes = 20\nstiffness = 1e7\ndamping = 1e-3\n[bobbin]\nradius = {radius}\n\
+             rate = 3.5\n[spacecraft]\ninertia = 0.004\nspin_rate = 6.0\nhub_offset = 0.05\n\
+             [integrator]\nmethod = \"sdirk2\"\n[run]\nend_time = {end}\n"
+        );
+        ScenarioFile::parse(Path::new("blade.toml"), &text, &[])
+            .and_then(|f| f.expand())
+            .unwrap_or_else(|e| panic!("{e}"))
+            .remove(0)
+    };
+    let rk4_advice = |scenario: &Scenario| {
+        let estimate = unspool::batch::plan::estimate(std::slice::from_ref(scenario), 1);
+        let id = scenario.run_id();
+        estimate
+            .warnings
+            .iter()
+            .find(|w| w.contains(&id) && w.contains("integrator.method = \"rk4\""))
+            .cloned()
+    };
+    // 0.1 s holds the first descent (0.075 s)
+    let ringing = blade("1.0", "0.1");
+    let advice = rk4_advice(&ringing);
+    eprintln!("{advice:?}");
+    assert!(advice.is_some(), "no advice for the 1 m bobbin");
+    assert_eq!(rk4_advice(&blade("0.01", "1.0")), None);
+}
+
 /// The boundary tension [N] at every sample after `after` [s].
 struct BoundaryTension {
     after: Real,

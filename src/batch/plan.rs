@@ -148,7 +148,7 @@ pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
                 if let Some(failure) = &pilot.failure {
                     pilot_warnings.push(format!("run {}: its pilot {failure}", s.run_id()));
                 }
-                pilot_warnings.extend(extrapolation_warnings(s, &pilot));
+                pilot_warnings.extend(pilot_findings(s, &pilot));
                 // adaptive steps as the pilot took them; a fixed implicit
                 // step's exactly, their cost from the pilot all the same
                 // (Newton's iterations follow the run's own state, which a
@@ -263,8 +263,10 @@ fn piloted(scenario: &Scenario, budget: Real) -> Piloted {
     let (mut steps, mut cpu_s, mut fraction) = (0.0, 0.0, 1.0 as Real);
     let mut failure = None;
     let mut density_change: Option<Real> = None;
+    let mut run_steps = None;
     for run in std::iter::once(scenario).chain(companion.as_ref()) {
         let pilot = pilot(run, budget);
+        run_steps.get_or_insert(pilot.steps);
         steps += pilot.steps;
         cpu_s += pilot.cpu_s;
         fraction = fraction.min(pilot.fraction);
@@ -283,6 +285,7 @@ fn piloted(scenario: &Scenario, budget: Real) -> Piloted {
         fraction,
         failure,
         density_change,
+        run_steps: run_steps.unwrap_or(steps),
     }
 }
 
@@ -290,16 +293,20 @@ fn piloted(scenario: &Scenario, budget: Real) -> Piloted {
 /// (either way) before `plan` warns that its extrapolation is uncertain.
 const DENSITY_CHANGE_WARNED: Real = 2.0;
 
-/// What `plan` says of a pilot it extrapolated: that the steps came at a
-/// changing density within it ([`Pilot::density_change`] beyond a factor
-/// [`DENSITY_CHANGE_WARNED`]), and, with a dynamic reel, that the run may
-/// end before its end time. Measured: spin-deploy-brake at b = 1.5e-5 and a
+/// What `plan` says of an implicit run from its pilot: that RK4 would take
+/// fewer steps ([`rk4_takes_fewer_steps`]); and of a pilot it extrapolated,
+/// that the steps came at a changing density within it
+/// ([`Pilot::density_change`] beyond a factor [`DENSITY_CHANGE_WARNED`]),
+/// and, with a dynamic reel, that the run may end before its end time. Measured: spin-deploy-brake at b = 1.5e-5 and a
 /// tolerance of 1e-8 was planned at 15 M steps and 70 s for 0.90 M and
 /// 4.4 s; its pilot (27 s of the 900 s end time) ran into the whipping
 /// phase, 15–45 s, which holds 92 % of the run's steps; the run ended at
 /// 255 s with the thread out.
-fn extrapolation_warnings(scenario: &Scenario, pilot: &Piloted) -> Vec<String> {
+fn pilot_findings(scenario: &Scenario, pilot: &Piloted) -> Vec<String> {
     let mut warnings = Vec::new();
+    if let Some(warning) = rk4_takes_fewer_steps(scenario, pilot) {
+        warnings.push(warning);
+    }
     if pilot.fraction >= 1.0 {
         return warnings;
     }
@@ -323,6 +330,29 @@ fn extrapolation_warnings(scenario: &Scenario, pilot: &Piloted) -> Vec<String> {
     warnings
 }
 
+/// The warning that an implicit run's steps (as piloted, or fixed) are on
+/// average shorter than RK4's at its stable step (`step = "auto"`), each of
+/// which costs several times less: where the implicit method resolves the
+/// stiff links' vibration anyway, it has nothing to gain. Measured on the
+/// r = 1 m corner of tests/extremes.rs (the paper's blade on a 1 m bobbin):
+/// sdirk2 at the default tolerance took 712 760 steps in 3.1 s and drifted
+/// by 3.9e-4 in H, RK4 287 161 in 0.21 s with 6.7e-10.
+fn rk4_takes_fewer_steps(scenario: &Scenario, pilot: &Piloted) -> Option<String> {
+    let end = scenario.plan.end_time;
+    let rk4_step = scenario.bounds.auto_step(scenario.plan.sample_interval());
+    let mean_step = end / pilot.run_steps;
+    (pilot.run_steps > 0.0 && mean_step < rk4_step).then(|| {
+        format!(
+            "run {}: its implicit steps average {mean_step:.2e} s, shorter than RK4's stable \
+             step of {rk4_step:.2e} s (about {:.0} steps against {:.0}, each costing several \
+             times more): integrator.method = \"rk4\" would be faster here",
+            scenario.run_id(),
+            pilot.run_steps,
+            (end / rk4_step).ceil()
+        )
+    })
+}
+
 /// What [`piloted`] found of a run.
 struct Piloted {
     /// Integrator steps, its error estimate's run's too.
@@ -336,6 +366,8 @@ struct Piloted {
     failure: Option<String>,
     /// The largest [`Pilot::density_change`] (either way) of its pilots.
     density_change: Option<Real>,
+    /// The run's own integrator steps, without its error estimate's run.
+    run_steps: Real,
 }
 
 /// One pilot of [`pilot`]: integrator steps and CPU time [s] of the whole
