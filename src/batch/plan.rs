@@ -260,13 +260,15 @@ pub const PILOT_MIN_WALL_S: Real = 0.1;
 /// underestimate: 0.2–0.5 ×).
 fn piloted(scenario: &Scenario, budget: Real) -> Piloted {
     let companion = scenario.companion_run();
+    let pilots: Vec<Pilot> = std::iter::once(scenario)
+        .chain(companion.as_ref())
+        .map(|run| pilot(run, budget))
+        .collect();
+    let run_steps = pilots[0].steps;
     let (mut steps, mut cpu_s, mut fraction) = (0.0, 0.0, 1.0 as Real);
     let mut failure = None;
     let mut density_change: Option<Real> = None;
-    let mut run_steps = None;
-    for run in std::iter::once(scenario).chain(companion.as_ref()) {
-        let pilot = pilot(run, budget);
-        run_steps.get_or_insert(pilot.steps);
+    for pilot in pilots {
         steps += pilot.steps;
         cpu_s += pilot.cpu_s;
         fraction = fraction.min(pilot.fraction);
@@ -285,7 +287,7 @@ fn piloted(scenario: &Scenario, budget: Real) -> Piloted {
         fraction,
         failure,
         density_change,
-        run_steps: run_steps.unwrap_or(steps),
+        run_steps,
     }
 }
 
@@ -297,11 +299,11 @@ const DENSITY_CHANGE_WARNED: Real = 2.0;
 /// fewer steps ([`rk4_takes_fewer_steps`]); and of a pilot it extrapolated,
 /// that the steps came at a changing density within it
 /// ([`Pilot::density_change`] beyond a factor [`DENSITY_CHANGE_WARNED`]),
-/// and, with a dynamic reel, that the run may end before its end time. Measured: spin-deploy-brake at b = 1.5e-5 and a
-/// tolerance of 1e-8 was planned at 15 M steps and 70 s for 0.90 M and
-/// 4.4 s; its pilot (27 s of the 900 s end time) ran into the whipping
-/// phase, 15–45 s, which holds 92 % of the run's steps; the run ended at
-/// 255 s with the thread out.
+/// and, with a dynamic reel, that the run may end before its end time.
+/// Measured: spin-deploy-brake at b = 1.5e-5 and a tolerance of 1e-8 was
+/// planned at 15 M steps and 70 s for 0.90 M and 4.4 s; its pilot (27 s of
+/// the 900 s end time) ran into the whipping phase, 15–45 s, which holds
+/// 92 % of the run's steps; the run ended at 255 s with the thread out.
 fn pilot_findings(scenario: &Scenario, pilot: &Piloted) -> Vec<String> {
     let mut warnings = Vec::new();
     if let Some(warning) = rk4_takes_fewer_steps(scenario, pilot) {
@@ -338,10 +340,13 @@ fn pilot_findings(scenario: &Scenario, pilot: &Piloted) -> Vec<String> {
 /// sdirk2 at the default tolerance took 712 760 steps in 3.1 s and drifted
 /// by 3.9e-4 in H, RK4 287 161 in 0.21 s with 6.7e-10.
 fn rk4_takes_fewer_steps(scenario: &Scenario, pilot: &Piloted) -> Option<String> {
+    if pilot.run_steps <= 0.0 {
+        return None;
+    }
     let end = scenario.plan.end_time;
     let rk4_step = scenario.bounds.auto_step(scenario.plan.sample_interval());
     let mean_step = end / pilot.run_steps;
-    (pilot.run_steps > 0.0 && mean_step < rk4_step).then(|| {
+    (mean_step < rk4_step).then(|| {
         format!(
             "run {}: its implicit steps average {mean_step:.2e} s, shorter than RK4's stable \
              step of {rk4_step:.2e} s (about {:.0} steps against {:.0}, each costing several \

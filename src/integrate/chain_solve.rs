@@ -157,29 +157,46 @@ impl ChainFactor {
         // side by side: node j from the tip, node b − j from the boundary
         for j in 0..b - m {
             if j < m {
-                let mut pivot = self.diagonal_block(j, &diagonal);
-                if j > 0 {
-                    pivot -= self.coupling[j - 1] * self.elimination[j - 1];
-                }
+                let pivot = self.tip_side_pivot(j, &diagonal);
                 self.elimination[j] = BlockLu::of(&pivot).solve_matrix(&self.coupling[j]);
                 self.pivot_inv[j] = invert(&pivot);
             }
             let i = b - j;
-            let mut pivot = self.diagonal_block(i, &diagonal);
-            if j > 0 {
-                pivot -= self.coupling[i] * self.elimination[i + 1];
-            }
+            let pivot = self.boundary_side_pivot(i, b, &diagonal);
             self.elimination[i] = BlockLu::of(&pivot).solve_matrix(&self.coupling[i - 1]);
             self.pivot_inv[i] = invert(&pivot);
         }
-        let mut pivot = self.diagonal_block(m, &diagonal);
-        if m > 0 {
-            pivot -= self.coupling[m - 1] * self.elimination[m - 1];
-        }
+        // the middle node: eliminated from the tip, then the boundary's side
+        let mut pivot = self.tip_side_pivot(m, &diagonal);
         if m < b {
             pivot -= self.coupling[m] * self.elimination[m + 1];
         }
         self.pivot_inv[m] = invert(&pivot);
+    }
+
+    /// Node `j`'s pivot with the tip's nodes before it eliminated.
+    #[inline(always)]
+    fn tip_side_pivot(&self, j: usize, diagonal: &impl Fn(usize, &Mat3) -> Mat3) -> Mat3 {
+        let mut pivot = self.diagonal_block(j, diagonal);
+        if j > 0 {
+            pivot -= self.coupling[j - 1] * self.elimination[j - 1];
+        }
+        pivot
+    }
+
+    /// Node `i`'s pivot with the boundary's nodes after it (to `b`) eliminated.
+    #[inline(always)]
+    fn boundary_side_pivot(
+        &self,
+        i: usize,
+        b: usize,
+        diagonal: &impl Fn(usize, &Mat3) -> Mat3,
+    ) -> Mat3 {
+        let mut pivot = self.diagonal_block(i, diagonal);
+        if i < b {
+            pivot -= self.coupling[i] * self.elimination[i + 1];
+        }
+        pivot
     }
 
     /// Solves for two right-hand sides in place, nodes `0..=b`: the same
