@@ -507,6 +507,14 @@ fn tradeoff_scores_each_setting_against_the_reference() {
     );
     assert!((1..3).all(|i| !reference.value(i) && method.value(i) == "sdirk2"));
     assert!(!rms.is_null(1) && !rms.is_null(2));
+    // and the slope of the error against the step, printed, is that order
+    let slope: f64 = stdout
+        .split("dv RMS error against integrator.step (sdirk2): slope ")
+        .nth(1)
+        .and_then(|rest| rest.split_whitespace().next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("no slope in {stdout}"));
+    assert!((slope - 2.0).abs() < 0.5, "observed order {slope}");
 }
 
 #[test]

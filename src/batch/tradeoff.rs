@@ -239,6 +239,98 @@ pub fn run(
     Ok(rungs)
 }
 
+/// The knobs whose error slope [`error_slopes`] fits: the tolerance (a
+/// slope of 1 is tolerance proportionality) and a fixed step (the slope is
+/// the observed order of convergence).
+pub const SLOPE_KNOBS: [&str; 2] = ["integrator.tolerance", "integrator.step"];
+
+/// How the `Δυ` RMS error of a study's rungs follows one knob over the
+/// rungs that differ only in it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ErrorSlope {
+    /// The varied key, one of [`SLOPE_KNOBS`].
+    pub knob: &'static str,
+    /// The other swept keys' values the rungs share (`method="sdirk2"`),
+    /// or the method's name where no other key is swept.
+    pub label: String,
+    /// `(knob value, Δυ RMS error [rad])` of each rung, ascending in the
+    /// knob (the tolerance, or the step [s]).
+    pub points: Vec<(Real, Real)>,
+    /// The least-squares slope of `log error` against `log knob`.
+    pub slope: Real,
+}
+
+/// The slope of the `Δυ` RMS error against each knob of [`SLOPE_KNOBS`]
+/// the study varies, one per group of completed rungs that share every
+/// other swept value, where a group has two settings or more with a
+/// nonzero error (the reference left out).
+pub fn error_slopes(rungs: &[Rung]) -> Vec<ErrorSlope> {
+    let mut slopes = Vec::new();
+    for knob in SLOPE_KNOBS {
+        let mut groups: Vec<(String, Vec<(Real, Real)>)> = Vec::new();
+        for rung in rungs.iter().filter(|r| !r.reference) {
+            let point = &rung.scenario.sweep_point;
+            if !point.iter().any(|(k, _)| k == knob) {
+                continue;
+            }
+            let value = match knob {
+                "integrator.tolerance" => rung.scenario.plan.error_scales().map(|s| s.tolerance),
+                _ => {
+                    (!rung.scenario.plan.interpolates_samples()).then(|| rung.scenario.plan.step())
+                }
+            };
+            let Some((value, error)) = value.zip(rung.error.map(|e| e.dv_rms_deg.to_radians()))
+            else {
+                continue;
+            };
+            if error <= 0.0 {
+                continue;
+            }
+            let others: Vec<String> = point
+                .iter()
+                .filter(|(k, _)| k != knob)
+                .map(|(k, v)| format!("{}={v}", k.rsplit('.').next().unwrap_or(k)))
+                .collect();
+            let label = if others.is_empty() {
+                rung.scenario.stepping.method.kind().name().to_string()
+            } else {
+                others.join(" ")
+            };
+            match groups.iter_mut().find(|(l, _)| *l == label) {
+                Some((_, points)) => points.push((value, error)),
+                None => groups.push((label, vec![(value, error)])),
+            }
+        }
+        for (label, mut points) in groups {
+            points.sort_by(|a, b| a.0.total_cmp(&b.0));
+            if points.len() >= 2 && points[0].0 < points[points.len() - 1].0 {
+                slopes.push(ErrorSlope {
+                    knob,
+                    label,
+                    slope: log_slope(&points),
+                    points,
+                });
+            }
+        }
+    }
+    slopes
+}
+
+/// The least-squares slope of `ln y` against `ln x` (all positive, the `x`
+/// not all equal).
+fn log_slope(points: &[(Real, Real)]) -> Real {
+    let n = points.len() as Real;
+    let logs = || points.iter().map(|&(x, y)| (x.ln(), y.ln()));
+    let (mean_x, mean_y) = logs().fold((0.0, 0.0), |(sx, sy), (x, y)| (sx + x / n, sy + y / n));
+    let (sxy, sxx) = logs().fold((0.0, 0.0), |(sxy, sxx), (x, y)| {
+        (
+            sxy + (x - mean_x) * (y - mean_y),
+            sxx + (x - mean_x).powi(2),
+        )
+    });
+    sxy / sxx
+}
+
 /// Marks the rungs on the (wall time, `Δυ` RMS error) Pareto front.
 fn mark_pareto(rungs: &mut [Rung]) {
     let scored: Vec<Option<(Real, Real)>> = rungs
@@ -252,5 +344,24 @@ fn mark_pareto(rungs: &mut [Rung]) {
         rung.pareto = !scored.iter().enumerate().any(|(j, other)| {
             j != i && other.is_some_and(|(t, e)| t <= time && e <= err && (t < time || e < err))
         });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_log_slope_of_a_power_law_is_its_exponent() {
+        let points: Vec<(Real, Real)> = [1e-8, 1e-7, 1e-6, 1e-5, 1e-4]
+            .iter()
+            .map(|&t: &Real| (t, 3.0 * t.powf(0.7)))
+            .collect();
+        assert!((log_slope(&points) - 0.7).abs() < 1e-12);
+        // two points: the slope through them
+        assert!((log_slope(&[(1e-3, 2e-6), (4e-3, 3.2e-5)]) - 2.0).abs() < 1e-12);
+        // a point off the line at the middle of the logs moves the fit up, not its slope
+        let scatter = [(1.0, 1.0), (10.0, 20.0), (100.0, 100.0)];
+        assert!((log_slope(&scatter) - 1.0).abs() < 1e-12);
     }
 }

@@ -7,7 +7,7 @@ use std::path::Path;
 use unspool::batch::bench::Cost;
 use unspool::batch::plan::GridEstimate;
 use unspool::batch::sweep::{MergeReport, RunFate, Sweep, SweepReport, VerifyReport};
-use unspool::batch::tradeoff::Rung;
+use unspool::batch::tradeoff::{self, Rung};
 use unspool::run::Status;
 use unspool::run::record::Summary;
 use unspool::scenario::{Scenario, ScenarioFile, StepChoice};
@@ -186,6 +186,30 @@ pub fn tradeoff(rungs: &[Rung]) {
                 .map_or("-".into(), |v| format!("{v:.4}")),
             exponent(r.summary.angmom_drift_max),
             if r.pareto { "*" } else { "" }
+        );
+    }
+    for slope in tradeoff::error_slopes(rungs) {
+        let (first, last) = (slope.points[0], slope.points[slope.points.len() - 1]);
+        let reading = if slope.knob == "integrator.tolerance" {
+            // the error in radians over the tolerance: the positions are held
+            // to tolerance·L, which turns a node about L by tolerance radians
+            let (low, high) = slope
+                .points
+                .iter()
+                .map(|&(t, e)| e / t)
+                .fold((f64::INFINITY, 0.0_f64), |(l, h), q| (l.min(q), h.max(q)));
+            format!("1 = proportional; dv RMS error [rad] / tolerance {low:.1} to {high:.1}")
+        } else {
+            "the observed order".to_string()
+        };
+        println!(
+            "dv RMS error against {} ({}): slope {:.2} over {:.1e} to {:.1e}, {} settings ({reading})",
+            slope.knob,
+            slope.label,
+            slope.slope,
+            first.0,
+            last.0,
+            slope.points.len(),
         );
     }
 }
