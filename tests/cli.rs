@@ -721,3 +721,41 @@ fn quiet_prints_nothing_and_the_exit_code_tells() {
         "--quiet and --progress conflict"
     );
 }
+
+#[test]
+fn run_says_when_rk4_would_have_been_faster() {
+    // the paper's blade spinning on a 1 m bobbin: each descent sets the links
+    // ringing, and sdirk2's steps shrink below RK4's stable step to resolve
+    // the torque's ringing (plan names it too: tests/adaptive.rs); on the
+    // paper's 1 cm bobbin, and for RK4 itself, there is nothing to say
+    let blade = |radius: &str, method: &str| {
+        format!(
+            "[thread]\nlength = 5.0\nlinear_density = 0.000735\ntip_mass = 0.0005\n\
+             nodes = 20\nstiffness = 1e7\ndamping = 1e-3\n[bobbin]\nradius = {radius}\n\
+             rate = 3.5\n[spacecraft]\ninertia = 0.004\nspin_rate = 6.0\nhub_offset = 0.05\n\
+             [integrator]\nmethod = \"{method}\"\n[run]\nend_time = 0.1\n\
+             [output]\nmcap = false\n"
+        )
+    };
+    let advice = |radius: &str, method: &str| {
+        let case = Case::new(&blade(radius, method));
+        let out = unspool(&[
+            "run",
+            &case.scenario(),
+            "--out",
+            &case.out().display().to_string(),
+            "--progress",
+            "never",
+        ]);
+        let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+        assert_eq!(out.status.code(), Some(0), "{stderr}");
+        stderr
+            .lines()
+            .find(|l| l.contains("integrator.method = \"rk4\" would be faster"))
+            .map(str::to_string)
+    };
+    let named = advice("1.0", "sdirk2").expect("no advice for sdirk2 on the 1 m bobbin");
+    assert!(named.contains("shorter than RK4's stable step"), "{named}");
+    assert_eq!(advice("0.01", "sdirk2"), None);
+    assert_eq!(advice("1.0", "rk4"), None);
+}

@@ -296,7 +296,7 @@ fn piloted(scenario: &Scenario, budget: Real) -> Piloted {
 const DENSITY_CHANGE_WARNED: Real = 2.0;
 
 /// What `plan` says of an implicit run from its pilot: that RK4 would take
-/// fewer steps ([`rk4_takes_fewer_steps`]); and of a pilot it extrapolated,
+/// fewer steps ([`rk4_would_be_faster`]); and of a pilot it extrapolated,
 /// that the steps came at a changing density within it
 /// ([`Pilot::density_change`] beyond a factor [`DENSITY_CHANGE_WARNED`]),
 /// and, with a dynamic reel, that the run may end before its end time.
@@ -306,7 +306,7 @@ const DENSITY_CHANGE_WARNED: Real = 2.0;
 /// 92 % of the run's steps; the run ended at 255 s with the thread out.
 fn pilot_findings(scenario: &Scenario, pilot: &Piloted) -> Vec<String> {
     let mut warnings = Vec::new();
-    if let Some(warning) = rk4_takes_fewer_steps(scenario, pilot) {
+    if let Some(warning) = rk4_would_be_faster(scenario, scenario.plan.end_time, pilot.run_steps) {
         warnings.push(warning);
     }
     if pilot.fraction >= 1.0 {
@@ -332,28 +332,28 @@ fn pilot_findings(scenario: &Scenario, pilot: &Piloted) -> Vec<String> {
     warnings
 }
 
-/// The warning that an implicit run's steps (as piloted, or fixed) are on
-/// average shorter than RK4's at its stable step (`step = "auto"`), each of
-/// which costs several times less: where the implicit method resolves the
-/// stiff links' vibration anyway, it has nothing to gain. Measured on the
+/// The advice that an implicit run whose `steps` over `span` [s] (as
+/// piloted and extrapolated, or as run) average shorter than RK4's at its
+/// stable step (`step = "auto"`), each of which costs several times less,
+/// would be faster with RK4: where the implicit method resolves the stiff
+/// links' vibration anyway, it has nothing to gain. Measured on the
 /// r = 1 m corner of tests/extremes.rs (the paper's blade on a 1 m bobbin):
 /// sdirk2 at the default tolerance took 712 760 steps in 3.1 s and drifted
-/// by 3.9e-4 in H, RK4 287 161 in 0.21 s with 6.7e-10.
-fn rk4_takes_fewer_steps(scenario: &Scenario, pilot: &Piloted) -> Option<String> {
-    if pilot.run_steps <= 0.0 {
+/// by 3.9e-4 in H, RK4 287 161 in 0.21 s with 6.7e-10. `None` for an RK4
+/// run, or where the steps are as long as RK4's or longer.
+pub fn rk4_would_be_faster(scenario: &Scenario, span: Real, steps: Real) -> Option<String> {
+    if !matches!(scenario.stepping.method, Method::Implicit { .. }) || steps <= 0.0 {
         return None;
     }
-    let end = scenario.plan.end_time;
     let rk4_step = scenario.bounds.auto_step(scenario.plan.sample_interval());
-    let mean_step = end / pilot.run_steps;
+    let mean_step = span / steps;
     (mean_step < rk4_step).then(|| {
         format!(
             "run {}: its implicit steps average {mean_step:.2e} s, shorter than RK4's stable \
-             step of {rk4_step:.2e} s (about {:.0} steps against {:.0}, each costing several \
-             times more): integrator.method = \"rk4\" would be faster here",
+             step of {rk4_step:.2e} s ({steps:.0} steps against about {:.0}, each costing \
+             several times more): integrator.method = \"rk4\" would be faster here",
             scenario.run_id(),
-            pilot.run_steps,
-            (end / rk4_step).ceil()
+            (span / rk4_step).ceil()
         )
     })
 }

@@ -17,6 +17,7 @@ use crate::batch::directory::{
     Check, Claim, Claims, DirectoryError, GridFile, Marker, RunState, establish_grid,
     link_datasets, link_run, read_grid, run_dir, run_state,
 };
+use crate::batch::plan::rk4_would_be_faster;
 use crate::batch::shard::Shard;
 use crate::batch::{Run, pool, workers};
 use crate::output::atomic::remove_stale_partials;
@@ -395,11 +396,10 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
     let claims = Claims::new();
     let pool = pool(workers(sweep.jobs).min(todo.len().max(1)))?;
     let total = todo.len();
-    let results: Vec<Option<Result<(usize, RunFate), SweepError>>> =
-        pool.install(|| {
-            // par_bridge hands the runs out one at a time in cost order, so the
-            // longest start first (a split range would start one worker mid-list).
-            todo.into_iter()
+    let results: Vec<Option<Result<(usize, RunFate), SweepError>>> = pool.install(|| {
+        // par_bridge hands the runs out one at a time in cost order, so the
+        // longest start first (a split range would start one worker mid-list).
+        todo.into_iter()
             .par_bridge()
             .map(|i| {
                 if stop.load(Ordering::Relaxed) {
@@ -413,8 +413,14 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
                         ProgressStyle::with_template("  run {prefix} {msg}")
                             .expect("a valid template"),
                     );
-                    let summary =
-                        run_one(scenario, id, sweep.out_dir, (&overall, &bar), &heartbeat, stop);
+                    let summary = run_one(
+                        scenario,
+                        id,
+                        sweep.out_dir,
+                        (&overall, &bar),
+                        &heartbeat,
+                        stop,
+                    );
                     bar.finish_and_clear();
                     multi.remove(&bar);
                     summary
@@ -429,16 +435,22 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
                         summary.steps,
                         summary.wall_s
                     );
-                    match sweep.progress {
-                        Progress::Bar | Progress::AlwaysBar => overall.println(line),
-                        Progress::Lines(_) => eprintln!("{line}"),
-                        Progress::Quiet => {}
+                    // and, under it, whether RK4 would have been faster
+                    let advice = (summary.status == Status::Completed)
+                        .then(|| rk4_would_be_faster(scenario, summary.t_end, summary.steps as f64))
+                        .flatten();
+                    for line in std::iter::once(line).chain(advice.map(|a| format!("  {a}"))) {
+                        match sweep.progress {
+                            Progress::Bar | Progress::AlwaysBar => overall.println(line),
+                            Progress::Lines(_) => eprintln!("{line}"),
+                            Progress::Quiet => {}
+                        }
                     }
                 }
                 Some(fate.map(|f| (i, f)))
             })
             .collect()
-        });
+    });
     drop(claims);
     overall.finish_and_clear();
     for result in results.into_iter().flatten() {
