@@ -320,6 +320,7 @@ fn the_tradeoff_figure_draws_a_line_per_method() {
         texts.contains(&"rk4") && texts.contains(&"sdirk2"),
         "{texts:?}"
     );
-    assert!(texts.contains(&"sdirk2 step=0.0002"), "{texts:?}");
+    // (the step as typed, not as TOML writes it: 0.0002)
+    assert!(texts.contains(&"sdirk2 step=2e-4"), "{texts:?}");
     assert_eq!(svg.matches("<circle").count(), 4);
 }

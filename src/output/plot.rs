@@ -253,7 +253,7 @@ fn load_tradeoff(path: &Path) -> Result<TradeoffFigure, PlotError> {
             .map(|kv| match kv.split_once('=') {
                 Some((key, value)) => (
                     key.rsplit('.').next().unwrap_or(key).to_string(),
-                    value.trim_matches('"').to_string(),
+                    short_number(value.trim_matches('"')),
                 ),
                 None => (kv.to_string(), String::new()),
             })
@@ -295,6 +295,16 @@ fn load_tradeoff(path: &Path) -> Result<TradeoffFigure, PlotError> {
         ),
         settings,
     })
+}
+
+/// A number of a label as it is typed (`1e-8`, `2e-4`) where its decimals
+/// would run long (a point's value as TOML writes it: `0.00000001`): below
+/// 1e-3 or from 1e5 on; any other text as it is.
+fn short_number(value: &str) -> String {
+    match value.parse::<f64>() {
+        Ok(v) if v != 0.0 && v.is_finite() && !(1e-3..1e5).contains(&v.abs()) => format!("{v:e}"),
+        _ => value.to_string(),
+    }
 }
 
 /// Reads the runs of `dir` that match `select` (`KEY=VALUE` on summary columns).
@@ -992,6 +1002,17 @@ mod tests {
         );
         assert_eq!(sparse_log_tick(3e-5), "");
         assert_eq!(sparse_log_tick(2e-5), "2e-5");
+    }
+
+    #[test]
+    fn a_labels_long_decimals_read_as_typed() {
+        assert_eq!(short_number("0.00000001"), "1e-8");
+        assert_eq!(short_number("0.00025"), "2.5e-4");
+        assert_eq!(short_number("1000000000.0"), "1e9");
+        // short enough as they are, and text that is no number
+        for same in ["0.002", "40", "0", "sdirk2", "inf"] {
+            assert_eq!(short_number(same), same);
+        }
     }
 
     #[test]
