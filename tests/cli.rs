@@ -725,20 +725,22 @@ fn quiet_prints_nothing_and_the_exit_code_tells() {
 #[test]
 fn run_says_when_rk4_would_have_been_faster() {
     // the paper's blade spinning on a 1 m bobbin: each descent sets the links
-    // ringing, and sdirk2's steps shrink below RK4's stable step to resolve
-    // the torque's ringing (plan names it too: tests/adaptive.rs); on the
+    // ringing, and sdirk2's steps shrink to resolve the torque's ringing
+    // (plan names it too: tests/adaptive.rs); on the Coriolis-dominated
+    // corner of tests/extremes.rs sdirk3's steps are longer than RK4's but
+    // its Newton iterations more than twice RK4's steps; on the
     // paper's 1 cm bobbin, and for RK4 itself, there is nothing to say
-    let blade = |radius: &str, method: &str| {
+    let blade = |radius: &str, rate: &str, spin: &str, method: &str| {
         format!(
             "[thread]\nlength = 5.0\nlinear_density = 0.000735\ntip_mass = 0.0005\n\
              nodes = 20\nstiffness = 1e7\ndamping = 1e-3\n[bobbin]\nradius = {radius}\n\
-             rate = 3.5\n[spacecraft]\ninertia = 0.004\nspin_rate = 6.0\nhub_offset = 0.05\n\
-             [integrator]\nmethod = \"{method}\"\n[run]\nend_time = 0.1\n\
+             rate = {rate}\n[spacecraft]\ninertia = 0.004\nspin_rate = {spin}\n\
+             hub_offset = 0.05\n[integrator]\nmethod = \"{method}\"\n[run]\nend_time = 0.1\n\
              [output]\nmcap = false\n"
         )
     };
-    let advice = |radius: &str, method: &str| {
-        let case = Case::new(&blade(radius, method));
+    let advice = |scenario: String| {
+        let case = Case::new(&scenario);
         let out = unspool(&[
             "run",
             &case.scenario(),
@@ -754,8 +756,10 @@ fn run_says_when_rk4_would_have_been_faster() {
             .find(|l| l.contains("integrator.method = \"rk4\" would be faster"))
             .map(str::to_string)
     };
-    let named = advice("1.0", "sdirk2").expect("no advice for sdirk2 on the 1 m bobbin");
-    assert!(named.contains("shorter than RK4's stable step"), "{named}");
-    assert_eq!(advice("0.01", "sdirk2"), None);
-    assert_eq!(advice("1.0", "rk4"), None);
+    let named = advice(blade("1.0", "3.5", "6.0", "sdirk2"))
+        .expect("no advice for sdirk2 on the 1 m bobbin");
+    assert!(named.contains("more than twice the"), "{named}");
+    assert!(advice(blade("0.01", "1e3", "60.0", "sdirk3")).is_some());
+    assert_eq!(advice(blade("0.01", "3.5", "6.0", "sdirk2")), None);
+    assert_eq!(advice(blade("1.0", "3.5", "6.0", "rk4")), None);
 }

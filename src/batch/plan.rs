@@ -264,7 +264,7 @@ fn piloted(scenario: &Scenario, budget: Real) -> Piloted {
         .chain(companion.as_ref())
         .map(|run| pilot(run, budget))
         .collect();
-    let run_steps = pilots[0].steps;
+    let (run_steps, run_iterations_per_stage) = (pilots[0].steps, pilots[0].iterations_per_stage);
     let (mut steps, mut cpu_s, mut fraction) = (0.0, 0.0, 1.0 as Real);
     let mut failure = None;
     let mut density_change: Option<Real> = None;
@@ -288,6 +288,7 @@ fn piloted(scenario: &Scenario, budget: Real) -> Piloted {
         failure,
         density_change,
         run_steps,
+        run_iterations_per_stage,
     }
 }
 
@@ -296,7 +297,7 @@ fn piloted(scenario: &Scenario, budget: Real) -> Piloted {
 const DENSITY_CHANGE_WARNED: Real = 2.0;
 
 /// What `plan` says of an implicit run from its pilot: that RK4 would take
-/// fewer steps ([`rk4_would_be_faster`]); and of a pilot it extrapolated,
+/// less work ([`rk4_would_be_faster`]); and of a pilot it extrapolated,
 /// that the steps came at a changing density within it
 /// ([`Pilot::density_change`] beyond a factor [`DENSITY_CHANGE_WARNED`]),
 /// and, with a dynamic reel, that the run may end before its end time.
@@ -306,7 +307,12 @@ const DENSITY_CHANGE_WARNED: Real = 2.0;
 /// 92 % of the run's steps; the run ended at 255 s with the thread out.
 fn pilot_findings(scenario: &Scenario, pilot: &Piloted) -> Vec<String> {
     let mut warnings = Vec::new();
-    if let Some(warning) = rk4_would_be_faster(scenario, scenario.plan.end_time, pilot.run_steps) {
+    if let Some(warning) = rk4_would_be_faster(
+        scenario,
+        scenario.plan.end_time,
+        pilot.run_steps,
+        pilot.run_iterations_per_stage,
+    ) {
         warnings.push(warning);
     }
     if pilot.fraction >= 1.0 {
@@ -332,28 +338,51 @@ fn pilot_findings(scenario: &Scenario, pilot: &Piloted) -> Vec<String> {
     warnings
 }
 
-/// The advice that an implicit run whose `steps` over `span` [s] (as
-/// piloted and extrapolated, or as run) average shorter than RK4's at its
-/// stable step (`step = "auto"`), each of which costs several times less,
-/// would be faster with RK4: where the implicit method resolves the stiff
-/// links' vibration anyway, it has nothing to gain. Measured on the
-/// r = 1 m corner of tests/extremes.rs (the paper's blade on a 1 m bobbin):
-/// sdirk2 at the default tolerance took 712 760 steps in 3.1 s and drifted
-/// by 3.9e-4 in H, RK4 287 161 in 0.21 s with 6.7e-10. `None` for an RK4
-/// run, or where the steps are as long as RK4's or longer.
-pub fn rk4_would_be_faster(scenario: &Scenario, span: Real, steps: Real) -> Option<String> {
-    if !matches!(scenario.stepping.method, Method::Implicit { .. }) || steps <= 0.0 {
+/// How many times RK4's steps an implicit run's Newton iterations must
+/// number before [`rk4_would_be_faster`] says so.
+const RK4_WORK_MARGIN: Real = 2.0;
+
+/// The advice that an implicit run of `steps` over `span` [s] (as piloted
+/// and extrapolated, or as run), at `iterations_per_stage` Newton
+/// iterations a stage on average, would be faster with RK4 at its stable
+/// step (`step = "auto"`): where its Newton iterations outnumber twice
+/// RK4's steps. An iteration (a right-hand side, a chain solve, its share
+/// of the factorisations) costs about an RK4 step or more: `unspool bench`
+/// at n = 20, 100 and 400 gives sdirk2 at 10 ms 276–503 ns per node-step,
+/// at the heliogyro's 2.6 iterations a stage 52–95 ns an iteration, against
+/// RK4's 11–42 ns a step; whole runs on the Coriolis-dominated corner of
+/// tests/extremes.rs (n = 20), 1.27 µs an iteration (sdirk2) and 0.96 µs
+/// (sdirk3) against 0.74–1.2 µs an RK4 step. Where the implicit method
+/// resolves the stiff links' vibration anyway, it has nothing to gain.
+/// There sdirk3 at the default tolerance took 41 023 steps and 296 724
+/// iterations in 0.29 s (H drift 1.8e-3), RK4 100 500 steps in 0.07–0.12 s
+/// (8.0e-7; 6.2e-9 with exact descents); on r = 1 m sdirk2 took 712 760
+/// steps in 3.1 s (3.9e-4), RK4 287 161 in 0.21 s (6.7e-10). `None` for an
+/// RK4 run, or where the iterations are not that many.
+pub fn rk4_would_be_faster(
+    scenario: &Scenario,
+    span: Real,
+    steps: Real,
+    iterations_per_stage: Option<Real>,
+) -> Option<String> {
+    let Method::Implicit { kind, .. } = scenario.stepping.method else {
+        return None;
+    };
+    if steps <= 0.0 {
         return None;
     }
+    let stages = kind.tableau().map_or(1, |t| t.stages) as Real;
+    let iterations = steps * stages * iterations_per_stage.unwrap_or(1.0);
     let rk4_step = scenario.bounds.auto_step(scenario.plan.sample_interval());
-    let mean_step = span / steps;
-    (mean_step < rk4_step).then(|| {
+    let rk4_steps = (span / rk4_step).ceil();
+    (iterations > RK4_WORK_MARGIN * rk4_steps).then(|| {
         format!(
-            "run {}: its implicit steps average {mean_step:.2e} s, shorter than RK4's stable \
-             step of {rk4_step:.2e} s ({steps:.0} steps against about {:.0}, each costing \
-             several times more): integrator.method = \"rk4\" would be faster here",
+            "run {}: its {steps:.0} implicit integrator steps (averaging {:.2e} s) take about \
+             {iterations:.0} Newton iterations, more than twice the {rk4_steps:.0} steps RK4 \
+             takes at its stable step of {rk4_step:.2e} s, and an iteration costs about an RK4 \
+             step or more: integrator.method = \"rk4\" would be faster here",
             scenario.run_id(),
-            (span / rk4_step).ceil()
+            span / steps,
         )
     })
 }
@@ -373,6 +402,8 @@ struct Piloted {
     density_change: Option<Real>,
     /// The run's own integrator steps, without its error estimate's run.
     run_steps: Real,
+    /// The run's own mean Newton iterations a stage, where it solved one.
+    run_iterations_per_stage: Option<Real>,
 }
 
 /// One pilot of [`pilot`]: integrator steps and CPU time [s] of the whole
@@ -386,6 +417,8 @@ struct Pilot {
     /// time over those in the first half, from the samples (`None` when
     /// the pilot ran the whole run, or over fewer than two samples).
     density_change: Option<Real>,
+    /// Mean Newton iterations a stage (`None` before the first stage).
+    iterations_per_stage: Option<Real>,
 }
 
 /// The pilot's observer: the steps taken by each sample time.
@@ -456,6 +489,7 @@ fn pilot(scenario: &Scenario, budget: Real) -> Pilot {
             fraction: 0.0,
             failure,
             density_change: None,
+            iterations_per_stage: None,
         };
     }
     // a run that ended by itself before the end time (a dynamic reel's
@@ -470,6 +504,10 @@ fn pilot(scenario: &Scenario, budget: Real) -> Pilot {
         fraction,
         failure,
         density_change: (fraction < 1.0).then(|| steps.density_change()).flatten(),
+        iterations_per_stage: o
+            .newton
+            .filter(|n| n.stages > 0)
+            .map(|n| n.iterations as Real / n.stages as Real),
     }
 }
 

@@ -437,7 +437,14 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
                     );
                     // and, under it, whether RK4 would have been faster
                     let advice = (summary.status == Status::Completed)
-                        .then(|| rk4_would_be_faster(scenario, summary.t_end, summary.steps as f64))
+                        .then(|| {
+                            rk4_would_be_faster(
+                                scenario,
+                                summary.t_end,
+                                summary.integrator_steps as f64,
+                                summary.newton_iterations_mean,
+                            )
+                        })
                         .flatten();
                     for line in std::iter::once(line).chain(advice.map(|a| format!("  {a}"))) {
                         match sweep.progress {
