@@ -8,6 +8,7 @@ use unspool::batch::bench::Cost;
 use unspool::batch::plan::GridEstimate;
 use unspool::batch::sweep::{MergeReport, RunFate, Sweep, SweepReport, VerifyReport};
 use unspool::batch::tradeoff::{self, Rung};
+use unspool::output::plot::short_number;
 use unspool::run::Status;
 use unspool::run::record::Summary;
 use unspool::scenario::{Scenario, ScenarioFile, StepChoice};
@@ -162,7 +163,10 @@ pub fn tradeoff(rungs: &[Rung]) {
             r.scenario
                 .sweep_point
                 .iter()
-                .map(|(k, v)| format!("{}={v}", k.rsplit('.').next().unwrap_or(k)))
+                .map(|(k, v)| {
+                    let v = short_number(&v.to_string());
+                    format!("{}={v}", k.rsplit('.').next().unwrap_or(k))
+                })
                 .collect::<Vec<_>>()
                 .join(" ")
         };
@@ -192,7 +196,8 @@ pub fn tradeoff(rungs: &[Rung]) {
         let (first, last) = (slope.points[0], slope.points[slope.points.len() - 1]);
         let reading = if slope.knob == "integrator.tolerance" {
             // the error in radians over the tolerance: the positions are held
-            // to tolerance·L, which turns a node about L by tolerance radians
+            // to tolerance·L, and that much at a distance L is an angle of
+            // tolerance radians
             let (low, high) = slope
                 .points
                 .iter()

@@ -299,8 +299,9 @@ fn load_tradeoff(path: &Path) -> Result<TradeoffFigure, PlotError> {
 
 /// A number of a label as it is typed (`1e-8`, `2e-4`) where its decimals
 /// would run long (a point's value as TOML writes it: `0.00000001`): below
-/// 1e-3 or from 1e5 on; any other text as it is.
-fn short_number(value: &str) -> String {
+/// 1e-3 or from 1e5 on; any other text as it is. For the figures and the
+/// tables printed for people, not for the files' `point` columns.
+pub fn short_number(value: &str) -> String {
     match value.parse::<f64>() {
         Ok(v) if v != 0.0 && v.is_finite() && !(1e-3..1e5).contains(&v.abs()) => format!("{v:e}"),
         _ => value.to_string(),
