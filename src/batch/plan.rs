@@ -504,10 +504,7 @@ fn pilot(scenario: &Scenario, budget: Real) -> Pilot {
         fraction,
         failure,
         density_change: (fraction < 1.0).then(|| steps.density_change()).flatten(),
-        iterations_per_stage: o
-            .newton
-            .filter(|n| n.stages > 0)
-            .map(|n| n.iterations as Real / n.stages as Real),
+        iterations_per_stage: o.newton.and_then(|n| n.mean_iterations()),
     }
 }
 

@@ -10,11 +10,13 @@ use rayon::prelude::*;
 
 use crate::batch::sweep::SweepError;
 use crate::batch::{Run, pool};
+use crate::integrate::MethodKind;
 use crate::math::Real;
 use crate::model::metrics::compare_series;
 use crate::run::Status;
 use crate::run::record::Summary;
 use crate::scenario::{Scenario, ScenarioError, ScenarioFile};
+use toml::Value;
 
 /// One setting of the ladder, run and compared with the reference.
 #[derive(Debug, Clone)]
@@ -239,20 +241,47 @@ pub fn run(
     Ok(rungs)
 }
 
-/// The knobs whose error slope [`error_slopes`] fits: the tolerance (a
-/// slope of 1 is tolerance proportionality) and a fixed step (the slope is
-/// the observed order of convergence).
-pub const SLOPE_KNOBS: [&str; 2] = ["integrator.tolerance", "integrator.step"];
+/// A knob whose error slope [`error_slopes`] fits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SlopeKnob {
+    /// `integrator.tolerance`: a slope of 1 is tolerance proportionality.
+    Tolerance,
+    /// A fixed `integrator.step`: the slope is the observed order of
+    /// convergence.
+    Step,
+}
+
+impl SlopeKnob {
+    /// The scenario key.
+    pub fn key(self) -> &'static str {
+        match self {
+            SlopeKnob::Tolerance => "integrator.tolerance",
+            SlopeKnob::Step => "integrator.step",
+        }
+    }
+
+    /// The knob's value in `scenario` (the tolerance of adaptive steps, or
+    /// a fixed step [s]).
+    fn value(self, scenario: &Scenario) -> Option<Real> {
+        match self {
+            SlopeKnob::Tolerance => scenario.plan.error_scales().map(|s| s.tolerance),
+            SlopeKnob::Step => {
+                (!scenario.plan.interpolates_samples()).then(|| scenario.plan.step())
+            }
+        }
+    }
+}
 
 /// How the `Δυ` RMS error of a study's rungs follows one knob over the
 /// rungs that differ only in it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ErrorSlope {
-    /// The varied key, one of [`SLOPE_KNOBS`].
-    pub knob: &'static str,
-    /// The other swept keys' values the rungs share (`method="sdirk2"`),
-    /// or the method's name where no other key is swept.
-    pub label: String,
+    pub knob: SlopeKnob,
+    /// The other swept keys and values the rungs share (empty where the
+    /// knob is the only one swept).
+    pub shared: Vec<(String, Value)>,
+    /// The rungs' method (swept in `shared`, or the scenario's).
+    pub method: MethodKind,
     /// `(knob value, Δυ RMS error [rad])` of each rung, ascending in the
     /// knob (the tolerance, or the step [s]).
     pub points: Vec<(Real, Real)>,
@@ -260,53 +289,49 @@ pub struct ErrorSlope {
     pub slope: Real,
 }
 
-/// The slope of the `Δυ` RMS error against each knob of [`SLOPE_KNOBS`]
-/// the study varies, one per group of completed rungs that share every
-/// other swept value, where a group has two settings or more with a
-/// nonzero error (the reference left out).
+/// The slope of the `Δυ` RMS error against each [`SlopeKnob`] the study
+/// varies, one per group of completed rungs that share every other swept
+/// value, where a group has two settings or more with a nonzero error (the
+/// reference left out).
 pub fn error_slopes(rungs: &[Rung]) -> Vec<ErrorSlope> {
     let mut slopes = Vec::new();
-    for knob in SLOPE_KNOBS {
-        let mut groups: Vec<(String, Vec<(Real, Real)>)> = Vec::new();
+    for knob in [SlopeKnob::Tolerance, SlopeKnob::Step] {
+        // (the shared keys and values, the method, the points)
+        type Group = (Vec<(String, Value)>, MethodKind, Vec<(Real, Real)>);
+        let mut groups: Vec<Group> = Vec::new();
         for rung in rungs.iter().filter(|r| !r.reference) {
             let point = &rung.scenario.sweep_point;
-            if !point.iter().any(|(k, _)| k == knob) {
+            if !point.iter().any(|(k, _)| k == knob.key()) {
                 continue;
             }
-            let value = match knob {
-                "integrator.tolerance" => rung.scenario.plan.error_scales().map(|s| s.tolerance),
-                _ => {
-                    (!rung.scenario.plan.interpolates_samples()).then(|| rung.scenario.plan.step())
-                }
-            };
-            let Some((value, error)) = value.zip(rung.error.map(|e| e.dv_rms_deg.to_radians()))
-            else {
+            let error = rung.error.map(|e| e.dv_rms_deg.to_radians());
+            let Some((value, error)) = knob.value(&rung.scenario).zip(error) else {
                 continue;
             };
             if error <= 0.0 {
                 continue;
             }
-            let others: Vec<String> = point
+            let shared: Vec<(String, Value)> = point
                 .iter()
-                .filter(|(k, _)| k != knob)
-                .map(|(k, v)| format!("{}={v}", k.rsplit('.').next().unwrap_or(k)))
+                .filter(|(k, _)| k != knob.key())
+                .cloned()
                 .collect();
-            let label = if others.is_empty() {
-                rung.scenario.stepping.method.kind().name().to_string()
-            } else {
-                others.join(" ")
-            };
-            match groups.iter_mut().find(|(l, _)| *l == label) {
-                Some((_, points)) => points.push((value, error)),
-                None => groups.push((label, vec![(value, error)])),
+            match groups.iter_mut().find(|(s, _, _)| *s == shared) {
+                Some((_, _, points)) => points.push((value, error)),
+                None => groups.push((
+                    shared,
+                    rung.scenario.stepping.method.kind(),
+                    vec![(value, error)],
+                )),
             }
         }
-        for (label, mut points) in groups {
+        for (shared, method, mut points) in groups {
             points.sort_by(|a, b| a.0.total_cmp(&b.0));
             if points.len() >= 2 && points[0].0 < points[points.len() - 1].0 {
                 slopes.push(ErrorSlope {
                     knob,
-                    label,
+                    shared,
+                    method,
                     slope: log_slope(&points),
                     points,
                 });

@@ -7,7 +7,7 @@ use std::path::Path;
 use unspool::batch::bench::Cost;
 use unspool::batch::plan::GridEstimate;
 use unspool::batch::sweep::{MergeReport, RunFate, Sweep, SweepReport, VerifyReport};
-use unspool::batch::tradeoff::{self, Rung};
+use unspool::batch::tradeoff::{self, Rung, SlopeKnob};
 use unspool::output::plot::short_number;
 use unspool::run::Status;
 use unspool::run::record::Summary;
@@ -15,13 +15,28 @@ use unspool::scenario::{Scenario, ScenarioFile, StepChoice};
 
 /// The swept keys and values of a grid point, `-` for none.
 pub fn point_text(s: &Scenario) -> String {
-    let point = s
-        .sweep_point
-        .iter()
-        .map(|(k, v)| format!("{}={v}", k.rsplit('.').next().unwrap_or(k)))
-        .collect::<Vec<_>>()
-        .join(" ");
+    let point = entries_text(&s.sweep_point, |v| v.to_string());
     if point.is_empty() { "-".into() } else { point }
+}
+
+/// Swept keys and values, `key=value` by the key's last part
+/// (`integrator.step=0.01 thread.nodes=40` → `step=0.01 nodes=40`), each
+/// value written by `value`.
+fn entries_text(
+    entries: &[(String, toml::Value)],
+    value: impl Fn(&toml::Value) -> String,
+) -> String {
+    entries
+        .iter()
+        .map(|(k, v)| format!("{}={}", k.rsplit('.').next().unwrap_or(k), value(v)))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// [`entries_text`] with numbers as typed ([`short_number`]), for the
+/// tables of a study, whose points are mostly small numbers.
+fn study_point_text(entries: &[(String, toml::Value)]) -> String {
+    entries_text(entries, |v| short_number(&v.to_string()))
 }
 
 fn cell(x: Option<f64>, precision: usize) -> String {
@@ -160,15 +175,7 @@ pub fn tradeoff(rungs: &[Rung]) {
         let point = if r.reference {
             "reference".to_string()
         } else {
-            r.scenario
-                .sweep_point
-                .iter()
-                .map(|(k, v)| {
-                    let v = short_number(&v.to_string());
-                    format!("{}={v}", k.rsplit('.').next().unwrap_or(k))
-                })
-                .collect::<Vec<_>>()
-                .join(" ")
+            study_point_text(&r.scenario.sweep_point)
         };
         println!(
             "{:<44} {:<7} {:>9.3e} {:>8.1e} {:>5} {:<10} {:>8.2} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8} {:>8} {}",
@@ -194,7 +201,12 @@ pub fn tradeoff(rungs: &[Rung]) {
     }
     for slope in tradeoff::error_slopes(rungs) {
         let (first, last) = (slope.points[0], slope.points[slope.points.len() - 1]);
-        let reading = if slope.knob == "integrator.tolerance" {
+        let label = if slope.shared.is_empty() {
+            slope.method.name().to_string()
+        } else {
+            study_point_text(&slope.shared)
+        };
+        let reading = if slope.knob == SlopeKnob::Tolerance {
             // the error in radians over the tolerance: the positions are held
             // to tolerance·L, and that much at a distance L is an angle of
             // tolerance radians
@@ -208,9 +220,8 @@ pub fn tradeoff(rungs: &[Rung]) {
             "the observed order".to_string()
         };
         println!(
-            "dv RMS error against {} ({}): slope {:.2} over {:.1e} to {:.1e}, {} settings ({reading})",
-            slope.knob,
-            slope.label,
+            "dv RMS error against {} ({label}): slope {:.2} over {:.1e} to {:.1e}, {} settings ({reading})",
+            slope.knob.key(),
             slope.slope,
             first.0,
             last.0,

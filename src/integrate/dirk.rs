@@ -96,6 +96,13 @@ pub struct NewtonStats {
     pub refactorisations: u64,
 }
 
+impl NewtonStats {
+    /// Mean iterations a stage (`None` before the first stage).
+    pub fn mean_iterations(&self) -> Option<Real> {
+        (self.stages > 0).then(|| self.iterations as Real / self.stages as Real)
+    }
+}
+
 /// The scales of a local error estimate: a component's error counts against
 /// `tolerance·max(scale, |y|)` (relative, with an absolute floor).
 #[derive(Debug, Clone, Copy, PartialEq)]

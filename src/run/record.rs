@@ -228,10 +228,7 @@ impl Summary {
             t_end: outcome.t_end,
             steps: outcome.steps,
             integrator_steps: outcome.integrator_steps,
-            newton_iterations_mean: outcome
-                .newton
-                .filter(|n| n.stages > 0)
-                .map(|n| n.iterations as Real / n.stages as Real),
+            newton_iterations_mean: outcome.newton.and_then(|n| n.mean_iterations()),
             newton_iterations_max: outcome.newton.map(|n| n.max_iterations),
             newton_refactorisations: outcome.newton.map(|n| n.refactorisations),
             halvings: outcome.halvings,
