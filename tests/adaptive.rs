@@ -411,11 +411,12 @@ fn plan_warns_of_a_run_its_pilot_saw_fail() {
 }
 
 #[test]
-fn plan_names_a_run_whose_implicit_steps_are_shorter_than_rk4s() {
+fn plan_names_a_run_whose_newton_iterations_outnumber_rk4s_steps() {
     // the paper's blade (c = 1e7 N/m, n = 20) spinning: on a 1 m bobbin each
     // descent sets the links ringing, the torque on the body rings with
-    // them, and sdirk2's steps shrink below RK4's stable step to resolve it
-    // (extremes' r = 1 m corner); on the paper's 1 cm bobbin they do not
+    // them, and sdirk2's steps shrink below RK4's stable step to resolve it,
+    // its Newton iterations far outnumbering RK4's steps (extremes' r = 1 m
+    // corner); on the paper's 1 cm bobbin they do not
     let blade = |radius: &str, end: &str| {
         let text = format!(
             "[thread]\nlength = 5.0\nlinear_density = 0.000735\ntip_mass = 0.0005\n\
