@@ -60,6 +60,13 @@ pub enum Termination {
     ObserverFailed { t: Real, message: String },
     /// The run panicked (a defect of the simulator, isolated to this run).
     Panicked { message: String },
+    /// The implicit method's Newton iterations passed `budget` in the step
+    /// ending at `t` [s] (`integrator.method = "auto"`: RK4 takes less work).
+    OverBudget {
+        t: Real,
+        iterations: u64,
+        budget: u64,
+    },
     /// A dynamic reel turned back past the boundary node's descent angle
     /// (`phi` < `descent_angle`, rad) in the step ending at `t` [s]: the
     /// model pays thread out, it does not wind it back on.
@@ -79,7 +86,7 @@ impl Termination {
             | Termination::SolverFailed { .. }
             | Termination::StepTooSmall { .. }
             | Termination::Rewound { .. } => Status::Diverged,
-            Termination::Interrupted { .. } => Status::Interrupted,
+            Termination::Interrupted { .. } | Termination::OverBudget { .. } => Status::Interrupted,
             Termination::ObserverFailed { .. } | Termination::Panicked { .. } => Status::Error,
         }
     }
@@ -109,6 +116,13 @@ impl Termination {
                  the run: integrator.tolerance cannot be met there"
             ),
             Termination::Interrupted { t } => format!("interrupted at t = {t:.6} s"),
+            Termination::OverBudget {
+                t,
+                iterations,
+                budget,
+            } => format!(
+                "gave up at t = {t:.6} s: its {iterations} Newton iterations passed the budget of {budget}"
+            ),
             Termination::ObserverFailed { t, message } => {
                 format!("output failed at t = {t:.6} s: {message}")
             }

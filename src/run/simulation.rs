@@ -115,6 +115,9 @@ pub struct Simulation<'m> {
     event_start: Option<Box<State>>,
     /// A dynamic reel's exact event reached the full deployment angle.
     deployed_at_event: bool,
+    /// The Newton iterations after which the run gives up
+    /// ([`Termination::OverBudget`]), if any.
+    newton_budget: Option<u64>,
 }
 
 impl<'m> Simulation<'m> {
@@ -166,7 +169,15 @@ impl<'m> Simulation<'m> {
             interpolated: None,
             event_start: None,
             deployed_at_event: false,
+            newton_budget: None,
         }
+    }
+
+    /// The simulation ending as [`Termination::OverBudget`] once its Newton
+    /// iterations (rejected steps' too) pass `budget`.
+    pub fn with_newton_budget(mut self, budget: Option<u64>) -> Simulation<'m> {
+        self.newton_budget = budget;
+        self
     }
 
     /// Time [s].
@@ -709,6 +720,17 @@ impl<'m> Simulation<'m> {
                 continue;
             }
             steps += 1;
+            if let Some(budget) = self.newton_budget
+                && let Some(newton) = self.integrator.newton_stats()
+                && newton.iterations > budget
+            {
+                termination = Some(Termination::OverBudget {
+                    t: self.t,
+                    iterations: newton.iterations,
+                    budget,
+                });
+                break;
+            }
             if let Some(bad) = self.state.first_non_finite() {
                 termination = Some(Termination::Diverged {
                     t: self.t,
