@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::Output;
 
 use parquet::file::reader::{FileReader, SerializedFileReader};
+use parquet::record::RowAccessor;
 
 mod common;
 use common::SMALL;
@@ -762,4 +763,52 @@ fn run_says_when_rk4_would_have_been_faster() {
     assert!(advice(blade("0.01", "1e3", "60.0", "sdirk3")).is_some());
     assert_eq!(advice(blade("0.01", "3.5", "6.0", "sdirk2")), None);
     assert_eq!(advice(blade("1.0", "3.5", "6.0", "rk4")), None);
+}
+
+#[test]
+fn auto_writes_the_run_of_the_method_it_ran_and_nothing_of_the_other() {
+    // the Coriolis-dominated corner: sdirk2 gives way to RK4 at t = 0.07 s
+    // of 0.5; the small scene at c = 1e8: sdirk2 throughout
+    for (scenario, ran) in [
+        (common::CORIOLIS.to_string(), "rk4"),
+        (with("stiffness = 1e3", "stiffness = 1e8"), "sdirk2"),
+    ] {
+        let case = Case::new(&format!("{scenario}\n[integrator]\nmethod = \"auto\"\n"));
+        let out = case.run(&["--format", "json"]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(0), "{stderr}");
+        // no advice to use RK4: auto has chosen
+        assert!(!stderr.contains("would be faster"), "{stderr}");
+        let document: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let summary = &document["runs"][0]["summary"];
+        assert_eq!(summary["method_run"], ran, "{summary}");
+        let message = summary["message"].as_str().unwrap();
+        assert!(message.contains(&format!("ran {ran}")), "{message}");
+        // the run's files whole, none of the first attempt's left behind
+        assert_eq!(common::partials_under(&case.out()), Vec::<PathBuf>::new());
+        let run = case
+            .out()
+            .join("runs")
+            .join(document["runs"][0]["run_id"].as_str().unwrap());
+        for file in [
+            "timeseries.parquet",
+            "states.mcap",
+            "summary.parquet",
+            "complete.toml",
+        ] {
+            assert!(run.join(file).is_file(), "{file} missing");
+        }
+        // the table's parameter says what was asked, its result what ran
+        let summary = reader(&case.out().join("summary.parquet"));
+        let names = column_names(&summary);
+        let row = summary.get_row_iter(None).unwrap().next().unwrap().unwrap();
+        let text = |name: &str| {
+            let i = names.iter().position(|n| n == name).unwrap();
+            row.get_string(i).unwrap().clone()
+        };
+        assert_eq!(
+            (text("method"), text("method_run")),
+            ("auto".into(), ran.into())
+        );
+    }
 }

@@ -8,7 +8,9 @@
 //! Each run is cut to at most `STEPS` steps of its validated (first) step,
 //! so the whole table stays a matter of seconds; validation sees the full run.
 
+use std::cell::RefCell;
 use std::path::Path;
+use std::rc::Rc;
 use std::sync::atomic::AtomicBool;
 
 use unspool::batch::Run;
@@ -69,6 +71,8 @@ struct Corner {
     rk4: Expect,
     /// Both implicit methods (they share their solver and its refusals).
     implicit: Expect,
+    /// `integrator.method = "auto"` (sdirk2's refusals, and a fixed step's).
+    auto: Expect,
 }
 
 use Expect::{Completes, Refused};
@@ -80,6 +84,7 @@ const fn both(label: &'static str, base: Frame, set: &'static [&'static str]) ->
         set,
         rk4: Completes,
         implicit: Completes,
+        auto: Completes,
     }
 }
 
@@ -143,6 +148,7 @@ fn corners() -> Vec<Corner> {
             set: &["thread.boundary=\"chord\""],
             rk4: Completes,
             implicit: Refused("thread.boundary"),
+            auto: Refused("thread.boundary"),
         },
         // c·ulp(L + r) = 0.89 N of round-off in each link force against the
         // blade's 0.43 N of spin tension: the run would integrate noise
@@ -152,6 +158,7 @@ fn corners() -> Vec<Corner> {
             set: &["thread.stiffness=1e15"],
             rk4: Refused("thread.stiffness"),
             implicit: Refused("thread.stiffness"),
+            auto: Refused("thread.stiffness"),
         },
         // 2e197 N stretching 1e4 N/m links: positions of 1e194 m cannot resolve r
         Corner {
@@ -160,6 +167,7 @@ fn corners() -> Vec<Corner> {
             set: &["forces=[{kind = \"gravity\", acceleration = [1e200, 0.0, 0.0]}]"],
             rk4: Refused("forces[0]"),
             implicit: Refused("forces[0]"),
+            auto: Refused("forces[0]"),
         },
         // one step of 1 s asked, 1 ms to run: the step is cut to the end
         Corner {
@@ -168,6 +176,7 @@ fn corners() -> Vec<Corner> {
             set: &["run.end_time=1e-3", "integrator.step=1.0"],
             rk4: Refused("integrator.step"),
             implicit: Completes,
+            auto: Refused("integrator.step"),
         },
         // 1e3 m in 999 links of 1 m at c = 1e10: RK4 needs 3e-7 s steps over the
         // 2.9e4 s of the deployment: 9e13 node-steps, refused; sdirk2 is not bounded by c.
@@ -181,11 +190,13 @@ fn corners() -> Vec<Corner> {
             ],
             rk4: Refused("run.max_node_steps"),
             implicit: Completes,
+            auto: Completes,
         },
     ]
 }
 
 /// Checks every sample: finite, and the corner's invariant.
+#[derive(Clone)]
 struct Invariants {
     radius: Real,
     /// Frozen-group overshoot bound of a descending node off the line [m].
@@ -211,6 +222,15 @@ impl Observer for Invariants {
             }
         }
         Ok(())
+    }
+}
+
+/// [`Invariants`] shared with the test.
+struct Checked(Rc<RefCell<Invariants>>);
+
+impl Observer for Checked {
+    fn sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
+        self.0.borrow_mut().sample(s)
     }
 }
 
@@ -253,7 +273,7 @@ fn check(corner: &Corner, method: &str, expect: &Expect) -> Result<String, Strin
     let model = &scenario.model;
     let r = model.bobbin.radius;
     let overshoot = (model.bobbin.law.max_rate() * step).min(std::f64::consts::PI);
-    let mut invariants = Invariants {
+    let invariants = Invariants {
         radius: r,
         // end-of-step groups: a node leaves up to one step past Q on the circle
         // (its distance from the line r(1 − cos δ), δ = φ̇h); exact descents: 0.
@@ -269,9 +289,18 @@ fn check(corner: &Corner, method: &str, expect: &Expect) -> Result<String, Strin
         finite: true,
         samples: 0,
     };
-    let outcome = Run::new(&scenario)
-        .execute(&mut [&mut invariants], &AtomicBool::new(false))
-        .outcome;
+    // made again for "auto"'s second run: the run that counts is checked
+    let checked = Rc::new(RefCell::new(invariants.clone()));
+    let report = Run::new(&scenario).execute_with_sinks(
+        &mut [],
+        &mut || {
+            *checked.borrow_mut() = invariants.clone();
+            vec![Box::new(Checked(checked.clone())) as Box<dyn Observer>]
+        },
+        &AtomicBool::new(false),
+    );
+    let invariants = checked.borrow().clone();
+    let outcome = report.outcome;
     if !matches!(
         outcome.termination,
         Termination::FullyDeployed | Termination::EndTime
@@ -291,7 +320,8 @@ fn check(corner: &Corner, method: &str, expect: &Expect) -> Result<String, Strin
     // where the ringing after each descent carries H between the body and
     // the thread and the methods damp it: the README's corners); 3e-3
     // bounds that.
-    let rk4 = scenario.stepping.method.kind() == MethodKind::Rk4;
+    // ("auto": the method it ran)
+    let rk4 = report.summary.method_run == MethodKind::Rk4;
     let drift_bound = if rk4 { 1e-6 } else { 3e-3 };
     if invariants.spinning && invariants.worst_drift > drift_bound {
         return Err(format!("H drift {:e}", invariants.worst_drift));
@@ -319,7 +349,8 @@ fn check(corner: &Corner, method: &str, expect: &Expect) -> Result<String, Strin
         ));
     }
     Ok(format!(
-        "completed to t = {:.3e} s in {} steps ({} rejected) of {:.2e} s on average, H drift {:.1e}, line {:.1e} m",
+        "completed ({}) to t = {:.3e} s in {} steps ({} rejected) of {:.2e} s on average, H drift {:.1e}, line {:.1e} m",
+        report.summary.method_run,
         outcome.t_end,
         outcome.steps,
         outcome.rejected_steps,
@@ -337,6 +368,7 @@ fn every_corner_completes_with_its_invariants_or_is_refused() {
             ("rk4", &corner.rk4),
             ("sdirk2", &corner.implicit),
             ("sdirk3", &corner.implicit),
+            ("auto", &corner.auto),
         ] {
             match check(&corner, method, expect) {
                 Ok(report) => eprintln!("{:<32} {method:<7} {report}", corner.label),

@@ -24,7 +24,7 @@ use crate::run::record::{RunRecord, Summary};
 use crate::run::{
     Observer, ObserverError, Outcome, RunEnd, RunPlan, Sample, Simulation, Status, Termination,
 };
-use crate::scenario::Scenario;
+use crate::scenario::{AUTO_IMPLICIT, Scenario};
 
 /// The most worker threads per core a batch starts (a run is CPU-bound:
 /// more only share the cores, and tens of thousands abort the process).
@@ -66,6 +66,8 @@ pub struct RunReport {
     pub summary: Summary,
     pub record: RunRecord,
     pub outcome: Outcome,
+    /// Which method `integrator.method = "auto"` ran (`None` for a method named).
+    pub choice: Option<MethodChoice>,
 }
 
 impl<'s> Run<'s> {
@@ -107,12 +109,96 @@ impl<'s> Run<'s> {
     /// (as [`Termination::Panicked`]). With `run.error_estimate`, a completed
     /// run is integrated again at its companion's setting (observed by its
     /// own record alone) before the observers finish: a stop there makes the
-    /// run interrupted.
+    /// run interrupted. With `integrator.method = "auto"`, see
+    /// [`execute_with_sinks`](Self::execute_with_sinks).
     pub fn execute(self, observers: &mut [&mut dyn Observer], stop: &AtomicBool) -> RunReport {
+        self.execute_with_sinks(observers, &mut Vec::new, stop)
+    }
+
+    /// [`execute`](Self::execute), with the observers `sinks()` makes after
+    /// `observers`. With `integrator.method = "auto"` the run is first the
+    /// implicit method's, under a budget of Newton iterations
+    /// ([`RK4_WORK_MARGIN`] × the steps RK4 takes over the run); where it
+    /// passes it, the run is taken again from its start with RK4
+    /// ([`Scenario::rk4_alternative`]) into new sinks, the first ones dropped
+    /// unfinished (they write nothing); `observers` see both, the second from
+    /// its start again. The message says which method ran, and the wall and
+    /// CPU times are both runs'.
+    pub fn execute_with_sinks<'o>(
+        self,
+        observers: &mut [&mut dyn Observer],
+        sinks: &mut dyn FnMut() -> Vec<Box<dyn Observer + 'o>>,
+        stop: &AtomicBool,
+    ) -> RunReport {
+        let budget = self.newton_budget();
+        let mut own = sinks();
+        let first = self.attempt(budget, observers, &mut own, stop);
+        let iterations = first.outcome.newton.map_or(0, |n| n.iterations);
+        match (&first.outcome.termination, &self.scenario.rk4_alternative) {
+            (&Termination::OverBudget { t, budget, .. }, Some(Ok(rk4))) => {
+                drop(own);
+                let mut own = sinks();
+                let rerun = Run {
+                    scenario: rk4,
+                    start: self.start.clone(),
+                    plan: RunPlan {
+                        steps: rk4.plan.steps,
+                        ..self.plan
+                    },
+                    companion: self.companion.and(rk4.error_estimate),
+                };
+                let mut second = rerun.attempt(None, observers, &mut own, stop);
+                second.outcome.wall += first.outcome.wall;
+                second.outcome.cpu += first.outcome.cpu;
+                let choice = MethodChoice::Rk4 {
+                    t,
+                    iterations,
+                    budget,
+                };
+                rerun.finish(second, Some(choice), observers, &mut own)
+            }
+            _ => {
+                let choice = self.scenario.rk4_alternative.as_ref().map(|rk4| match rk4 {
+                    Ok(_) => MethodChoice::Implicit { iterations, budget },
+                    Err(refusal) => MethodChoice::Rk4Refused(refusal.clone()),
+                });
+                self.finish(first, choice, observers, &mut own)
+            }
+        }
+    }
+
+    /// The Newton iterations an `integrator.method = "auto"` run may take:
+    /// [`RK4_WORK_MARGIN`] × RK4's steps over the run.
+    fn newton_budget(&self) -> Option<u64> {
+        let Some(Ok(rk4)) = &self.scenario.rk4_alternative else {
+            return None;
+        };
+        let t_start = self.start.as_ref().map_or(0.0, |(t, _)| *t);
+        let rk4_steps = RunPlan {
+            steps: rk4.plan.steps,
+            ..self.plan
+        }
+        .expected_steps(t_start);
+        Some((RK4_WORK_MARGIN * rk4_steps as Real) as u64)
+    }
+
+    /// The run (and its error estimate's run, if it completed) into `own`
+    /// after `observers`, not finished.
+    fn attempt(
+        &self,
+        budget: Option<u64>,
+        observers: &mut [&mut dyn Observer],
+        own: &mut [Box<dyn Observer + '_>],
+        stop: &AtomicBool,
+    ) -> Attempt {
         let scenario = self.scenario;
+        let mut all: Vec<&mut dyn Observer> = observers
+            .iter_mut()
+            .map(|o| &mut **o as &mut dyn Observer)
+            .chain(own.iter_mut().map(|o| &mut **o as &mut dyn Observer))
+            .collect();
         let mut record = RunRecord::default();
-        let started = observers.iter_mut().try_for_each(|o| o.start());
-        let companion_start = self.companion.and(self.start.clone());
+        let started = all.iter_mut().try_for_each(|o| o.start());
         let outcome = match started {
             Err(e) => not_run(Termination::ObserverFailed {
                 t: self.start.as_ref().map_or(0.0, |(t, _)| *t),
@@ -121,20 +207,16 @@ impl<'s> Run<'s> {
             Ok(()) => simulate(
                 scenario,
                 scenario.stepping,
-                self.start,
+                (self.start.clone(), budget),
                 &self.plan,
                 &mut record,
-                observers,
+                &mut all,
                 stop,
             ),
         };
-        let mut end = RunEnd {
-            status: outcome.termination.status(),
-            message: outcome.termination.message(),
-        };
         let estimate = self
             .companion
-            .filter(|_| end.status == Status::Completed)
+            .filter(|_| outcome.termination.status() == Status::Completed)
             .map(|companion| {
                 let plan = RunPlan {
                     steps: companion.steps,
@@ -144,7 +226,7 @@ impl<'s> Run<'s> {
                 let outcome = simulate(
                     scenario,
                     companion.stepping,
-                    companion_start,
+                    (self.start.clone(), None),
                     &plan,
                     &mut companion_record,
                     &mut [],
@@ -158,6 +240,32 @@ impl<'s> Run<'s> {
                     estimate,
                 }
             });
+        Attempt {
+            record,
+            outcome,
+            estimate,
+        }
+    }
+
+    /// Finishes the observers of `attempt` (`observers`, then `own`) and
+    /// sums it up, saying which method `integrator.method = "auto"` ran.
+    fn finish(
+        &self,
+        attempt: Attempt,
+        choice: Option<MethodChoice>,
+        observers: &mut [&mut dyn Observer],
+        own: &mut [Box<dyn Observer + '_>],
+    ) -> RunReport {
+        let scenario = self.scenario;
+        let Attempt {
+            record,
+            outcome,
+            estimate,
+        } = attempt;
+        let mut end = RunEnd {
+            status: outcome.termination.status(),
+            message: outcome.termination.message(),
+        };
         if let Some(Termination::Interrupted { t }) =
             estimate.as_ref().map(|e| &e.outcome.termination)
         {
@@ -166,7 +274,14 @@ impl<'s> Run<'s> {
                 message: format!("interrupted at t = {t:.6} s of the error estimate's run"),
             };
         }
-        for observer in observers.iter_mut() {
+        if let Some(choice) = &choice {
+            end.message = format!("{}; {choice}", end.message);
+        }
+        let all = observers
+            .iter_mut()
+            .map(|o| &mut **o as &mut dyn Observer)
+            .chain(own.iter_mut().map(|o| &mut **o as &mut dyn Observer));
+        for observer in all {
             if let Err(e) = observer.finish(&end) {
                 end = RunEnd {
                     status: Status::Error,
@@ -178,6 +293,7 @@ impl<'s> Run<'s> {
             summary: Summary::of(
                 scenario.model.nodes(),
                 &scenario.metrics,
+                scenario.stepping.method.kind(),
                 &record,
                 &outcome,
                 &end,
@@ -185,17 +301,84 @@ impl<'s> Run<'s> {
             ),
             record,
             outcome,
+            choice,
+        }
+    }
+}
+
+/// A run as far as it went, its observers not yet finished.
+struct Attempt {
+    record: RunRecord,
+    outcome: Outcome,
+    estimate: Option<EstimateReport>,
+}
+
+/// How many times RK4's steps an implicit run's Newton iterations must
+/// number before RK4 is taken to be faster: an iteration (a right-hand
+/// side, a chain solve, its share of the factorisations) costs about an
+/// RK4 step or more (see [`plan::rk4_would_be_faster`]), and a margin of 2
+/// keeps the implicit method where the two are close.
+pub const RK4_WORK_MARGIN: Real = 2.0;
+
+/// Which method an `integrator.method = "auto"` run ran, and why.
+#[derive(Debug, Clone, PartialEq)]
+pub enum MethodChoice {
+    /// The implicit method, its `iterations` within `budget`.
+    Implicit {
+        iterations: u64,
+        budget: Option<u64>,
+    },
+    /// RK4 from the start, the implicit method's `iterations` having
+    /// passed `budget` in the step ending at `t` [s].
+    Rk4 {
+        t: Real,
+        iterations: u64,
+        budget: u64,
+    },
+    /// The implicit method, RK4 being refused for the scenario (why).
+    Rk4Refused(String),
+}
+
+impl std::fmt::Display for MethodChoice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let auto = "integrator.method = \"auto\" ran";
+        let rk4_steps = |budget: u64| (budget as Real / RK4_WORK_MARGIN).round();
+        match self {
+            MethodChoice::Implicit {
+                iterations,
+                budget: Some(budget),
+            } => write!(
+                f,
+                "{auto} {AUTO_IMPLICIT}: its {iterations} Newton iterations stayed within \
+                 {RK4_WORK_MARGIN} x the {} steps of rk4",
+                rk4_steps(*budget)
+            ),
+            MethodChoice::Implicit { budget: None, .. } => write!(f, "{auto} {AUTO_IMPLICIT}"),
+            MethodChoice::Rk4 {
+                t,
+                iterations,
+                budget,
+            } => write!(
+                f,
+                "{auto} rk4 from the start: {AUTO_IMPLICIT}'s {iterations} Newton iterations \
+                 passed {RK4_WORK_MARGIN} x the {} steps of rk4 at t = {t:.6} s",
+                rk4_steps(*budget)
+            ),
+            MethodChoice::Rk4Refused(why) => {
+                write!(f, "{auto} {AUTO_IMPLICIT}, rk4 being refused: {why}")
+            }
         }
     }
 }
 
 /// Runs `scenario`'s model with `stepping` under `plan` from `start` (the
-/// initial conditions if `None`), feeding `record` and then `observers`. A
+/// initial conditions if `None`) within `newton_budget` (if any), feeding
+/// `record` and then `observers`. A
 /// panic ends the run as [`Termination::Panicked`], at the last sample.
 fn simulate(
     scenario: &Scenario,
     stepping: Stepping,
-    start: Option<(Real, State)>,
+    (start, newton_budget): (Option<(Real, State)>, Option<u64>),
     plan: &RunPlan,
     record: &mut RunRecord,
     observers: &mut [&mut dyn Observer],
@@ -207,7 +390,8 @@ fn simulate(
         let simulation = match start {
             Some((t, state)) => Simulation::from_state(model, stepping, t, state, metrics_node),
             None => Simulation::new(model, stepping, metrics_node),
-        };
+        }
+        .with_newton_budget(newton_budget);
         let mut all = Tee {
             first: &mut *record,
             rest: observers,

@@ -7,9 +7,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::RecvTimeoutError;
 use std::time::Duration;
 
-use crate::batch::Run;
 use crate::batch::bench::{Start, step_cost};
-use crate::integrate::Method;
+use crate::batch::{RK4_WORK_MARGIN, Run};
+use crate::integrate::{Method, MethodKind};
 use crate::math::Real;
 use crate::model::cases;
 use crate::model::state::State;
@@ -17,7 +17,7 @@ use crate::output::atomic::Owner;
 use crate::output::run_sinks;
 use crate::output::tables::{SummaryRecord, write_summary};
 use crate::run::{Observer, ObserverError, Sample, Status, Termination};
-use crate::scenario::{McapSettings, Scenario};
+use crate::scenario::{AUTO_IMPLICIT, McapSettings, Scenario};
 
 /// A grid that would run longer than this [s] on the chosen workers is warned
 /// about: 12 h, one night.
@@ -33,7 +33,11 @@ const RECORDED_SAMPLES: [u64; 2] = [20, 120];
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct RunEstimate {
     pub run_id: String,
-    /// Steps expected: the run's, and its error estimate's run's.
+    /// The method expected to run: `integrator.method`, or the one
+    /// `"auto"` is foreseen to run from the pilot of its implicit method.
+    pub method: MethodKind,
+    /// Steps expected: the run's, and its error estimate's run's (and for
+    /// `"auto"` foreseen to give way to RK4, its implicit method's before).
     pub steps: u64,
     pub node_steps: u64,
     /// Cost [ns per node-step]: calibrated (RK4) or the pilot's (implicit).
@@ -131,7 +135,6 @@ fn bytes_under(dir: &Path) -> std::io::Result<Real> {
 /// estimates every run.
 pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
     // keyed by (nodes, spinning) and (nodes, spinning, MCAP settings, node table)
-    type Calibrated = Vec<((usize, bool), Real)>;
     type Recorded = Vec<((usize, bool, Option<McapSettings>, bool), (Real, Real))>;
     let mut calibrated: Calibrated = Vec::new();
     let mut recorded: Recorded = Vec::new();
@@ -143,8 +146,12 @@ pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
     let runs: Vec<RunEstimate> = scenarios
         .iter()
         .map(|s| {
+            let mut method = s.stepping.method.kind();
             let (steps, ns, piloted) = if implicit(s) {
-                let pilot = piloted(s, budget);
+                // "auto" piloted as its implicit method alone
+                let mut alone = s.clone();
+                alone.rk4_alternative = None;
+                let pilot = piloted(&alone, budget);
                 if let Some(failure) = &pilot.failure {
                     pilot_warnings.push(format!("run {}: its pilot {failure}", s.run_id()));
                 }
@@ -158,22 +165,29 @@ pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
                 } else {
                     fixed_steps(s)
                 };
-                (steps, pilot.ns, Some(pilot.fraction))
-            } else {
-                let key = (s.model.nodes(), s.model.spacecraft.is_some());
-                let ns = match calibrated.iter().find(|(k, _)| *k == key) {
-                    Some(&(_, ns)) => ns,
-                    None => {
-                        let ns = [0.1, 0.5, 0.9]
-                            .iter()
-                            .map(|&f| step_cost(s, Start::FreeUnwind, f, 3_000_000, 1).cpu_ns)
-                            .sum::<Real>()
-                            / 3.0;
-                        calibrated.push((key, ns));
-                        ns
+                match gives_way(s, &pilot) {
+                    // the implicit run until it spends its budget, then RK4's
+                    Some((rk4, spent)) => {
+                        method = MethodKind::Rk4;
+                        pilot_warnings.push(format!(
+                            "run {}: integrator.method = \"auto\" is foreseen to run rk4: its \
+                             pilot puts {AUTO_IMPLICIT}'s Newton iterations past {RK4_WORK_MARGIN} \
+                             x RK4's steps at {:.0} % of its run, which is then taken again with RK4",
+                            s.run_id(),
+                            100.0 * spent
+                        ));
+                        let attempt = (spent * pilot.run_steps).ceil() as u64;
+                        let (rk4_steps, rk4_ns) = rk4_cost(&mut calibrated, rk4);
+                        let steps = attempt + rk4_steps;
+                        let ns = (attempt as Real * pilot.ns + rk4_steps as Real * rk4_ns)
+                            / steps.max(1) as Real;
+                        (steps, ns, Some(pilot.fraction))
                     }
-                };
-                (fixed_steps(s), ns, None)
+                    None => (steps, pilot.ns, Some(pilot.fraction)),
+                }
+            } else {
+                let (steps, ns) = rk4_cost(&mut calibrated, s);
+                (steps, ns, None)
             };
             let node_steps = steps * s.model.nodes() as u64;
             let samples = (s.plan.end_time / s.plan.sample_interval()).floor() + 2.0;
@@ -193,6 +207,7 @@ pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
             };
             RunEstimate {
                 run_id: s.run_id(),
+                method,
                 steps,
                 node_steps,
                 ns_per_node_step: ns,
@@ -228,6 +243,48 @@ pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
         output_bytes,
         warnings,
     }
+}
+
+/// RK4's cost per node-step calibrated once per node count and frame, in
+/// `calibrated`.
+type Calibrated = Vec<((usize, bool), Real)>;
+
+/// The steps of an RK4 run of `scenario` (its error estimate's too) and its
+/// cost [ns per node-step]: calibrated once per node count and frame (the
+/// cost depends on these, and on the deployed fraction: it is averaged over
+/// 10 %, 50 % and 90 %), in `calibrated`.
+fn rk4_cost(calibrated: &mut Calibrated, scenario: &Scenario) -> (u64, Real) {
+    let key = (scenario.model.nodes(), scenario.model.spacecraft.is_some());
+    let ns = match calibrated.iter().find(|(k, _)| *k == key) {
+        Some(&(_, ns)) => ns,
+        None => {
+            let ns = [0.1, 0.5, 0.9]
+                .iter()
+                .map(|&f| step_cost(scenario, Start::FreeUnwind, f, 3_000_000, 1).cpu_ns)
+                .sum::<Real>()
+                / 3.0;
+            calibrated.push((key, ns));
+            ns
+        }
+    };
+    (fixed_steps(scenario), ns)
+}
+
+/// Where an `integrator.method = "auto"` run is foreseen to give way to
+/// RK4: the RK4 scenario, and the fraction of its implicit run (as
+/// piloted) it takes before its Newton iterations pass the budget
+/// ([`RK4_WORK_MARGIN`] × RK4's steps).
+fn gives_way<'s>(scenario: &'s Scenario, pilot: &Piloted) -> Option<(&'s Scenario, Real)> {
+    let Some(Ok(rk4)) = &scenario.rk4_alternative else {
+        return None;
+    };
+    let Method::Implicit { kind, .. } = scenario.stepping.method else {
+        return None;
+    };
+    let stages = kind.tableau().map_or(1, |t| t.stages) as Real;
+    let iterations = pilot.run_steps * stages * pilot.run_iterations_per_stage?;
+    let budget = RK4_WORK_MARGIN * rk4.plan.expected_steps(0.0) as Real;
+    (iterations > budget).then(|| (&**rk4, budget / iterations))
 }
 
 /// The steps of a fixed-step run of `scenario`, with run.error_estimate its
@@ -338,15 +395,11 @@ fn pilot_findings(scenario: &Scenario, pilot: &Piloted) -> Vec<String> {
     warnings
 }
 
-/// How many times RK4's steps an implicit run's Newton iterations must
-/// number before [`rk4_would_be_faster`] says so.
-const RK4_WORK_MARGIN: Real = 2.0;
-
 /// The advice that an implicit run of `steps` over `span` [s] (as piloted
 /// and extrapolated, or as run), at `iterations_per_stage` Newton
 /// iterations a stage on average, would be faster with RK4 at its stable
-/// step (`step = "auto"`): where its Newton iterations outnumber twice
-/// RK4's steps. An iteration (a right-hand side, a chain solve, its share
+/// step (`step = "auto"`): where its Newton iterations outnumber
+/// [`RK4_WORK_MARGIN`] × RK4's steps. An iteration (a right-hand side, a chain solve, its share
 /// of the factorisations) costs about an RK4 step or more: `unspool bench`
 /// at n = 20, 100 and 400 gives sdirk2 at 10 ms 276–503 ns per node-step,
 /// at the heliogyro's 2.6 iterations a stage 52–95 ns an iteration, against
@@ -368,7 +421,8 @@ pub fn rk4_would_be_faster(
     let Method::Implicit { kind, .. } = scenario.stepping.method else {
         return None;
     };
-    if steps <= 0.0 {
+    // ("auto" chooses for itself)
+    if steps <= 0.0 || scenario.rk4_alternative.is_some() {
         return None;
     }
     let stages = kind.tableau().map_or(1, |t| t.stages) as Real;

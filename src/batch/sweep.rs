@@ -219,10 +219,14 @@ fn run_one(
         started: Instant::now(),
         heartbeat,
     };
-    let mut sinks = run_sinks(scenario, run_id, &run_dir(out_dir, run_id));
-    let mut observers: Vec<&mut dyn Observer> = vec![&mut progress];
-    observers.extend(sinks.iter_mut().map(|s| &mut **s as &mut dyn Observer));
-    Run::new(scenario).execute(&mut observers, stop).summary
+    let dir = run_dir(out_dir, run_id);
+    Run::new(scenario)
+        .execute_with_sinks(
+            &mut [&mut progress],
+            &mut || run_sinks(scenario, run_id, &dir),
+            stop,
+        )
+        .summary
 }
 
 /// Writes the run's summary row and then, if its claim is still the latest,

@@ -10,11 +10,11 @@ use rayon::prelude::*;
 
 use crate::batch::sweep::SweepError;
 use crate::batch::{Run, pool};
-use crate::integrate::MethodKind;
 use crate::math::Real;
 use crate::model::metrics::compare_series;
 use crate::run::Status;
 use crate::run::record::Summary;
+use crate::scenario::RawMethod;
 use crate::scenario::{Scenario, ScenarioError, ScenarioFile};
 use toml::Value;
 
@@ -280,8 +280,8 @@ pub struct ErrorSlope {
     /// The other swept keys and values the rungs share (empty where the
     /// knob is the only one swept).
     pub shared: Vec<(String, Value)>,
-    /// The rungs' method (swept in `shared`, or the scenario's).
-    pub method: MethodKind,
+    /// The rungs' method as given (swept in `shared`, or the scenario's).
+    pub method: RawMethod,
     /// `(knob value, Δυ RMS error [rad])` of each rung, ascending in the
     /// knob (the tolerance, or the step [s]).
     pub points: Vec<(Real, Real)>,
@@ -297,7 +297,7 @@ pub fn error_slopes(rungs: &[Rung]) -> Vec<ErrorSlope> {
     let mut slopes = Vec::new();
     for knob in [SlopeKnob::Tolerance, SlopeKnob::Step] {
         // (the shared keys and values, the method, the points)
-        type Group = (Vec<(String, Value)>, MethodKind, Vec<(Real, Real)>);
+        type Group = (Vec<(String, Value)>, RawMethod, Vec<(Real, Real)>);
         let mut groups: Vec<Group> = Vec::new();
         for rung in rungs.iter().filter(|r| !r.reference) {
             let point = &rung.scenario.sweep_point;
@@ -318,11 +318,7 @@ pub fn error_slopes(rungs: &[Rung]) -> Vec<ErrorSlope> {
                 .collect();
             match groups.iter_mut().find(|(s, _, _)| *s == shared) {
                 Some((_, _, points)) => points.push((value, error)),
-                None => groups.push((
-                    shared,
-                    rung.scenario.stepping.method.kind(),
-                    vec![(value, error)],
-                )),
+                None => groups.push((shared, rung.scenario.method(), vec![(value, error)])),
             }
         }
         for (shared, method, mut points) in groups {

@@ -15,7 +15,7 @@ use unspool::scenario::{Scenario, ScenarioFile, StepChoice};
 
 /// The version of the documents' shape (`schemas/stdout.schema.json`): a
 /// change that can break a reader raises it.
-const FORMAT_VERSION: u32 = 1;
+const FORMAT_VERSION: u32 = 2;
 
 /// Prints `document` (one line; `jq .` pretty-prints it).
 pub fn print(document: Value) {

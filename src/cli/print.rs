@@ -8,6 +8,7 @@ use unspool::batch::bench::Cost;
 use unspool::batch::plan::GridEstimate;
 use unspool::batch::sweep::{MergeReport, RunFate, Sweep, SweepReport, VerifyReport};
 use unspool::batch::tradeoff::{self, Rung, SlopeKnob};
+use unspool::names::Named;
 use unspool::output::plot::short_number;
 use unspool::run::Status;
 use unspool::run::record::Summary;
@@ -180,7 +181,7 @@ pub fn tradeoff(rungs: &[Rung]) {
         println!(
             "{:<44} {:<7} {:>9.3e} {:>8.1e} {:>5} {:<10} {:>8.2} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8} {:>8} {}",
             point,
-            r.scenario.stepping.method.kind().name(),
+            r.scenario.method().name(),
             r.scenario.plan.step(),
             r.scenario.model.thread.stiffness,
             r.scenario.model.nodes(),
@@ -237,14 +238,23 @@ pub fn plan(scenarios: &[Scenario], estimate: &GridEstimate) {
         scenarios.len()
     );
     println!(
-        "{:<12} {:<34} {:>12} {:>14} {:>9} {:>10} {:>10} {:>8}",
-        "run_id", "point", "steps", "node-steps", "ns/n-s", "CPU s", "output MB", "piloted"
+        "{:<12} {:<34} {:<7} {:>12} {:>14} {:>9} {:>10} {:>10} {:>8}",
+        "run_id",
+        "point",
+        "method",
+        "steps",
+        "node-steps",
+        "ns/n-s",
+        "CPU s",
+        "output MB",
+        "piloted"
     );
     for (s, r) in scenarios.iter().zip(&estimate.runs) {
         println!(
-            "{:<12} {:<34} {:>12} {:>14} {:>9.1} {:>10.1} {:>10.1} {:>8}",
+            "{:<12} {:<34} {:<7} {:>12} {:>14} {:>9.1} {:>10.1} {:>10.1} {:>8}",
             r.run_id,
             point_text(s),
+            r.method.name(),
             r.steps,
             r.node_steps,
             r.ns_per_node_step,

@@ -309,6 +309,13 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
     ]);
     columns.extend([
         // results
+        Column::new(
+            "method_run",
+            Kind::Utf8,
+            "-",
+            "the method that integrated the run: integrator.method, or for \"auto\" the one it ran (the message says why)",
+            |r: &R| Cell::Str(r.summary.method_run.name().into()),
+        ),
         float("t_end", "s", "time reached", |r: &R| f(r.summary.t_end)),
         Column::new(
             "steps",
@@ -740,7 +747,7 @@ pub fn tradeoff_columns() -> Vec<Column<Rung>> {
             Kind::Utf8,
             "-",
             "integrator.method",
-            |r: &Rung| Cell::Str(r.scenario.stepping.method.kind().name().into()),
+            |r: &Rung| Cell::Str(r.scenario.method().name().into()),
         ),
         Column::new(
             "descent_events",

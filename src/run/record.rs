@@ -2,6 +2,7 @@
 //! and the summary. Format-agnostic: `output` decides how rows and summaries
 //! are written.
 
+use crate::integrate::MethodKind;
 use crate::math::Real;
 use crate::model::energy::EnergyAccount;
 use crate::model::metrics::angle_stats;
@@ -140,6 +141,9 @@ pub struct MetricsSettings {
 pub struct Summary {
     pub status: Status,
     pub message: String,
+    /// The method that integrated the run (`integrator.method = "auto"`:
+    /// the one it ran).
+    pub method_run: MethodKind,
     /// Time reached [s].
     pub t_end: Real,
     pub steps: u64,
@@ -215,6 +219,7 @@ impl Summary {
     pub fn of(
         nodes: usize,
         metrics: &MetricsSettings,
+        method_run: MethodKind,
         record: &RunRecord,
         outcome: &Outcome,
         end: &RunEnd,
@@ -225,6 +230,7 @@ impl Summary {
         let mut summary = Summary {
             status: end.status,
             message: end.message.clone(),
+            method_run,
             t_end: outcome.t_end,
             steps: outcome.steps,
             integrator_steps: outcome.integrator_steps,

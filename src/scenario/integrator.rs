@@ -10,6 +10,7 @@ use crate::integrate::{BobbinNodes, DescentEvents, Method, MethodKind, NewtonSet
 use crate::math::Real;
 use crate::model::stability::StabilityBounds;
 use crate::model::{Boundary, Model};
+use crate::names::Named;
 use crate::run::StepPlan;
 
 /// `integrator.newton_tolerance` by default. The straight free thread of
@@ -27,11 +28,11 @@ pub const DEFAULT_TOLERANCE: Real = 1e-6;
 scenario_table! {
     /// `[integrator]`.
     RawIntegrator = "integrator" {
-        method: MethodKind => Key::new(
-            choice::<MethodKind>(),
+        method: RawMethod => Key::new(
+            choice::<RawMethod>(),
             "-",
             Default::Name("rk4"),
-            "rk4: the paper's classic RK4, stable only under a step bound that shrinks with sqrt(c); sdirk2: two-stage L-stable SDIRK (order 2), Newton on the block-tridiagonal chain, no stability bound; sdirk3: Alexander's three-stage L-stable SDIRK (order 3), solved like sdirk2",
+            "auto: sdirk2 at integrator.tolerance, run again from the start with rk4 at its stable step (with the same descent_events and bobbin_nodes) once sdirk2's Newton iterations pass twice the steps rk4 takes for the whole run (summary column method_run: the one that ran); rk4: the paper's classic RK4, stable only under a step bound that shrinks with sqrt(c); sdirk2: two-stage L-stable SDIRK (order 2), Newton on the block-tridiagonal chain, no stability bound; sdirk3: Alexander's three-stage L-stable SDIRK (order 3), solved like sdirk2",
         );
         step: RawStep => Key::new(
             ValueKind::SecondsOrAuto,
@@ -75,6 +76,63 @@ scenario_table! {
             Default::Integer(20),
             "sdirk2, sdirk3: Newton iterations per stage before the step is retried shorter (at adaptive steps a quarter of it, down to 1e-12 of the run; at a fixed step as two halves, 10 times at most; then the run ends as diverged)",
         );
+    }
+}
+
+/// `integrator.method` as written: a method, or `"auto"`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RawMethod {
+    /// [`AUTO_IMPLICIT`] under a work budget, giving way to RK4 at its
+    /// stable step where it spends it (`Scenario::rk4_alternative`).
+    Auto,
+    Given(MethodKind),
+}
+
+/// The implicit method `integrator.method = "auto"` runs first: sdirk2,
+/// the faster of the two at the default tolerance on the paper's case
+/// (0.027 s against sdirk3's 0.034 s, for 0.0057° and 0.0053° RMS of
+/// Δυ(t); README, "Choosing speed or accuracy").
+pub const AUTO_IMPLICIT: MethodKind = MethodKind::Sdirk2;
+
+const AUTO: &str = "auto";
+
+/// "auto", then the methods' names.
+const METHOD_NAMES: [&str; MethodKind::NAMES.len() + 1] = {
+    let mut names = [AUTO; MethodKind::NAMES.len() + 1];
+    let mut i = 0;
+    while i < MethodKind::NAMES.len() {
+        names[i + 1] = MethodKind::NAMES[i];
+        i += 1;
+    }
+    names
+};
+
+impl Named for RawMethod {
+    const NAMES: &'static [&'static str] = &METHOD_NAMES;
+    fn name(self) -> &'static str {
+        match self {
+            RawMethod::Auto => AUTO,
+            RawMethod::Given(kind) => kind.name(),
+        }
+    }
+    fn from_name(name: &str) -> Option<RawMethod> {
+        match name {
+            AUTO => Some(RawMethod::Auto),
+            _ => MethodKind::from_name(name).map(RawMethod::Given),
+        }
+    }
+}
+
+impl Serialize for RawMethod {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
+    }
+}
+
+impl<'de> Deserialize<'de> for RawMethod {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let name = String::deserialize(d)?;
+        RawMethod::from_name(&name).ok_or_else(|| de::Error::unknown_variant(&name, &METHOD_NAMES))
     }
 }
 
@@ -143,7 +201,11 @@ pub(super) struct Integration {
 /// The method of `[integrator]` (its Newton settings for `sdirk2`; the
 /// Newton keys are dropped from the resolved form for `rk4`, which has none).
 fn method(ck: &Checker<'_>, raw: &mut RawIntegrator) -> Result<Method, ScenarioError> {
-    Ok(match ck.choice(&RawIntegrator::method, &mut raw.method)? {
+    let kind = match ck.choice(&RawIntegrator::method, &mut raw.method)? {
+        RawMethod::Auto => AUTO_IMPLICIT,
+        RawMethod::Given(kind) => kind,
+    };
+    Ok(match kind {
         MethodKind::Rk4 => {
             raw.newton_tolerance = None;
             raw.newton_max_iterations = None;
@@ -193,9 +255,10 @@ pub(super) fn validate(
         return Err(ck.fail(
             "thread.boundary",
             format!(
-                "\"chord\" with integrator.method = \"{kind}\": the chord link starts at \
+                "\"chord\" with integrator.method = \"{}\": the chord link starts at \
                  2r*sin(dphi/2) = {:e} m against its rest length l0 = {:e} m, a stage equation \
                  the implicit methods' Newton iteration cannot solve; use integrator.method = \"rk4\"",
+                raw.method.map_or(kind.name(), RawMethod::name),
                 2.0 * model.bobbin.radius * (0.5 * model.delta_phi).sin().abs(),
                 model.l0
             ),
@@ -217,6 +280,14 @@ pub(super) fn validate(
     let allow_unstable = ck.flag(&RawIntegrator::allow_unstable, &mut raw.allow_unstable)?;
     let choice = match raw.step.unwrap_or(RawStep::Auto) {
         RawStep::Auto => StepChoice::Auto,
+        RawStep::Seconds(_) if raw.method == Some(RawMethod::Auto) => {
+            return Err(ck.fail(
+                RawIntegrator::step.path,
+                "is given with integrator.method = \"auto\", which chooses the steps too \
+                 (sdirk2's at integrator.tolerance, or RK4's stable step); leave it out, or \
+                 name the method to run at this step",
+            ));
+        }
         RawStep::Seconds(h) => {
             StepChoice::Seconds(ck.in_range(POSITIVE, RawIntegrator::step.path, h)?)
         }

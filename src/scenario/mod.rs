@@ -19,7 +19,9 @@ mod spacecraft;
 mod thread;
 
 pub use file::ScenarioFile;
-pub use integrator::{DEFAULT_NEWTON_TOLERANCE, DEFAULT_TOLERANCE, RawStep, StepChoice};
+pub use integrator::{
+    AUTO_IMPLICIT, DEFAULT_NEWTON_TOLERANCE, DEFAULT_TOLERANCE, RawMethod, RawStep, StepChoice,
+};
 
 use std::path::{Path, PathBuf};
 
@@ -27,7 +29,7 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use toml::Value;
 
-use crate::integrate::Stepping;
+use crate::integrate::{MethodKind, Stepping};
 use crate::math::Real;
 use crate::model::stability::StabilityBounds;
 use crate::model::{Bobbin, Model};
@@ -55,8 +57,9 @@ pub use thread::RawThread;
 /// 2: the implicit methods' results since 0.1.0 (adaptive steps, the
 /// chain's Schur complements by LU solves, the first guesses after a
 /// descent) and the outputs' new columns. 3: the chain solved from both
-/// ends (the implicit methods' round-off).
-pub const MODEL_VERSION: &str = "unspool-model-3";
+/// ends (the implicit methods' round-off). 4: summary.parquet's
+/// `method_run` column (`integrator.method = "auto"`).
+pub const MODEL_VERSION: &str = "unspool-model-4";
 
 /// Why a scenario was refused.
 #[derive(Debug, thiserror::Error)]
@@ -165,6 +168,12 @@ pub struct Scenario {
     pub metrics: MetricsSettings,
     pub bounds: StabilityBounds,
     pub plan: RunPlan,
+    /// `integrator.method = "auto"`: the same scenario with RK4 at its
+    /// stable step, which this run ([`AUTO_IMPLICIT`]) gives way to where
+    /// its Newton iterations pass twice RK4's steps; `Err`, why RK4 was
+    /// refused (this run then goes on whatever its work). `None` for a
+    /// method named.
+    pub rk4_alternative: Option<Result<Box<Scenario>, String>>,
     /// The swept keys and their values at this grid point.
     pub sweep_point: Vec<(String, Value)>,
     /// Every key's value as used (defaults filled in, the step as used).
@@ -509,6 +518,16 @@ fn validate(
         &integration.stepping,
         plan.sample_interval(),
     )?;
+    // the RK4 alternative of "auto": the resolved scenario, RK4's
+    let rk4_alternative = (raw.integrator.as_ref().and_then(|i| i.method) == Some(RawMethod::Auto))
+        .then(|| {
+            let mut rk4 = raw.clone();
+            rk4.integrator.as_mut().expect("filled in above").method =
+                Some(RawMethod::Given(MethodKind::Rk4));
+            validate(file, rk4, sweep_point.clone())
+                .map(Box::new)
+                .map_err(|e| e.to_string())
+        });
     Ok(Scenario {
         name,
         description,
@@ -525,6 +544,7 @@ fn validate(
         metrics,
         bounds,
         plan,
+        rk4_alternative,
         sweep_point,
         resolved: raw,
     })
@@ -540,6 +560,7 @@ impl Scenario {
             run.plan.steps = companion.steps;
             run.stepping = companion.stepping;
             run.error_estimate = None;
+            run.rk4_alternative = None;
             run
         })
     }
@@ -548,6 +569,15 @@ impl Scenario {
     /// as used), in raw form.
     pub fn resolved(&self) -> &RawScenario {
         &self.resolved
+    }
+
+    /// `integrator.method` as given (or by default): a method, or "auto".
+    pub fn method(&self) -> RawMethod {
+        self.resolved
+            .integrator
+            .as_ref()
+            .and_then(|i| i.method)
+            .expect("validation fills integrator.method in")
     }
 
     /// The resolved scenario as TOML text (written into every output's metadata).

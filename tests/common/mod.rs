@@ -54,6 +54,26 @@ hub_offset = 0.05
 amplitude_window = 2.0
 "#;
 
+/// The paper's blade spinning (tests/extremes.rs), with the bobbin at
+/// 1e3 rad/s under a 60 rad/s spin: the Coriolis-dominated corner, where
+/// sdirk2 at the default tolerance takes 3.6 times RK4's steps.
+pub const CORIOLIS: &str = r#"
+[thread]
+length = 5.0
+linear_density = 0.000735
+tip_mass = 0.0005
+nodes = 20
+stiffness = 1e7
+damping = 1e-3
+[bobbin]
+radius = 0.01
+rate = 1e3
+[spacecraft]
+inertia = 0.004
+spin_rate = 60.0
+hub_offset = 0.05
+"#;
+
 /// [`SMALL`] without its spacecraft: the same thread in a fixed frame.
 pub fn small_fixed() -> String {
     let (before, rest) = SMALL

@@ -140,7 +140,8 @@ def test_the_schema_is_strict(grid):
     for broken in (
         {**document, "surprise": 1},
         {k: v for k, v in document.items() if k != "runs"},
-        {**document, "format_version": 2},
+        {**document, "format_version": document["format_version"] + 1},
+        {**document, "format_version": 1},
         {**document, "runs": [{**document["runs"][0], "fate": "lost"}]},
         {**document, "runs": [{**document["runs"][0], "summary": {**document["runs"][0]["summary"], "t_end": "1"}}]},
     ):
