@@ -196,3 +196,44 @@ fn auto_refuses_a_fixed_step_and_says_why_rk4_is_refused() {
     }
     assert_eq!(long.stepping.method.kind(), MethodKind::Sdirk2);
 }
+
+#[test]
+fn plan_foresees_which_method_auto_runs_and_its_steps_within_twice() {
+    // the Coriolis corner (its pilot runs it whole) and the stiff small scene
+    for (text, set, ran) in [
+        (CORIOLIS, vec!["integrator.method=\"auto\""], MethodKind::Rk4),
+        (
+            SMALL,
+            vec!["thread.stiffness=1e8", "integrator.method=\"auto\""],
+            MethodKind::Sdirk2,
+        ),
+    ] {
+        let s = scenario(text, &set);
+        let estimate = unspool::batch::plan::estimate(std::slice::from_ref(&s), 1);
+        let planned = &estimate.runs[0];
+        assert_eq!(planned.method, ran);
+        // the steps of both attempts where auto gives way
+        let report = Run::new(&s).execute(&mut [], &AtomicBool::new(false));
+        assert_eq!(report.summary.method_run, ran);
+        let attempt = match report.choice {
+            Some(MethodChoice::Rk4 {
+                iterations, budget, ..
+            }) => {
+                // the first attempt's steps: its iterations over theirs per step
+                let alone = {
+                    let mut a = s.clone();
+                    a.rk4_alternative = None;
+                    Run::new(&a).execute(&mut [], &AtomicBool::new(false))
+                };
+                let per_step = alone.outcome.newton.unwrap().iterations as Real
+                    / alone.summary.integrator_steps as Real;
+                assert!(iterations > budget);
+                iterations as Real / per_step
+            }
+            _ => 0.0,
+        };
+        let taken = report.summary.integrator_steps as Real + attempt;
+        let ratio = planned.steps as Real / taken;
+        assert!((0.5..=2.0).contains(&ratio), "planned {} steps for {taken}", planned.steps);
+    }
+}
