@@ -14,7 +14,7 @@ use unspool::run::{Observer, ObserverError, RunEnd, Sample, Status};
 use unspool::scenario::{Scenario, ScenarioFile};
 
 mod common;
-use common::{CORIOLIS, SMALL};
+use common::{SMALL, coriolis};
 
 fn scenario(text: &str, set: &[&str]) -> Scenario {
     let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
@@ -66,6 +66,13 @@ fn run_with_sinks(s: &Scenario) -> (RunReport, Made) {
     (report, made)
 }
 
+/// Asserts that `report`'s run completed, integrated by `method`.
+fn completed_with(report: &RunReport, method: MethodKind) {
+    let summary = &report.summary;
+    assert_eq!(summary.status, Status::Completed, "{}", summary.message);
+    assert_eq!(summary.method_run, method, "{}", summary.message);
+}
+
 /// The physics of two runs' summaries, which must agree bitwise.
 fn physics(r: &RunReport) -> Vec<Option<Real>> {
     let s = &r.summary;
@@ -84,20 +91,14 @@ fn physics(r: &RunReport) -> Vec<Option<Real>> {
 
 #[test]
 fn auto_gives_way_to_rk4_where_sdirk2_works_harder_and_then_is_rk4s_run() {
-    let auto = scenario(CORIOLIS, &["integrator.method=\"auto\""]);
+    let auto = scenario(&coriolis(), &["integrator.method=\"auto\""]);
     let rk4 = auto
         .rk4_alternative
         .clone()
         .expect("auto has an alternative")
         .expect("RK4 is accepted here");
     let (report, made) = run_with_sinks(&auto);
-    assert_eq!(
-        report.summary.status,
-        Status::Completed,
-        "{}",
-        report.summary.message
-    );
-    assert_eq!(report.summary.method_run, MethodKind::Rk4);
+    completed_with(&report, MethodKind::Rk4);
     let Some(MethodChoice::Rk4 {
         iterations, budget, ..
     }) = report.choice
@@ -140,13 +141,7 @@ fn auto_keeps_sdirk2_where_rk4_would_take_more_steps_than_its_iterations() {
         &[&set[..], &["integrator.method=\"sdirk2\""]].concat(),
     );
     let (report, made) = run_with_sinks(&auto);
-    assert_eq!(
-        report.summary.status,
-        Status::Completed,
-        "{}",
-        report.summary.message
-    );
-    assert_eq!(report.summary.method_run, MethodKind::Sdirk2);
+    completed_with(&report, MethodKind::Sdirk2);
     let Some(MethodChoice::Implicit {
         iterations,
         budget: Some(budget),
@@ -166,7 +161,7 @@ fn auto_keeps_sdirk2_where_rk4_would_take_more_steps_than_its_iterations() {
 fn auto_refuses_a_fixed_step_and_says_why_rk4_is_refused() {
     let fixed = ScenarioFile::parse(
         Path::new("auto.toml"),
-        CORIOLIS,
+        &coriolis(),
         &[
             "integrator.method=\"auto\"".into(),
             "integrator.step=1e-4".into(),
@@ -178,7 +173,7 @@ fn auto_refuses_a_fixed_step_and_says_why_rk4_is_refused() {
     // RK4 on a 1 km blade in 1000 nodes at c = 1e10: 9e13 node-steps, past
     // run.max_node_steps; auto then runs sdirk2 whatever its work
     let long = scenario(
-        CORIOLIS,
+        &coriolis(),
         &[
             "thread.stiffness=1e10",
             "thread.length=1e3",
@@ -201,14 +196,18 @@ fn auto_refuses_a_fixed_step_and_says_why_rk4_is_refused() {
 fn plan_foresees_which_method_auto_runs_and_its_steps_within_twice() {
     // the Coriolis corner (its pilot runs it whole) and the stiff small scene
     for (text, set, ran) in [
-        (CORIOLIS, vec!["integrator.method=\"auto\""], MethodKind::Rk4),
         (
-            SMALL,
+            coriolis(),
+            vec!["integrator.method=\"auto\""],
+            MethodKind::Rk4,
+        ),
+        (
+            SMALL.to_string(),
             vec!["thread.stiffness=1e8", "integrator.method=\"auto\""],
             MethodKind::Sdirk2,
         ),
     ] {
-        let s = scenario(text, &set);
+        let s = scenario(&text, &set);
         let estimate = unspool::batch::plan::estimate(std::slice::from_ref(&s), 1);
         let planned = &estimate.runs[0];
         assert_eq!(planned.method, ran);
@@ -234,6 +233,10 @@ fn plan_foresees_which_method_auto_runs_and_its_steps_within_twice() {
         };
         let taken = report.summary.integrator_steps as Real + attempt;
         let ratio = planned.steps as Real / taken;
-        assert!((0.5..=2.0).contains(&ratio), "planned {} steps for {taken}", planned.steps);
+        assert!(
+            (0.5..=2.0).contains(&ratio),
+            "planned {} steps for {taken}",
+            planned.steps
+        );
     }
 }

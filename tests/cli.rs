@@ -770,7 +770,7 @@ fn auto_writes_the_run_of_the_method_it_ran_and_nothing_of_the_other() {
     // the Coriolis-dominated corner: sdirk2 gives way to RK4 at t = 0.07 s
     // of 0.5; the small scene at c = 1e8: sdirk2 throughout
     for (scenario, ran) in [
-        (common::CORIOLIS.to_string(), "rk4"),
+        (common::coriolis(), "rk4"),
         (with("stiffness = 1e3", "stiffness = 1e8"), "sdirk2"),
     ] {
         let case = Case::new(&format!("{scenario}\n[integrator]\nmethod = \"auto\"\n"));

@@ -19,23 +19,8 @@ use unspool::math::Real;
 use unspool::run::{Observer, ObserverError, RunPlan, Sample, StepPlan, Termination};
 use unspool::scenario::ScenarioFile;
 
-/// The paper's blade, spinning (Table IV.1 with c = 1e7 N/m).
-const SPINNING: &str = r#"
-[thread]
-length = 5.0
-linear_density = 0.000735
-tip_mass = 0.0005
-nodes = 20
-stiffness = 1e7
-damping = 1e-3
-[bobbin]
-radius = 0.01
-rate = 3.5
-[spacecraft]
-inertia = 0.004
-spin_rate = 6.0
-hub_offset = 0.05
-"#;
+mod common;
+use common::SPINNING;
 
 /// The frame of a corner: [`SPINNING`], or the same blade without the
 /// spacecraft, unwinding in a fixed frame without forces.

@@ -54,10 +54,8 @@ hub_offset = 0.05
 amplitude_window = 2.0
 "#;
 
-/// The paper's blade spinning (tests/extremes.rs), with the bobbin at
-/// 1e3 rad/s under a 60 rad/s spin: the Coriolis-dominated corner, where
-/// sdirk2 at the default tolerance takes 3.6 times RK4's steps.
-pub const CORIOLIS: &str = r#"
+/// The paper's blade, spinning (Table IV.1 with c = 1e7 N/m).
+pub const SPINNING: &str = r#"
 [thread]
 length = 5.0
 linear_density = 0.000735
@@ -67,12 +65,23 @@ stiffness = 1e7
 damping = 1e-3
 [bobbin]
 radius = 0.01
-rate = 1e3
+rate = 3.5
 [spacecraft]
 inertia = 0.004
-spin_rate = 60.0
+spin_rate = 6.0
 hub_offset = 0.05
 "#;
+
+/// [`SPINNING`] with the bobbin at 1e3 rad/s under a 60 rad/s spin: the
+/// Coriolis-dominated corner of tests/extremes.rs, where sdirk2 at the
+/// default tolerance takes 3.6 times RK4's steps.
+pub fn coriolis() -> String {
+    SPINNING.replacen("rate = 3.5", "rate = 1e3", 1).replacen(
+        "spin_rate = 6.0",
+        "spin_rate = 60.0",
+        1,
+    )
+}
 
 /// [`SMALL`] without its spacecraft: the same thread in a fixed frame.
 pub fn small_fixed() -> String {
