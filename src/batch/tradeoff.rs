@@ -142,10 +142,19 @@ fn vary_override(vary: &str) -> Result<(String, Vec<String>), ScenarioError> {
     let (key, values) = vary
         .split_once('=')
         .ok_or_else(|| refused("expected KEY=V1,V2,..."))?;
-    let values: Vec<String> = values
-        .split(',')
-        .map(|v| v.trim())
-        .filter(|v| !v.is_empty())
+    if values.trim().is_empty() {
+        return Err(refused("no values"));
+    }
+    let values: Vec<&str> = values.split(',').map(str::trim).collect();
+    if let Some(k) = values.iter().position(|v| v.is_empty()) {
+        return Err(refused(&format!(
+            "value {} of {} is empty (a stray comma?)",
+            k + 1,
+            values.len()
+        )));
+    }
+    let values = values
+        .into_iter()
         .map(|v| {
             if v.parse::<f64>().is_ok() || v == "true" || v == "false" {
                 v.to_string()
@@ -154,9 +163,6 @@ fn vary_override(vary: &str) -> Result<(String, Vec<String>), ScenarioError> {
             }
         })
         .collect();
-    if values.is_empty() {
-        return Err(refused("no values"));
-    }
     Ok((key.trim().to_string(), values))
 }
 
@@ -371,6 +377,24 @@ fn mark_pareto(rungs: &mut [Rung]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_vary_list_reads_numbers_and_names_and_refuses_an_empty_value() {
+        let (key, values) = vary_override("integrator.method = sdirk2, auto").unwrap();
+        assert_eq!(key, "integrator.method");
+        assert_eq!(values, ["\"sdirk2\"", "\"auto\""]);
+        let (_, values) = vary_override("integrator.step=1e-3,2e-3").unwrap();
+        assert_eq!(values, ["1e-3", "2e-3"]);
+        for (vary, reason) in [
+            ("integrator.step=1e-3,,2e-3", "value 2 of 3 is empty"),
+            ("integrator.step=1e-3,", "value 2 of 2 is empty"),
+            ("integrator.step=", "no values"),
+            ("integrator.step", "expected KEY=V1,V2"),
+        ] {
+            let message = vary_override(vary).unwrap_err().to_string();
+            assert!(message.contains(reason), "{vary}: {message}");
+        }
+    }
 
     #[test]
     fn the_log_slope_of_a_power_law_is_its_exponent() {
