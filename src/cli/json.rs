@@ -11,6 +11,7 @@ use serde_json::{Value, json};
 use unspool::batch::plan::GridEstimate;
 use unspool::batch::sweep::{MergeReport, RunFate, Sweep, SweepReport, VerifyReport};
 use unspool::batch::tradeoff::Rung;
+use unspool::names::Named;
 use unspool::scenario::{Scenario, ScenarioFile, StepChoice};
 
 /// The version of the documents' shape (`schemas/stdout.schema.json`): a
@@ -207,7 +208,8 @@ pub fn tradeoff(rungs: &[Rung], table: &Path) -> Value {
                 "run_id": r.run_id,
                 "reference": r.reference,
                 "point": point(&r.scenario),
-                "method": r.scenario.stepping.method.kind().name(),
+                "method": r.scenario.method().name(),
+                "method_run": r.summary.method_run,
                 "step": r.scenario.plan.step(),
                 "tolerance": r.scenario.plan.error_scales().map(|s| s.tolerance),
                 "stiffness": r.scenario.model.thread.stiffness,

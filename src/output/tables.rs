@@ -211,6 +211,9 @@ fn parameter_column(key: &'static Key) -> Column<SummaryRecord> {
     .nullable()
 }
 
+/// The `method_run` columns' meaning.
+const METHOD_RUN: &str = "the method that integrated the run: integrator.method, or for \"auto\" the one it ran (the message says why)";
+
 /// The columns of `summary.parquet`.
 pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
     type R = SummaryRecord;
@@ -313,7 +316,7 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
             "method_run",
             Kind::Utf8,
             "-",
-            "the method that integrated the run: integrator.method, or for \"auto\" the one it ran (the message says why)",
+            METHOD_RUN,
             |r: &R| Cell::Str(r.summary.method_run.name().into()),
         ),
         float("t_end", "s", "time reached", |r: &R| f(r.summary.t_end)),
@@ -749,6 +752,9 @@ pub fn tradeoff_columns() -> Vec<Column<Rung>> {
             "integrator.method",
             |r: &Rung| Cell::Str(r.scenario.method().name().into()),
         ),
+        Column::new("method_run", Kind::Utf8, "-", METHOD_RUN, |r: &Rung| {
+            Cell::Str(r.summary.method_run.name().into())
+        }),
         Column::new(
             "descent_events",
             Kind::Utf8,
