@@ -168,8 +168,9 @@ impl<'s> Run<'s> {
     }
 
     /// The Newton iterations an `integrator.method = "auto"` run may take:
-    /// [`RK4_WORK_MARGIN`] × RK4's steps over the run.
-    fn newton_budget(&self) -> Option<u64> {
+    /// [`RK4_WORK_MARGIN`] × RK4's steps over the run (`None`: not auto,
+    /// or RK4 refused).
+    pub fn newton_budget(&self) -> Option<u64> {
         let Some(Ok(rk4)) = &self.scenario.rk4_alternative else {
             return None;
         };

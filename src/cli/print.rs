@@ -8,11 +8,12 @@ use unspool::batch::bench::Cost;
 use unspool::batch::plan::GridEstimate;
 use unspool::batch::sweep::{MergeReport, RunFate, Sweep, SweepReport, VerifyReport};
 use unspool::batch::tradeoff::{self, Rung, SlopeKnob};
+use unspool::batch::{RK4_WORK_MARGIN, Run};
 use unspool::names::Named;
 use unspool::output::plot::short_number;
 use unspool::run::Status;
 use unspool::run::record::Summary;
-use unspool::scenario::{Scenario, ScenarioFile, StepChoice};
+use unspool::scenario::{AUTO_IMPLICIT, Scenario, ScenarioFile, StepChoice};
 
 /// The swept keys and values of a grid point, `-` for none.
 pub fn point_text(s: &Scenario) -> String {
@@ -369,6 +370,17 @@ pub fn check(path: &Path, file: &ScenarioFile, scenarios: &[Scenario]) {
         first.plan.end_time,
         first.plan.sample_interval()
     );
+    match (&first.rk4_alternative, Run::new(first).newton_budget()) {
+        (Some(Ok(rk4)), Some(budget)) => println!(
+            "  method auto: {AUTO_IMPLICIT} within {budget} Newton iterations ({RK4_WORK_MARGIN} x \
+             rk4's steps at {:.4e} s); past them, the run again from its start with rk4",
+            rk4.plan.step()
+        ),
+        (Some(Err(why)), _) => {
+            println!("  method auto: {AUTO_IMPLICIT} whatever its work, rk4 being refused: {why}")
+        }
+        _ => {}
+    }
     println!("total node-steps: {:.3e}", node_steps as f64);
     println!(
         "(a = step picked by step = \"auto\": {} x the bound, fitted to the sample interval)",

@@ -121,7 +121,7 @@ impl Termination {
                 iterations,
                 budget,
             } => format!(
-                "gave up at t = {t:.6} s: its {iterations} Newton iterations passed the budget of {budget}"
+                "the implicit method's {iterations} Newton iterations passed its budget of {budget} at t = {t:.6} s"
             ),
             Termination::ObserverFailed { t, message } => {
                 format!("output failed at t = {t:.6} s: {message}")
