@@ -219,11 +219,8 @@ fn plan_foresees_which_method_auto_runs_and_its_steps_within_twice() {
                 iterations, budget, ..
             }) => {
                 // the first attempt's steps: its iterations over theirs per step
-                let alone = {
-                    let mut a = s.clone();
-                    a.rk4_alternative = None;
-                    Run::new(&a).execute(&mut [], &AtomicBool::new(false))
-                };
+                let alone =
+                    Run::new(&s.without_method_choice()).execute(&mut [], &AtomicBool::new(false));
                 let per_step = alone.outcome.newton.unwrap().iterations as Real
                     / alone.summary.integrator_steps as Real;
                 assert!(iterations > budget);

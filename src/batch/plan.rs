@@ -149,9 +149,10 @@ pub fn estimate(scenarios: &[Scenario], jobs: usize) -> GridEstimate {
             let mut method = s.stepping.method.kind();
             let (steps, ns, piloted) = if implicit(s) {
                 // "auto" piloted as its implicit method alone
-                let mut alone = s.clone();
-                alone.rk4_alternative = None;
-                let pilot = piloted(&alone, budget);
+                let pilot = match &s.rk4_alternative {
+                    Some(_) => piloted(&s.without_method_choice(), budget),
+                    None => piloted(s, budget),
+                };
                 if let Some(failure) = &pilot.failure {
                     pilot_warnings.push(format!("run {}: its pilot {failure}", s.run_id()));
                 }
@@ -278,13 +279,19 @@ fn gives_way<'s>(scenario: &'s Scenario, pilot: &Piloted) -> Option<(&'s Scenari
     let Some(Ok(rk4)) = &scenario.rk4_alternative else {
         return None;
     };
+    let iterations = newton_iterations(scenario, pilot.run_steps, pilot.run_iterations_per_stage?)?;
+    let budget = Run::new(scenario).newton_budget()? as Real;
+    (iterations > budget).then(|| (&**rk4, budget / iterations))
+}
+
+/// The Newton iterations of an implicit run of `steps` at `per_stage`
+/// iterations a stage (`None` for RK4).
+fn newton_iterations(scenario: &Scenario, steps: Real, per_stage: Real) -> Option<Real> {
     let Method::Implicit { kind, .. } = scenario.stepping.method else {
         return None;
     };
     let stages = kind.tableau().map_or(1, |t| t.stages) as Real;
-    let iterations = pilot.run_steps * stages * pilot.run_iterations_per_stage?;
-    let budget = RK4_WORK_MARGIN * rk4.plan.expected_steps(0.0) as Real;
-    (iterations > budget).then(|| (&**rk4, budget / iterations))
+    Some(steps * stages * per_stage)
 }
 
 /// The steps of a fixed-step run of `scenario`, with run.error_estimate its
@@ -418,15 +425,11 @@ pub fn rk4_would_be_faster(
     steps: Real,
     iterations_per_stage: Option<Real>,
 ) -> Option<String> {
-    let Method::Implicit { kind, .. } = scenario.stepping.method else {
-        return None;
-    };
     // ("auto" chooses for itself)
     if steps <= 0.0 || scenario.rk4_alternative.is_some() {
         return None;
     }
-    let stages = kind.tableau().map_or(1, |t| t.stages) as Real;
-    let iterations = steps * stages * iterations_per_stage.unwrap_or(1.0);
+    let iterations = newton_iterations(scenario, steps, iterations_per_stage.unwrap_or(1.0))?;
     let rk4_step = scenario.bounds.auto_step(scenario.plan.sample_interval());
     let rk4_steps = (span / rk4_step).ceil();
     (iterations > RK4_WORK_MARGIN * rk4_steps).then(|| {

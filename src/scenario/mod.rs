@@ -565,6 +565,15 @@ impl Scenario {
         })
     }
 
+    /// An `integrator.method = "auto"` scenario as its implicit method
+    /// alone, whatever its work (its own id and resolved form).
+    pub fn without_method_choice(&self) -> Scenario {
+        Scenario {
+            rk4_alternative: None,
+            ..self.clone()
+        }
+    }
+
     /// The scenario with every value resolved (defaults filled in, the step
     /// as used), in raw form.
     pub fn resolved(&self) -> &RawScenario {
