@@ -8,7 +8,7 @@ use std::sync::atomic::AtomicBool;
 use unspool::batch::Run;
 use unspool::integrate::tableau::{SDIRK2, SDIRK3, Tableau};
 use unspool::integrate::{
-    DescentEvents, ErrorScales, Method, MethodKind, NewtonSettings, Stepper, Stepping,
+    DescentEvents, ErrorNorm, ErrorScales, Method, MethodKind, NewtonSettings, Stepper, Stepping,
 };
 use unspool::math::Real;
 use unspool::model::metrics::compare_series;
@@ -22,7 +22,7 @@ use unspool::run::{
 use unspool::scenario::{Scenario, ScenarioFile};
 
 mod common;
-use common::{RK4_EXACT, SMALL};
+use common::{RK4_EXACT, SMALL, SPINNING};
 
 fn implicit(kind: MethodKind, max_iterations: u32) -> Stepping {
     common::implicit(kind, DescentEvents::Exact, max_iterations)
@@ -126,7 +126,7 @@ fn estimate(model: &Model, kind: MethodKind, t0: Real, start: &State, h: Real) -
     stepper
         .step(model, t0, h, descended, &mut state)
         .expect("the step converges");
-    let scales = ErrorScales::of(model, 1.0);
+    let scales = ErrorScales::of(model, 1.0, ErrorNorm::Positions);
     stepper.local_error(model, &scales, &state).unwrap()
 }
 
@@ -176,7 +176,7 @@ impl Steps {
 }
 
 fn adaptive(model: &Model, tableau: &Tableau, tolerance: Real, end: Real) -> StepPlan {
-    StepPlan::adaptive(model, tableau, tolerance, 0.01, end)
+    StepPlan::adaptive(model, tableau, tolerance, ErrorNorm::Positions, 0.01, end)
 }
 
 #[test]
@@ -350,6 +350,42 @@ fn each_runs_error_estimate_is_within_three_times_its_error_against_a_fine_refer
         );
         assert!(s.error_estimate_wall_s.is_some());
     }
+}
+
+#[test]
+fn the_thread_angular_momentum_norm_holds_the_angular_momentum_of_a_heavy_tip() {
+    // The paper's blade with a tip of 1000 x the thread's mass: as it moves
+    // out the body's spin falls (6 to 6e-4 rad/s over the run) and the tip
+    // carries nearly all of H. Held in positions alone, the tip's velocity
+    // error is free and H drifts past the tolerance in 20 s (4.8e-6 there,
+    // 2.0e-4 by full deployment); held in the blades' angular momentum too,
+    // it stays within it.
+    let never = AtomicBool::new(false);
+    let drift = |norm: &str| {
+        let set = [
+            "thread.tip_mass=3.675".to_string(),
+            "integrator.method=\"sdirk2\"".to_string(),
+            "run.end_time=20.0".to_string(),
+            format!("integrator.error_norm=\"{norm}\""),
+        ];
+        let scenario = ScenarioFile::parse(Path::new("heavy-tip.toml"), SPINNING, &set)
+            .and_then(|f| f.expand())
+            .unwrap_or_else(|e| panic!("{e}"))
+            .remove(0);
+        let report = Run::new(&scenario).execute(&mut [], &never);
+        let s = &report.summary;
+        assert_eq!(s.status, Status::Completed, "{norm}: {}", s.message);
+        eprintln!(
+            "{norm}: H drift {:e}, {} steps",
+            s.angmom_drift_max.unwrap(),
+            s.steps
+        );
+        s.angmom_drift_max.expect("a spinning run has an H drift")
+    };
+    let (positions, held) = (drift("positions"), drift("thread_angular_momentum"));
+    // the default tolerance, 1e-6
+    assert!(held <= 1e-6, "held: H drift {held:e}");
+    assert!(held < 0.1 * positions, "{held:e} against {positions:e}");
 }
 
 #[test]

@@ -88,6 +88,20 @@ fn a_tolerance_the_method_cannot_control_is_refused() {
 }
 
 #[test]
+fn an_angular_momentum_norm_without_a_spin_axis_is_refused() {
+    refused(
+        &common::small_fixed(),
+        &[
+            "--set",
+            "integrator.method=sdirk2",
+            "--set",
+            "integrator.error_norm=\"thread_angular_momentum\"",
+        ],
+        &["integrator.error_norm", "[spacecraft]"],
+    );
+}
+
+#[test]
 fn unknown_key_is_refused() {
     refused(
         &with("stiffness = 1e3", "stifness = 1e3"),

@@ -42,6 +42,7 @@
 //! follows its quasi-static value) instead of resolving it: the step is then
 //! bounded by accuracy of the slow transverse motion, not by `√c`.
 
+use crate::integrate::ErrorNorm;
 use crate::integrate::chain_solve::ChainFactor;
 use crate::integrate::tableau::{MAX_STAGES, Tableau};
 use crate::math::{Mat3, Real, Vec3};
@@ -52,6 +53,7 @@ use crate::model::dynamics::{
 };
 use crate::model::energy::{self, Work};
 use crate::model::links::{BoundaryEnds, LinkJacobian, boundary_geometry};
+use crate::model::metrics;
 use crate::model::state::{Components, Rates, State};
 
 /// An iteration whose update shrinks by less than this factor refactors its matrix.
@@ -116,14 +118,16 @@ pub struct ErrorScales {
     /// A dynamic reel's angle floor [rad] (0 under a prescribed law: the
     /// angle is not integrated).
     pub reel_angle: Real,
+    /// What is held besides the positions (with a spacecraft).
+    pub norm: ErrorNorm,
 }
 
 impl ErrorScales {
     /// The scales of `integrator.tolerance` on `model`: positions by the
     /// thread's length `L`, the spin rate by `|Ω0|` (by the rate that moves
     /// the tip by `L` a second when `Ω0 = 0`), a dynamic reel's angle by
-    /// the turn that pays `L` out at the outer radius, `L/R`.
-    pub fn of(model: &Model, tolerance: Real) -> ErrorScales {
+    /// the turn that pays `L` out at the outer radius, `L/R`; `norm` as given.
+    pub fn of(model: &Model, tolerance: Real, norm: ErrorNorm) -> ErrorScales {
         let length = model.thread.length;
         ErrorScales {
             tolerance,
@@ -140,6 +144,7 @@ impl ErrorScales {
                 .law
                 .reel()
                 .map_or(0.0, |_| length / model.winding.outer_radius),
+            norm,
         }
     }
 }
@@ -440,6 +445,13 @@ impl Dirk {
     /// A dynamic reel's angle and rate are one more position and velocity
     /// of that system (its row and column those of the Newton iteration),
     /// its angle's error counted against `tolerance·max(L/R, |φ|)`.
+    ///
+    /// With [`ErrorNorm::ThreadAngularMomentum`] (and a spacecraft) the
+    /// blades' angular momentum about the spin axis, linearised in
+    /// `(e′_x, e′_v)`, is held too, to `tolerance·(J·|Ω| + N·Σ m|ρ||u|)`.
+    /// (The body's `J·δΩ` is left out: the embedded pair's torque balance
+    /// cancels it against the blades' part, and the whole `δH` stayed under
+    /// the tolerance on a heavy tip whose run drifted 2.7e-4.)
     pub fn local_error(&mut self, model: &Model, scales: &ErrorScales, state: &State) -> Real {
         let tableau = self.tableau;
         let h = self.last_step;
@@ -513,6 +525,20 @@ impl Dirk {
                 .sum();
             worst = worst
                 .max(spin.abs() / (scales.tolerance * scales.spin_rate.max(state.spin_rate.abs())));
+        }
+        if let (ErrorNorm::ThreadAngularMomentum, Some(sc)) = (scales.norm, &model.spacecraft) {
+            // the filtered position errors into known_pos, beside the velocities'
+            for k in 0..=b {
+                self.known_pos[k] += self.residual[k] * hg;
+            }
+            let (change, scale) = metrics::thread_angular_momentum_change(
+                model,
+                sc,
+                state,
+                (&self.known_pos, &self.residual),
+                b + 1,
+            );
+            worst = worst.max(change.abs() / (scales.tolerance * scale));
         }
         worst
     }

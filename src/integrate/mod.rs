@@ -78,6 +78,20 @@ named_enum! {
 }
 
 named_enum! {
+    /// What an adaptive step's local error estimate holds to the tolerance.
+    pub enum ErrorNorm {
+        /// Each descended node's position and the spin rate (the default).
+        Positions = "positions",
+        /// Those, and the blades' angular momentum about the spin axis
+        /// ([`crate::model::metrics::thread_angular_momentum_change`]):
+        /// their velocity errors across the blade, weighted by mass and
+        /// distance from the axis, which the positions do not bound where
+        /// a heavy tip carries the angular momentum.
+        ThreadAngularMomentum = "thread_angular_momentum",
+    }
+}
+
+named_enum! {
     /// How the nodes on the bobbin move (MODEL.md §5, (2)).
     pub enum BobbinNodes {
         /// Their accelerations (2) are integrated like any others (MODEL.md as

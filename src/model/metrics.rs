@@ -35,6 +35,37 @@ pub fn angular_momentum(model: &Model, sc: &Spacecraft, state: &State, descended
     sc.inertia * omega + sc.blades as Real * thread
 }
 
+/// The change of the blades' angular momentum about the spin axis,
+/// `N·Σ_{descended} m_i·[ρ_i × u_i]_z` of [`angular_momentum`] (the body's
+/// `J·Ω` left out), linearised in a change `d_pos`, `d_vel` [m, m/s] of
+/// the descended nodes at a fixed spin rate: `N·Σ m_i·[δρ_i × u_i + ρ_i ×
+/// (δv_i + Ω ẑ × δρ_i)]_z` [kg·m²/s]; and its scale, `J·|Ω| + N·Σ
+/// m_i·|ρ_i|·|u_i|` (at least `|H|`). A node's velocity change counts by
+/// its mass and its distance from the axis, and only across `ρ`: the stiff
+/// links' axial vibration along a radial blade does not count.
+pub fn thread_angular_momentum_change(
+    model: &Model,
+    sc: &Spacecraft,
+    state: &State,
+    (d_pos, d_vel): (&[Vec3], &[Vec3]),
+    descended: usize,
+) -> (Real, Real) {
+    let omega = state.spin_rate;
+    let (mut change, mut scale) = (0.0, 0.0);
+    for i in 0..descended {
+        let p = state.pos.get(i);
+        let rho = from_spin_axis(sc, &p);
+        let u = inertial_velocity(sc, &p, &state.vel.get(i), omega);
+        let (dp, dv) = (d_pos[i], d_vel[i]);
+        let du = Vec3::new(dv.x - omega * dp.y, dv.y + omega * dp.x, dv.z);
+        let m = model.mass[i];
+        change += m * (cross_z(&dp, &u) + cross_z(&rho, &du));
+        scale += m * rho.norm() * u.norm();
+    }
+    let blades = sc.blades as Real;
+    (blades * change, sc.inertia * omega.abs() + blades * scale)
+}
+
 /// The paper's check (18) [rad/s]: the spin rate with the blades out to
 /// `deployed` [m], rigid and straight, for the initial angular momentum `h0`.
 pub fn spin_rate_eq18(model: &Model, sc: &Spacecraft, h0: Real, deployed: Real) -> Real {
@@ -167,6 +198,58 @@ pub fn angle_stats(samples: &[(Real, Real)], window: Real, transient: Real) -> A
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::cases;
+
+    #[test]
+    fn the_thread_angular_momentum_change_is_the_derivative_of_the_angular_momentum() {
+        // the paper's heliogyro half deployed, its nodes moved off the free
+        // unwind by a kink and a swing; a change of size eps: H's difference
+        // less the linear change is of order eps^2, so relative to the linear
+        // change it falls tenfold for eps / 10 (a wrong term would leave it)
+        let model = cases::paper_heliogyro(20, 1e7, 1e-3);
+        let sc = model
+            .spacecraft
+            .as_ref()
+            .expect("a heliogyro has a spacecraft");
+        let t = 70.0;
+        let mut state = cases::free_unwind_state(&model, t);
+        let descended = model.descended_at(model.bobbin.law.kinematics(t).phi);
+        assert!(descended > 5, "{descended} nodes off");
+        for i in 0..descended {
+            let k = i as Real;
+            let p = state.pos.get(i) + Vec3::new(0.0, 0.1 * (0.7 * k).sin(), 0.02 * k.cos());
+            let v = state.vel.get(i) + Vec3::new(0.3 * k.cos(), -0.2, 0.05 * k);
+            state.pos.set(i, p);
+            state.vel.set(i, v);
+        }
+        let d_pos: Vec<Vec3> = (0..descended)
+            .map(|i| Vec3::new(1.0, -0.5 * i as Real, 0.3))
+            .collect();
+        let d_vel: Vec<Vec3> = (0..descended)
+            .map(|i| Vec3::new(-0.2 * i as Real, 2.0, 0.7))
+            .collect();
+        let h0 = angular_momentum(&model, sc, &state, descended);
+        let (unit, scale) =
+            thread_angular_momentum_change(&model, sc, &state, (&d_pos, &d_vel), descended);
+        assert!(
+            scale >= h0.abs() && unit != 0.0,
+            "{scale} against |H| = {h0}, {unit}"
+        );
+        let remainder = |eps: Real| {
+            let mut moved = state.clone();
+            for i in 0..descended {
+                moved.pos.set(i, state.pos.get(i) + d_pos[i] * eps);
+                moved.vel.set(i, state.vel.get(i) + d_vel[i] * eps);
+            }
+            let difference = angular_momentum(&model, sc, &moved, descended) - h0;
+            (difference - unit * eps).abs() / (unit * eps).abs()
+        };
+        let (coarse, fine) = (remainder(1e-3), remainder(1e-4));
+        assert!(
+            coarse < 1e-2 && fine < 0.15 * coarse,
+            "relative remainders {coarse:e} (eps 1e-3), {fine:e} (1e-4)"
+        );
+    }
 
     #[test]
     fn a_series_is_compared_with_the_reference_interpolated_at_its_times() {

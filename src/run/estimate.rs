@@ -174,7 +174,7 @@ impl EstimateReport {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::integrate::{BobbinNodes, ErrorScales, MethodKind};
+    use crate::integrate::{BobbinNodes, ErrorNorm, ErrorScales, MethodKind};
 
     fn stepping(method: Method, descent_events: DescentEvents) -> Stepping {
         Stepping {
@@ -210,6 +210,7 @@ mod tests {
             position: 1.0,
             spin_rate: 1.0,
             reel_angle: 0.0,
+            norm: ErrorNorm::ThreadAngularMomentum,
         };
         let run = StepPlan::Adaptive {
             scales,
@@ -230,6 +231,8 @@ mod tests {
             panic!("an adaptive companion: {:?}", c.steps)
         };
         assert!((scales.tolerance / 1e-11 - 1.0).abs() < 1e-15);
+        // the companion holds what the run holds
+        assert_eq!(scales.norm, ErrorNorm::ThreadAngularMomentum);
         let Method::Implicit { newton, .. } = c.stepping.method else {
             panic!("an implicit companion")
         };

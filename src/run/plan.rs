@@ -4,7 +4,7 @@
 //! order of a sweep read [`RunPlan::expected_steps`].
 
 use crate::integrate::tableau::Tableau;
-use crate::integrate::{AdaptiveSteps, ErrorScales, FixedSteps, StepControl};
+use crate::integrate::{AdaptiveSteps, ErrorNorm, ErrorScales, FixedSteps, StepControl};
 use crate::math::Real;
 use crate::model::Model;
 
@@ -70,8 +70,8 @@ impl StepPlan {
 }
 
 impl StepPlan {
-    /// Steps of `tableau`'s method held to `tolerance` on `model` (the
-    /// scales of [`ErrorScales::of`]), sampled every `sample_interval` [s],
+    /// Steps of `tableau`'s method held to `tolerance` in `norm` on `model`
+    /// (the scales of [`ErrorScales::of`]), sampled every `sample_interval` [s],
     /// for a run to `end_time` [s]: the first step the smaller of
     /// [`FIRST_STEP_TURN`] of turn and [`FIRST_STEP_PAYOUT`]·`l0` paid out
     /// (5 ms on the paper's case), the longest a quarter turn of the bobbin
@@ -81,6 +81,7 @@ impl StepPlan {
         model: &Model,
         tableau: &Tableau,
         tolerance: Real,
+        norm: ErrorNorm,
         sample_interval: Real,
         end_time: Real,
     ) -> StepPlan {
@@ -97,7 +98,7 @@ impl StepPlan {
             first = first.min(FIRST_STEP_PAYOUT * model.l0 / payout_speed);
         }
         StepPlan::Adaptive {
-            scales: ErrorScales::of(model, tolerance),
+            scales: ErrorScales::of(model, tolerance, norm),
             error_order: tableau.error_order(),
             initial_step: first,
             max_step,

@@ -6,7 +6,9 @@ use serde::{Deserialize, Serialize};
 
 use super::keys::{Default, Key, POSITIVE, ValueKind, choice, scenario_table};
 use super::{Checker, ScenarioError};
-use crate::integrate::{BobbinNodes, DescentEvents, Method, MethodKind, NewtonSettings, Stepping};
+use crate::integrate::{
+    BobbinNodes, DescentEvents, ErrorNorm, Method, MethodKind, NewtonSettings, Stepping,
+};
 use crate::math::Real;
 use crate::model::stability::StabilityBounds;
 use crate::model::{Boundary, Model};
@@ -45,6 +47,12 @@ scenario_table! {
             "1",
             Default::Number(DEFAULT_TOLERANCE),
             "sdirk2 and sdirk3 with step = \"auto\": each step's local error estimate (embedded pair, filtered through the iteration matrix) is held to this x max(scale, |value|), the scales being L for the node positions and Omega0 for the spin rate; samples are interpolated (quintic Hermite) between steps (dropped for rk4 or a fixed step)",
+        );
+        error_norm: ErrorNorm => Key::new(
+            choice::<ErrorNorm>(),
+            "-",
+            Default::Name("positions"),
+            "sdirk2 and sdirk3 with step = \"auto\": what integrator.tolerance holds. positions: the node positions and the spin rate (above); thread_angular_momentum (needs [spacecraft]): also the blades' angular momentum about the spin axis, N*sum m*(rho x u)_z linearised in the filtered local error, to tolerance x (J*|Omega| + N*sum m*|rho|*|u|): it counts each node's velocity error across the blade by its mass and distance from the axis (the positions do not bound it where a heavy tip carries the angular momentum; the stiff links' axial vibration does not count). Dropped for rk4 or a fixed step",
         );
         allow_unstable: bool => Key::new(
             ValueKind::Boolean,
@@ -316,6 +324,14 @@ pub(super) fn validate(
                 ),
             ));
         }
+        let norm = ck.choice(&RawIntegrator::error_norm, &mut raw.error_norm)?;
+        if norm == ErrorNorm::ThreadAngularMomentum && model.spacecraft.is_none() {
+            return Err(ck.fail(
+                RawIntegrator::error_norm.path,
+                "\"thread_angular_momentum\" needs a [spacecraft]: without a spin axis the \
+                 blades have no angular momentum to hold; use \"positions\"",
+            ));
+        }
         raw.step = Some(RawStep::Auto);
         return Ok(Integration {
             stepping: Stepping {
@@ -325,10 +341,11 @@ pub(super) fn validate(
             },
             choice,
             allow_unstable,
-            steps: StepPlan::adaptive(model, tableau, tolerance, sample_interval, end_time),
+            steps: StepPlan::adaptive(model, tableau, tolerance, norm, sample_interval, end_time),
         });
     }
     raw.tolerance = None;
+    raw.error_norm = None;
     // (an implicit method's auto step is adaptive: returned above)
     let step = match (choice, implicit) {
         (StepChoice::Auto, _) => bounds.auto_step(sample_interval),

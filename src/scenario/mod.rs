@@ -58,8 +58,9 @@ pub use thread::RawThread;
 /// chain's Schur complements by LU solves, the first guesses after a
 /// descent) and the outputs' new columns. 3: the chain solved from both
 /// ends (the implicit methods' round-off). 4: summary.parquet's
-/// `method_run` column (`integrator.method = "auto"`).
-pub const MODEL_VERSION: &str = "unspool-model-4";
+/// `method_run` column (`integrator.method = "auto"`). 5: the
+/// `integrator.error_norm` column of summary.parquet.
+pub const MODEL_VERSION: &str = "unspool-model-5";
 
 /// Why a scenario was refused.
 #[derive(Debug, thiserror::Error)]
