@@ -448,7 +448,8 @@ impl Dirk {
     ///
     /// With [`ErrorNorm::ThreadAngularMomentum`] (and a spacecraft) the
     /// blades' angular momentum about the spin axis, linearised in
-    /// `(e′_x, e′_v)`, is held too, to `tolerance·(J·|Ω| + N·Σ m|ρ||u|)`.
+    /// `(e′_x, e′_v)`, is held too, to `tolerance·(J·|Ω| + N·Σ m|ρ||u|)`
+    /// (at least `tolerance·J` times the spin rate's scale).
     /// (The body's `J·δΩ` is left out: the embedded pair's torque balance
     /// cancels it against the blades' part, and the whole `δH` stayed under
     /// the tolerance on a heavy tip whose run drifted 2.7e-4.)
@@ -538,7 +539,10 @@ impl Dirk {
                 (&self.known_pos, &self.residual),
                 b + 1,
             );
-            worst = worst.max(change.abs() / (scales.tolerance * scale));
+            // at least the body's at the spin-rate scale: a scene whose
+            // H is 0 (no spin) is not held to 0
+            let floor = sc.inertia * scales.spin_rate;
+            worst = worst.max(change.abs() / (scales.tolerance * scale.max(floor)));
         }
         worst
     }

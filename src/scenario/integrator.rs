@@ -52,7 +52,7 @@ scenario_table! {
             choice::<ErrorNorm>(),
             "-",
             Default::Name("positions"),
-            "sdirk2 and sdirk3 with step = \"auto\": what integrator.tolerance holds. positions: the node positions and the spin rate (above); thread_angular_momentum (needs [spacecraft]): also the blades' angular momentum about the spin axis, N*sum m*(rho x u)_z linearised in the filtered local error, to tolerance x (J*|Omega| + N*sum m*|rho|*|u|): it counts each node's velocity error across the blade by its mass and distance from the axis (the positions do not bound it where a heavy tip carries the angular momentum; the stiff links' axial vibration does not count). Dropped for rk4 or a fixed step",
+            "sdirk2 and sdirk3 with step = \"auto\": what integrator.tolerance holds. positions: the node positions and the spin rate (above); thread_angular_momentum (needs [spacecraft]): also the blades' angular momentum about the spin axis, N*sum m*(rho x u)_z linearised in the filtered local error, to tolerance x (J*|Omega| + N*sum m*|rho|*|u|) (at least J x the spin rate's scale): it counts each node's velocity error across the blade by its mass and distance from the axis (the positions do not bound it where a heavy tip carries the angular momentum; the stiff links' axial vibration does not count). Dropped for rk4 or a fixed step",
         );
         allow_unstable: bool => Key::new(
             ValueKind::Boolean,
