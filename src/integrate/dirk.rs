@@ -327,6 +327,7 @@ impl Dirk {
                 number: i as u32 + 1,
             };
             self.limit_guess(model, &stage, guess);
+            self.form_stage(hg, &stage.known, guess);
             self.factor::<SPINNING>(model, &stage, guess);
             let border = self
                 .solve_stage::<SPINNING>(model, &stage, guess)
@@ -575,11 +576,11 @@ impl Dirk {
         self.stage.reel_angle = known.reel_angle + hg * known.reel_rate + hg2 * border.reel_accel;
     }
 
-    /// Assembles and factors the iteration matrix at the current guess of a stage.
+    /// Assembles and factors the iteration matrix at the current guess of a
+    /// stage, formed in `stage` ([`form_stage`](Self::form_stage)) from `border`.
     fn factor<const SPINNING: bool>(&mut self, model: &Model, stage: &Stage, border: Border) {
         let (hg, descended) = (stage.hg, stage.descended);
         let spin_accel = border.spin_accel;
-        self.form_stage(hg, &stage.known, border);
         let b = descended - 1;
         let bobbin = self.stage_bobbin(model, stage.t);
         let anchor = chain_jacobian(
@@ -749,8 +750,9 @@ impl Dirk {
         (spin_update, reel_update)
     }
 
-    /// Newton's method on one stage; on return `acc` and `stage` hold the
-    /// solution. Returns the stage's `Ω̇` and `φ̈`.
+    /// Newton's method on one stage, whose first iterate (`acc`, `border`)
+    /// is formed in `stage` and factored; on return `acc` and `stage` hold
+    /// the solution. Returns the stage's `Ω̇` and `φ̈`.
     fn solve_stage<const SPINNING: bool>(
         &mut self,
         model: &Model,
@@ -767,13 +769,16 @@ impl Dirk {
             // A slowly contracting iteration (the geometry moved away from the
             // matrix's: a short or slack link, a kink) gets the matrix of the
             // current iterate: the full Newton method from there on.
+            // (the first iterate was formed for the stage's factorisation)
+            if iteration > 1 {
+                self.form_stage(hg, &stage.known, border);
+            }
             let contracting = last_update < REFACTOR_CONTRACTION * previous_update;
             if iteration > 2 && !contracting {
                 self.factor::<SPINNING>(model, stage, border);
                 self.stats.refactorisations += 1;
             }
             previous_update = last_update;
-            self.form_stage(hg, &stage.known, border);
             self.rhs.evaluate::<SPINNING>(
                 model,
                 stage.t,
