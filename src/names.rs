@@ -13,6 +13,15 @@ pub trait Named: Sized + Copy + 'static {
     fn from_name(name: &str) -> Option<Self>;
 }
 
+/// Reads a [`Named`] value from its name: any other type is "expected a
+/// string", any other name is an unknown variant listing the names.
+/// (serde's derived enum reads a number as a unit variant and said so:
+/// "invalid type: unit variant, expected string only".)
+pub fn deserialize_named<'de, T: Named, D: serde::Deserializer<'de>>(d: D) -> Result<T, D::Error> {
+    let name = <String as serde::Deserialize>::deserialize(d)?;
+    T::from_name(&name).ok_or_else(|| serde::de::Error::unknown_variant(&name, T::NAMES))
+}
+
 /// Defines an enum of unit variants, each with its name (`Variant = "name"`):
 /// [`Named`], `Display` and serde (as the name).
 macro_rules! named_enum {
@@ -23,7 +32,7 @@ macro_rules! named_enum {
         }
     ) => {
         $(#[$meta])*
-        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
         $vis enum $name {
             $($(#[$vmeta])* #[serde(rename = $text)] $variant,)+
         }
@@ -47,6 +56,12 @@ macro_rules! named_enum {
                     $($text => Some($name::$variant),)+
                     _ => None,
                 }
+            }
+        }
+
+        impl<'de> serde::Deserialize<'de> for $name {
+            fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+                $crate::names::deserialize_named(d)
             }
         }
 

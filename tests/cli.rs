@@ -111,6 +111,23 @@ fn unknown_key_is_refused() {
 }
 
 #[test]
+fn a_choice_given_a_number_is_refused_as_not_a_string() {
+    // (serde's derived enums said "invalid type: unit variant, expected string only")
+    for key in [
+        "integrator.error_norm",
+        "integrator.descent_events",
+        "thread.links",
+    ] {
+        let set = format!("{key}=5");
+        refused(
+            SMALL,
+            &["--set", "integrator.method=sdirk2", "--set", &set],
+            &[key, "invalid type: integer `5`, expected a string"],
+        );
+    }
+}
+
+#[test]
 fn unknown_table_is_refused() {
     refused(
         &format!("{SMALL}\n[bobin]\nradius = 1.0\n"),

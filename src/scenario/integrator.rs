@@ -12,7 +12,7 @@ use crate::integrate::{
 use crate::math::Real;
 use crate::model::stability::StabilityBounds;
 use crate::model::{Boundary, Model};
-use crate::names::Named;
+use crate::names::{Named, deserialize_named};
 use crate::run::StepPlan;
 
 /// `integrator.newton_tolerance` by default. The straight free thread of
@@ -139,8 +139,7 @@ impl Serialize for RawMethod {
 
 impl<'de> Deserialize<'de> for RawMethod {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let name = String::deserialize(d)?;
-        RawMethod::from_name(&name).ok_or_else(|| de::Error::unknown_variant(&name, &METHOD_NAMES))
+        deserialize_named(d)
     }
 }
 
