@@ -128,6 +128,36 @@ fn a_choice_given_a_number_is_refused_as_not_a_string() {
 }
 
 #[test]
+fn a_sweep_whose_points_are_one_run_is_refused_by_check_and_run() {
+    // RK4 does not use integrator.tolerance (it is left out of its
+    // resolved scenario): the two points are one run
+    let swept = format!("{SMALL}\n[sweep]\n\"integrator.tolerance\" = [1e-6, 1e-7]\n");
+    let needles = [
+        "s.toml",
+        "integrator.tolerance",
+        "grid points 0 and 1 differ only in integrator.tolerance (1e-6 and 1e-7) and are one run",
+    ];
+    refused(&swept, &[], &needles);
+    let case = Case::new(&swept);
+    let out = unspool(&["check", &case.scenario()]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "check: {stderr}");
+    for needle in needles {
+        assert!(
+            stderr.contains(needle),
+            "check: expected `{needle}` in: {stderr}"
+        );
+    }
+    // a value listed twice
+    let twice = format!("{SMALL}\n[sweep]\n\"thread.damping\" = [1e-3, 1e-2, 1e-3]\n");
+    refused(
+        &twice,
+        &[],
+        &["sweep", "grid points 0 and 2 are one run", "listed twice"],
+    );
+}
+
+#[test]
 fn unknown_table_is_refused() {
     refused(
         &format!("{SMALL}\n[bobin]\nradius = 1.0\n"),

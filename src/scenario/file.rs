@@ -2,6 +2,7 @@
 //! applied and the `[sweep]` axes taken out → one raw form per grid point,
 //! each validated into a [`Scenario`].
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use toml::{Table, Value};
@@ -235,9 +236,67 @@ impl ScenarioFile {
     /// Every grid point, validated, in a deterministic order: the cartesian
     /// product of the axes — the plain `[sweep]` keys in sorted order, then the
     /// `[[sweep.zip]]` groups in file order — the last axis varying fastest.
-    /// Fails on the first invalid point.
+    /// Fails on the first invalid point, and on two points that are one run
+    /// (the same run id): a sweep of a key the runs do not use (left out of
+    /// their resolved scenario, as `integrator.tolerance` is for RK4), or a
+    /// value listed twice.
     pub fn expand(&self) -> Result<Vec<Scenario>, ScenarioError> {
-        (0..self.grid_size()).map(|i| self.point(i)).collect()
+        let runs = (0..self.grid_size())
+            .map(|i| self.point(i))
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut first_of = HashMap::with_capacity(runs.len());
+        for (i, run) in runs.iter().enumerate() {
+            let id = run.run_id();
+            if let Some(&j) = first_of.get(&id) {
+                return Err(self.one_run(&runs[j], j, run, i, &id));
+            }
+            first_of.insert(id, i);
+        }
+        Ok(runs)
+    }
+
+    /// The error of grid points `j` and `i` resolving to the one run `id`.
+    fn one_run(&self, a: &Scenario, j: usize, b: &Scenario, i: usize, id: &str) -> ScenarioError {
+        let differing: Vec<(&String, &Value, &Value)> = a
+            .sweep_point
+            .iter()
+            .zip(&b.sweep_point)
+            .filter(|(x, y)| x.1 != y.1)
+            .map(|(x, y)| (&x.0, &x.1, &y.1))
+            .collect();
+        let (key, reason) = match differing.first() {
+            Some(&(key, _, _)) => {
+                let text = |v: &Value| match v {
+                    Value::Float(f) => keys::number_text(*f),
+                    v => v.to_string(),
+                };
+                let values: Vec<String> = differing
+                    .iter()
+                    .map(|(k, x, y)| format!("{k} ({} and {})", text(x), text(y)))
+                    .collect();
+                (
+                    key.clone(),
+                    format!(
+                        "grid points {j} and {i} differ only in {} and are one run (run_id {id}): \
+                         the key does not change these runs (one they do not use is left out of \
+                         their resolved scenario, which `unspool check` prints); sweep it where \
+                         it applies",
+                        values.join(", ")
+                    ),
+                )
+            }
+            None => (
+                "sweep".to_string(),
+                format!(
+                    "grid points {j} and {i} are one run (run_id {id}): a value is listed twice"
+                ),
+            ),
+        };
+        ScenarioError::Invalid {
+            file: self.path.clone(),
+            key,
+            reason,
+        }
     }
 
     fn point(&self, mut index: usize) -> Result<Scenario, ScenarioError> {
