@@ -266,6 +266,36 @@ fn a_reel_turned_back_past_its_boundary_node_is_not_a_completed_run() {
     assert!(report.summary.spin_rate_final.is_none() && report.summary.dv_mean_deg.is_none());
 }
 
+#[test]
+fn a_reel_whose_torque_goes_non_finite_is_a_diverged_run_not_a_completed_one() {
+    // sqrt(0.05 - t) is NaN past t = 0.05 s: the reel's event search took
+    // the NaN angle for a time, and the adaptive run ended "completed" at
+    // t = NaN (RK4 and fixed steps said "diverged")
+    let s = scenario(
+        ATWOOD,
+        &[
+            "integrator.method=\"sdirk2\"",
+            "bobbin.torque=\"sqrt(0.05 - t)\"",
+        ],
+    )
+    .unwrap();
+    let report = Run::new(&s).execute(&mut [], &AtomicBool::new(false));
+    let summary = &report.summary;
+    assert_eq!(summary.status, Status::Diverged, "{}", summary.message);
+    assert!(
+        summary.t_end.is_finite() && summary.t_end > 0.05 && summary.t_end < 0.06,
+        "ended at t = {}: {}",
+        summary.t_end,
+        summary.message
+    );
+    // a torque non-finite from the start is refused before the run
+    let e = scenario(ATWOOD, &["bobbin.torque=\"0/0\""]).unwrap_err();
+    assert!(
+        e.contains("bobbin.torque") && e.contains("NaN at the start"),
+        "{e}"
+    );
+}
+
 /// `run.energy_account`'s booked jumps and largest drift (relative) of `s`.
 fn energy_jumps(s: &Scenario) -> (Real, Real) {
     let report = Run::new(s).execute(&mut [], &AtomicBool::new(false));

@@ -46,7 +46,8 @@ pub enum Termination {
     /// The given end time was reached first.
     EndTime,
     /// The state went non-finite after the step ending at `t` [s]; `node` is the
-    /// first bad node (1-based), `None` for the body.
+    /// first bad node (1-based), `None` for the body, a dynamic reel or the
+    /// time itself.
     Diverged { t: Real, node: Option<usize> },
     /// The implicit integrator's Newton iteration did not converge in the
     /// step from `t` [s].
@@ -103,7 +104,9 @@ impl Termination {
                 format!("state of node {node} went non-finite in the step ending at t = {t:.9} s")
             }
             Termination::Diverged { t, node: None } => {
-                format!("body spin went non-finite in the step ending at t = {t:.9} s")
+                format!(
+                    "the body's spin (or a dynamic reel's state, or the time) went non-finite in the step ending at t = {t:.9} s"
+                )
             }
             Termination::SolverFailed { t, failure } => format!(
                 "Newton iteration of stage {} did not converge in the step from t = {t:.9} s, \

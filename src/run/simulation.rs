@@ -244,7 +244,8 @@ impl<'m> Simulation<'m> {
         let angle = self.next_reel_event_angle()?;
         let h = self.t - t0;
         let (p0, p1) = (start.reel_angle, self.state.reel_angle);
-        if p1 < angle || h <= 0.0 {
+        // (a non-finite angle reaches no event: the state's check ends the run)
+        if p1.is_nan() || p1 < angle || h <= 0.0 {
             return None;
         }
         if p0 >= angle {
@@ -294,7 +295,10 @@ impl<'m> Simulation<'m> {
             self.integrate_to(t_event)?;
             let (phi, phi_dot) = (self.state.reel_angle, self.state.reel_rate);
             let miss = angle - phi;
+            // (a non-finite miss or rate corrects nothing: the state's check
+            // ends the run)
             if correction == EVENT_CORRECTIONS
+                || !(miss.is_finite() && phi_dot.is_finite())
                 || miss.abs() <= 4.0 * Real::EPSILON * angle.abs()
                 || phi_dot <= 0.0
             {
@@ -802,6 +806,13 @@ impl<'m> Simulation<'m> {
                     });
                 }
             }
+        }
+        if termination.is_none() && !self.t.is_finite() {
+            // the loop's end by a non-finite time: never a completed run
+            termination = Some(Termination::Diverged {
+                t: self.t,
+                node: None,
+            });
         }
         let termination = termination.unwrap_or(if plan.ends_fully_deployed {
             Termination::FullyDeployed

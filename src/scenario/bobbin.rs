@@ -165,6 +165,18 @@ pub(super) fn law(
             let text = bb.torque.get_or_insert_with(|| "0".into()).clone();
             let torque = Expression::parse(&text, &TORQUE_INPUTS, constants)
                 .map_err(|e| ck.fail(RawBobbin::torque.path, e))?;
+            // the reel's start: at rest or at its initial rate, no tension
+            // (the boundary link starts at zero length)
+            let start = [0.0, 0.0, initial_rate, 0.0];
+            let at_start = torque.eval(&start);
+            if !at_start.is_finite() {
+                return Err(ck.fail(
+                    RawBobbin::torque.path,
+                    format!(
+                        "`{text}` is {at_start} at the start (t, phi, phi_dot, tension = {start:?})"
+                    ),
+                ));
+            }
             Ok(BobbinLaw::Dynamic(Box::new(Reel {
                 inertia,
                 initial_rate,
