@@ -57,7 +57,6 @@ fn exit_code_of(e: &anyhow::Error) -> ExitCode {
     let refused = e.chain().any(|c| {
         c.is::<ScenarioError>()
             || c.is::<ShardError>()
-            || matches!(c.downcast_ref(), Some(SweepError::DuplicateRun { .. }))
             || c.downcast_ref::<DirectoryError>().is_some_and(other_grid)
             || matches!(c.downcast_ref(), Some(SweepError::Directory(d)) if other_grid(d))
             || matches!(

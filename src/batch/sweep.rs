@@ -45,12 +45,6 @@ pub enum Progress {
 /// recorded in its status instead).
 #[derive(Debug, thiserror::Error)]
 pub enum SweepError {
-    #[error("grid points {first} and {second} resolve to the same parameters (run_id {run_id})")]
-    DuplicateRun {
-        first: usize,
-        second: usize,
-        run_id: String,
-    },
     #[error("cannot start {jobs} worker threads: {message}")]
     Threads { jobs: usize, message: String },
     #[error(transparent)]
@@ -61,7 +55,10 @@ pub enum SweepError {
 
 /// The inputs of a sweep.
 pub struct Sweep<'a> {
-    /// The whole grid, in grid order.
+    /// The whole grid, in grid order, as [`ScenarioFile::expand`] gives it
+    /// (no two points one run).
+    ///
+    /// [`ScenarioFile::expand`]: crate::scenario::ScenarioFile::expand
     pub scenarios: &'a [Scenario],
     /// Output directory.
     pub out_dir: &'a Path,
@@ -344,15 +341,6 @@ fn bars(progress: Progress, total_node_steps: u64) -> (MultiProgress, ProgressBa
 /// the directory. The longest runs start first.
 pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, SweepError> {
     let run_ids: Vec<String> = sweep.scenarios.iter().map(Scenario::run_id).collect();
-    for (i, id) in run_ids.iter().enumerate() {
-        if let Some(j) = run_ids[..i].iter().position(|other| other == id) {
-            return Err(SweepError::DuplicateRun {
-                first: j,
-                second: i,
-                run_id: id.clone(),
-            });
-        }
-    }
     let grid = GridFile {
         scenario: sweep.scenarios[0].name.clone(),
         model_version: MODEL_VERSION.to_string(),

@@ -507,10 +507,11 @@ impl Dirk {
             }
             reel_angle_error += hg * filtered;
         }
+        // the filtered errors: e′_x into known_pos, beside e′_v in residual
         let mut worst: Real = 0.0;
         for k in 0..=b {
-            let vel = self.residual[k];
-            let pos = self.known_pos[k] + vel * hg;
+            self.known_pos[k] += self.residual[k] * hg;
+            let pos = self.known_pos[k];
             worst = worst.max(
                 pos.norm() / (scales.tolerance * scales.position.max(state.pos.get(k).norm())),
             );
@@ -529,10 +530,6 @@ impl Dirk {
                 .max(spin.abs() / (scales.tolerance * scales.spin_rate.max(state.spin_rate.abs())));
         }
         if let (ErrorNorm::ThreadAngularMomentum, Some(sc)) = (scales.norm, &model.spacecraft) {
-            // the filtered position errors into known_pos, beside the velocities'
-            for k in 0..=b {
-                self.known_pos[k] += self.residual[k] * hg;
-            }
             let (change, scale) = metrics::thread_angular_momentum_change(
                 model,
                 sc,
