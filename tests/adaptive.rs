@@ -8,7 +8,8 @@ use std::sync::atomic::AtomicBool;
 use unspool::batch::Run;
 use unspool::integrate::tableau::{SDIRK2, SDIRK3, Tableau};
 use unspool::integrate::{
-    DescentEvents, ErrorNorm, ErrorScales, Method, MethodKind, NewtonSettings, Stepper, Stepping,
+    DescentEvents, ErrorNorm, ErrorScales, LOCAL_ERROR_DIVISOR, Method, MethodKind, NewtonSettings,
+    Stepper, Stepping,
 };
 use unspool::math::Real;
 use unspool::model::metrics::compare_series;
@@ -19,7 +20,7 @@ use unspool::run::record::RunRecord;
 use unspool::run::{
     Observer, ObserverError, Outcome, RunPlan, Sample, Simulation, Status, StepPlan, Termination,
 };
-use unspool::scenario::{Scenario, ScenarioFile};
+use unspool::scenario::{DEFAULT_TOLERANCE, Scenario, ScenarioFile};
 
 mod common;
 use common::{RK4_EXACT, SMALL, SPINNING};
@@ -111,7 +112,7 @@ fn sdirk3_error_falls_eightfold_per_halving_on_a_smooth_stretch() {
 }
 
 /// The local error estimate of one step of `tableau`'s method of length `h`
-/// from `start` at `t0`, against a unit tolerance on `L`.
+/// from `start` at `t0`, against a unit local tolerance on `L`.
 fn estimate(model: &Model, kind: MethodKind, t0: Real, start: &State, h: Real) -> Real {
     let method = Method::Implicit {
         kind,
@@ -126,7 +127,7 @@ fn estimate(model: &Model, kind: MethodKind, t0: Real, start: &State, h: Real) -
     stepper
         .step(model, t0, h, descended, &mut state)
         .expect("the step converges");
-    let scales = ErrorScales::of(model, 1.0, ErrorNorm::Positions);
+    let scales = ErrorScales::of(model, LOCAL_ERROR_DIVISOR, ErrorNorm::Positions);
     stepper.local_error(model, &scales, &state).unwrap()
 }
 
@@ -192,7 +193,7 @@ fn the_controller_shrinks_steps_at_a_descent_and_grows_them_after() {
     let outcome = run(
         &model,
         implicit(MethodKind::Sdirk3, 20),
-        adaptive(&model, &SDIRK3, 1e-6, end),
+        adaptive(&model, &SDIRK3, 1e-4, end),
         end,
         &mut steps,
     );
@@ -237,7 +238,7 @@ fn newton_failures_shrink_the_step_instead_of_halving_or_failing() {
     let outcome = run(
         &model,
         implicit(MethodKind::Sdirk2, 2),
-        adaptive(&model, &SDIRK2, 1e-6, end),
+        adaptive(&model, &SDIRK2, 1e-4, end),
         end,
         &mut Steps::default(),
     );
@@ -273,14 +274,23 @@ fn dv_error(model: &Model, kind: MethodKind, tableau: &Tableau, tolerance: Real)
 }
 
 #[test]
-fn the_error_falls_with_the_tolerance() {
+fn the_error_falls_with_the_tolerance_and_stays_within_ten_times_it() {
     // The reduced heliogyro over its whole deployment (23 descents): two
-    // decades of tolerance take the dv error down by more than one.
+    // decades of tolerance take the dv error down by more than one, and the
+    // tolerance is the global error asked of the run: dv's RMS error in
+    // rad stays within 10 x it.
     let model = reduced_heliogyro();
     for (kind, tableau) in [(MethodKind::Sdirk2, &SDIRK2), (MethodKind::Sdirk3, &SDIRK3)] {
-        let loose = dv_error(&model, kind, tableau, 1e-5);
-        let tight = dv_error(&model, kind, tableau, 1e-7);
-        eprintln!("{kind}: dv RMS error {loose:e} deg at 1e-5, {tight:e} deg at 1e-7");
+        let mut errors = [0.0; 2];
+        for (error, tolerance) in errors.iter_mut().zip([1e-3, 1e-5]) {
+            *error = dv_error(&model, kind, tableau, tolerance);
+            let ratio = error.to_radians() / tolerance;
+            eprintln!(
+                "{kind}: dv RMS error {error:e} deg at {tolerance:e}: {ratio:.2} x it in rad"
+            );
+            assert!(ratio <= 10.0, "{kind}: {error:e} deg at {tolerance:e}");
+        }
+        let [loose, tight] = errors;
         assert!(loose > 10.0 * tight, "{kind}: {loose:e} vs {tight:e}");
         assert!(tight < 0.01, "{kind}: {tight:e} deg");
     }
@@ -320,8 +330,8 @@ fn each_runs_error_estimate_is_within_three_times_its_error_against_a_fine_refer
     // adaptive steps (a companion at a tighter tolerance) and a fixed step
     // (at half the step), each with errors well above the reference's
     for setting in [
-        ["sdirk2", "tolerance=1e-4"],
-        ["sdirk3", "tolerance=1e-4"],
+        ["sdirk2", "tolerance=1e-2"],
+        ["sdirk3", "tolerance=1e-2"],
         ["sdirk2", "step=0.01"],
     ] {
         let scenario = small(&[
@@ -357,7 +367,7 @@ fn the_thread_angular_momentum_norm_holds_the_angular_momentum_of_a_heavy_tip() 
     // The paper's blade with a tip of 1000 x the thread's mass: as it moves
     // out the body's spin falls (6 to 6e-4 rad/s over the run) and the tip
     // carries nearly all of H. Held in positions alone, the tip's velocity
-    // error is free and H drifts past the tolerance in 20 s (4.8e-6 there,
+    // error is free and H drifts past the local tolerance in 20 s (4.8e-6 there,
     // 2.0e-4 by full deployment); held in the blades' angular momentum too,
     // it stays within it.
     let never = AtomicBool::new(false);
@@ -383,8 +393,9 @@ fn the_thread_angular_momentum_norm_holds_the_angular_momentum_of_a_heavy_tip() 
         s.angmom_drift_max.expect("a spinning run has an H drift")
     };
     let (positions, held) = (drift("positions"), drift("thread_angular_momentum"));
-    // the default tolerance, 1e-6
-    assert!(held <= 1e-6, "held: H drift {held:e}");
+    // the local error the default tolerance asks of each step, 1e-6
+    let local = DEFAULT_TOLERANCE / LOCAL_ERROR_DIVISOR;
+    assert!(held <= local, "held: H drift {held:e} over {local:e}");
     assert!(held < 0.1 * positions, "{held:e} against {positions:e}");
 }
 

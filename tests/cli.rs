@@ -72,8 +72,9 @@ fn syntax_error_names_line_and_column() {
 
 #[test]
 fn a_tolerance_the_method_cannot_control_is_refused() {
-    // under a hundredfold of the Newton tolerance, or a tenth of L and more
-    for (tolerance, needle) in [("1e-13", "newton_tolerance"), ("0.5", "tenth")] {
+    // a local share (a hundredth: 1e-13 of 1e-11) under a hundredfold of
+    // the Newton tolerance (1e-14), or a tenth of a radian of dv and more
+    for (tolerance, needle) in [("1e-11", "newton_tolerance"), ("0.5", "tenth")] {
         refused(
             SMALL,
             &[

@@ -315,12 +315,13 @@ fn check(corner: &Corner, method: &str, expect: &Expect) -> Result<String, Strin
     // link buckles: the implicit methods' stage residuals (1e-14·L) seed
     // that, so their line holds to 1e-5·r rather than to round-off at a
     // fixed step, and to the accuracy their tolerance asks (the error within
-    // 10 times tolerance·L) at an adaptive one (2.4e-6 m for sdirk2, 2.0e-5 m
+    // 10 times the local tolerance·L) at an adaptive one (2.4e-6 m for sdirk2, 2.0e-5 m
     // for sdirk3 at c = 1e10).
     let line_bound = match scenario.plan.error_scales() {
         _ if rk4 => invariants.line_tolerance,
         Some(scales) => {
-            invariants.line_tolerance + (1e-5 * r).max(10.0 * scales.tolerance * scales.position)
+            invariants.line_tolerance
+                + (1e-5 * r).max(10.0 * scales.local_tolerance() * scales.position)
         }
         None => invariants.line_tolerance + 1e-5 * r,
     };

@@ -365,7 +365,7 @@ const DENSITY_CHANGE_WARNED: Real = 2.0;
 /// that the steps came at a changing density within it
 /// ([`Pilot::density_change`] beyond a factor [`DENSITY_CHANGE_WARNED`]),
 /// and, with a dynamic reel, that the run may end before its end time.
-/// Measured: spin-deploy-brake at b = 1.5e-5 and a tolerance of 1e-8 was
+/// Measured: spin-deploy-brake at b = 1.5e-5 and a tolerance of 1e-6 was
 /// planned at 15 M steps and 70 s for 0.90 M and 4.4 s; its pilot (27 s of
 /// the 900 s end time) ran into the whipping phase, 15–45 s, which holds
 /// 92 % of the run's steps; the run ended at 255 s with the thread out.

@@ -209,15 +209,14 @@ pub fn tradeoff(rungs: &[Rung]) {
             study_point_text(&slope.shared)
         };
         let reading = if slope.knob == SlopeKnob::Tolerance {
-            // the error in radians over the tolerance: the positions are held
-            // to tolerance·L, and that much at a distance L is an angle of
-            // tolerance radians
+            // the error in radians over the tolerance, the global error
+            // asked of dv in rad: at most about 1 where it keeps its promise
             let (low, high) = slope
                 .points
                 .iter()
                 .map(|&(t, e)| e / t)
                 .fold((f64::INFINITY, 0.0_f64), |(l, h), q| (l.min(q), h.max(q)));
-            format!("1 = proportional; dv RMS error [rad] / tolerance {low:.1} to {high:.1}")
+            format!("1 = proportional; dv RMS error [rad] / tolerance {low:.2} to {high:.2}")
         } else {
             "the observed order".to_string()
         };

@@ -105,11 +105,22 @@ impl NewtonStats {
     }
 }
 
+/// How much larger a run's global error comes out than the local error its
+/// steps are held to: `integrator.tolerance` states the global error (Δυ's
+/// RMS error in rad), and each step's local error is held to
+/// `tolerance / LOCAL_ERROR_DIVISOR` of the scales. On the paper-stiffness
+/// study (c = 1e9) Δυ's RMS error was 99 to 118 × the local tolerance for
+/// sdirk2 and 92 to 266 × for sdirk3 where the tolerance sets the steps
+/// (local tolerances 1e-6 to 1e-10), and 4 to 53 × at the loose end, where the scene's
+/// own limits (a quarter turn a step, a restart at each descent) set them.
+pub const LOCAL_ERROR_DIVISOR: Real = 100.0;
+
 /// The scales of a local error estimate: a component's error counts against
-/// `tolerance·max(scale, |y|)` (relative, with an absolute floor).
+/// `tolerance / LOCAL_ERROR_DIVISOR · max(scale, |y|)` (relative, with an
+/// absolute floor).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ErrorScales {
-    /// Relative tolerance.
+    /// `integrator.tolerance`: the global error asked of the run (relative).
     pub tolerance: Real,
     /// Position floor [m].
     pub position: Real,
@@ -146,6 +157,12 @@ impl ErrorScales {
                 .map_or(0.0, |_| length / model.winding.outer_radius),
             norm,
         }
+    }
+
+    /// The local error each step is held to (relative):
+    /// `tolerance / LOCAL_ERROR_DIVISOR`.
+    pub fn local_tolerance(&self) -> Real {
+        self.tolerance / LOCAL_ERROR_DIVISOR
     }
 }
 
@@ -436,24 +453,25 @@ impl Dirk {
     /// Wanner II, IV.8, (8.19)), so that the stiff links' components, which
     /// the method damps, do not count at their unfiltered size; then the
     /// largest over the descended nodes' positions (and the spin rate,
-    /// unfiltered) of `|e| / (tolerance·max(scale, |y|))`, with `state` the
+    /// unfiltered) of `|e| / (local·max(scale, |y|))`, `local` the scales'
+    /// [`ErrorScales::local_tolerance`] and `state` the
     /// step's result; the velocities' error enters through the positions'
-    /// (`e′_x = e_x + hγ·e′_v`), not on its own. 1 is at tolerance.
+    /// (`e′_x = e_x + hγ·e′_v`), not on its own. 1 is at the local tolerance.
     ///
     /// For `y = (x, v)`, `J = [[0, I], [K, D]]`: `(M − hγ·∂F/∂v −
     /// (hγ)²·∂F/∂x)·e′_v = M·e_v + hγ·(∂F/∂x)·e_x` (the chain's matrix, already
     /// factored; `∂F/∂x` from the links' Jacobians) and `e′_x = e_x + hγ·e′_v`.
     /// A dynamic reel's angle and rate are one more position and velocity
     /// of that system (its row and column those of the Newton iteration),
-    /// its angle's error counted against `tolerance·max(L/R, |φ|)`.
+    /// its angle's error counted against `local·max(L/R, |φ|)`.
     ///
     /// With [`ErrorNorm::ThreadAngularMomentum`] (and a spacecraft) the
     /// blades' angular momentum about the spin axis, linearised in
-    /// `(e′_x, e′_v)`, is held too, to `tolerance·(J·|Ω| + N·Σ m|ρ||u|)`
-    /// (at least `tolerance·J` times the spin rate's scale).
+    /// `(e′_x, e′_v)`, is held too, to `local·(J·|Ω| + N·Σ m|ρ||u|)`
+    /// (at least `local·J` times the spin rate's scale).
     /// (The body's `J·δΩ` is left out: the embedded pair's torque balance
     /// cancels it against the blades' part, and the whole `δH` stayed under
-    /// the tolerance on a heavy tip whose run drifted 2.7e-4.)
+    /// the local tolerance on a heavy tip whose run drifted 2.7e-4.)
     pub fn local_error(&mut self, model: &Model, scales: &ErrorScales, state: &State) -> Real {
         let tableau = self.tableau;
         let h = self.last_step;
@@ -508,26 +526,26 @@ impl Dirk {
             reel_angle_error += hg * filtered;
         }
         // the filtered errors: e′_x into known_pos, beside e′_v in residual
+        let tolerance = scales.local_tolerance();
         let mut worst: Real = 0.0;
         for k in 0..=b {
             self.known_pos[k] += self.residual[k] * hg;
             let pos = self.known_pos[k];
-            worst = worst.max(
-                pos.norm() / (scales.tolerance * scales.position.max(state.pos.get(k).norm())),
-            );
+            worst =
+                worst.max(pos.norm() / (tolerance * scales.position.max(state.pos.get(k).norm())));
         }
         if scales.reel_angle > 0.0 {
             worst = worst.max(
                 reel_angle_error.abs()
-                    / (scales.tolerance * scales.reel_angle.max(state.reel_angle.abs())),
+                    / (tolerance * scales.reel_angle.max(state.reel_angle.abs())),
             );
         }
         if scales.spin_rate > 0.0 {
             let spin: Real = (0..tableau.stages)
                 .map(|j| h * tableau.error_weight(j) * self.stage_scalars[j].accel.spin_accel)
                 .sum();
-            worst = worst
-                .max(spin.abs() / (scales.tolerance * scales.spin_rate.max(state.spin_rate.abs())));
+            worst =
+                worst.max(spin.abs() / (tolerance * scales.spin_rate.max(state.spin_rate.abs())));
         }
         if let (ErrorNorm::ThreadAngularMomentum, Some(sc)) = (scales.norm, &model.spacecraft) {
             let (change, scale) = metrics::thread_angular_momentum_change(
@@ -540,7 +558,7 @@ impl Dirk {
             // at least the body's at the spin-rate scale: a scene whose
             // H is 0 (no spin) is not held to 0
             let floor = sc.inertia * scales.spin_rate;
-            worst = worst.max(change.abs() / (scales.tolerance * scale.max(floor)));
+            worst = worst.max(change.abs() / (tolerance * scale.max(floor)));
         }
         worst
     }

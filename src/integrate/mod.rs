@@ -8,7 +8,9 @@ mod dirk;
 mod rk4;
 pub mod tableau;
 
-pub use dirk::{Dirk, ErrorScales, NewtonFailure, NewtonSettings, NewtonStats};
+pub use dirk::{
+    Dirk, ErrorScales, LOCAL_ERROR_DIVISOR, NewtonFailure, NewtonSettings, NewtonStats,
+};
 pub use rk4::Rk4;
 use tableau::Tableau;
 

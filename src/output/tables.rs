@@ -365,7 +365,7 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
             "rejected_steps",
             Kind::Int64,
             "-",
-            "sdirk2, sdirk3 at adaptive steps: steps rejected (local error over the tolerance, or a failed Newton iteration) and taken again shorter",
+            "sdirk2, sdirk3 at adaptive steps: steps rejected (local error over its share of integrator.tolerance, a hundredth, or a failed Newton iteration) and taken again shorter",
             |r: &R| int(r.summary.rejected_steps),
         ),
         Column::new(

@@ -10,11 +10,11 @@ use crate::run::Outcome;
 use crate::run::plan::StepPlan;
 use crate::run::record::RunRecord;
 
-/// An adaptive run's companion holds the local error to the tolerance over this.
+/// An adaptive run's companion is run at the tolerance over this.
 pub const TOLERANCE_DIVISOR: Real = 10.0;
 
-/// The companion's Newton tolerance is at most its tolerance over this (the
-/// factor `integrator.tolerance` is refused under).
+/// The companion's Newton tolerance is at most its local tolerance over this
+/// (the factor a run's local tolerance is refused under).
 pub const NEWTON_MARGIN: Real = 100.0;
 
 /// The tighter setting a run's global error is estimated against.
@@ -67,7 +67,9 @@ impl Companion {
                     stepping.method = Method::Implicit {
                         kind,
                         newton: NewtonSettings {
-                            tolerance: newton.tolerance.min(scales.tolerance / NEWTON_MARGIN),
+                            tolerance: newton
+                                .tolerance
+                                .min(scales.local_tolerance() / NEWTON_MARGIN),
                             ..newton
                         },
                     };
@@ -105,9 +107,9 @@ impl Companion {
 /// tolerance in `Δυ`, 0.02–0.12 in `Ω_final` (above the floor the two
 /// share, see the README), and costs about what sdirk2
 /// there costs, much less at tight tolerances: node-steps × stages × Newton
-/// iterations at 1e-7 1.19e6, 2.06e5 and 6.15e5 against sdirk2's 1.06e6,
+/// iterations at 1e-5 1.19e6, 2.06e5 and 6.15e5 against sdirk2's 1.06e6,
 /// 2.90e5 and 8.10e5 (paper-stiffness at c = 1e9 and two validation
-/// scenes); at 1e-9 on the 2 m scene 0.64 s against 17.6 s. A method is its
+/// scenes); at 1e-7 on the 2 m scene 0.64 s against 17.6 s. A method is its
 /// own companion otherwise.
 fn companion_method(kind: MethodKind) -> MethodKind {
     match kind {
@@ -206,7 +208,7 @@ mod tests {
     #[test]
     fn an_adaptive_companion_holds_a_tenth_of_the_tolerance_with_newton_under_it() {
         let scales = ErrorScales {
-            tolerance: 1e-10,
+            tolerance: 1e-8,
             position: 1.0,
             spin_rate: 1.0,
             reel_angle: 0.0,
@@ -230,13 +232,14 @@ mod tests {
         let StepPlan::Adaptive { scales, .. } = c.steps else {
             panic!("an adaptive companion: {:?}", c.steps)
         };
-        assert!((scales.tolerance / 1e-11 - 1.0).abs() < 1e-15);
+        assert!((scales.tolerance / 1e-9 - 1.0).abs() < 1e-15);
         // the companion holds what the run holds
         assert_eq!(scales.norm, ErrorNorm::ThreadAngularMomentum);
         let Method::Implicit { newton, .. } = c.stepping.method else {
             panic!("an implicit companion")
         };
-        // 1e-12 would be over a hundredth of the companion's tolerance
+        // 1e-12 would be over a hundredth of the companion's local
+        // tolerance, 1e-9 / LOCAL_ERROR_DIVISOR = 1e-11
         assert!((newton.tolerance / 1e-13 - 1.0).abs() < 1e-15);
         assert_eq!(c.error_ratio, 0.1);
     }

@@ -7,7 +7,8 @@ use serde::{Deserialize, Serialize};
 use super::keys::{Default, Key, POSITIVE, ValueKind, choice, scenario_table};
 use super::{Checker, ScenarioError};
 use crate::integrate::{
-    BobbinNodes, DescentEvents, ErrorNorm, Method, MethodKind, NewtonSettings, Stepping,
+    BobbinNodes, DescentEvents, ErrorNorm, LOCAL_ERROR_DIVISOR, Method, MethodKind, NewtonSettings,
+    Stepping,
 };
 use crate::math::Real;
 use crate::model::stability::StabilityBounds;
@@ -23,9 +24,12 @@ use crate::run::StepPlan;
 /// iteration count (Newton converges quadratically: 2.006 vs 2.008 a stage).
 pub const DEFAULT_NEWTON_TOLERANCE: Real = 1e-14;
 
-/// `integrator.tolerance` by default: the local error an adaptive step is
-/// held to, relative to the scene's scales.
-pub const DEFAULT_TOLERANCE: Real = 1e-6;
+/// `integrator.tolerance` by default: the global error asked of an adaptive
+/// run, Δυ's RMS error in rad (each step's local error held to a hundredth
+/// of it, [`LOCAL_ERROR_DIVISOR`]). On the bundled paper scenes it lands
+/// within 0.0057° of RK4 (README, "Choosing speed or accuracy"), under the
+/// 0.01° asked of the default; 1e-4 rad is 0.0057°.
+pub const DEFAULT_TOLERANCE: Real = 1e-4;
 
 scenario_table! {
     /// `[integrator]`.
@@ -46,13 +50,13 @@ scenario_table! {
             POSITIVE,
             "1",
             Default::Number(DEFAULT_TOLERANCE),
-            "sdirk2 and sdirk3 with step = \"auto\": each step's local error estimate (embedded pair, filtered through the iteration matrix) is held to this x max(scale, |value|), the scales being L for the node positions and Omega0 for the spin rate; samples are interpolated (quintic Hermite) between steps (dropped for rk4 or a fixed step)",
+            "sdirk2 and sdirk3 with step = \"auto\": the global error asked of the run, about the RMS error of dv(t) in rad (measured 0.04 to 4.0 x it: paper-stiffness from 1e-2 to 1e-8, three other scenes from 1e-2 to 1e-6; run.error_estimate reports a run's own): each step's local error estimate (embedded pair, filtered through the iteration matrix) is held to a hundredth of this x max(scale, |value|), the scales being L for the node positions and Omega0 for the spin rate; samples are interpolated (quintic Hermite) between steps (dropped for rk4 or a fixed step)",
         );
         error_norm: ErrorNorm => Key::new(
             choice::<ErrorNorm>(),
             "-",
             Default::Name("positions"),
-            "sdirk2 and sdirk3 with step = \"auto\": what integrator.tolerance holds. positions: the node positions and the spin rate (above); thread_angular_momentum (needs [spacecraft]): also the blades' angular momentum about the spin axis, N*sum m*(rho x u)_z linearised in the filtered local error, to tolerance x (J*|Omega| + N*sum m*|rho|*|u|) (at least J x the spin rate's scale): it counts each node's velocity error across the blade by its mass and distance from the axis (the positions do not bound it where a heavy tip carries the angular momentum; the stiff links' axial vibration does not count). Dropped for rk4 or a fixed step",
+            "sdirk2 and sdirk3 with step = \"auto\": what integrator.tolerance holds. positions: the node positions and the spin rate (above); thread_angular_momentum (needs [spacecraft]): also the blades' angular momentum about the spin axis, N*sum m*(rho x u)_z linearised in the filtered local error, to tolerance/100 x (J*|Omega| + N*sum m*|rho|*|u|) (at least J x the spin rate's scale): it counts each node's velocity error across the blade by its mass and distance from the axis (the positions do not bound it where a heavy tip carries the angular momentum; the stiff links' axial vibration does not count). Dropped for rk4 or a fixed step",
         );
         allow_unstable: bool => Key::new(
             ValueKind::Boolean,
@@ -304,13 +308,17 @@ pub(super) fn validate(
     {
         let tolerance = ck.number(&RawIntegrator::tolerance, &mut raw.tolerance)?;
         let newton = newton.tolerance;
-        if tolerance < 100.0 * newton {
+        let local = tolerance / LOCAL_ERROR_DIVISOR;
+        if local < 100.0 * newton {
             return Err(ck.fail(
                 RawIntegrator::tolerance.path,
                 format!(
-                    "{tolerance:e} is within a hundredfold of integrator.newton_tolerance \
-                     ({newton:e}): each stage is only solved to newton_tolerance x L, and the \
-                     error estimate would measure that instead of the step's error"
+                    "{tolerance:e} holds each step's local error to {local:.2e}, within a \
+                     hundredfold of integrator.newton_tolerance ({newton:e}): each stage is only \
+                     solved to newton_tolerance x L, and the error estimate would measure that \
+                     instead of the step's error; lower newton_tolerance, or ask for at least \
+                     {:e}",
+                    100.0 * newton * LOCAL_ERROR_DIVISOR
                 ),
             ));
         }
@@ -318,8 +326,8 @@ pub(super) fn validate(
             return Err(ck.fail(
                 RawIntegrator::tolerance.path,
                 format!(
-                    "{tolerance:e} would let each step move a node by a tenth of the blade's \
-                     length or more: no accuracy is left to control"
+                    "{tolerance:e} asks for dv(t) within a tenth of a radian (5.7 deg) or \
+                     worse: no accuracy is left to control"
                 ),
             ));
         }

@@ -60,7 +60,7 @@ pub use thread::RawThread;
 /// ends (the implicit methods' round-off). 4: summary.parquet's
 /// `method_run` column (`integrator.method = "auto"`). 5: the
 /// `integrator.error_norm` column of summary.parquet.
-pub const MODEL_VERSION: &str = "unspool-model-5";
+pub const MODEL_VERSION: &str = "unspool-model-6";
 
 /// Why a scenario was refused.
 #[derive(Debug, thiserror::Error)]
