@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::Context;
-use clap::{CommandFactory, Parser};
+use clap::{CommandFactory, FromArgMatches};
 
 use cli::args::{Cli, Command, FormatArg, KeysArg, ProgressArg, Report, StdoutFormat};
 use cli::{json, print};
@@ -24,23 +24,59 @@ use unspool::output::tables::{self, columns_markdown};
 use unspool::run::Status;
 use unspool::scenario::{Scenario, ScenarioError, ScenarioFile, keys};
 
-/// Exit codes of `unspool`.
+/// Exit codes of `unspool` (what each means: [`ExitCode::meaning`]).
 #[repr(u8)]
 #[derive(Debug, Clone, Copy)]
 enum ExitCode {
-    /// Every run completed.
     Success = 0,
-    /// An I/O or internal error stopped the command.
     Failure = 1,
-    /// The scenario or the command line was refused; nothing was run or written.
     InvalidInput = 2,
-    /// The command ran, but some runs diverged or failed.
     RunsFailed = 3,
-    /// `merge`, `verify`: runs of the grid are missing or damaged.
     Incomplete = 4,
-    /// Stopped by SIGINT or SIGTERM; what was written is whole, the runs cut
-    /// short are `interrupted` and a rerun completes them.
     Interrupted = 130,
+}
+
+impl ExitCode {
+    /// Every exit code, in order.
+    const ALL: [ExitCode; 6] = [
+        ExitCode::Success,
+        ExitCode::Failure,
+        ExitCode::InvalidInput,
+        ExitCode::RunsFailed,
+        ExitCode::Incomplete,
+        ExitCode::Interrupted,
+    ];
+
+    /// What the code says, as `--help` and the manual page list it.
+    fn meaning(self) -> &'static str {
+        match self {
+            ExitCode::Success => {
+                "every run completed (merge: the grid is complete; verify: every output is intact)"
+            }
+            ExitCode::Failure => "an I/O or internal error stopped the command",
+            ExitCode::InvalidInput => {
+                "the scenario, the command line, the shard environment or the directory's other \
+                 grid was refused; nothing was run or written"
+            }
+            ExitCode::RunsFailed => {
+                "the command ran, but some runs diverged or failed (their rows say which and why)"
+            }
+            ExitCode::Incomplete => "merge, verify: runs of the grid are missing or damaged",
+            ExitCode::Interrupted => {
+                "stopped by SIGINT or SIGTERM: what was written is whole, the runs cut short are \
+                 interrupted, and a rerun completes them"
+            }
+        }
+    }
+}
+
+/// The command line, its exit codes listed under the help.
+fn command() -> clap::Command {
+    let codes: String = ExitCode::ALL
+        .iter()
+        .map(|&code| format!("  {:>3}  {}\n", code as u8, code.meaning()))
+        .collect();
+    Cli::command().after_help(format!("Exit codes:\n{codes}"))
 }
 
 /// The exit code of a command that failed: a refusal of its input (the
@@ -121,7 +157,8 @@ fn main() -> std::process::ExitCode {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
-    let code = dispatch(Cli::parse()).unwrap_or_else(|e| {
+    let cli = Cli::from_arg_matches(&command().get_matches()).unwrap_or_else(|e| e.exit());
+    let code = dispatch(cli).unwrap_or_else(|e| {
         eprintln!("error: {}", error_text(&e));
         exit_code_of(&e)
     });
@@ -201,16 +238,11 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::Success)
         }
         Command::Completions { shell } => {
-            clap_complete::generate(
-                shell,
-                &mut Cli::command(),
-                "unspool",
-                &mut std::io::stdout(),
-            );
+            clap_complete::generate(shell, &mut command(), "unspool", &mut std::io::stdout());
             Ok(ExitCode::Success)
         }
         Command::Man => {
-            clap_mangen::Man::new(Cli::command()).render(&mut std::io::stdout())?;
+            clap_mangen::Man::new(command()).render(&mut std::io::stdout())?;
             Ok(ExitCode::Success)
         }
         Command::Plot {
@@ -406,7 +438,7 @@ mod tests {
             }
         }
         let mut missing = Vec::new();
-        let mut command = Cli::command();
+        let mut command = command();
         command.build();
         check(&command, "unspool", &mut missing);
         assert!(missing.is_empty(), "no help: {missing:?}");

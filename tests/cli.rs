@@ -462,6 +462,29 @@ fn a_run_writes_the_documented_tables_with_metadata() {
 }
 
 #[test]
+fn the_help_says_what_the_exit_codes_of_a_refusal_and_a_divergence_mean() {
+    // the code each ends with, looked up in `unspool --help`
+    let help = unspool(&["--help"]);
+    assert_eq!(help.status.code(), Some(0));
+    let help = String::from_utf8_lossy(&help.stdout);
+    let meaning = |code: i32| {
+        let codes = help.split("Exit codes:").nth(1).expect("an exit-code list");
+        codes
+            .lines()
+            .find_map(|l| l.trim_start().strip_prefix(&format!("{code}  ")))
+            .unwrap_or_else(|| panic!("exit code {code} not listed in: {help}"))
+            .to_string()
+    };
+    let diverged = Case::new(&format!(
+        "{SMALL}\n[integrator]\nstep = 0.002\nallow_unstable = true\n"
+    ))
+    .run(&[]);
+    assert!(meaning(diverged.status.code().unwrap()).contains("diverged"));
+    let refused = Case::new(&with("nodes = 6", "nodes = 1")).run(&[]);
+    assert!(meaning(refused.status.code().unwrap()).contains("refused"));
+}
+
+#[test]
 fn a_forced_divergence_is_recorded_and_exits_3() {
     let case = Case::new(&format!(
         "{SMALL}\n[integrator]\nstep = 0.002\nallow_unstable = true\n"
