@@ -177,6 +177,21 @@ fn wrong_type_is_refused() {
 }
 
 #[test]
+fn a_table_given_a_number_is_refused_as_not_a_table() {
+    // said "expected struct RawIntegrator", a name of the code's
+    let case = Case::new(SMALL);
+    let out = case.run(&["--set", "integrator=5"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("integrator: invalid type: integer `5`, expected a table"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("Raw"), "{stderr}");
+    assert!(!case.out().exists());
+}
+
+#[test]
 fn fractional_node_count_is_refused() {
     refused(
         &with("nodes = 6", "nodes = 6.5"),

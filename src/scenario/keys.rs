@@ -203,7 +203,7 @@ macro_rules! scenario_table {
     ) => {
         $(#[$meta])*
         #[derive(Debug, Clone, Default, PartialEq, serde::Deserialize, serde::Serialize)]
-        #[serde(deny_unknown_fields)]
+        #[serde(deny_unknown_fields, expecting = "a table")]
         pub struct $raw {
             $(pub $field: Option<$ty>,)+
         }
