@@ -177,6 +177,45 @@ fn wrong_type_is_refused() {
 }
 
 #[test]
+fn a_step_or_an_end_time_f64_cannot_run_names_the_key_given() {
+    // a step given longer than the whole run named run.end_time; an end
+    // time too short for f64 named integrator.step (the step was "auto")
+    for (set, key, needle) in [
+        (
+            "integrator.step=1e308",
+            "integrator.step:",
+            "before its first step",
+        ),
+        (
+            "run.end_time=5e-324",
+            "run.end_time:",
+            "too short for f64 times",
+        ),
+    ] {
+        refused(
+            SMALL,
+            &["--set", "integrator.method=\"sdirk2\"", "--set", set],
+            &[key, needle],
+        );
+    }
+}
+
+#[test]
+fn a_centrifugal_pull_beyond_f64_names_the_key_that_overflows_it() {
+    // both said "forces: the scene's forces are inf N", in files without [[forces]]
+    for (set, key) in [
+        ("spacecraft.spin_rate=1e308", "spacecraft.spin_rate:"),
+        ("thread.tip_mass=1e308", "thread.tip_mass:"),
+    ] {
+        refused(
+            SMALL,
+            &["--set", set],
+            &[key, "centrifugal pull", "beyond f64"],
+        );
+    }
+}
+
+#[test]
 fn a_table_given_a_number_is_refused_as_not_a_table() {
     // said "expected struct RawIntegrator", a name of the code's
     let case = Case::new(SMALL);

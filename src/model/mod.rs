@@ -390,24 +390,35 @@ impl Model {
     }
 
     /// The scene's force scale [N]: the largest of the tension that holds
-    /// a straight blade spinning at `Ω0`, the bobbin's pull on a node as it
-    /// turns at its fastest, and the external forces' bounds over the thread
-    /// ([`Force::bound`]; `end_time` [s] the run's, if given). What the links'
-    /// round-off is measured against.
+    /// a straight blade spinning at `Ω0` ([`Model::spin_pull`]), the
+    /// bobbin's pull on a node as it turns at its fastest
+    /// ([`Model::bobbin_pull`]), and the external forces' bounds over the
+    /// thread ([`Force::bound`]; `end_time` [s] the run's, if given). What
+    /// the links' round-off is measured against.
     pub fn force_scale(&self, end_time: Option<Real>) -> Real {
+        self.forces
+            .iter()
+            .map(|f| f.bound(self, end_time))
+            .fold(self.spin_pull().max(self.bobbin_pull()), Real::max)
+    }
+
+    /// The tension at the root of a straight blade spinning at `Ω0` [N]:
+    /// `Ω0²·(m_tip·(h + L) + ρ_L·((h + L)² − h²)/2)`; 0 without a spacecraft.
+    pub fn spin_pull(&self) -> Real {
         let th = &self.thread;
-        let spin = self.spacecraft.as_ref().map_or(0.0, |sc| {
+        self.spacecraft.as_ref().map_or(0.0, |sc| {
             let outer = sc.hub_offset + th.length;
             sc.spin_rate.powi(2)
                 * (th.tip_mass * outer
                     + th.linear_density * (outer.powi(2) - sc.hub_offset.powi(2)) / 2.0)
-        });
+        })
+    }
+
+    /// The bobbin's centripetal pull on its heaviest node at the outer
+    /// radius and the law's fastest rate [N].
+    pub fn bobbin_pull(&self) -> Real {
         let node = self.mass.iter().copied().fold(0.0, Real::max);
-        let bobbin = node * self.winding.outer_radius * self.bobbin.law.max_rate().powi(2);
-        self.forces
-            .iter()
-            .map(|f| f.bound(self, end_time))
-            .fold(spin.max(bobbin), Real::max)
+        node * self.winding.outer_radius * self.bobbin.law.max_rate().powi(2)
     }
 
     /// Total thread mass `ρ_L·L` plus the tip mass [kg].

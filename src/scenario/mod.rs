@@ -376,10 +376,53 @@ fn conditioning(
     let extent = model.thread.length + r;
     let scale = model.force_scale(end_time);
     if !scale.is_finite() {
-        return Err(ck.fail(
-            "forces",
-            format!("the scene's forces are {scale} N over the thread: beyond f64"),
-        ));
+        // the part that overflowed, by the keys that make it
+        let (key, what) = if let Some(sc) = model.spacecraft.as_ref()
+            && !model.spin_pull().is_finite()
+        {
+            let th = &model.thread;
+            let outer = sc.hub_offset + th.length;
+            let tip = th.tip_mass * outer;
+            let blade = th.linear_density * (outer.powi(2) - sc.hub_offset.powi(2)) / 2.0;
+            // the larger factor of the product that overflowed: the spin
+            // squared, or the mass moment it pulls on
+            let key = if sc.spin_rate.powi(2) >= tip + blade {
+                RawSpacecraft::spin_rate.path
+            } else if !outer.powi(2).is_finite() {
+                RawThread::length.path
+            } else if tip >= blade {
+                RawThread::tip_mass.path
+            } else {
+                RawThread::linear_density.path
+            };
+            (
+                key,
+                format!(
+                    "the centrifugal pull at the root, spin_rate^2 x (tip_mass x (hub_offset + L) \
+                     + linear_density x ((hub_offset + L)^2 - hub_offset^2) / 2), is inf N with \
+                     spin_rate = {:e} rad/s, tip_mass = {:e} kg, linear_density = {:e} kg/m, \
+                     L = {:e} m",
+                    sc.spin_rate, th.tip_mass, th.linear_density, th.length
+                ),
+            )
+        } else if !model.bobbin_pull().is_finite() {
+            (
+                "bobbin",
+                format!(
+                    "the bobbin's pull on a node, m x R x rate^2, is {} N (R = {:e} m, the \
+                     fastest rate {:e} rad/s)",
+                    model.bobbin_pull(),
+                    model.winding.outer_radius,
+                    model.bobbin.law.max_rate()
+                ),
+            )
+        } else {
+            (
+                "forces",
+                format!("the scene's forces are {scale} N over the thread"),
+            )
+        };
+        return Err(ck.fail(key, format!("{what}: beyond f64")));
     }
     let roundoff = c * ulp(extent);
     if roundoff > scale {

@@ -141,8 +141,15 @@ pub(super) fn node_step_limit(
     let steps = plan.expected_steps(0.0);
     let step = plan.step();
     if steps == 0 {
+        // a step given longer than the whole run is the step's doing; an
+        // auto step is at most a sample interval, and the run shorter
+        let key = if auto {
+            RawRun::end_time.path
+        } else {
+            "integrator.step"
+        };
         return Err(ck.fail(
-            RawRun::end_time.path,
+            key,
             format!(
                 "the run would end at {:e} s, before its first step of {step:e} s is a billionth done",
                 plan.end_time
@@ -153,10 +160,29 @@ pub(super) fn node_step_limit(
     // time: the run would never end
     let spacing = plan.end_time.next_up() - plan.end_time;
     if step < 16.0 * spacing {
+        if auto && step >= plan.end_time {
+            // the auto step is the whole run: the end time is what is too short
+            return Err(ck.fail(
+                RawRun::end_time.path,
+                format!(
+                    "{:e} s is too short for f64 times to resolve a step within it (their \
+                     spacing there is {spacing:e} s): the run would never end",
+                    plan.end_time
+                ),
+            ));
+        }
+        let what = if auto {
+            format!(
+                "the auto step, {step:e} s (with rk4 0.8 x its stability bound, which the scene \
+                 makes that short),"
+            )
+        } else {
+            format!("{step:e} s")
+        };
         return Err(ck.fail(
             "integrator.step",
             format!(
-                "{step:e} s is below what f64 times resolve at the end of the run ({spacing:e} s at \
+                "{what} is below what f64 times resolve at the end of the run ({spacing:e} s at \
                  {:e} s): the run would never end",
                 plan.end_time
             ),
