@@ -149,8 +149,16 @@ pub fn paper_scenario(case: BenchCase, nodes: usize) -> Scenario {
         .expect("the benchmark's scenario is valid for any node count >= 2 and step > 0")
 }
 
+/// The longest stretch `unspool bench` times, as a share of the time to
+/// full deployment: each column stays in the regime it names. (Uncapped,
+/// sdirk2 at 10 ms on n = 100 timed 1e5 steps, 1 000 s, for every column:
+/// the 0 % and 100 % columns were both the whole deployment, 142.9 s, and
+/// the 50 % column its second half.)
+pub const BENCH_WINDOW: Real = 0.05;
+
 /// [`step_cost`] on [`paper_scenario`]: RK4 from the free-unwind state,
-/// sdirk2 on the run's trajectory.
+/// sdirk2 on the run's trajectory; at most `node_steps` node-steps, and at
+/// most [`BENCH_WINDOW`] of the deployment.
 pub fn paper_step_cost(
     case: BenchCase,
     nodes: usize,
@@ -162,11 +170,17 @@ pub fn paper_step_cost(
         None => Start::FreeUnwind,
         Some(_) => Start::Trajectory,
     };
+    let scenario = paper_scenario(case, nodes);
+    let deployment = scenario
+        .model
+        .full_deployment_time()
+        .expect("the paper's bobbin pays the whole thread out");
+    let window = ((BENCH_WINDOW * deployment / scenario.plan.step()).floor() as u64).max(1);
     step_cost(
-        &paper_scenario(case, nodes),
+        &scenario,
         start,
         deployed,
-        node_steps,
+        node_steps.min(window * nodes as u64),
         repeats,
     )
 }
