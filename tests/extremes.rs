@@ -321,7 +321,7 @@ fn check(corner: &Corner, method: &str, expect: &Expect) -> Result<String, Strin
         _ if rk4 => invariants.line_tolerance,
         Some(scales) => {
             invariants.line_tolerance
-                + (1e-5 * r).max(10.0 * scales.local_tolerance() * scales.position)
+                + (1e-5 * r).max(10.0 * scales.local_tolerance * scales.position)
         }
         None => invariants.line_tolerance + 1e-5 * r,
     };

@@ -122,6 +122,9 @@ pub const LOCAL_ERROR_DIVISOR: Real = 100.0;
 pub struct ErrorScales {
     /// `integrator.tolerance`: the global error asked of the run (relative).
     pub tolerance: Real,
+    /// The local error each step is held to (relative):
+    /// `tolerance / LOCAL_ERROR_DIVISOR`.
+    pub local_tolerance: Real,
     /// Position floor [m].
     pub position: Real,
     /// Spin-rate floor [rad/s].
@@ -142,6 +145,7 @@ impl ErrorScales {
         let length = model.thread.length;
         ErrorScales {
             tolerance,
+            local_tolerance: tolerance / LOCAL_ERROR_DIVISOR,
             position: length,
             spin_rate: model.spacecraft.as_ref().map_or(0.0, |sc| {
                 if sc.spin_rate != 0.0 {
@@ -159,10 +163,16 @@ impl ErrorScales {
         }
     }
 
-    /// The local error each step is held to (relative):
-    /// `tolerance / LOCAL_ERROR_DIVISOR`.
-    pub fn local_tolerance(&self) -> Real {
-        self.tolerance / LOCAL_ERROR_DIVISOR
+    /// The same scales at a tolerance `divisor` times tighter. The local
+    /// tolerance is divided too, after the hundred (so the default's
+    /// companion holds 1e-4 / 100 / 10 = 1e-7, bitwise the 1e-6 / 10 it held
+    /// when the tolerance was the local error).
+    pub fn tighter(self, divisor: Real) -> ErrorScales {
+        ErrorScales {
+            tolerance: self.tolerance / divisor,
+            local_tolerance: self.local_tolerance / divisor,
+            ..self
+        }
     }
 }
 
@@ -454,7 +464,7 @@ impl Dirk {
     /// the method damps, do not count at their unfiltered size; then the
     /// largest over the descended nodes' positions (and the spin rate,
     /// unfiltered) of `|e| / (local·max(scale, |y|))`, `local` the scales'
-    /// [`ErrorScales::local_tolerance`] and `state` the
+    /// `local_tolerance` and `state` the
     /// step's result; the velocities' error enters through the positions'
     /// (`e′_x = e_x + hγ·e′_v`), not on its own. 1 is at the local tolerance.
     ///
@@ -526,7 +536,7 @@ impl Dirk {
             reel_angle_error += hg * filtered;
         }
         // the filtered errors: e′_x into known_pos, beside e′_v in residual
-        let tolerance = scales.local_tolerance();
+        let tolerance = scales.local_tolerance;
         let mut worst: Real = 0.0;
         for k in 0..=b {
             self.known_pos[k] += self.residual[k] * hg;

@@ -80,7 +80,8 @@ named_enum! {
 }
 
 named_enum! {
-    /// What an adaptive step's local error estimate holds to the tolerance.
+    /// What an adaptive step's local error estimate holds to the local
+    /// tolerance (a hundredth of `integrator.tolerance`).
     pub enum ErrorNorm {
         /// Each descended node's position and the spin rate (the default).
         Positions = "positions",
@@ -195,7 +196,7 @@ impl Stepper {
     }
 
     /// The local error of the last step in the norm of `scales` (1 = at
-    /// tolerance), for a method with an embedded pair; `state` is the step's result.
+    /// the local tolerance), for a method with an embedded pair; `state` is the step's result.
     pub fn local_error(
         &mut self,
         model: &Model,
@@ -217,7 +218,8 @@ pub trait StepControl {
     /// The time [s] the next step from `t` should reach (beyond `t`).
     fn propose(&mut self, t: Real) -> Real;
     /// The step from `t` to `t_next` [s] was integrated; `error` is the
-    /// method's local error estimate, where it has one (1 = at tolerance).
+    /// method's local error estimate, where it has one (1 = at the local
+    /// tolerance).
     /// Whether the step is kept.
     fn accept(&mut self, t: Real, t_next: Real, error: Option<Real>) -> bool;
     /// Whether [`accept`](Self::accept) can ever refuse (the runner then

@@ -56,7 +56,7 @@ impl Companion {
                 max_step,
                 sample_interval,
             } => {
-                scales.tolerance /= TOLERANCE_DIVISOR;
+                scales = scales.tighter(TOLERANCE_DIVISOR);
                 let mut stepping = *stepping;
                 let mut error_order = error_order;
                 if let Method::Implicit { kind, newton } = stepping.method {
@@ -67,9 +67,7 @@ impl Companion {
                     stepping.method = Method::Implicit {
                         kind,
                         newton: NewtonSettings {
-                            tolerance: newton
-                                .tolerance
-                                .min(scales.local_tolerance() / NEWTON_MARGIN),
+                            tolerance: newton.tolerance.min(scales.local_tolerance / NEWTON_MARGIN),
                             ..newton
                         },
                     };
@@ -209,6 +207,7 @@ mod tests {
     fn an_adaptive_companion_holds_a_tenth_of_the_tolerance_with_newton_under_it() {
         let scales = ErrorScales {
             tolerance: 1e-8,
+            local_tolerance: 1e-10,
             position: 1.0,
             spin_rate: 1.0,
             reel_angle: 0.0,
@@ -233,6 +232,7 @@ mod tests {
             panic!("an adaptive companion: {:?}", c.steps)
         };
         assert!((scales.tolerance / 1e-9 - 1.0).abs() < 1e-15);
+        assert!((scales.local_tolerance / 1e-11 - 1.0).abs() < 1e-15);
         // the companion holds what the run holds
         assert_eq!(scales.norm, ErrorNorm::ThreadAngularMomentum);
         let Method::Implicit { newton, .. } = c.stepping.method else {

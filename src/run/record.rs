@@ -157,7 +157,7 @@ pub struct Summary {
     pub newton_refactorisations: Option<u64>,
     /// Implicit steps halved after their iteration failed (fixed steps).
     pub halvings: u64,
-    /// Steps the adaptive control rejected (error over the tolerance, or a
+    /// Steps the adaptive control rejected (error over the local tolerance, or a
     /// failed Newton iteration) and took again shorter.
     pub rejected_steps: u64,
     /// Nodes that left the bobbin.

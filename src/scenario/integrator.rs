@@ -26,9 +26,10 @@ pub const DEFAULT_NEWTON_TOLERANCE: Real = 1e-14;
 
 /// `integrator.tolerance` by default: the global error asked of an adaptive
 /// run, Δυ's RMS error in rad (each step's local error held to a hundredth
-/// of it, [`LOCAL_ERROR_DIVISOR`]). On the bundled paper scenes it lands
-/// within 0.0057° of RK4 (README, "Choosing speed or accuracy"), under the
-/// 0.01° asked of the default; 1e-4 rad is 0.0057°.
+/// of it, [`LOCAL_ERROR_DIVISOR`]). On `paper-stiffness` at c = 1e9 it
+/// lands within 0.0057° (sdirk2) and 0.0053° (sdirk3) of RK4 (README,
+/// "Choosing speed or accuracy"), under the 0.01° asked of the default;
+/// 1e-4 rad is 0.0057°.
 pub const DEFAULT_TOLERANCE: Real = 1e-4;
 
 scenario_table! {
