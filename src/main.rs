@@ -24,50 +24,45 @@ use unspool::output::tables::{self, columns_markdown};
 use unspool::run::Status;
 use unspool::scenario::{Scenario, ScenarioError, ScenarioFile, keys};
 
-/// Exit codes of `unspool` (what each means: [`ExitCode::meaning`]).
-#[repr(u8)]
-#[derive(Debug, Clone, Copy)]
-enum ExitCode {
-    Success = 0,
-    Failure = 1,
-    InvalidInput = 2,
-    RunsFailed = 3,
-    Incomplete = 4,
-    Interrupted = 130,
-}
+/// Declares [`ExitCode`] with every code's meaning, and [`ExitCode::ALL`],
+/// from one list (so `--help` cannot leave a code out).
+macro_rules! exit_codes {
+    ($($variant:ident = $code:literal => $meaning:expr;)+) => {
+        /// Exit codes of `unspool` (what each means: [`ExitCode::meaning`]).
+        #[repr(u8)]
+        #[derive(Debug, Clone, Copy)]
+        enum ExitCode {
+            $($variant = $code,)+
+        }
 
-impl ExitCode {
-    /// Every exit code, in order.
-    const ALL: [ExitCode; 6] = [
-        ExitCode::Success,
-        ExitCode::Failure,
-        ExitCode::InvalidInput,
-        ExitCode::RunsFailed,
-        ExitCode::Incomplete,
-        ExitCode::Interrupted,
-    ];
+        impl ExitCode {
+            /// Every exit code, in order.
+            const ALL: &[ExitCode] = &[$(ExitCode::$variant),+];
 
-    /// What the code says, as `--help` and the manual page list it.
-    fn meaning(self) -> &'static str {
-        match self {
-            ExitCode::Success => {
-                "every run completed (merge: the grid is complete; verify: every output is intact)"
-            }
-            ExitCode::Failure => "an I/O or internal error stopped the command",
-            ExitCode::InvalidInput => {
-                "the scenario, the command line, the shard environment or the directory's other \
-                 grid was refused; nothing was run or written"
-            }
-            ExitCode::RunsFailed => {
-                "the command ran, but some runs diverged or failed (their rows say which and why)"
-            }
-            ExitCode::Incomplete => "merge, verify: runs of the grid are missing or damaged",
-            ExitCode::Interrupted => {
-                "stopped by SIGINT or SIGTERM: what was written is whole, the runs cut short are \
-                 interrupted, and a rerun completes them"
+            /// What the code says, as `--help` and the manual page list it.
+            fn meaning(self) -> &'static str {
+                match self {
+                    $(ExitCode::$variant => $meaning,)+
+                }
             }
         }
-    }
+    };
+}
+
+exit_codes! {
+    Success = 0 =>
+        "every run completed (merge: the grid is complete; verify: every output is intact)";
+    Failure = 1 => "an I/O or internal error stopped the command";
+    InvalidInput = 2 =>
+        "the input was refused (the scenario, the command line, the shard environment, the \
+         directory's other grid, a grid whose points are one run, a plot that selects nothing); \
+         nothing was run or written";
+    RunsFailed = 3 =>
+        "the command ran, but some runs diverged or failed (their rows say which and why)";
+    Incomplete = 4 => "merge, verify: runs of the grid are missing or damaged";
+    Interrupted = 130 =>
+        "stopped by SIGINT or SIGTERM: what was written is whole, the runs cut short are \
+         interrupted, and a rerun completes them";
 }
 
 /// The command line, its exit codes listed under the help.
