@@ -206,6 +206,8 @@ fn a_centrifugal_pull_beyond_f64_names_the_key_that_overflows_it() {
     for (set, key) in [
         ("spacecraft.spin_rate=1e308", "spacecraft.spin_rate:"),
         ("thread.tip_mass=1e308", "thread.tip_mass:"),
+        // (hub_offset + L)^2 - hub_offset^2 is inf - inf, a NaN
+        ("spacecraft.hub_offset=1e200", "spacecraft.hub_offset:"),
     ] {
         refused(
             SMALL,

@@ -59,7 +59,10 @@ pub use thread::RawThread;
 /// descent) and the outputs' new columns. 3: the chain solved from both
 /// ends (the implicit methods' round-off). 4: summary.parquet's
 /// `method_run` column (`integrator.method = "auto"`). 5: the
-/// `integrator.error_norm` column of summary.parquet.
+/// `integrator.error_norm` column of summary.parquet. 6:
+/// `integrator.tolerance` states the run's global error, each step held
+/// to a hundredth of it (the default's runs are bitwise 5's; a tolerance
+/// given by hand is another run).
 pub const MODEL_VERSION: &str = "unspool-model-6";
 
 /// Why a scenario was refused.
@@ -375,21 +378,27 @@ fn conditioning(
     let (c, r) = (model.thread.stiffness, model.bobbin.radius);
     let extent = model.thread.length + r;
     let scale = model.force_scale(end_time);
-    if !scale.is_finite() {
-        // the part that overflowed, by the keys that make it
+    // each part checked on its own: the scale's max() would drop a NaN
+    let (spin_pull, bobbin_pull) = (model.spin_pull(), model.bobbin_pull());
+    if !(spin_pull.is_finite() && bobbin_pull.is_finite() && scale.is_finite()) {
+        // the part that overflowed, by the key that makes it
         let (key, what) = if let Some(sc) = model.spacecraft.as_ref()
-            && !model.spin_pull().is_finite()
+            && !spin_pull.is_finite()
         {
             let th = &model.thread;
             let outer = sc.hub_offset + th.length;
             let tip = th.tip_mass * outer;
             let blade = th.linear_density * (outer.powi(2) - sc.hub_offset.powi(2)) / 2.0;
             // the larger factor of the product that overflowed: the spin
-            // squared, or the mass moment it pulls on
-            let key = if sc.spin_rate.powi(2) >= tip + blade {
+            // squared, or the mass moment it pulls on (a length, a mass)
+            let key = if !outer.powi(2).is_finite() {
+                if sc.hub_offset >= th.length {
+                    RawSpacecraft::hub_offset.path
+                } else {
+                    RawThread::length.path
+                }
+            } else if sc.spin_rate.powi(2) >= tip + blade {
                 RawSpacecraft::spin_rate.path
-            } else if !outer.powi(2).is_finite() {
-                RawThread::length.path
             } else if tip >= blade {
                 RawThread::tip_mass.path
             } else {
@@ -399,19 +408,18 @@ fn conditioning(
                 key,
                 format!(
                     "the centrifugal pull at the root, spin_rate^2 x (tip_mass x (hub_offset + L) \
-                     + linear_density x ((hub_offset + L)^2 - hub_offset^2) / 2), is inf N with \
-                     spin_rate = {:e} rad/s, tip_mass = {:e} kg, linear_density = {:e} kg/m, \
-                     L = {:e} m",
-                    sc.spin_rate, th.tip_mass, th.linear_density, th.length
+                     + linear_density x ((hub_offset + L)^2 - hub_offset^2) / 2), is {spin_pull} N \
+                     with spin_rate = {:e} rad/s, tip_mass = {:e} kg, linear_density = {:e} kg/m, \
+                     hub_offset = {:e} m, L = {:e} m",
+                    sc.spin_rate, th.tip_mass, th.linear_density, sc.hub_offset, th.length
                 ),
             )
-        } else if !model.bobbin_pull().is_finite() {
+        } else if !bobbin_pull.is_finite() {
             (
                 "bobbin",
                 format!(
-                    "the bobbin's pull on a node, m x R x rate^2, is {} N (R = {:e} m, the \
-                     fastest rate {:e} rad/s)",
-                    model.bobbin_pull(),
+                    "the bobbin's pull on a node, m x R x rate^2, is {bobbin_pull} N (R = {:e} m, \
+                     the fastest rate {:e} rad/s)",
                     model.winding.outer_radius,
                     model.bobbin.law.max_rate()
                 ),

@@ -171,13 +171,16 @@ pub(super) fn node_step_limit(
                 ),
             ));
         }
-        let what = if auto {
-            format!(
-                "the auto step, {step:e} s (with rk4 0.8 x its stability bound, which the scene \
-                 makes that short),"
-            )
-        } else {
-            format!("{step:e} s")
+        let what = match (auto, &plan.steps) {
+            (false, _) => format!("{step:e} s"),
+            (true, StepPlan::Fixed { .. }) => format!(
+                "the auto step, {step:e} s (rk4's: 0.8 x its stability bound, fitted to the sample \
+                 interval, which the scene makes that short),"
+            ),
+            (true, StepPlan::Adaptive { .. }) => format!(
+                "the first adaptive step, {step:e} s (the smallest of the sample interval, 0.05 rad \
+                 of the fastest turn and 1 % of l0 paid out),"
+            ),
         };
         return Err(ck.fail(
             "integrator.step",
