@@ -151,7 +151,8 @@ pub fn paper_scenario(case: BenchCase, nodes: usize) -> Scenario {
 
 /// The longest stretch `unspool bench` times, as a share of the time to
 /// full deployment: each column stays in the regime it names. (Uncapped,
-/// sdirk2 at 10 ms on n = 100 timed 1e5 steps, 1 000 s, for every column:
+/// sdirk2 at 10 ms on n = 100 timed the default 4e7 node-steps, 4e5 steps
+/// or 4 000 s, for every column:
 /// the 0 % and 100 % columns were both the whole deployment, 142.9 s, and
 /// the 50 % column its second half.)
 pub const BENCH_WINDOW: Real = 0.05;

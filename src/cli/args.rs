@@ -291,7 +291,7 @@ pub enum Command {
         #[arg(long, value_delimiter = ',', default_value = "20,100,400",
               value_parser = clap::value_parser!(u64).range(2..=1_000_000))]
         nodes: Vec<u64>,
-        /// Node-steps timed per measurement.
+        /// Node-steps timed per measurement (each stretch at most 5 % of the deployment).
         #[arg(long, default_value_t = 40_000_000)]
         node_steps: u64,
         /// Repeats (the median is reported).
