@@ -163,7 +163,8 @@ fn unknown_table_is_refused() {
     refused(
         &format!("{SMALL}\n[bobin]\nradius = 1.0\n"),
         &[],
-        &["unknown field `bobin`"],
+        // the expected names include the grid's table, which serde never sees
+        &["unknown field `bobin`", "`forces`, `sweep`"],
     );
 }
 

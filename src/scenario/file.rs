@@ -17,6 +17,9 @@ pub struct ScenarioFile {
     axes: Vec<Axis>,
 }
 
+/// Why a `sweep` that is not a table is refused.
+const SWEEP_NOT_A_TABLE: &str = "must be a table of key = [values]";
+
 /// One dimension of the grid: a plain sweep key, or a `[[sweep.zip]]` group
 /// whose keys take their k-th values together.
 #[derive(Debug, Clone)]
@@ -113,7 +116,7 @@ impl ScenarioFile {
         let mut sweep_table = match base.remove("sweep") {
             None => Table::new(),
             Some(Value::Table(t)) => t,
-            Some(_) => return Err(invalid("sweep", "must be a table of key = [values]".into())),
+            Some(_) => return Err(invalid("sweep", SWEEP_NOT_A_TABLE.into())),
         };
         let mut zips: Vec<Table> = match sweep_table.remove("zip") {
             None => Vec::new(),
@@ -174,6 +177,27 @@ impl ScenarioFile {
                     )),
                 }
             };
+        // A name at the top that the format does not have is refused here,
+        // where `sweep` (taken out above) can be listed with the rest.
+        let top = keys::top_level_names();
+        if let Some(unknown) = base.keys().find(|k| !top.contains(&k.as_str())) {
+            return Err(invalid(
+                unknown,
+                if unknown == "sweep" {
+                    SWEEP_NOT_A_TABLE.to_string()
+                } else {
+                    let expected: Vec<String> = top
+                        .iter()
+                        .chain(&["sweep"])
+                        .map(|name| format!("`{name}`"))
+                        .collect();
+                    format!(
+                        "unknown field `{unknown}`, expected one of {}",
+                        expected.join(", ")
+                    )
+                },
+            ));
+        }
         // The base values are replaced at every grid point by the swept ones,
         // so that a wrong type there would never be seen: check the types of
         // the whole base now.

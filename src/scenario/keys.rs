@@ -232,6 +232,25 @@ pub const OPTIONAL_TABLES: &[&str] = &["spacecraft"];
 /// The documented path of every `[constants]` entry.
 pub const CONSTANT_PATH: &str = "constants.<name>";
 
+/// The names a scenario file may have at its top level (`name`, then each
+/// table once, in the format's order; `[sweep]` aside, which is taken out
+/// before the scenario is read).
+pub fn top_level_names() -> Vec<&'static str> {
+    let mut names: Vec<&'static str> = Vec::new();
+    for key in super::all_keys() {
+        let first = key
+            .path
+            .split('.')
+            .next()
+            .unwrap_or(key.path)
+            .trim_end_matches("[]");
+        if !names.contains(&first) {
+            names.push(first);
+        }
+    }
+    names
+}
+
 /// The key with this dotted path (`constants.NAME` for any name).
 pub fn find(path: &str) -> Option<&'static Key> {
     if let Some(name) = path.strip_prefix("constants.")
