@@ -203,6 +203,25 @@ pub struct Model {
     pub energy_account: bool,
 }
 
+/// The centrifugal pull at a spinning blade's root, `Ω0²·(tip + blade)`, in
+/// its factors.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SpinPull {
+    /// `Ω0²` [rad²/s²].
+    pub spin_squared: Real,
+    /// The tip mass's moment about the spin axis, `m_tip·(h + L)` [kg·m].
+    pub tip_moment: Real,
+    /// The thread's, `ρ_L·((h + L)² − h²)/2` [kg·m].
+    pub blade_moment: Real,
+}
+
+impl SpinPull {
+    /// The pull [N].
+    pub fn pull(&self) -> Real {
+        self.spin_squared * (self.tip_moment + self.blade_moment)
+    }
+}
+
 impl Model {
     /// Derives the discretisation from validated parameters.
     ///
@@ -405,12 +424,19 @@ impl Model {
     /// The tension at the root of a straight blade spinning at `Ω0` [N]:
     /// `Ω0²·(m_tip·(h + L) + ρ_L·((h + L)² − h²)/2)`; 0 without a spacecraft.
     pub fn spin_pull(&self) -> Real {
+        self.spin_pull_factors().map_or(0.0, |f| f.pull())
+    }
+
+    /// The factors of [`Model::spin_pull`], `None` without a spacecraft.
+    pub fn spin_pull_factors(&self) -> Option<SpinPull> {
         let th = &self.thread;
-        self.spacecraft.as_ref().map_or(0.0, |sc| {
+        self.spacecraft.as_ref().map(|sc| {
             let outer = sc.hub_offset + th.length;
-            sc.spin_rate.powi(2)
-                * (th.tip_mass * outer
-                    + th.linear_density * (outer.powi(2) - sc.hub_offset.powi(2)) / 2.0)
+            SpinPull {
+                spin_squared: sc.spin_rate.powi(2),
+                tip_moment: th.tip_mass * outer,
+                blade_moment: th.linear_density * (outer.powi(2) - sc.hub_offset.powi(2)) / 2.0,
+            }
         })
     }
 

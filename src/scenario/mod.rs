@@ -382,24 +382,22 @@ fn conditioning(
     let (spin_pull, bobbin_pull) = (model.spin_pull(), model.bobbin_pull());
     if !(spin_pull.is_finite() && bobbin_pull.is_finite() && scale.is_finite()) {
         // the part that overflowed, by the key that makes it
-        let (key, what) = if let Some(sc) = model.spacecraft.as_ref()
+        let (key, what) = if let (Some(sc), Some(f)) =
+            (model.spacecraft.as_ref(), model.spin_pull_factors())
             && !spin_pull.is_finite()
         {
             let th = &model.thread;
-            let outer = sc.hub_offset + th.length;
-            let tip = th.tip_mass * outer;
-            let blade = th.linear_density * (outer.powi(2) - sc.hub_offset.powi(2)) / 2.0;
             // the larger factor of the product that overflowed: the spin
             // squared, or the mass moment it pulls on (a length, a mass)
-            let key = if !outer.powi(2).is_finite() {
+            let key = if !(sc.hub_offset + th.length).powi(2).is_finite() {
                 if sc.hub_offset >= th.length {
                     RawSpacecraft::hub_offset.path
                 } else {
                     RawThread::length.path
                 }
-            } else if sc.spin_rate.powi(2) >= tip + blade {
+            } else if f.spin_squared >= f.tip_moment + f.blade_moment {
                 RawSpacecraft::spin_rate.path
-            } else if tip >= blade {
+            } else if f.tip_moment >= f.blade_moment {
                 RawThread::tip_mass.path
             } else {
                 RawThread::linear_density.path
