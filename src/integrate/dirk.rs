@@ -59,6 +59,47 @@ use crate::model::state::{Components, Rates, State};
 /// An iteration whose update shrinks by less than this factor refactors its matrix.
 const REFACTOR_CONTRACTION: Real = 0.1;
 
+/// How much less a measured contraction of a stage's first update is
+/// trusted per stage since (a factor on it). A stage's first update `Δ₁` is
+/// Newton's full step from the matrix of the iterate it starts from; the
+/// next update measures what it left, `θ·Δ₁`. Where a later stage's first
+/// update is predicted, from the last `θ` so aged, to leave `θ/(1 − θ)·Δ₁`
+/// within the tolerance (and no less than the last converged stage's final
+/// update, the arithmetic's floor), the stage is converged without the
+/// second iteration that would measure it. On the paper's heliogyro
+/// (n = 100, sdirk2 at 10 ms) `θ` is 1e-7 to 1e-6 and the second update is
+/// round-off (1.5e-15 to 1.8e-14 m against a tolerance of 5e-14 m).
+const CONTRACTION_AGEING: Real = 2.0;
+
+/// What the Newton iterations so far say of a stage's first update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct FirstUpdates {
+    /// `θ = Δ₂/Δ₁` of the last stage whose first update was measured, times
+    /// [`CONTRACTION_AGEING`] per stage since; infinite when unknown.
+    contraction: Real,
+    /// The last stage's final update [m] that converged after a second
+    /// iteration: no less than what the arithmetic leaves.
+    floor: Real,
+}
+
+impl FirstUpdates {
+    const UNKNOWN: FirstUpdates = FirstUpdates {
+        contraction: Real::INFINITY,
+        floor: 0.0,
+    };
+
+    /// What a first update of `update` [m] is predicted to leave [m]
+    /// (infinite when the contraction is unknown or 1 or more).
+    fn left(&self, update: Real) -> Real {
+        let theta = self.contraction;
+        if theta < 1.0 {
+            (theta / (1.0 - theta) * update).max(self.floor)
+        } else {
+            Real::INFINITY
+        }
+    }
+}
+
 /// The largest move of a node in one Newton update, as a fraction of its shortest link.
 const MAX_UPDATE_PER_LINK: Real = 0.25;
 
@@ -66,7 +107,9 @@ const MAX_UPDATE_PER_LINK: Real = 0.25;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NewtonSettings {
     /// The iteration has converged when its last update moved no node by more
-    /// than `tolerance·L` [m]. (The unknowns are in effect the stage
+    /// than `tolerance·L` [m], or when its first update, Newton's full step,
+    /// is predicted to leave less than that (from the convergence an earlier
+    /// stage measured). (The unknowns are in effect the stage
     /// positions: `X = x_k + hγ·v_k + (hγ)²·A`; a velocity criterion would
     /// sit under the round-off floor of stiff links, `c·ulp(x)/m`.)
     pub tolerance: Real,
@@ -213,6 +256,7 @@ pub struct Dirk {
     /// A dynamic reel's border of the iteration matrix.
     reel: ReelBorder,
     stats: NewtonStats,
+    first_updates: FirstUpdates,
     /// Each descended node's reach [m]: [`MAX_UPDATE_PER_LINK`] of its
     /// shortest link.
     reach: Vec<Real>,
@@ -263,6 +307,7 @@ impl Dirk {
                 own: 0.0,
             },
             stats: NewtonStats::default(),
+            first_updates: FirstUpdates::UNKNOWN,
             reach: vec![0.0; n],
             stage_power: [Work::default(); MAX_STAGES],
             energy_buffers: std::array::from_fn(|_| Components::zeros(n)),
@@ -315,6 +360,11 @@ impl Dirk {
             spin_accel: self.rates.spin_accel,
             reel_accel: self.rates.reel_accel,
         };
+        if descended != self.last_descended {
+            // a new boundary link, short and stiff: the nonlinearity Newton
+            // met so far says nothing of it
+            self.first_updates.contraction = Real::INFINITY;
+        }
         for i in 0..tableau.stages {
             // The known part: y_n + h·Σ_j a_ij·K_j.
             let mut known = Known {
@@ -576,6 +626,7 @@ impl Dirk {
     /// After a failed step: the guesses of the step's start again (a failed
     /// iteration may have left them far off, or non-finite), for the retry.
     fn restore_guess(&mut self, start: Border) {
+        self.first_updates.contraction = Real::INFINITY;
         self.acc.copy_from_slice(&self.start_acc);
         self.rates.spin_accel = start.spin_accel;
         self.rates.reel_accel = start.reel_accel;
@@ -790,6 +841,8 @@ impl Dirk {
         let hg = stage.hg;
         let mut last_update = Real::NAN;
         let mut previous_update = Real::NAN;
+        self.first_updates.contraction *= CONTRACTION_AGEING;
+        let mut first_undamped = false;
         for iteration in 1..=self.settings.max_iterations {
             // A slowly contracting iteration (the geometry moved away from the
             // matrix's: a short or slack link, a kink) gets the matrix of the
@@ -896,10 +949,18 @@ impl Dirk {
             // steps' contraction θ says what is left, θ/(1 − θ) of the last
             // (Hairer & Wanner II, IV.8), is within it too: a stagnating
             // iteration (θ near or over 1, e.g. on round-off) is not converged.
+            // The first update is also converged when the contraction
+            // measured before predicts that it leaves less ([`FirstUpdates`]).
             last_update = hg * hg * update;
             let tolerance = self.settings.tolerance * model.thread.length;
             let theta = last_update / previous_update;
-            let left = if iteration == 1 || last_update == 0.0 {
+            if iteration == 2 && first_undamped {
+                self.first_updates.contraction = theta;
+            }
+            let left = if iteration == 1 {
+                first_undamped = damping == 1.0;
+                last_update.min(self.first_updates.left(last_update))
+            } else if last_update == 0.0 {
                 last_update
             } else if theta < 1.0 {
                 last_update.max(theta / (1.0 - theta) * last_update)
@@ -907,6 +968,9 @@ impl Dirk {
                 Real::INFINITY
             };
             if damping == 1.0 && left <= tolerance {
+                if iteration > 1 {
+                    self.first_updates.floor = last_update;
+                }
                 self.stats.stages += 1;
                 self.stats.iterations += u64::from(iteration);
                 self.stats.max_iterations = self.stats.max_iterations.max(iteration);
@@ -988,4 +1052,79 @@ struct Stage {
     known: Known,
     /// 1-based.
     number: u32,
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::atomic::AtomicBool;
+
+    use super::*;
+    use crate::batch::Run;
+    use crate::batch::bench::{BenchCase, paper_scenario};
+    use crate::integrate::tableau::SDIRK2;
+    use crate::run::{Observer, ObserverError, Sample};
+
+    /// The state and descended nodes of a run's last sample.
+    #[derive(Default)]
+    struct Last(Option<(State, usize)>);
+
+    impl Observer for Last {
+        fn sample(&mut self, sample: &Sample<'_>) -> Result<(), ObserverError> {
+            self.0 = Some((sample.state.clone(), sample.descended));
+            Ok(())
+        }
+    }
+
+    /// A stage accepted on its first update's predicted remainder is as
+    /// converged as the Newton tolerance says. Over a second of the paper's
+    /// heliogyro (n = 40) at its 10 ms step, 70 % deployed, each step lands
+    /// within a few tolerances of the same step iterated until its last
+    /// update is within it (the first stage's error `e` is carried into the
+    /// second's known part as `(a₂₁/γ)·e ≈ 2.4·e`), and most steps save an
+    /// iteration.
+    #[test]
+    fn a_stage_accepted_on_its_predicted_remainder_is_within_the_newton_tolerance() {
+        let case = BenchCase {
+            spinning: true,
+            sdirk2_step: Some(0.01),
+        };
+        let scenario = paper_scenario(case, 40);
+        let model = &scenario.model;
+        let (h, mut t) = (0.01, 100.0);
+        let mut last = Last::default();
+        Run::new(&scenario)
+            .without_error_estimate()
+            .until(t)
+            .execute(&mut [&mut last], &AtomicBool::new(false));
+        let (mut state, descended) = last.0.expect("the run samples its end");
+        let settings = NewtonSettings {
+            tolerance: 1e-14,
+            max_iterations: 20,
+        };
+        let mut dirk = Dirk::new(&SDIRK2, &state, settings);
+        let tolerance = settings.tolerance * model.thread.length;
+        let (mut worst, mut saved): (Real, u64) = (0.0, 0);
+        let steps = 100;
+        for _ in 0..steps {
+            let mut iterated = dirk.clone();
+            iterated.first_updates.contraction = Real::INFINITY;
+            let mut reference = state.clone();
+            iterated
+                .step::<true>(model, t, h, descended, &mut reference)
+                .expect("the iterated step converges");
+            dirk.step::<true>(model, t, h, descended, &mut state)
+                .expect("the step converges");
+            for i in 0..model.nodes() {
+                worst = worst.max((state.pos.get(i) - reference.pos.get(i)).amax());
+            }
+            saved += iterated.stats().iterations - dirk.stats().iterations;
+            t += h;
+        }
+        eprintln!(
+            "largest difference {:.3} tolerances; {saved} iterations saved in {steps} steps",
+            worst / tolerance
+        );
+        assert!(worst <= 5.0 * tolerance, "{worst:e} m");
+        assert!(saved >= steps / 2, "{saved} iterations saved");
+    }
 }
