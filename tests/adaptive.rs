@@ -369,10 +369,10 @@ fn the_thread_angular_momentum_norm_holds_the_angular_momentum_of_a_heavy_tip() 
     // carries nearly all of H. Held in positions alone, the tip's velocity
     // error is free and H drifts past the local tolerance in 20 s (2.0e-4 by
     // full deployment); held in the blades' angular momentum too, it stays
-    // within it. The free drift is whatever the steps make of it: at 0.9, 1
-    // and 1.1 times the default tolerance it was 4.5e-6, 1.4e-7 and 5.3e-6
-    // (4.8e-6 at the default before unspool-model-7), so its median over
-    // the three is the comparison.
+    // within it. The free drift is whatever the steps make of it (4.0e-6,
+    // 3.8e-6 and 9.0e-6 at 0.9, 1 and 1.1 times the default tolerance; 4.8e-6
+    // at the default before unspool-model-7, and 1.4e-7 there with a draft
+    // of its Newton test), so the claim is checked at each of the three.
     let never = AtomicBool::new(false);
     let drift = |norm: &str, tolerance: Real| {
         let set = [
@@ -401,7 +401,8 @@ fn the_thread_angular_momentum_norm_holds_the_angular_momentum_of_a_heavy_tip() 
         .map(|f| drift("positions", f * DEFAULT_TOLERANCE))
         .collect();
     free.sort_by(Real::total_cmp);
-    let (positions, held) = (free[1], drift("thread_angular_momentum", DEFAULT_TOLERANCE));
+    // the least of the three free drifts
+    let (positions, held) = (free[0], drift("thread_angular_momentum", DEFAULT_TOLERANCE));
     // the local error the default tolerance asks of each step, 1e-6
     let local = DEFAULT_TOLERANCE / LOCAL_ERROR_DIVISOR;
     assert!(

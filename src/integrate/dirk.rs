@@ -23,7 +23,7 @@
 //! (once per step was measured, and measured again with the LU-solved
 //! Schur complements: on the paper's heliogyro at n = 100 and h = 10 ms,
 //! 3.05 iterations a stage instead of 2.64 and 8 269 refactorisations
-//! instead of 2 561; on paper-stiffness at c = 1e9, 3 567 steps, 474 of
+//! instead of 2 561, before `unspool-model-7`; on paper-stiffness at c = 1e9, 3 567 steps, 474 of
 //! them rejected, instead of 1 620 and 4). With a spacecraft
 //! the body's `Ω̇` is one more unknown, coupled to every node (the Euler and
 //! Coriolis terms) and to the boundary link (the torque): a bordered system,
@@ -59,41 +59,58 @@ use crate::model::state::{Components, Rates, State};
 /// An iteration whose update shrinks by less than this factor refactors its matrix.
 const REFACTOR_CONTRACTION: Real = 0.1;
 
-/// How much less a measured contraction of a stage's first update is
-/// trusted per stage since (a factor on it). A stage's first update `Δ₁` is
-/// Newton's full step from the matrix of the iterate it starts from; the
-/// next update measures what it left, `θ·Δ₁`. Where a later stage's first
-/// update is predicted, from the last `θ` so aged, to leave `θ/(1 − θ)·Δ₁`
-/// within the tolerance (and no less than the last converged stage's final
-/// update, the arithmetic's floor), the stage is converged without the
-/// second iteration that would measure it. On the paper's heliogyro
-/// (n = 100, sdirk2 at 10 ms) `θ` is 1e-7 to 1e-6 and the second update is
-/// round-off (1.5e-15 to 1.8e-14 m against a tolerance of 5e-14 m).
-const CONTRACTION_AGEING: Real = 2.0;
-
-/// What the Newton iterations so far say of a stage's first update.
+/// What the Newton iterations so far say of a stage's first update `Δ₁`:
+/// Newton's full step from the matrix of the iterate it starts from, whose
+/// remainder the next update measures, `θ·Δ₁`. A later stage whose first
+/// update is predicted to leave `θ/(1 − θ)·Δ₁` within the tolerance is
+/// converged without the second iteration that would measure it (Hairer &
+/// Wanner II, IV.8, with `θ` carried from an earlier stage, as RADAU5
+/// carries it from the step before). The prediction takes the last measured
+/// `θ` (at least `ε`), times `Δ₁` over the measured stage's first update
+/// where it is larger (Newton's remainder grows as `Δ₁²`), times `ageing`
+/// per stage since. On the paper's heliogyro (n = 100, sdirk2 at 10 ms) `θ`
+/// is 1e-7 to 1e-6 and the second update is round-off (1.5e-15 to 1.8e-14 m
+/// against a tolerance of 5e-14 m).
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct FirstUpdates {
     /// `θ = Δ₂/Δ₁` of the last stage whose first update was measured, times
-    /// [`CONTRACTION_AGEING`] per stage since; infinite when unknown.
+    /// `ageing` per stage since; infinite when unknown.
     contraction: Real,
-    /// The last stage's final update [m] that converged after a second
-    /// iteration: no less than what the arithmetic leaves.
-    floor: Real,
+    /// That stage's first update `Δ₁` [m].
+    measured_update: Real,
+    /// How much less a measured contraction is trusted per stage since.
+    ageing: Real,
 }
 
 impl FirstUpdates {
     const UNKNOWN: FirstUpdates = FirstUpdates {
         contraction: Real::INFINITY,
-        floor: 0.0,
+        measured_update: 0.0,
+        ageing: 2.0,
     };
 
+    /// A stage's first update `first` [m] left `second` [m] (its next update).
+    fn measured(&mut self, first: Real, second: Real) {
+        self.contraction = (second / first).max(Real::EPSILON);
+        self.measured_update = first;
+    }
+
+    /// Nothing measured so far says anything of the next stages.
+    fn forget(&mut self) {
+        self.contraction = Real::INFINITY;
+    }
+
+    /// A stage begins.
+    fn age(&mut self) {
+        self.contraction *= self.ageing;
+    }
+
     /// What a first update of `update` [m] is predicted to leave [m]
-    /// (infinite when the contraction is unknown or 1 or more).
+    /// (infinite when the contraction is unknown or predicted at 1 or more).
     fn left(&self, update: Real) -> Real {
-        let theta = self.contraction;
+        let theta = self.contraction * (update / self.measured_update).max(1.0);
         if theta < 1.0 {
-            (theta / (1.0 - theta) * update).max(self.floor)
+            theta / (1.0 - theta) * update
         } else {
             Real::INFINITY
         }
@@ -363,7 +380,7 @@ impl Dirk {
         if descended != self.last_descended {
             // a new boundary link, short and stiff: the nonlinearity Newton
             // met so far says nothing of it
-            self.first_updates.contraction = Real::INFINITY;
+            self.first_updates.forget();
         }
         for i in 0..tableau.stages {
             // The known part: y_n + h·Σ_j a_ij·K_j.
@@ -626,7 +643,7 @@ impl Dirk {
     /// After a failed step: the guesses of the step's start again (a failed
     /// iteration may have left them far off, or non-finite), for the retry.
     fn restore_guess(&mut self, start: Border) {
-        self.first_updates.contraction = Real::INFINITY;
+        self.first_updates.forget();
         self.acc.copy_from_slice(&self.start_acc);
         self.rates.spin_accel = start.spin_accel;
         self.rates.reel_accel = start.reel_accel;
@@ -841,8 +858,8 @@ impl Dirk {
         let hg = stage.hg;
         let mut last_update = Real::NAN;
         let mut previous_update = Real::NAN;
-        self.first_updates.contraction *= CONTRACTION_AGEING;
-        let mut first_undamped = false;
+        self.first_updates.age();
+        let mut first_update = Real::NAN;
         for iteration in 1..=self.settings.max_iterations {
             // A slowly contracting iteration (the geometry moved away from the
             // matrix's: a short or slack link, a kink) gets the matrix of the
@@ -954,11 +971,17 @@ impl Dirk {
             last_update = hg * hg * update;
             let tolerance = self.settings.tolerance * model.thread.length;
             let theta = last_update / previous_update;
-            if iteration == 2 && first_undamped {
-                self.first_updates.contraction = theta;
+            if iteration == 2 && first_update.is_finite() {
+                self.first_updates.measured(first_update, last_update);
             }
             let left = if iteration == 1 {
-                first_undamped = damping == 1.0;
+                if damping == 1.0 {
+                    first_update = last_update;
+                } else {
+                    // far from the root: what the last stages measured is
+                    // not this one's
+                    self.first_updates.forget();
+                }
                 last_update.min(self.first_updates.left(last_update))
             } else if last_update == 0.0 {
                 last_update
@@ -968,9 +991,6 @@ impl Dirk {
                 Real::INFINITY
             };
             if damping == 1.0 && left <= tolerance {
-                if iteration > 1 {
-                    self.first_updates.floor = last_update;
-                }
                 self.stats.stages += 1;
                 self.stats.iterations += u64::from(iteration);
                 self.stats.max_iterations = self.stats.max_iterations.max(iteration);
@@ -1056,13 +1076,14 @@ struct Stage {
 
 #[cfg(test)]
 mod tests {
+    use std::path::Path;
     use std::sync::atomic::AtomicBool;
 
     use super::*;
     use crate::batch::Run;
-    use crate::batch::bench::{BenchCase, paper_scenario};
     use crate::integrate::tableau::SDIRK2;
     use crate::run::{Observer, ObserverError, Sample};
+    use crate::scenario::{Scenario, ScenarioFile};
 
     /// The state and descended nodes of a run's last sample.
     #[derive(Default)]
@@ -1075,24 +1096,15 @@ mod tests {
         }
     }
 
-    /// A stage accepted on its first update's predicted remainder is as
-    /// converged as the Newton tolerance says. Over a second of the paper's
-    /// heliogyro (n = 40) at its 10 ms step, 70 % deployed, each step lands
-    /// within a few tolerances of the same step iterated until its last
-    /// update is within it (the first stage's error `e` is carried into the
-    /// second's known part as `(a₂₁/γ)·e ≈ 2.4·e`), and most steps save an
-    /// iteration.
-    #[test]
-    fn a_stage_accepted_on_its_predicted_remainder_is_within_the_newton_tolerance() {
-        let case = BenchCase {
-            spinning: true,
-            sdirk2_step: Some(0.01),
-        };
-        let scenario = paper_scenario(case, 40);
+    /// Steps `steps` steps of `h` [s] from `scenario`'s run at `t` [s] with
+    /// sdirk2 as it is and beside it the same step from the same state
+    /// iterated until its last update is within the tolerance (no stage
+    /// converged on a prediction): the largest difference of a position
+    /// [m], and the iterations the predictions saved.
+    fn against_iterated(scenario: &Scenario, mut t: Real, h: Real, steps: usize) -> (Real, i64) {
         let model = &scenario.model;
-        let (h, mut t) = (0.01, 100.0);
         let mut last = Last::default();
-        Run::new(&scenario)
+        Run::new(scenario)
             .without_error_estimate()
             .until(t)
             .execute(&mut [&mut last], &AtomicBool::new(false));
@@ -1102,12 +1114,11 @@ mod tests {
             max_iterations: 20,
         };
         let mut dirk = Dirk::new(&SDIRK2, &state, settings);
-        let tolerance = settings.tolerance * model.thread.length;
-        let (mut worst, mut saved): (Real, u64) = (0.0, 0);
-        let steps = 100;
+        let (mut worst, mut saved): (Real, i64) = (0.0, 0);
         for _ in 0..steps {
             let mut iterated = dirk.clone();
-            iterated.first_updates.contraction = Real::INFINITY;
+            iterated.first_updates.ageing = Real::INFINITY;
+            iterated.first_updates.forget();
             let mut reference = state.clone();
             iterated
                 .step::<true>(model, t, h, descended, &mut reference)
@@ -1117,14 +1128,50 @@ mod tests {
             for i in 0..model.nodes() {
                 worst = worst.max((state.pos.get(i) - reference.pos.get(i)).amax());
             }
-            saved += iterated.stats().iterations - dirk.stats().iterations;
+            saved += iterated.stats().iterations as i64 - dirk.stats().iterations as i64;
             t += h;
         }
-        eprintln!(
-            "largest difference {:.3} tolerances; {saved} iterations saved in {steps} steps",
-            worst / tolerance
+        (worst, saved)
+    }
+
+    /// The paper's heliogyro with `nodes` nodes and links of `stiffness`
+    /// [N/m], sdirk2 at `step` [s].
+    fn heliogyro(nodes: usize, stiffness: Real, step: Real) -> Scenario {
+        let text = format!(
+            "name = \"t\"\n[thread]\nlength = 5.0\nlinear_density = 0.000735\ntip_mass = 0.0005\n\
+             nodes = {nodes}\nstiffness = {stiffness:e}\ndamping = 1e-3\n[bobbin]\nradius = 0.01\n\
+             rate = 3.5\n[spacecraft]\ninertia = 0.004\nspin_rate = 6.0\nhub_offset = 0.05\n\
+             [integrator]\nmethod = \"sdirk2\"\nstep = {step:e}\n"
         );
-        assert!(worst <= 5.0 * tolerance, "{worst:e} m");
-        assert!(saved >= steps / 2, "{saved} iterations saved");
+        ScenarioFile::parse(Path::new("t.toml"), &text, &[])
+            .and_then(|f| f.expand())
+            .map(|mut runs| runs.remove(0))
+            .expect("the scenario is valid")
+    }
+
+    /// A stage converged on its first update's predicted remainder is as
+    /// converged as the Newton tolerance says: each step lands within a few
+    /// tolerances of the same step iterated (the first stage's error `e` is
+    /// carried into the second's known part as `(a₂₁/γ)·e ≈ 2.4·e`). On the
+    /// paper's heliogyro at c = 1e7 N/m and its 10 ms step, 70 % deployed,
+    /// the second update is round-off and most steps save an iteration; at
+    /// c = 1e9 N/m and 30 ms Newton contracts slowly, and there no stage may
+    /// be taken early (none was: the run's iterations are the reference's).
+    #[test]
+    fn a_stage_converged_on_its_predicted_remainder_is_within_the_newton_tolerance() {
+        let tolerance = 1e-14 * 5.0;
+        for (stiffness, step, steps) in [(1e7, 0.01, 100), (1e9, 0.03, 100)] {
+            let (worst, saved) =
+                against_iterated(&heliogyro(40, stiffness, step), 100.0, step, steps);
+            eprintln!(
+                "c = {stiffness:e}, h = {step}: largest difference {:.3} tolerances, \
+                 {saved} iterations saved in {steps} steps",
+                worst / tolerance
+            );
+            assert!(worst <= 5.0 * tolerance, "c = {stiffness:e}: {worst:e} m");
+            if stiffness == 1e7 {
+                assert!(saved >= steps as i64 / 2, "{saved} iterations saved");
+            }
+        }
     }
 }
