@@ -1076,14 +1076,14 @@ struct Stage {
 
 #[cfg(test)]
 mod tests {
-    use std::path::Path;
     use std::sync::atomic::AtomicBool;
 
     use super::*;
     use crate::batch::Run;
+    use crate::batch::bench::{BenchCase, paper_scenario_with};
     use crate::integrate::tableau::SDIRK2;
     use crate::run::{Observer, ObserverError, Sample};
-    use crate::scenario::{Scenario, ScenarioFile};
+    use crate::scenario::Scenario;
 
     /// The state and descended nodes of a run's last sample.
     #[derive(Default)]
@@ -1134,19 +1134,14 @@ mod tests {
         (worst, saved)
     }
 
-    /// The paper's heliogyro with `nodes` nodes and links of `stiffness`
-    /// [N/m], sdirk2 at `step` [s].
-    fn heliogyro(nodes: usize, stiffness: Real, step: Real) -> Scenario {
-        let text = format!(
-            "name = \"t\"\n[thread]\nlength = 5.0\nlinear_density = 0.000735\ntip_mass = 0.0005\n\
-             nodes = {nodes}\nstiffness = {stiffness:e}\ndamping = 1e-3\n[bobbin]\nradius = 0.01\n\
-             rate = 3.5\n[spacecraft]\ninertia = 0.004\nspin_rate = 6.0\nhub_offset = 0.05\n\
-             [integrator]\nmethod = \"sdirk2\"\nstep = {step:e}\n"
-        );
-        ScenarioFile::parse(Path::new("t.toml"), &text, &[])
-            .and_then(|f| f.expand())
-            .map(|mut runs| runs.remove(0))
-            .expect("the scenario is valid")
+    /// The paper's heliogyro (n = 40) with links of `stiffness` [N/m],
+    /// sdirk2 at `step` [s].
+    fn heliogyro(stiffness: Real, step: Real) -> Scenario {
+        let case = BenchCase {
+            spinning: true,
+            sdirk2_step: Some(step),
+        };
+        paper_scenario_with(case, 40, &[format!("thread.stiffness={stiffness:e}")])
     }
 
     /// A stage converged on its first update's predicted remainder is as
@@ -1161,8 +1156,7 @@ mod tests {
     fn a_stage_converged_on_its_predicted_remainder_is_within_the_newton_tolerance() {
         let tolerance = 1e-14 * 5.0;
         for (stiffness, step, steps) in [(1e7, 0.01, 100), (1e9, 0.03, 100)] {
-            let (worst, saved) =
-                against_iterated(&heliogyro(40, stiffness, step), 100.0, step, steps);
+            let (worst, saved) = against_iterated(&heliogyro(stiffness, step), 100.0, step, steps);
             eprintln!(
                 "c = {stiffness:e}, h = {step}: largest difference {:.3} tolerances, \
                  {saved} iterations saved in {steps} steps",
