@@ -129,11 +129,6 @@ pub struct BenchCase {
 /// The paper's blade (Table IV.1, c = 1e7 N/m, d = 1e−3 N·s/m) with `nodes`
 /// nodes, as `case` asks.
 pub fn paper_scenario(case: BenchCase, nodes: usize) -> Scenario {
-    paper_scenario_with(case, nodes, &[])
-}
-
-/// [`paper_scenario`] with `overrides` (`key=value`, as `--set` takes them).
-pub fn paper_scenario_with(case: BenchCase, nodes: usize, overrides: &[String]) -> Scenario {
     let spacecraft = if case.spinning {
         "[spacecraft]\ninertia = 0.004\nspin_rate = 6.0\nhub_offset = 0.05\n"
     } else {
@@ -148,10 +143,10 @@ pub fn paper_scenario_with(case: BenchCase, nodes: usize, overrides: &[String]) 
          nodes = {nodes}\nstiffness = 1e7\ndamping = 1e-3\n[bobbin]\nradius = 0.01\nrate = 3.5\n\
          {spacecraft}[integrator]\n{integrator}\n"
     );
-    ScenarioFile::parse(Path::new("bench"), &text, overrides)
+    ScenarioFile::parse(Path::new("bench"), &text, &[])
         .and_then(|f| f.expand())
         .map(|mut runs| runs.remove(0))
-        .unwrap_or_else(|e| panic!("the benchmark's scenario with {overrides:?}: {e}"))
+        .expect("the benchmark's scenario is valid for any node count >= 2 and step > 0")
 }
 
 /// The longest stretch `unspool bench` times, as a share of the time to

@@ -409,8 +409,7 @@ fn pilot_findings(scenario: &Scenario, pilot: &Piloted) -> Vec<String> {
 /// [`RK4_WORK_MARGIN`] × RK4's steps. An iteration (a right-hand side, a chain solve, its share
 /// of the factorisations) costs about an RK4 step or more: `unspool bench`
 /// at n = 20, 100 and 400 gives sdirk2 at 10 ms 276–503 ns per node-step,
-/// at the heliogyro's 2.6 iterations a stage 52–95 ns an iteration (both
-/// before `unspool-model-7`, which takes it to 1.95), against
+/// at the heliogyro's 2.6 iterations a stage 52–95 ns an iteration, against
 /// RK4's 11–42 ns a step; whole runs on the Coriolis-dominated corner of
 /// tests/extremes.rs (n = 20), 1.27 µs an iteration (sdirk2) and 0.96 µs
 /// (sdirk3) against 0.74–1.2 µs an RK4 step. Where the implicit method

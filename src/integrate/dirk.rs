@@ -23,7 +23,7 @@
 //! (once per step was measured, and measured again with the LU-solved
 //! Schur complements: on the paper's heliogyro at n = 100 and h = 10 ms,
 //! 3.05 iterations a stage instead of 2.64 and 8 269 refactorisations
-//! instead of 2 561, before `unspool-model-7`; on paper-stiffness at c = 1e9, 3 567 steps, 474 of
+//! instead of 2 561; on paper-stiffness at c = 1e9, 3 567 steps, 474 of
 //! them rejected, instead of 1 620 and 4). With a spacecraft
 //! the body's `Ω̇` is one more unknown, coupled to every node (the Euler and
 //! Coriolis terms) and to the boundary link (the torque): a bordered system,
@@ -59,64 +59,6 @@ use crate::model::state::{Components, Rates, State};
 /// An iteration whose update shrinks by less than this factor refactors its matrix.
 const REFACTOR_CONTRACTION: Real = 0.1;
 
-/// What the Newton iterations so far say of a stage's first update `Δ₁`:
-/// Newton's full step from the matrix of the iterate it starts from, whose
-/// remainder the next update measures, `θ·Δ₁`. A later stage whose first
-/// update is predicted to leave `θ/(1 − θ)·Δ₁` within the tolerance is
-/// converged without the second iteration that would measure it (Hairer &
-/// Wanner II, IV.8, with `θ` carried from an earlier stage, as RADAU5
-/// carries it from the step before). The prediction takes the last measured
-/// `θ` (at least `ε`), times `Δ₁` over the measured stage's first update
-/// where it is larger (Newton's remainder grows as `Δ₁²`), times `ageing`
-/// per stage since. On the paper's heliogyro (n = 100, sdirk2 at 10 ms) `θ`
-/// is 1e-7 to 1e-6 and the second update is round-off (1.5e-15 to 1.8e-14 m
-/// against a tolerance of 5e-14 m).
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct FirstUpdates {
-    /// `θ = Δ₂/Δ₁` of the last stage whose first update was measured, times
-    /// `ageing` per stage since; infinite when unknown.
-    contraction: Real,
-    /// That stage's first update `Δ₁` [m].
-    measured_update: Real,
-    /// How much less a measured contraction is trusted per stage since.
-    ageing: Real,
-}
-
-impl FirstUpdates {
-    const UNKNOWN: FirstUpdates = FirstUpdates {
-        contraction: Real::INFINITY,
-        measured_update: 0.0,
-        ageing: 2.0,
-    };
-
-    /// A stage's first update `first` [m] left `second` [m] (its next update).
-    fn measured(&mut self, first: Real, second: Real) {
-        self.contraction = (second / first).max(Real::EPSILON);
-        self.measured_update = first;
-    }
-
-    /// Nothing measured so far says anything of the next stages.
-    fn forget(&mut self) {
-        self.contraction = Real::INFINITY;
-    }
-
-    /// A stage begins.
-    fn age(&mut self) {
-        self.contraction *= self.ageing;
-    }
-
-    /// What a first update of `update` [m] is predicted to leave [m]
-    /// (infinite when the contraction is unknown or predicted at 1 or more).
-    fn left(&self, update: Real) -> Real {
-        let theta = self.contraction * (update / self.measured_update).max(1.0);
-        if theta < 1.0 {
-            theta / (1.0 - theta) * update
-        } else {
-            Real::INFINITY
-        }
-    }
-}
-
 /// The largest move of a node in one Newton update, as a fraction of its shortest link.
 const MAX_UPDATE_PER_LINK: Real = 0.25;
 
@@ -124,9 +66,7 @@ const MAX_UPDATE_PER_LINK: Real = 0.25;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NewtonSettings {
     /// The iteration has converged when its last update moved no node by more
-    /// than `tolerance·L` [m], or when its first update, Newton's full step,
-    /// is predicted to leave less than that (from the convergence an earlier
-    /// stage measured). (The unknowns are in effect the stage
+    /// than `tolerance·L` [m]. (The unknowns are in effect the stage
     /// positions: `X = x_k + hγ·v_k + (hγ)²·A`; a velocity criterion would
     /// sit under the round-off floor of stiff links, `c·ulp(x)/m`.)
     pub tolerance: Real,
@@ -273,7 +213,6 @@ pub struct Dirk {
     /// A dynamic reel's border of the iteration matrix.
     reel: ReelBorder,
     stats: NewtonStats,
-    first_updates: FirstUpdates,
     /// Each descended node's reach [m]: [`MAX_UPDATE_PER_LINK`] of its
     /// shortest link.
     reach: Vec<Real>,
@@ -324,7 +263,6 @@ impl Dirk {
                 own: 0.0,
             },
             stats: NewtonStats::default(),
-            first_updates: FirstUpdates::UNKNOWN,
             reach: vec![0.0; n],
             stage_power: [Work::default(); MAX_STAGES],
             energy_buffers: std::array::from_fn(|_| Components::zeros(n)),
@@ -377,11 +315,6 @@ impl Dirk {
             spin_accel: self.rates.spin_accel,
             reel_accel: self.rates.reel_accel,
         };
-        if descended != self.last_descended {
-            // a new boundary link, short and stiff: the nonlinearity Newton
-            // met so far says nothing of it
-            self.first_updates.forget();
-        }
         for i in 0..tableau.stages {
             // The known part: y_n + h·Σ_j a_ij·K_j.
             let mut known = Known {
@@ -643,7 +576,6 @@ impl Dirk {
     /// After a failed step: the guesses of the step's start again (a failed
     /// iteration may have left them far off, or non-finite), for the retry.
     fn restore_guess(&mut self, start: Border) {
-        self.first_updates.forget();
         self.acc.copy_from_slice(&self.start_acc);
         self.rates.spin_accel = start.spin_accel;
         self.rates.reel_accel = start.reel_accel;
@@ -858,8 +790,6 @@ impl Dirk {
         let hg = stage.hg;
         let mut last_update = Real::NAN;
         let mut previous_update = Real::NAN;
-        self.first_updates.age();
-        let mut first_update = Real::NAN;
         for iteration in 1..=self.settings.max_iterations {
             // A slowly contracting iteration (the geometry moved away from the
             // matrix's: a short or slack link, a kink) gets the matrix of the
@@ -966,24 +896,10 @@ impl Dirk {
             // steps' contraction θ says what is left, θ/(1 − θ) of the last
             // (Hairer & Wanner II, IV.8), is within it too: a stagnating
             // iteration (θ near or over 1, e.g. on round-off) is not converged.
-            // The first update is also converged when the contraction
-            // measured before predicts that it leaves less ([`FirstUpdates`]).
             last_update = hg * hg * update;
             let tolerance = self.settings.tolerance * model.thread.length;
             let theta = last_update / previous_update;
-            if iteration == 2 && first_update.is_finite() {
-                self.first_updates.measured(first_update, last_update);
-            }
-            let left = if iteration == 1 {
-                if damping == 1.0 {
-                    first_update = last_update;
-                } else {
-                    // far from the root: what the last stages measured is
-                    // not this one's
-                    self.first_updates.forget();
-                }
-                last_update.min(self.first_updates.left(last_update))
-            } else if last_update == 0.0 {
+            let left = if iteration == 1 || last_update == 0.0 {
                 last_update
             } else if theta < 1.0 {
                 last_update.max(theta / (1.0 - theta) * last_update)
@@ -1072,100 +988,4 @@ struct Stage {
     known: Known,
     /// 1-based.
     number: u32,
-}
-
-#[cfg(test)]
-mod tests {
-    use std::sync::atomic::AtomicBool;
-
-    use super::*;
-    use crate::batch::Run;
-    use crate::batch::bench::{BenchCase, paper_scenario_with};
-    use crate::integrate::tableau::SDIRK2;
-    use crate::run::{Observer, ObserverError, Sample};
-    use crate::scenario::Scenario;
-
-    /// The state and descended nodes of a run's last sample.
-    #[derive(Default)]
-    struct Last(Option<(State, usize)>);
-
-    impl Observer for Last {
-        fn sample(&mut self, sample: &Sample<'_>) -> Result<(), ObserverError> {
-            self.0 = Some((sample.state.clone(), sample.descended));
-            Ok(())
-        }
-    }
-
-    /// Steps `steps` steps of `h` [s] from `scenario`'s run at `t` [s] with
-    /// sdirk2 as it is and beside it the same step from the same state
-    /// iterated until its last update is within the tolerance (no stage
-    /// converged on a prediction): the largest difference of a position
-    /// [m], and the iterations the predictions saved.
-    fn against_iterated(scenario: &Scenario, mut t: Real, h: Real, steps: usize) -> (Real, i64) {
-        let model = &scenario.model;
-        let mut last = Last::default();
-        Run::new(scenario)
-            .without_error_estimate()
-            .until(t)
-            .execute(&mut [&mut last], &AtomicBool::new(false));
-        let (mut state, descended) = last.0.expect("the run samples its end");
-        let settings = NewtonSettings {
-            tolerance: 1e-14,
-            max_iterations: 20,
-        };
-        let mut dirk = Dirk::new(&SDIRK2, &state, settings);
-        let (mut worst, mut saved): (Real, i64) = (0.0, 0);
-        for _ in 0..steps {
-            let mut iterated = dirk.clone();
-            iterated.first_updates.ageing = Real::INFINITY;
-            iterated.first_updates.forget();
-            let mut reference = state.clone();
-            iterated
-                .step::<true>(model, t, h, descended, &mut reference)
-                .expect("the iterated step converges");
-            dirk.step::<true>(model, t, h, descended, &mut state)
-                .expect("the step converges");
-            for i in 0..model.nodes() {
-                worst = worst.max((state.pos.get(i) - reference.pos.get(i)).amax());
-            }
-            saved += iterated.stats().iterations as i64 - dirk.stats().iterations as i64;
-            t += h;
-        }
-        (worst, saved)
-    }
-
-    /// The paper's heliogyro (n = 40) with links of `stiffness` [N/m],
-    /// sdirk2 at `step` [s].
-    fn heliogyro(stiffness: Real, step: Real) -> Scenario {
-        let case = BenchCase {
-            spinning: true,
-            sdirk2_step: Some(step),
-        };
-        paper_scenario_with(case, 40, &[format!("thread.stiffness={stiffness:e}")])
-    }
-
-    /// A stage converged on its first update's predicted remainder is as
-    /// converged as the Newton tolerance says: each step lands within a few
-    /// tolerances of the same step iterated (the first stage's error `e` is
-    /// carried into the second's known part as `(a₂₁/γ)·e ≈ 2.4·e`). On the
-    /// paper's heliogyro at c = 1e7 N/m and its 10 ms step, 70 % deployed,
-    /// the second update is round-off and most steps save an iteration; at
-    /// c = 1e9 N/m and 30 ms Newton contracts slowly, and there no stage may
-    /// be taken early (none was: the run's iterations are the reference's).
-    #[test]
-    fn a_stage_converged_on_its_predicted_remainder_is_within_the_newton_tolerance() {
-        let tolerance = 1e-14 * 5.0;
-        for (stiffness, step, steps) in [(1e7, 0.01, 100), (1e9, 0.03, 100)] {
-            let (worst, saved) = against_iterated(&heliogyro(stiffness, step), 100.0, step, steps);
-            eprintln!(
-                "c = {stiffness:e}, h = {step}: largest difference {:.3} tolerances, \
-                 {saved} iterations saved in {steps} steps",
-                worst / tolerance
-            );
-            assert!(worst <= 5.0 * tolerance, "c = {stiffness:e}: {worst:e} m");
-            if stiffness == 1e7 {
-                assert!(saved >= steps as i64 / 2, "{saved} iterations saved");
-            }
-        }
-    }
 }

@@ -81,7 +81,7 @@ scenario_table! {
             POSITIVE,
             "1",
             Default::Number(DEFAULT_NEWTON_TOLERANCE),
-            "sdirk2, sdirk3: a stage has converged when Newton's last update moved no node by more than this x L, or when its first update is predicted to leave less than that (by the contraction an earlier stage measured, trusted half as much each stage since)",
+            "sdirk2, sdirk3: a stage has converged when Newton's last update moved no node by more than this x L",
         );
         newton_max_iterations: i64 => Key::new(
             ValueKind::Integer { min: 1, max: 100 },

@@ -62,9 +62,8 @@ pub use thread::RawThread;
 /// `integrator.error_norm` column of summary.parquet. 6:
 /// `integrator.tolerance` states the run's global error, each step held
 /// to a hundredth of it (the default's runs are bitwise 5's; a tolerance
-/// given by hand is another run). 7: a Newton stage converged on its
-/// first update's predicted remainder (the implicit methods' last digits).
-pub const MODEL_VERSION: &str = "unspool-model-7";
+/// given by hand is another run).
+pub const MODEL_VERSION: &str = "unspool-model-6";
 
 /// Why a scenario was refused.
 #[derive(Debug, thiserror::Error)]
