@@ -24,7 +24,7 @@ use crate::math::{Mat3, Real, Vec3};
 /// matters for a stiff chain: an inverse's error is relative to its
 /// largest entry, `1/m`, which swamps the stiff links' `1/(c·(hγ)²)` the
 /// next pivot's Schur complement is made of.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 struct BlockLu {
     /// `L`'s multipliers `l₁₀`, `l₂₀`, `l₂₁`.
     lower: [Real; 3],
@@ -87,9 +87,8 @@ impl BlockLu {
 #[derive(Debug, Clone)]
 pub struct ChainFactor {
     coupling: Vec<Mat3>,
-    /// Inverses of the pivots, for the solves (their error there is
-    /// relative to the solution, `ε·κ`).
-    pivot_inv: Vec<Mat3>,
+    /// The pivots' LU factors, for the solves.
+    pivot: Vec<BlockLu>,
     /// The elimination factors, by [`BlockLu`] solves: `pivot_i⁻¹·S_i`
     /// toward the tip's side (`i < m`), `pivot_i⁻¹·S_{i−1}` toward the
     /// boundary's (`i > m`), `m` = [`middle`].
@@ -107,7 +106,7 @@ impl ChainFactor {
         let blocks = vec![Mat3::zeros(); nodes];
         ChainFactor {
             coupling: blocks.clone(),
-            pivot_inv: blocks.clone(),
+            pivot: vec![BlockLu::default(); nodes],
             elimination: blocks,
         }
     }
@@ -136,7 +135,8 @@ impl ChainFactor {
     /// Factors the matrix of nodes `0..=b`; `diagonal(i, S_i)` is node `i`'s
     /// block `D_i` (its own terms and its link's coupling). A singular pivot
     /// (only from non-finite input: the blocks are diagonally dominant for
-    /// positive masses) makes its inverse NaN, and the solve then non-finite.
+    /// positive masses) makes its LU's reciprocal infinite or NaN, and the
+    /// solve then non-finite.
     ///
     /// The pivots' Schur complements, `S − S·pivot⁻¹·S` with `S` a stiff
     /// link's `c·(hγ)²`, are formed from LU solves, not from the explicit
@@ -147,31 +147,36 @@ impl ChainFactor {
     /// solve 5–50 % off a dense LU solve of the same matrix, and Newton's
     /// iteration contracting only by that: 8.4 iterations a stage, 6.2 with
     /// these (sdirk2 at the default tolerance).
+    ///
+    /// The solves use the same LU factors. With the pivots' inverses there,
+    /// the solve was 6.3e-3 off (the test below), and at Newton's round-off
+    /// floor the iteration wandered: the stiff links' force noise,
+    /// `c·ulp(x)`, reaches the body's `Ω̇` through the boundary link, and
+    /// the update cancels it against the chain's reaction only to the
+    /// solve's error. On sunlit-heliogyro (c = 1e9 N/m, sdirk2 at the
+    /// default tolerance) 564 of 8 278 stages then failed at the 20
+    /// iterations allowed, wandering between 1 and 30 tolerances, and 595
+    /// of 3 802 steps were rejected; with the factors, 4 of 1 622.
     pub fn factor(&mut self, b: usize, diagonal: impl Fn(usize, &Mat3) -> Mat3) {
         let m = middle(b);
-        let invert = |pivot: &Mat3| {
-            pivot
-                .try_inverse()
-                .unwrap_or_else(|| Mat3::from_element(Real::NAN))
-        };
         // side by side: node j from the tip, node b − j from the boundary
         for j in 0..b - m {
             if j < m {
-                let pivot = self.tip_side_pivot(j, &diagonal);
-                self.elimination[j] = BlockLu::of(&pivot).solve_matrix(&self.coupling[j]);
-                self.pivot_inv[j] = invert(&pivot);
+                let pivot = BlockLu::of(&self.tip_side_pivot(j, &diagonal));
+                self.elimination[j] = pivot.solve_matrix(&self.coupling[j]);
+                self.pivot[j] = pivot;
             }
             let i = b - j;
-            let pivot = self.boundary_side_pivot(i, b, &diagonal);
-            self.elimination[i] = BlockLu::of(&pivot).solve_matrix(&self.coupling[i - 1]);
-            self.pivot_inv[i] = invert(&pivot);
+            let pivot = BlockLu::of(&self.boundary_side_pivot(i, b, &diagonal));
+            self.elimination[i] = pivot.solve_matrix(&self.coupling[i - 1]);
+            self.pivot[i] = pivot;
         }
         // the middle node: eliminated from the tip, then the boundary's side
         let mut pivot = self.tip_side_pivot(m, &diagonal);
         if m < b {
             pivot -= self.coupling[m] * self.elimination[m + 1];
         }
-        self.pivot_inv[m] = invert(&pivot);
+        self.pivot[m] = BlockLu::of(&pivot);
     }
 
     /// Node `j`'s pivot with the tip's nodes before it eliminated.
@@ -208,26 +213,26 @@ impl ChainFactor {
         let m = middle(b);
         for j in 0..b - m {
             if j < m {
-                let pivot_inv = &self.pivot_inv[j];
+                let pivot = &self.pivot[j];
                 if j > 0 {
                     let s = &self.coupling[j - 1];
                     let (p, q) = (first[j - 1], second[j - 1]);
                     first[j] += s * p;
                     second[j] += s * q;
                 }
-                first[j] = pivot_inv * first[j];
-                second[j] = pivot_inv * second[j];
+                first[j] = pivot.solve(&first[j]);
+                second[j] = pivot.solve(&second[j]);
             }
             let i = b - j;
-            let pivot_inv = &self.pivot_inv[i];
+            let pivot = &self.pivot[i];
             if j > 0 {
                 let s = &self.coupling[i];
                 let (p, q) = (first[i + 1], second[i + 1]);
                 first[i] += s * p;
                 second[i] += s * q;
             }
-            first[i] = pivot_inv * first[i];
-            second[i] = pivot_inv * second[i];
+            first[i] = pivot.solve(&first[i]);
+            second[i] = pivot.solve(&second[i]);
         }
         if m > 0 {
             let s = &self.coupling[m - 1];
@@ -241,8 +246,8 @@ impl ChainFactor {
             first[m] += s * p;
             second[m] += s * q;
         }
-        first[m] = self.pivot_inv[m] * first[m];
-        second[m] = self.pivot_inv[m] * second[m];
+        first[m] = self.pivot[m].solve(&first[m]);
+        second[m] = self.pivot[m].solve(&second[m]);
         for j in 1..=b - m {
             if j <= m {
                 let (i, e) = (m - j, &self.elimination[m - j]);
@@ -266,14 +271,14 @@ impl ChainFactor {
                     let prev = rhs[j - 1];
                     rhs[j] += self.coupling[j - 1] * prev;
                 }
-                rhs[j] = self.pivot_inv[j] * rhs[j];
+                rhs[j] = self.pivot[j].solve(&rhs[j]);
             }
             let i = b - j;
             if j > 0 {
                 let next = rhs[i + 1];
                 rhs[i] += self.coupling[i] * next;
             }
-            rhs[i] = self.pivot_inv[i] * rhs[i];
+            rhs[i] = self.pivot[i].solve(&rhs[i]);
         }
         if m > 0 {
             let prev = rhs[m - 1];
@@ -283,7 +288,7 @@ impl ChainFactor {
             let next = rhs[m + 1];
             rhs[m] += self.coupling[m] * next;
         }
-        rhs[m] = self.pivot_inv[m] * rhs[m];
+        rhs[m] = self.pivot[m].solve(&rhs[m]);
         for j in 1..=b - m {
             if j <= m {
                 let i = m - j;
@@ -328,18 +333,17 @@ mod tests {
     /// A stiff chain, as the paper's blade at c = 1e9 N/m and a 0.1 s step
     /// makes it (c·(hγ)² = 8.6e5 N/m along each link against a node mass
     /// of 1.8e-4 kg, κ ≈ 5e9, slightly kinked links, a skew Coriolis part
-    /// and a small geometric stiffness), is solved within 1 % of a dense LU
-    /// solve with partial pivoting: the solve serves Newton's iteration,
-    /// which then contracts by at least a hundredfold an iteration (an
-    /// inexact Newton iteration contracts by its linear solve's relative
-    /// error). Schur complements from the pivots' explicit inverses were
-    /// 7.1e-2 off here, and 5–50 % on the paper's blade; these are 6.3e-3
-    /// off at most, relative to the solution's largest component (7.5e-3
-    /// with one sweep from the tip; the explicit inverses of the sweeps:
-    /// LU solves there too, 1e-6 and below, cost 30 % more per node-step
-    /// at c = 1e7 N/m, where Newton's iteration gains nothing from them).
+    /// and a small geometric stiffness), is solved within 1e-5 of a dense LU
+    /// solve with partial pivoting, relative to the solution's largest
+    /// component: the solve serves Newton's iteration, which contracts by
+    /// its linear solve's relative error, and at its round-off floor it
+    /// cancels the stiff links' force noise against the body's torque by
+    /// that error. These are 2.8e-8 off; Schur complements from the
+    /// pivots' explicit inverses were 7.1e-2 off, and with LU-solved
+    /// complements but the pivots' explicit inverses in the solves,
+    /// 6.3e-3 (7.5e-3 with one sweep from the tip).
     #[test]
-    fn block_thomas_solves_a_stiff_kinked_chain_within_a_percent_of_dense_lu() {
+    fn block_thomas_solves_a_stiff_kinked_chain_within_1e_5_of_dense_lu() {
         let b = 15;
         let (mass, axial, sideways, coriolis) = (1.8e-4, 8.6e5, 5e-6, 1e-2);
         let mut f = ChainFactor::new(b + 1);
@@ -367,7 +371,7 @@ mod tests {
             for k in 0..3 {
                 let error = (x[i][k] - direct[3 * i + k]).abs() / largest;
                 assert!(
-                    error < 1e-2,
+                    error < 1e-5,
                     "node {i}, component {k}: {error:e} of the solution"
                 );
             }

@@ -63,7 +63,7 @@ pub use thread::RawThread;
 /// `integrator.tolerance` states the run's global error, each step held
 /// to a hundredth of it (the default's runs are bitwise 5's; a tolerance
 /// given by hand is another run).
-pub const MODEL_VERSION: &str = "unspool-model-6";
+pub const MODEL_VERSION: &str = "unspool-model-7";
 
 /// Why a scenario was refused.
 #[derive(Debug, thiserror::Error)]
