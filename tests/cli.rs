@@ -89,6 +89,58 @@ fn a_tolerance_the_method_cannot_control_is_refused() {
 }
 
 #[test]
+fn a_key_the_scenario_leaves_unused_is_still_checked() {
+    // rk4 (SMALL's method) leaves the tolerance and the Newton keys unused,
+    // a fixed step the tolerance, a run without MCAP its MCAP keys, and
+    // uncompressed MCAP the zstd level: each is dropped from the resolved
+    // scenario, but a value out of its range is refused all the same
+    for (sets, needle) in [
+        (
+            &["integrator.tolerance=-1"][..],
+            "integrator.tolerance: must be > 0",
+        ),
+        (
+            &[
+                "integrator.method=sdirk2",
+                "integrator.step=0.01",
+                "integrator.tolerance=0",
+            ],
+            "integrator.tolerance: must be > 0",
+        ),
+        (
+            &["integrator.newton_tolerance=-1e-14"],
+            "integrator.newton_tolerance: must be > 0",
+        ),
+        (
+            &["integrator.newton_max_iterations=0"],
+            "integrator.newton_max_iterations: must be from",
+        ),
+        (
+            &["output.mcap=false", "output.mcap_interval=-1"],
+            "output.mcap_interval: must be > 0",
+        ),
+        (
+            &["output.mcap=false", "output.mcap_zstd_level=99"],
+            "output.mcap_zstd_level: must be from",
+        ),
+        (
+            &[
+                "output.mcap_compression=\"none\"",
+                "output.mcap_zstd_level=99",
+            ],
+            "output.mcap_zstd_level: must be from",
+        ),
+        (
+            &["output.mcap=false", "output.epoch=\"noon\""],
+            "output.epoch",
+        ),
+    ] {
+        let extra: Vec<&str> = sets.iter().flat_map(|s| ["--set", *s]).collect();
+        refused(SMALL, &extra, &[needle]);
+    }
+}
+
+#[test]
 fn an_angular_momentum_norm_without_a_spin_axis_is_refused() {
     refused(
         &common::small_fixed(),

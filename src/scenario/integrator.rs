@@ -219,8 +219,11 @@ fn method(ck: &Checker<'_>, raw: &mut RawIntegrator) -> Result<Method, ScenarioE
     };
     Ok(match kind {
         MethodKind::Rk4 => {
-            raw.newton_tolerance = None;
-            raw.newton_max_iterations = None;
+            ck.unused_number(&RawIntegrator::newton_tolerance, &mut raw.newton_tolerance)?;
+            ck.unused_integer(
+                &RawIntegrator::newton_max_iterations,
+                &mut raw.newton_max_iterations,
+            )?;
             Method::Rk4
         }
         kind @ (MethodKind::Sdirk2 | MethodKind::Sdirk3) => {
@@ -352,7 +355,7 @@ pub(super) fn validate(
             steps: StepPlan::adaptive(model, tableau, tolerance, norm, sample_interval, end_time),
         });
     }
-    raw.tolerance = None;
+    ck.unused_number(&RawIntegrator::tolerance, &mut raw.tolerance)?;
     raw.error_norm = None;
     // (an implicit method's auto step is adaptive: returned above)
     let step = match (choice, implicit) {

@@ -308,6 +308,32 @@ impl Checker<'_> {
         }
     }
 
+    /// A number key the scenario's other choices leave unused (rk4's
+    /// Newton settings, a fixed step's tolerance): its range checked where
+    /// given, then dropped from the resolved form, so that it neither
+    /// splits a run id nor fills a summary column, and a sweep may set it
+    /// for every point.
+    pub(crate) fn unused_number(
+        &self,
+        key: &Key,
+        value: &mut Option<f64>,
+    ) -> Result<(), ScenarioError> {
+        self.optional_number(key, value.take()).map(drop)
+    }
+
+    /// [`unused_number`](Self::unused_number) for an integer key.
+    pub(crate) fn unused_integer(
+        &self,
+        key: &Key,
+        value: &mut Option<i64>,
+    ) -> Result<(), ScenarioError> {
+        if value.is_some() {
+            self.integer(key, value)?;
+        }
+        *value = None;
+        Ok(())
+    }
+
     /// A boolean key: its default where not given.
     pub(crate) fn flag(&self, key: &Key, value: &mut Option<bool>) -> Result<bool, ScenarioError> {
         match (*value, key.default) {

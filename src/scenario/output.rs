@@ -166,10 +166,12 @@ pub(super) fn validate(
     let sample_interval = ck.number(&RawOutput::sample_interval, &mut raw.sample_interval)?;
     let nodes = ck.flag(&RawOutput::nodes, &mut raw.nodes)?;
     if !ck.flag(&RawOutput::mcap, &mut raw.mcap)? {
-        raw.mcap_interval = None;
+        ck.unused_number(&RawOutput::mcap_interval, &mut raw.mcap_interval)?;
         raw.mcap_compression = None;
-        raw.mcap_zstd_level = None;
-        raw.epoch = None;
+        ck.unused_integer(&RawOutput::mcap_zstd_level, &mut raw.mcap_zstd_level)?;
+        if let Some(epoch) = raw.epoch.take() {
+            epoch_seconds(&epoch).map_err(|reason| ck.fail(RawOutput::epoch.path, reason))?;
+        }
         return Ok((sample_interval, None, nodes));
     }
     let epoch = raw.epoch.get_or_insert_with(|| "J2000".to_string());
@@ -181,7 +183,7 @@ pub(super) fn validate(
     let zstd_level = if codec == McapCodec::Zstd {
         ck.integer(&RawOutput::mcap_zstd_level, &mut raw.mcap_zstd_level)? as u32
     } else {
-        raw.mcap_zstd_level = None;
+        ck.unused_integer(&RawOutput::mcap_zstd_level, &mut raw.mcap_zstd_level)?;
         0
     };
     Ok((
