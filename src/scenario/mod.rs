@@ -62,7 +62,8 @@ pub use thread::RawThread;
 /// `integrator.error_norm` column of summary.parquet. 6:
 /// `integrator.tolerance` states the run's global error, each step held
 /// to a hundredth of it (the default's runs are bitwise 5's; a tolerance
-/// given by hand is another run).
+/// given by hand is another run). 7: the chain's solves by the pivots' LU
+/// factors (the implicit methods' results; RK4's are bitwise 6's).
 pub const MODEL_VERSION: &str = "unspool-model-7";
 
 /// Why a scenario was refused.
