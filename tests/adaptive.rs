@@ -177,7 +177,14 @@ impl Steps {
 }
 
 fn adaptive(model: &Model, tableau: &Tableau, tolerance: Real, end: Real) -> StepPlan {
-    StepPlan::adaptive(model, tableau, tolerance, ErrorNorm::Positions, 0.01, end)
+    StepPlan::adaptive(
+        model,
+        tableau.error_order(),
+        tolerance,
+        ErrorNorm::Positions,
+        0.01,
+        end,
+    )
 }
 
 #[test]

@@ -290,7 +290,7 @@ fn newton_iterations(scenario: &Scenario, steps: Real, per_stage: Real) -> Optio
     let Method::Implicit { kind, .. } = scenario.stepping.method else {
         return None;
     };
-    let stages = kind.tableau().map_or(1, |t| t.stages) as Real;
+    let stages = Real::from(kind.properties().stages);
     Some(steps * stages * per_stage)
 }
 

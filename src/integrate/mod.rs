@@ -32,9 +32,44 @@ named_enum! {
     }
 }
 
+/// What a method is, stated by the method (not inferred from its parts).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MethodProperties {
+    /// It solves its stages by Newton's method, an iteration with its own
+    /// settings (`integrator.newton_*`) that can fail.
+    pub implicit: bool,
+    /// The order `k` of its embedded local error estimate, `O(h^k)`, where
+    /// it has one: only such a method chooses its own steps
+    /// (`integrator.tolerance`).
+    pub error_order: Option<u32>,
+    /// Its step is bound by the chain's explicit stability limit (∝ 1/√c,
+    /// [`crate::model::stability::StabilityBounds`]).
+    pub stability_bound: bool,
+    /// Its order of convergence.
+    pub order: u32,
+    /// Its stages a step: right-hand sides for an explicit method, Newton
+    /// solves for an implicit one.
+    pub stages: u32,
+}
+
 impl MethodKind {
+    /// What the method is.
+    pub const fn properties(self) -> MethodProperties {
+        match self {
+            MethodKind::Rk4 => MethodProperties {
+                implicit: false,
+                error_order: None,
+                stability_bound: true,
+                order: 4,
+                stages: 4,
+            },
+            MethodKind::Sdirk2 => tableau::SDIRK2.properties(),
+            MethodKind::Sdirk3 => tableau::SDIRK3.properties(),
+        }
+    }
+
     /// The tableau of an implicit method.
-    pub fn tableau(self) -> Option<&'static Tableau> {
+    fn tableau(self) -> Option<&'static Tableau> {
         match self {
             MethodKind::Rk4 => None,
             MethodKind::Sdirk2 => Some(&tableau::SDIRK2),
@@ -42,9 +77,20 @@ impl MethodKind {
         }
     }
 
+    /// Whether the method solves its stages by Newton's method.
+    pub const fn is_implicit(self) -> bool {
+        self.properties().implicit
+    }
+
+    /// The order `k` of the method's local error estimate `O(h^k)`, where
+    /// it has one.
+    pub const fn error_order(self) -> Option<u32> {
+        self.properties().error_order
+    }
+
     /// The method's order of convergence.
-    pub fn order(self) -> u32 {
-        self.tableau().map_or(4, |t| t.order)
+    pub const fn order(self) -> u32 {
+        self.properties().order
     }
 }
 
@@ -133,6 +179,13 @@ impl Stepping {
     };
 }
 
+/// Why a method's step failed: only an implicit method's can.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StepFailure {
+    /// A stage's Newton iteration did not converge.
+    Newton(NewtonFailure),
+}
+
 /// A method's workspace.
 #[derive(Debug, Clone)]
 pub enum Stepper {
@@ -154,7 +207,7 @@ impl Stepper {
     }
 
     /// Advances `state` from `t` to `t + h` [s] with `descended` nodes off the
-    /// bobbin. Only an implicit method can fail (its iteration did not converge).
+    /// bobbin. Only an implicit method can fail ([`StepFailure`]).
     #[inline]
     pub fn step(
         &mut self,
@@ -163,7 +216,7 @@ impl Stepper {
         h: Real,
         descended: usize,
         state: &mut State,
-    ) -> Result<(), NewtonFailure> {
+    ) -> Result<(), StepFailure> {
         match (self, model.spacecraft.is_some()) {
             (Stepper::Rk4(s), true) => {
                 s.step::<true>(model, t, h, descended, state);
@@ -176,6 +229,7 @@ impl Stepper {
             (Stepper::Implicit(s), true) => s.step::<true>(model, t, h, descended, state),
             (Stepper::Implicit(s), false) => s.step::<false>(model, t, h, descended, state),
         }
+        .map_err(StepFailure::Newton)
     }
 
     /// Nodes `left` (0-based) left the bobbin where the last step ended: an

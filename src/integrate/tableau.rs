@@ -1,6 +1,7 @@
 //! The Butcher tableaus of the implicit methods: stiffly accurate, singly
 //! diagonally implicit, L-stable, with an embedded pair of one order less.
 
+use crate::integrate::MethodProperties;
 use crate::math::Real;
 
 /// The most stages a tableau has.
@@ -30,8 +31,21 @@ pub struct Tableau {
 
 impl Tableau {
     /// The order `k` of the local error estimate, `O(h^k)`: `p̂ + 1`.
-    pub fn error_order(&self) -> u32 {
+    pub const fn error_order(&self) -> u32 {
         self.embedded_order + 1
+    }
+
+    /// What a method of this tableau is: implicit (every stage), with the
+    /// embedded pair's error estimate, and L-stable, so bound by no
+    /// stability limit.
+    pub const fn properties(&self) -> MethodProperties {
+        MethodProperties {
+            implicit: true,
+            error_order: Some(self.error_order()),
+            stability_bound: false,
+            order: self.order,
+            stages: self.stages as u32,
+        }
     }
 
     /// The weight `b_j` (the last row of `a`, the diagonal `γ` last).

@@ -61,8 +61,8 @@ impl Companion {
                 let mut error_order = error_order;
                 if let Method::Implicit { kind, newton } = stepping.method {
                     let kind = companion_method(kind);
-                    if let Some(tableau) = kind.tableau() {
-                        error_order = tableau.error_order();
+                    if let Some(order) = kind.error_order() {
+                        error_order = order;
                     }
                     stepping.method = Method::Implicit {
                         kind,

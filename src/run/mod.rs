@@ -9,18 +9,22 @@
 
 pub mod clock;
 pub mod estimate;
+mod events;
+mod ledger;
 pub mod observer;
 pub mod plan;
 pub mod record;
+mod sampler;
 pub mod simulation;
 
+pub use ledger::AngularMomentum;
 pub use observer::{Diagnostics, Observer, ObserverError, RunEnd, Sample, SpinDiagnostics};
 pub use plan::{RunPlan, SampleClock, StepPlan};
-pub use simulation::{AngularMomentum, MAX_HALVINGS, Simulation};
+pub use simulation::{MAX_HALVINGS, Simulation};
 
 use std::time::Duration;
 
-use crate::integrate::{NewtonFailure, NewtonStats};
+use crate::integrate::{NewtonStats, StepFailure};
 use crate::math::Real;
 use crate::names::named_enum;
 
@@ -49,9 +53,9 @@ pub enum Termination {
     /// first bad node (1-based), `None` for the body, a dynamic reel or the
     /// time itself.
     Diverged { t: Real, node: Option<usize> },
-    /// The implicit integrator's Newton iteration did not converge in the
-    /// step from `t` [s].
-    SolverFailed { t: Real, failure: NewtonFailure },
+    /// The method's step from `t` [s] failed (an implicit method's Newton
+    /// iteration did not converge).
+    SolverFailed { t: Real, failure: StepFailure },
     /// The error control shrank the step from `t` [s] to `step` [s], below
     /// what it goes on with: the tolerance cannot be met there.
     StepTooSmall { t: Real, step: Real },
@@ -108,7 +112,10 @@ impl Termination {
                     "the body's spin (or a dynamic reel's state, or the time) went non-finite in the step ending at t = {t:.9} s"
                 )
             }
-            Termination::SolverFailed { t, failure } => format!(
+            Termination::SolverFailed {
+                t,
+                failure: StepFailure::Newton(failure),
+            } => format!(
                 "Newton iteration of stage {} did not converge in the step from t = {t:.9} s, \
                  halved {MAX_HALVINGS} times ({} iterations, last update {:e} m); use a smaller \
                  integrator.step or a larger integrator.newton_tolerance",

@@ -8,7 +8,7 @@ use crate::math::Real;
 use crate::model::energy::EnergyAccount;
 use crate::model::state::State;
 use crate::run::Status;
-use crate::run::simulation::AngularMomentum;
+use crate::run::ledger::AngularMomentum;
 
 /// What observers are given at each sample.
 #[derive(Debug, Clone, Copy)]

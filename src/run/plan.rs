@@ -3,7 +3,6 @@
 //! clock and follows them; the cost estimates, the node-step limit and the
 //! order of a sweep read [`RunPlan::expected_steps`].
 
-use crate::integrate::tableau::Tableau;
 use crate::integrate::{AdaptiveSteps, ErrorNorm, ErrorScales, FixedSteps, StepControl};
 use crate::math::Real;
 use crate::model::Model;
@@ -70,7 +69,8 @@ impl StepPlan {
 }
 
 impl StepPlan {
-    /// Steps of `tableau`'s method held to `tolerance` in `norm` on `model`
+    /// Steps of a method whose local error is `O(h^error_order)`, held to
+    /// `tolerance` in `norm` on `model`
     /// (the scales of [`ErrorScales::of`]), sampled every `sample_interval` [s],
     /// for a run to `end_time` [s]: the first step the smaller of
     /// [`FIRST_STEP_TURN`] of turn and [`FIRST_STEP_PAYOUT`]·`l0` paid out
@@ -79,7 +79,7 @@ impl StepPlan {
     /// rotation whatever its error estimate says), and at most the run.
     pub fn adaptive(
         model: &Model,
-        tableau: &Tableau,
+        error_order: u32,
         tolerance: Real,
         norm: ErrorNorm,
         sample_interval: Real,
@@ -99,7 +99,7 @@ impl StepPlan {
         }
         StepPlan::Adaptive {
             scales: ErrorScales::of(model, tolerance, norm),
-            error_order: tableau.error_order(),
+            error_order,
             initial_step: first,
             max_step,
             sample_interval,

@@ -265,7 +265,7 @@ pub(super) fn validate(
 ) -> Result<Integration, ScenarioError> {
     let method = method(ck, raw)?;
     let kind = method.kind();
-    let implicit = kind.tableau().is_some();
+    let implicit = kind.is_implicit();
     if implicit && model.thread.boundary == Boundary::Chord {
         return Err(ck.fail(
             "thread.boundary",
@@ -308,7 +308,7 @@ pub(super) fn validate(
         }
     };
     if let (StepChoice::Auto, Method::Implicit { kind, newton }) = (choice, method)
-        && let Some(tableau) = kind.tableau()
+        && let Some(error_order) = kind.error_order()
     {
         let tolerance = ck.number(&RawIntegrator::tolerance, &mut raw.tolerance)?;
         let newton = newton.tolerance;
@@ -352,15 +352,22 @@ pub(super) fn validate(
             },
             choice,
             allow_unstable,
-            steps: StepPlan::adaptive(model, tableau, tolerance, norm, sample_interval, end_time),
+            steps: StepPlan::adaptive(
+                model,
+                error_order,
+                tolerance,
+                norm,
+                sample_interval,
+                end_time,
+            ),
         });
     }
     ck.unused_number(&RawIntegrator::tolerance, &mut raw.tolerance)?;
     raw.error_norm = None;
     // (an implicit method's auto step is adaptive: returned above)
-    let step = match (choice, implicit) {
+    let step = match (choice, kind.properties().stability_bound) {
         (StepChoice::Auto, _) => bounds.auto_step(sample_interval),
-        (StepChoice::Seconds(h), false) => {
+        (StepChoice::Seconds(h), true) => {
             if h > bounds.rk4_step && !allow_unstable {
                 return Err(ck.fail(
                     RawIntegrator::step.path,
@@ -374,7 +381,7 @@ pub(super) fn validate(
             }
             h
         }
-        (StepChoice::Seconds(h), true) => h,
+        (StepChoice::Seconds(h), false) => h,
     };
     raw.step = Some(RawStep::Seconds(step));
     Ok(Integration {
