@@ -259,10 +259,26 @@ sun = [0.0, 0.0, 2.0]
     let phase = BobbinPhase::at(m, t);
     let isa = Isa::best();
     accelerations::<false>(
-        isa, m, t, &phase, descended, &state.pos, &state.vel, 0.0, &mut a,
+        isa,
+        m,
+        t,
+        &phase,
+        descended,
+        &state.pos,
+        &state.vel,
+        &state.scalars(),
+        &mut a,
     );
     accelerations::<false>(
-        isa, &bare, t, &phase, descended, &state.pos, &state.vel, 0.0, &mut b,
+        isa,
+        &bare,
+        t,
+        &phase,
+        descended,
+        &state.pos,
+        &state.vel,
+        &state.scalars(),
+        &mut b,
     );
     let p = unspool::model::forces::SOLAR_PRESSURE_1AU;
     for i in 0..descended {

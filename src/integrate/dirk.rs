@@ -42,19 +42,16 @@
 //! follows its quasi-static value) instead of resolving it: the step is then
 //! bounded by accuracy of the slow transverse motion, not by `√c`.
 
-use crate::integrate::ErrorNorm;
+use crate::integrate::ErrorScales;
+use crate::integrate::border::{ScalarBorder, Unknowns};
 use crate::integrate::chain_solve::ChainFactor;
 use crate::integrate::tableau::{MAX_STAGES, Tableau};
 use crate::math::{Mat3, Real, Vec3};
 use crate::model::Model;
-use crate::model::dynamics::{
-    ReelCoupling, VectorRhs, chain_jacobian, inertial_jacobian, inertial_spin_derivatives,
-    reel_coupling, spin_acceleration_row,
-};
+use crate::model::dynamics::{VectorRhs, chain_jacobian};
 use crate::model::energy::{self, Work};
 use crate::model::links::{BoundaryEnds, LinkJacobian, boundary_geometry};
-use crate::model::metrics;
-use crate::model::state::{Components, Rates, State};
+use crate::model::state::{Components, Rates, Scalars, State};
 
 /// An iteration whose update shrinks by less than this factor refactors its matrix.
 const REFACTOR_CONTRACTION: Real = 0.1;
@@ -105,77 +102,6 @@ impl NewtonStats {
     }
 }
 
-/// How much larger a run's global error comes out than the local error its
-/// steps are held to: `integrator.tolerance` states the global error (Δυ's
-/// RMS error in rad), and each step's local error is held to
-/// `tolerance / LOCAL_ERROR_DIVISOR` of the scales. On the paper-stiffness
-/// study (c = 1e9) Δυ's RMS error was 99 to 118 × the local tolerance for
-/// sdirk2 and 92 to 266 × for sdirk3 where the tolerance sets the steps
-/// (local tolerances 1e-6 to 1e-10), and 4 to 53 × at the loose end, where the scene's
-/// own limits (a quarter turn a step, a restart at each descent) set them.
-pub const LOCAL_ERROR_DIVISOR: Real = 100.0;
-
-/// The scales of a local error estimate: a component's error counts against
-/// `tolerance / LOCAL_ERROR_DIVISOR · max(scale, |y|)` (relative, with an
-/// absolute floor).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ErrorScales {
-    /// `integrator.tolerance`: the global error asked of the run (relative).
-    pub tolerance: Real,
-    /// The local error each step is held to (relative):
-    /// `tolerance / LOCAL_ERROR_DIVISOR`.
-    pub local_tolerance: Real,
-    /// Position floor [m].
-    pub position: Real,
-    /// Spin-rate floor [rad/s].
-    pub spin_rate: Real,
-    /// A dynamic reel's angle floor [rad] (0 under a prescribed law: the
-    /// angle is not integrated).
-    pub reel_angle: Real,
-    /// What is held besides the positions (with a spacecraft).
-    pub norm: ErrorNorm,
-}
-
-impl ErrorScales {
-    /// The scales of `integrator.tolerance` on `model`: positions by the
-    /// thread's length `L`, the spin rate by `|Ω0|` (by the rate that moves
-    /// the tip by `L` a second when `Ω0 = 0`), a dynamic reel's angle by
-    /// the turn that pays `L` out at the outer radius, `L/R`; `norm` as given.
-    pub fn of(model: &Model, tolerance: Real, norm: ErrorNorm) -> ErrorScales {
-        let length = model.thread.length;
-        ErrorScales {
-            tolerance,
-            local_tolerance: tolerance / LOCAL_ERROR_DIVISOR,
-            position: length,
-            spin_rate: model.spacecraft.as_ref().map_or(0.0, |sc| {
-                if sc.spin_rate != 0.0 {
-                    sc.spin_rate.abs()
-                } else {
-                    length / (sc.hub_offset + length)
-                }
-            }),
-            reel_angle: model
-                .bobbin
-                .law
-                .reel()
-                .map_or(0.0, |_| length / model.winding.outer_radius),
-            norm,
-        }
-    }
-
-    /// The same scales at a tolerance `divisor` times tighter. The local
-    /// tolerance is divided too, after the hundred (so the default's
-    /// companion holds 1e-4 / 100 / 10 = 1e-7, bitwise the 1e-6 / 10 it held
-    /// when the tolerance was the local error).
-    pub fn tighter(self, divisor: Real) -> ErrorScales {
-        ErrorScales {
-            tolerance: self.tolerance / divisor,
-            local_tolerance: self.local_tolerance / divisor,
-            ..self
-        }
-    }
-}
-
 /// Preallocated workspace of an SDIRK stepper; one per run.
 #[derive(Debug, Clone)]
 pub struct Dirk {
@@ -193,11 +119,11 @@ pub struct Dirk {
     acc: Vec<Vec3>,
     /// `A` at the start of the step (the last stage of the previous one).
     start_acc: Vec<Vec3>,
-    /// Each solved stage's velocities and accelerations (`K_j`), and its
-    /// body's and reel's rates and accelerations.
+    /// Each solved stage's velocities and accelerations (`K_j`), and the
+    /// rates of its scalars ([`Scalars::rates`]).
     stage_vel: Vec<Vec<Vec3>>,
     stage_acc: Vec<Vec<Vec3>>,
-    stage_scalars: [StageScalars; MAX_STAGES],
+    stage_rates: [Scalars; MAX_STAGES],
     /// The last step's size [s] and descended nodes, for its error estimate.
     last_step: Real,
     last_descended: usize,
@@ -205,20 +131,16 @@ pub struct Dirk {
     rhs: VectorRhs,
     links: Vec<LinkJacobian>,
     factor: ChainFactor,
-    /// Right-hand sides / solutions of the two solves of an iteration.
+    /// The right-hand side and solution of an iteration's solve.
     residual: Vec<Vec3>,
-    spin_column: Vec<Vec3>,
-    /// `∂Ω̇/∂A` of the boundary node, with a spacecraft.
-    torque_row: Vec3,
-    /// A dynamic reel's border of the iteration matrix.
-    reel: ReelBorder,
+    /// The scalar unknowns' border of the iteration matrix.
+    border: ScalarBorder,
     stats: NewtonStats,
     /// Each descended node's reach [m]: [`MAX_UPDATE_PER_LINK`] of its
     /// shortest link.
     reach: Vec<Real>,
-    /// The energy account's power at each solved stage [W], and the stage
-    /// state component by component for it (with the forces' scratch).
-    stage_power: [Work; MAX_STAGES],
+    /// The stage state component by component for the energy account's
+    /// power (with the forces' scratch).
     energy_buffers: [Components; 3],
 }
 
@@ -233,9 +155,7 @@ impl Dirk {
             stage: StageState {
                 pos: zeros.clone(),
                 vel: zeros.clone(),
-                spin_rate: 0.0,
-                reel_angle: 0.0,
-                reel_rate: 0.0,
+                scalars: Scalars::default(),
             },
             start_pos: zeros.clone(),
             start_vel: zeros.clone(),
@@ -245,26 +165,17 @@ impl Dirk {
             start_acc: zeros.clone(),
             stage_vel: vec![zeros.clone(); tableau.stages],
             stage_acc: vec![zeros.clone(); tableau.stages],
-            stage_scalars: [StageScalars::default(); MAX_STAGES],
+            stage_rates: [Scalars::default(); MAX_STAGES],
             last_step: 0.0,
             last_descended: 0,
             rates: Rates::new(n),
             rhs: VectorRhs::new(n),
             links: vec![LinkJacobian::ZERO; n],
             factor: ChainFactor::new(n),
-            residual: zeros.clone(),
-            spin_column: zeros.clone(),
-            torque_row: Vec3::zeros(),
-            reel: ReelBorder {
-                coupling: ReelCoupling::ZERO,
-                column: zeros,
-                spin: 0.0,
-                row: Vec3::zeros(),
-                own: 0.0,
-            },
+            residual: zeros,
+            border: ScalarBorder::new(n),
             stats: NewtonStats::default(),
             reach: vec![0.0; n],
-            stage_power: [Work::default(); MAX_STAGES],
             energy_buffers: std::array::from_fn(|_| Components::zeros(n)),
         }
     }
@@ -311,17 +222,11 @@ impl Dirk {
         state.pos.store(&mut self.start_pos);
         state.vel.store(&mut self.start_vel);
         self.start_acc.copy_from_slice(&self.acc);
-        let start_guess = Border {
-            spin_accel: self.rates.spin_accel,
-            reel_accel: self.rates.reel_accel,
-        };
+        let start_guess = self.rates.scalar_accelerations();
+        let start_scalars = state.scalars();
         for i in 0..tableau.stages {
             // The known part: y_n + h·Σ_j a_ij·K_j.
-            let mut known = Known {
-                spin_rate: state.spin_rate,
-                reel_angle: state.reel_angle,
-                reel_rate: state.reel_rate,
-            };
+            let mut known = start_scalars;
             if i == 0 {
                 self.known_pos.copy_from_slice(&self.start_pos);
                 self.known_vel.copy_from_slice(&self.start_vel);
@@ -338,11 +243,7 @@ impl Dirk {
                     self.known_vel[k] = vel;
                 }
                 for j in 0..i {
-                    let w = h * tableau.a[i][j];
-                    let earlier = &self.stage_scalars[j];
-                    known.spin_rate += w * earlier.accel.spin_accel;
-                    known.reel_angle += w * earlier.reel_rate;
-                    known.reel_rate += w * earlier.accel.reel_accel;
+                    known = known.add(h * tableau.a[i][j], &self.stage_rates[j]);
                 }
             }
             let guess = self.guess(i, start_guess);
@@ -356,41 +257,37 @@ impl Dirk {
             self.limit_guess(model, &stage, guess);
             self.form_stage(hg, &stage.known, guess);
             self.factor::<SPINNING>(model, &stage, guess);
-            let border = self
+            let unknowns = self
                 .solve_stage::<SPINNING>(model, &stage, guess)
                 .inspect_err(|_| self.restore_guess(start_guess))?;
             self.stage_vel[i].copy_from_slice(&self.stage.vel);
             self.stage_acc[i].copy_from_slice(&self.acc);
-            self.stage_scalars[i] = StageScalars {
-                spin_rate: self.stage.spin_rate,
-                reel_rate: self.stage.reel_rate,
-                accel: border,
+            let power = if model.energy_account {
+                self.power(model, stage.t, descended)
+            } else {
+                Work::default()
             };
-            if model.energy_account {
-                self.stage_power[i] = self.power(model, stage.t, descended);
-            }
+            self.stage_rates[i] = self.stage.scalars.rates(unknowns, &power);
         }
-        // Stiffly accurate: the new state is the last stage.
+        // Stiffly accurate: the new state is the last stage; the quadratures
+        // (which enter no stage) by the weights, `h·Σ b_j·ẏ_j`.
         let last = tableau.stages - 1;
         state.pos.load(&self.stage.pos);
         state.vel.load(&self.stage.vel);
-        let mut turn = 0.0;
+        let mut increment = Scalars::default();
         for j in 0..tableau.stages {
-            turn += h * tableau.weight(j) * self.stage_scalars[j].spin_rate;
+            increment = increment.add(h * tableau.weight(j), &self.stage_rates[j]);
         }
-        state.spin_angle += turn;
-        if model.energy_account {
-            for j in 0..tableau.stages {
-                state.work = state.work.add(h * tableau.weight(j), &self.stage_power[j]);
+        let solved = &self.stage.scalars;
+        state.set_scalars(&Scalars(std::array::from_fn(|k| {
+            if Scalars::QUADRATURE[k] {
+                start_scalars.0[k] + increment.0[k]
+            } else {
+                solved.0[k]
             }
-        }
-        state.spin_rate = self.stage_scalars[last].spin_rate;
-        if model.bobbin.law.reel().is_some() {
-            state.reel_angle = self.stage.reel_angle;
-            state.reel_rate = self.stage.reel_rate;
-        }
-        self.rates.spin_accel = self.stage_scalars[last].accel.spin_accel;
-        self.rates.reel_accel = self.stage_scalars[last].accel.reel_accel;
+        })));
+        self.rates
+            .set_scalar_accelerations(self.stage_rates[last].accelerations());
         self.last_step = h;
         self.last_descended = descended;
         Ok(())
@@ -399,12 +296,7 @@ impl Dirk {
     /// The bobbin's angle and rate [rad, rad/s] at the stage being solved
     /// (time `t` [s]): a dynamic reel's stage values, or the law's.
     fn stage_bobbin(&self, model: &Model, t: Real) -> (Real, Real) {
-        if model.bobbin.law.reel().is_some() {
-            (self.stage.reel_angle, self.stage.reel_rate)
-        } else {
-            let k = model.bobbin.law.kinematics(t);
-            (k.phi, k.phi_dot)
-        }
+        model.bobbin_of(t, &self.stage.scalars)
     }
 
     /// The energy account's power [W] at the stage just solved (time `t` [s]).
@@ -420,7 +312,7 @@ impl Dirk {
             descended,
             pos,
             vel,
-            self.stage.spin_rate,
+            &self.stage.scalars,
             scratch,
         )
     }
@@ -430,7 +322,7 @@ impl Dirk {
     /// (the acceleration at this state, to the tolerance); then extrapolated
     /// linearly in time through the last two known points, the step's start
     /// (`c = 0`, that same guess) and the stages solved.
-    fn guess(&mut self, i: usize, start: Border) -> Border {
+    fn guess(&mut self, i: usize, start: Unknowns) -> Unknowns {
         let tableau = self.tableau;
         if i == 0 {
             return start;
@@ -440,21 +332,21 @@ impl Dirk {
             (
                 tableau.c[i - 2],
                 &self.stage_acc[i - 2],
-                self.stage_scalars[i - 2].accel,
+                self.stage_rates[i - 2].accelerations(),
             )
         } else {
             (0.0, &self.start_acc, start)
         };
         let c1 = tableau.c[i - 1];
-        let (a1, s1) = (&self.stage_acc[i - 1], self.stage_scalars[i - 1].accel);
+        let (a1, s1) = (
+            &self.stage_acc[i - 1],
+            self.stage_rates[i - 1].accelerations(),
+        );
         let extrapolate = (tableau.c[i] - c0) / (c1 - c0);
         for ((acc, a0), a1) in self.acc.iter_mut().zip(a0).zip(a1) {
             *acc = a0 + (a1 - a0) * extrapolate;
         }
-        Border {
-            spin_accel: s0.spin_accel + (s1.spin_accel - s0.spin_accel) * extrapolate,
-            reel_accel: s0.reel_accel + (s1.reel_accel - s0.reel_accel) * extrapolate,
-        }
+        std::array::from_fn(|k| s0[k] + (s1[k] - s0[k]) * extrapolate)
     }
 
     /// The local error of the last step in the norm of `scales`: the
@@ -511,30 +403,19 @@ impl Dirk {
             }
             self.residual[k] += force * hg;
         }
-        let reel = model.bobbin.law.reel().is_some();
-        let (mut reel_angle_error, mut reel_rate_error) = (0.0, 0.0);
-        if reel {
-            for j in 0..tableau.stages {
-                let w = h * tableau.error_weight(j);
-                reel_angle_error += w * self.stage_scalars[j].reel_rate;
-                reel_rate_error += w * self.stage_scalars[j].accel.reel_accel;
-            }
-            let c = &self.reel.coupling;
-            self.residual[b] += c.force_wrt_angle * (hg * reel_angle_error);
-            reel_rate_error += hg
-                * (c.reel_wrt_position.dot(&self.known_pos[b])
-                    + c.reel_wrt_angle * reel_angle_error);
+        // the scalars' embedded difference, h·Σ (b_j − b̂_j)·ẏ_j
+        let mut scalar_error = Scalars::default();
+        for j in 0..tableau.stages {
+            scalar_error = scalar_error.add(h * tableau.error_weight(j), &self.stage_rates[j]);
         }
-        self.factor.solve(b, &mut self.residual);
-        if reel {
-            let r = &self.reel;
-            let filtered = (reel_rate_error + r.row.dot(&self.residual[b]))
-                / (1.0 - r.own - r.row.dot(&r.column[b]));
-            for k in 0..=b {
-                self.residual[k] += r.column[k] * filtered;
-            }
-            reel_angle_error += hg * filtered;
-        }
+        let filtered = self.border.filter_error(
+            model,
+            &scalar_error,
+            &self.known_pos[b],
+            &self.factor,
+            &mut self.residual,
+            (b, hg),
+        );
         // the filtered errors: e′_x into known_pos, beside e′_v in residual
         let tolerance = scales.local_tolerance;
         let mut worst: Real = 0.0;
@@ -544,68 +425,44 @@ impl Dirk {
             worst =
                 worst.max(pos.norm() / (tolerance * scales.position.max(state.pos.get(k).norm())));
         }
-        if scales.reel_angle > 0.0 {
-            worst = worst.max(
-                reel_angle_error.abs()
-                    / (tolerance * scales.reel_angle.max(state.reel_angle.abs())),
-            );
-        }
-        if scales.spin_rate > 0.0 {
-            let spin: Real = (0..tableau.stages)
-                .map(|j| h * tableau.error_weight(j) * self.stage_scalars[j].accel.spin_accel)
-                .sum();
-            worst =
-                worst.max(spin.abs() / (tolerance * scales.spin_rate.max(state.spin_rate.abs())));
-        }
-        if let (ErrorNorm::ThreadAngularMomentum, Some(sc)) = (scales.norm, &model.spacecraft) {
-            let (change, scale) = metrics::thread_angular_momentum_change(
-                model,
-                sc,
-                state,
-                (&self.known_pos, &self.residual),
-                b + 1,
-            );
-            // at least the body's at the spin-rate scale: a scene whose
-            // H is 0 (no spin) is not held to 0
-            let floor = sc.inertia * scales.spin_rate;
-            worst = worst.max(change.abs() / (tolerance * scale.max(floor)));
+        worst = worst.max(scales.scalar_error(&filtered, state));
+        let errors = (&self.known_pos[..], &self.residual[..]);
+        if let Some(error) = scales.angular_momentum_error(model, state, errors, b + 1) {
+            worst = worst.max(error);
         }
         worst
     }
 
     /// After a failed step: the guesses of the step's start again (a failed
     /// iteration may have left them far off, or non-finite), for the retry.
-    fn restore_guess(&mut self, start: Border) {
+    fn restore_guess(&mut self, start: Unknowns) {
         self.acc.copy_from_slice(&self.start_acc);
-        self.rates.spin_accel = start.spin_accel;
-        self.rates.reel_accel = start.reel_accel;
+        self.rates.set_scalar_accelerations(start);
     }
 
     /// Forms the stage `X, V, Ω` (and a reel's `φ`, `φ̇`) from the known
     /// part and the unknowns `A`, `Ω̇`, `φ̈`.
-    fn form_stage(&mut self, hg: Real, known: &Known, border: Border) {
-        self.form_nodes(hg, known, border, self.acc.len());
+    fn form_stage(&mut self, hg: Real, known: &Scalars, unknowns: Unknowns) {
+        self.form_nodes(hg, known, unknowns, self.acc.len());
     }
 
     /// [`form_stage`](Self::form_stage) for nodes `0..nodes` only (the
     /// others keep what they had).
-    fn form_nodes(&mut self, hg: Real, known: &Known, border: Border, nodes: usize) {
+    fn form_nodes(&mut self, hg: Real, known: &Scalars, unknowns: Unknowns, nodes: usize) {
         let hg2 = hg * hg;
         for i in 0..nodes {
             let a = self.acc[i];
             self.stage.vel[i] = self.known_vel[i] + hg * a;
             self.stage.pos[i] = self.known_pos[i] + hg * self.known_vel[i] + hg2 * a;
         }
-        self.stage.spin_rate = known.spin_rate + hg * border.spin_accel;
-        self.stage.reel_rate = known.reel_rate + hg * border.reel_accel;
-        self.stage.reel_angle = known.reel_angle + hg * known.reel_rate + hg2 * border.reel_accel;
+        self.stage.scalars = known.formed(hg, unknowns);
     }
 
     /// Assembles and factors the iteration matrix at the current guess of a
-    /// stage, formed in `stage` ([`form_stage`](Self::form_stage)) from `border`.
-    fn factor<const SPINNING: bool>(&mut self, model: &Model, stage: &Stage, border: Border) {
+    /// stage, formed in `stage` ([`form_stage`](Self::form_stage)) from
+    /// `unknowns`: the chain's blocks, then the scalar unknowns' border.
+    fn factor<const SPINNING: bool>(&mut self, model: &Model, stage: &Stage, unknowns: Unknowns) {
         let (hg, descended) = (stage.hg, stage.descended);
-        let spin_accel = border.spin_accel;
         let b = descended - 1;
         let bobbin = self.stage_bobbin(model, stage.t);
         let anchor = chain_jacobian(
@@ -620,16 +477,10 @@ impl Dirk {
         for (s, j) in self.factor.couplings_mut(b).iter_mut().zip(&self.links) {
             *s = j.wrt_position * hg2 + j.wrt_velocity * hg;
         }
-        // ∂a/∂x and ∂a/∂v of the centrifugal, Euler (at the guessed Ω̇) and
-        // Coriolis terms, and of the forces' isotropic damping: ∂F/∂v = −k·share·I.
-        let inertial = match (SPINNING, &model.spacecraft) {
-            (true, Some(sc)) => {
-                let (by_position, by_velocity) =
-                    inertial_jacobian(sc, self.stage.spin_rate, spin_accel);
-                by_position * hg2 + by_velocity * hg
-            }
-            _ => Mat3::zeros(),
-        };
+        // ∂a/∂x and ∂a/∂v of the frame's terms (at the guessed unknowns),
+        // and of the forces' isotropic damping: ∂F/∂v = −k·share·I.
+        let inertial =
+            ScalarBorder::pivot_term::<SPINNING>(model, &self.stage.scalars, unknowns, hg);
         let drag = model.damping_per_length();
         // Rows scaled by the node masses: m_i·(I − hγ·∂a_i/∂v_i − (hγ)²·∂a_i/∂x_i).
         self.factor.factor(b, |i, coupling| {
@@ -640,25 +491,9 @@ impl Dirk {
             }
             pivot
         });
-        if SPINNING {
-            let sc = model
-                .spacecraft
-                .as_ref()
-                .expect("SPINNING requires a spacecraft");
-            self.torque_row = spin_acceleration_row(sc, &anchor, self.factor.coupling(b));
-        }
-        if let Some(reel) = model.bobbin.law.reel() {
-            let ends = BoundaryEnds::of(descended, &self.stage.pos, &self.stage.vel);
-            let c = reel_coupling(model, reel, stage.t, descended, bobbin, &ends, hg);
-            let column = &mut self.reel.column;
-            column[..b].fill(Vec3::zeros());
-            column[b] = (c.force_wrt_angle * hg + c.force_wrt_rate) * hg;
-            self.factor.solve(b, column);
-            self.reel.spin = (c.spin_wrt_angle * hg + c.spin_wrt_rate) * hg;
-            self.reel.row = (c.reel_wrt_position * hg + c.reel_wrt_velocity) * hg;
-            self.reel.own = (c.reel_wrt_angle * hg + c.reel_wrt_rate) * hg;
-            self.reel.coupling = c;
-        }
+        let nodes = (&anchor, &self.stage.pos[..], &self.stage.vel[..]);
+        self.border
+            .factor::<SPINNING>(model, stage.t, descended, bobbin, nodes, &self.factor, hg);
     }
 
     /// Each descended node's reach at the stage being solved, into `reach`:
@@ -712,7 +547,7 @@ impl Dirk {
     /// 0.354 s (the iteration not converging, the step halved 10 times).
     /// Limited, the run completes, at 2.15 iterations a stage (2.61 with
     /// the guess the node had on the bobbin).
-    fn limit_guess(&mut self, model: &Model, stage: &Stage, border: Border) {
+    fn limit_guess(&mut self, model: &Model, stage: &Stage, unknowns: Unknowns) {
         let b = stage.descended - 1;
         let hg2 = stage.hg * stage.hg;
         self.residual[..=b].copy_from_slice(&self.acc[..=b]);
@@ -721,7 +556,7 @@ impl Dirk {
         // end (node b + 1 at most): the nodes on the bobbin beyond it are
         // formed again with the stage's matrix
         let reached = (b + 2).min(self.acc.len());
-        self.form_nodes(stage.hg, &stage.known, border, reached);
+        self.form_nodes(stage.hg, &stage.known, unknowns, reached);
         self.link_reach(model, stage.t, b);
         for i in 0..=b {
             let guess = self.residual[i];
@@ -734,56 +569,15 @@ impl Dirk {
         }
     }
 
-    /// The updates of `Ω̇` and `φ̈` [rad/s²] of an iteration with a dynamic
-    /// reel, from the chain's solve in `residual` (and in `spin_column`,
-    /// when `SPINNING`, `K⁻¹` times `Ω̇`'s column), with `spin_residual` the
-    /// iterate's `Ω̇` less the right-hand side's and `reel_residual` the
-    /// right-hand side's `φ̈` less the iterate's; `residual` then holds the
-    /// nodes' update. The Schur complement of the chain: with `ΔA = y +
-    /// z_Ω·ΔΩ̇ + z_φ·Δφ̈`, `ΔΩ̇ − q_Ω·ΔA_b − (∂Ω̇/∂φ̈)·Δφ̈ = −spin_residual`
-    /// and `Δφ̈ − q_φ·ΔA_b − (∂φ̈/∂φ̈)·Δφ̈ = φ̈_rhs − φ̈`.
-    fn border_update<const SPINNING: bool>(
-        &mut self,
-        b: usize,
-        spin_residual: Real,
-        reel_residual: Real,
-    ) -> (Real, Real) {
-        let r = &self.reel;
-        let y = self.residual[b];
-        let (z_reel, q_reel) = (r.column[b], r.row);
-        let (spin_update, reel_update) = if SPINNING {
-            let (z_spin, q_spin) = (self.spin_column[b], self.torque_row);
-            let a11 = 1.0 - q_spin.dot(&z_spin);
-            let a12 = -(r.spin + q_spin.dot(&z_reel));
-            let a21 = -q_reel.dot(&z_spin);
-            let a22 = 1.0 - r.own - q_reel.dot(&z_reel);
-            let r1 = q_spin.dot(&y) - spin_residual;
-            let r2 = reel_residual + q_reel.dot(&y);
-            let det = a11 * a22 - a12 * a21;
-            ((r1 * a22 - a12 * r2) / det, (a11 * r2 - a21 * r1) / det)
-        } else {
-            let a22 = 1.0 - r.own - q_reel.dot(&z_reel);
-            (0.0, (reel_residual + q_reel.dot(&y)) / a22)
-        };
-        for i in 0..=b {
-            let mut delta = r.column[i] * reel_update;
-            if SPINNING {
-                delta += self.spin_column[i] * spin_update;
-            }
-            self.residual[i] += delta;
-        }
-        (spin_update, reel_update)
-    }
-
-    /// Newton's method on one stage, whose first iterate (`acc`, `border`)
+    /// Newton's method on one stage, whose first iterate (`acc`, `unknowns`)
     /// is formed in `stage` and factored; on return `acc` and `stage` hold
-    /// the solution. Returns the stage's `Ω̇` and `φ̈`.
+    /// the solution. Returns the stage's scalar unknowns.
     fn solve_stage<const SPINNING: bool>(
         &mut self,
         model: &Model,
         stage: &Stage,
-        mut border: Border,
-    ) -> Result<Border, NewtonFailure> {
+        mut unknowns: Unknowns,
+    ) -> Result<Unknowns, NewtonFailure> {
         let reel = model.bobbin.law.reel().is_some();
         let n = self.acc.len();
         let b = stage.descended - 1;
@@ -796,11 +590,11 @@ impl Dirk {
             // current iterate: the full Newton method from there on.
             // (the first iterate was formed for the stage's factorisation)
             if iteration > 1 {
-                self.form_stage(hg, &stage.known, border);
+                self.form_stage(hg, &stage.known, unknowns);
             }
             let contracting = last_update < REFACTOR_CONTRACTION * previous_update;
             if iteration > 2 && !contracting {
-                self.factor::<SPINNING>(model, stage, border);
+                self.factor::<SPINNING>(model, stage, unknowns);
                 self.stats.refactorisations += 1;
             }
             previous_update = last_update;
@@ -810,8 +604,7 @@ impl Dirk {
                 stage.descended,
                 &self.stage.pos,
                 &self.stage.vel,
-                self.stage.spin_rate,
-                (self.stage.reel_angle, self.stage.reel_rate),
+                &self.stage.scalars,
                 &mut self.rates,
             );
             // Nodes on the bobbin: a(t) does not depend on the state (under
@@ -834,45 +627,21 @@ impl Dirk {
             for i in 0..=b {
                 self.residual[i] = (self.rates.acc[i] - self.acc[i]) * model.mass[i];
             }
-            let spin_residual = border.spin_accel - self.rates.spin_accel;
-            if SPINNING {
-                let sc = model
-                    .spacecraft
-                    .as_ref()
-                    .expect("SPINNING requires a spacecraft");
-                let omega = self.stage.spin_rate;
-                for i in 0..=b {
-                    // the columns of Ω̇ (the Euler term) and of Ω (centrifugal
-                    // and Coriolis, through Ω = Ω_known + hγ·Ω̇), scaled by m_i
-                    let (g, by_spin_rate) = inertial_spin_derivatives(
-                        sc,
-                        &self.stage.pos[i],
-                        &self.stage.vel[i],
-                        omega,
-                    );
-                    let m = model.mass[i];
-                    self.residual[i] += g * (spin_residual * m);
-                    self.spin_column[i] = (g + by_spin_rate * hg) * m;
-                }
-                self.factor
-                    .solve_pair(b, &mut self.residual, &mut self.spin_column);
-            } else {
-                self.factor.solve(b, &mut self.residual);
-            }
-            let (spin_update, reel_update) = if reel {
-                let reel_residual = self.rates.reel_accel - border.reel_accel;
-                self.border_update::<SPINNING>(b, spin_residual, reel_residual)
-            } else if SPINNING {
-                let q = &self.torque_row;
-                let spin_update = (q.dot(&self.residual[b]) - spin_residual)
-                    / (1.0 - q.dot(&self.spin_column[b]));
-                for i in 0..=b {
-                    self.residual[i] += self.spin_column[i] * spin_update;
-                }
-                (spin_update, 0.0)
-            } else {
-                (0.0, 0.0)
-            };
+            let stage_state = (
+                &self.stage.pos[..],
+                &self.stage.vel[..],
+                &self.stage.scalars,
+            );
+            let updates = self.border.solve::<SPINNING>(
+                model,
+                stage_state,
+                unknowns,
+                &self.rates,
+                &self.factor,
+                &mut self.residual,
+                b,
+                hg,
+            );
             // Damped Newton: no node moves by more than a quarter of its
             // shortest link in one update. A stiff link much shorter than the
             // update (the boundary link just after a descent) is the case where
@@ -883,13 +652,13 @@ impl Dirk {
                 update = update.max(self.residual[i].amax());
                 self.acc[i] += self.residual[i] * damping;
             }
-            if reel {
-                // the paid-out length's change, R·(hγ)²·Δφ̈, as a node's move
-                let radius = model.winding.radius(self.stage.reel_angle);
-                update = update.max(radius * reel_update.abs());
+            // (a dynamic reel's paid-out length, R·(hγ)²·Δφ̈, as a node's move)
+            if let Some(reach) = ScalarBorder::update_reach(model, &self.stage.scalars, updates) {
+                update = update.max(reach);
             }
-            border.spin_accel += spin_update * damping;
-            border.reel_accel += reel_update * damping;
+            for (unknown, update) in unknowns.iter_mut().zip(updates) {
+                *unknown += update * damping;
+            }
             // Converged when the full Newton step (not the damped one: a
             // damped step is short because the iterate is far) moves no node
             // by more than the tolerance, and, after the first, when the
@@ -910,8 +679,8 @@ impl Dirk {
                 self.stats.stages += 1;
                 self.stats.iterations += u64::from(iteration);
                 self.stats.max_iterations = self.stats.max_iterations.max(iteration);
-                self.form_stage(hg, &stage.known, border);
-                return Ok(border);
+                self.form_stage(hg, &stage.known, unknowns);
+                return Ok(unknowns);
             }
         }
         Err(NewtonFailure {
@@ -922,58 +691,13 @@ impl Dirk {
     }
 }
 
-/// A stage's positions, velocities and spin rate, one vector per node (the
-/// layout of the chain's 3×3 blocks), and a dynamic reel's angle and rate.
+/// A stage's positions and velocities, one vector per node (the layout of
+/// the chain's 3×3 blocks), and its scalars.
 #[derive(Debug, Clone)]
 struct StageState {
     pos: Vec<Vec3>,
     vel: Vec<Vec3>,
-    spin_rate: Real,
-    reel_angle: Real,
-    reel_rate: Real,
-}
-
-/// The scalar unknowns bordering the chain's: the body's `Ω̇` and a dynamic
-/// reel's `φ̈` [rad/s²] (each 0 where there is none).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-struct Border {
-    spin_accel: Real,
-    reel_accel: Real,
-}
-
-/// A solved stage's body and reel: rates [rad/s] and accelerations.
-#[derive(Debug, Clone, Copy, Default)]
-struct StageScalars {
-    spin_rate: Real,
-    reel_rate: Real,
-    accel: Border,
-}
-
-/// The known part of a stage's body and reel: spin rate [rad/s], reel
-/// angle [rad] and rate [rad/s].
-#[derive(Debug, Clone, Copy)]
-struct Known {
-    spin_rate: Real,
-    reel_angle: Real,
-    reel_rate: Real,
-}
-
-/// A dynamic reel's border of a stage's iteration matrix, from the last
-/// factorisation: with `A_b` the boundary node's unknown and `φ̈` the reel's
-/// (which move positions by `(hγ)²` and velocities by `hγ` times themselves).
-#[derive(Debug, Clone)]
-struct ReelBorder {
-    /// The boundary link's derivatives by the reel and node.
-    coupling: ReelCoupling,
-    /// `K⁻¹·g`: `g` the chain's column of `φ̈` (nonzero at the boundary
-    /// node: `∂F/∂φ̈`), `K` the chain's matrix.
-    column: Vec<Vec3>,
-    /// `∂Ω̇/∂φ̈`.
-    spin: Real,
-    /// `∂φ̈/∂A_b` (the reel's row).
-    row: Vec3,
-    /// `∂φ̈/∂φ̈` through the stage's `φ` and `φ̇`.
-    own: Real,
+    scalars: Scalars,
 }
 
 /// One stage's fixed data.
@@ -984,8 +708,8 @@ struct Stage {
     /// `hγ` [s].
     hg: Real,
     descended: usize,
-    /// Known part of the stage's body and reel.
-    known: Known,
+    /// Known part of the stage's scalars.
+    known: Scalars,
     /// 1-based.
     number: u32,
 }

@@ -3,15 +3,16 @@
 //! descent events are timed and the nodes on the bobbin moved; and the step
 //! control the runner asks for the next step.
 
+mod border;
 mod chain_solve;
 mod dirk;
 mod rk4;
+mod scales;
 pub mod tableau;
 
-pub use dirk::{
-    Dirk, ErrorScales, LOCAL_ERROR_DIVISOR, NewtonFailure, NewtonSettings, NewtonStats,
-};
+pub use dirk::{Dirk, NewtonFailure, NewtonSettings, NewtonStats};
 pub use rk4::Rk4;
+pub use scales::{ErrorScales, LOCAL_ERROR_DIVISOR};
 use tableau::Tableau;
 
 use crate::math::Real;

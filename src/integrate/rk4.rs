@@ -11,28 +11,22 @@ use crate::math::{Isa, Real};
 use crate::model::Model;
 use crate::model::dynamics::{Accelerations, BobbinPhase, accelerations};
 use crate::model::energy::{self, Work};
-use crate::model::state::{Components, State};
+use crate::model::state::{Components, Scalars, State};
 
 /// Preallocated workspace of the RK4 stepper; one per run.
 #[derive(Debug, Clone)]
 pub struct Rk4 {
-    /// The stage being evaluated.
+    /// The stage being evaluated: the nodes and the state's scalars.
     stage_pos: Components,
     stage_vel: Components,
-    stage_spin_rate: Real,
-    /// A dynamic reel's `φ`, `φ̇` at the stage.
-    stage_reel: (Real, Real),
-    /// The weighted sums of the stages' velocities and accelerations.
+    stage_scalars: Scalars,
+    /// The weighted sums of the stages' velocities and accelerations, and
+    /// of the scalars' rates.
     sum_vel: Components,
     sum_acc: Components,
-    sum_spin_rate: Real,
-    sum_spin_accel: Real,
-    /// The weighted sums of a dynamic reel's stage rates and accelerations.
-    sum_reel: (Real, Real),
+    sum_scalars: Scalars,
     rates: Accelerations,
-    /// The weighted sum of the stages' power of the energy account's work
-    /// [W], and the forces' scratch.
-    sum_power: Work,
+    /// The forces' scratch of the energy account's power.
     forces_scratch: Components,
     isa: Isa,
 }
@@ -64,15 +58,11 @@ impl Rk4 {
         Rk4 {
             stage_pos: Components::zeros(n),
             stage_vel: Components::zeros(n),
-            stage_spin_rate: 0.0,
-            stage_reel: (0.0, 0.0),
+            stage_scalars: Scalars::default(),
             sum_vel: Components::zeros(n),
             sum_acc: Components::zeros(n),
-            sum_spin_rate: 0.0,
-            sum_spin_accel: 0.0,
-            sum_reel: (0.0, 0.0),
+            sum_scalars: Scalars::default(),
             rates: Accelerations::new(n),
-            sum_power: Work::default(),
             forces_scratch: Components::zeros(n),
             isa: Isa::best(),
         }
@@ -128,78 +118,27 @@ impl Rk4 {
         state: &mut State,
     ) {
         let half = 0.5 * h;
-        // a dynamic reel's phase is each stage's own
-        let reel = model.bobbin.law.reel().is_some();
-        let stage_phase = |at: &BobbinPhase, (phi, phi_dot): (Real, Real)| {
-            if reel {
-                BobbinPhase::of_reel(phi, phi_dot)
-            } else {
-                *at
-            }
-        };
+        let start = state.scalars();
         let phases = [
-            BobbinPhase::of(model, t, (state.reel_angle, state.reel_rate)),
+            BobbinPhase::of_scalars(model, t, &start),
             BobbinPhase::at(model, t + half),
             BobbinPhase::at(model, t + h),
         ];
-        accelerations::<SPINNING>(
-            self.isa,
+        let mut stage = Stage {
+            isa: self.isa,
             model,
-            t,
-            &phases[0],
             descended,
-            &state.pos,
-            &state.vel,
-            state.spin_rate,
-            &mut self.rates,
-        );
-        if model.energy_account {
-            self.sum_power = energy::power(
-                model,
-                t,
-                phases[0].angle_and_rate(),
-                descended,
-                &state.pos,
-                &state.vel,
-                state.spin_rate,
-                &mut self.forces_scratch,
-            );
-        }
-        self.absorb::<true>(state, 1.0, half);
+            rates: &mut self.rates,
+            forces_scratch: &mut self.forces_scratch,
+        };
+        let rate = stage.evaluate::<SPINNING>(t, &phases[0], &state.pos, &state.vel, &start);
+        self.absorb::<true>(state, &start, &rate, 1.0, half);
         for (weight, dt) in [(2.0, half), (2.0, h)] {
-            let phase = stage_phase(&phases[1], self.stage_reel);
-            accelerations::<SPINNING>(
-                self.isa,
-                model,
-                t + half,
-                &phase,
-                descended,
-                &self.stage_pos,
-                &self.stage_vel,
-                self.stage_spin_rate,
-                &mut self.rates,
-            );
-            if model.energy_account {
-                self.add_stage_power(model, t + half, &phase, descended, weight);
-            }
-            self.absorb::<false>(state, weight, dt);
+            // a dynamic reel's phase is each stage's own
+            let rate = self.evaluate_stage::<SPINNING>(model, t + half, &phases[1], descended);
+            self.absorb::<false>(state, &start, &rate, weight, dt);
         }
-        let phase = stage_phase(&phases[2], self.stage_reel);
-        accelerations::<SPINNING>(
-            self.isa,
-            model,
-            t + h,
-            &phase,
-            descended,
-            &self.stage_pos,
-            &self.stage_vel,
-            self.stage_spin_rate,
-            &mut self.rates,
-        );
-        if model.energy_account {
-            self.add_stage_power(model, t + h, &phase, descended, 1.0);
-            state.work = state.work.add(h / 6.0, &self.sum_power);
-        }
+        let last = self.evaluate_stage::<SPINNING>(model, t + h, &phases[2], descended);
         let sixth = h / 6.0;
         for (out, sum, last) in [
             (
@@ -219,41 +158,55 @@ impl Rk4 {
                 out[i] += sixth * (sum[i] + last[i]);
             }
         }
-        state.spin_angle += sixth * (self.sum_spin_rate + self.stage_spin_rate);
-        state.spin_rate += sixth * (self.sum_spin_accel + self.rates.spin_accel);
-        state.reel_angle += sixth * (self.sum_reel.0 + self.stage_reel.1);
-        state.reel_rate += sixth * (self.sum_reel.1 + self.rates.reel_accel);
+        let sum = &self.sum_scalars;
+        let scalars = Scalars(std::array::from_fn(|k| {
+            start.0[k] + sixth * (sum.0[k] + last.0[k])
+        }));
+        state.set_scalars(&scalars);
     }
 
-    /// Adds `weight` times the power of the energy account's work at the
-    /// stage (time `t` [s], the bobbin at `phase`) to its weighted sum.
-    fn add_stage_power(
+    /// Evaluates the stage formed in the workspace at time `t` [s] (the
+    /// law's phase then `prescribed`): the accelerations into `rates`;
+    /// returns the scalars' rates.
+    #[inline(always)]
+    fn evaluate_stage<const SPINNING: bool>(
         &mut self,
         model: &Model,
         t: Real,
-        phase: &BobbinPhase,
+        prescribed: &BobbinPhase,
         descended: usize,
-        weight: Real,
-    ) {
-        let power = energy::power(
+    ) -> Scalars {
+        let phase = BobbinPhase::of_stage(model, prescribed, &self.stage_scalars);
+        Stage {
+            isa: self.isa,
             model,
-            t,
-            phase.angle_and_rate(),
             descended,
+            rates: &mut self.rates,
+            forces_scratch: &mut self.forces_scratch,
+        }
+        .evaluate::<SPINNING>(
+            t,
+            &phase,
             &self.stage_pos,
             &self.stage_vel,
-            self.stage_spin_rate,
-            &mut self.forces_scratch,
-        );
-        self.sum_power = self.sum_power.add(weight, &power);
+            &self.stage_scalars,
+        )
     }
 
     /// Adds the stage just evaluated (velocity: the step's start on the first
-    /// stage, the stage's afterwards; acceleration: `self.rates`) to the
-    /// weighted sums with `weight`, and forms the next stage at
-    /// `start + dt·(that stage)`.
+    /// stage, the stage's afterwards; acceleration: `self.rates`; the
+    /// scalars' rates `rate`) to the weighted sums with `weight`, and forms
+    /// the next stage at `start + dt·(that stage)` (`start` the step's
+    /// scalars).
     #[inline(always)]
-    fn absorb<const FIRST: bool>(&mut self, state: &State, weight: Real, dt: Real) {
+    fn absorb<const FIRST: bool>(
+        &mut self,
+        state: &State,
+        start: &Scalars,
+        rate: &Scalars,
+        weight: Real,
+        dt: Real,
+    ) {
         // the positions first: they need this stage's velocities, which the
         // velocity update overwrites
         let velocity = if FIRST { &state.vel } else { &self.stage_vel };
@@ -273,37 +226,57 @@ impl Rk4 {
             weight,
             dt,
         );
-        let spin_rate = if FIRST {
-            state.spin_rate
+        self.sum_scalars = if FIRST {
+            *rate
         } else {
-            self.stage_spin_rate
+            self.sum_scalars.add(weight, rate)
         };
-        let spin_accel = self.rates.spin_accel;
-        if FIRST {
-            self.sum_spin_rate = spin_rate;
-            self.sum_spin_accel = spin_accel;
-        } else {
-            self.sum_spin_rate += weight * spin_rate;
-            self.sum_spin_accel += weight * spin_accel;
-        }
-        self.stage_spin_rate = state.spin_rate + dt * spin_accel;
-        let (reel_rate, reel_accel) = if FIRST {
-            (state.reel_rate, self.rates.reel_accel)
-        } else {
-            (self.stage_reel.1, self.rates.reel_accel)
-        };
-        self.sum_reel = if FIRST {
-            (reel_rate, reel_accel)
-        } else {
-            (
-                self.sum_reel.0 + weight * reel_rate,
-                self.sum_reel.1 + weight * reel_accel,
-            )
-        };
-        self.stage_reel = (
-            state.reel_angle + dt * reel_rate,
-            state.reel_rate + dt * reel_accel,
+        self.stage_scalars = start.add(dt, rate);
+    }
+}
+
+/// What a stage's evaluation writes to, beside what it reads.
+struct Stage<'a> {
+    isa: Isa,
+    model: &'a Model,
+    descended: usize,
+    rates: &'a mut Accelerations,
+    forces_scratch: &'a mut Components,
+}
+
+impl Stage<'_> {
+    /// The accelerations at time `t` [s] of the state `pos`, `vel`,
+    /// `scalars` (the bobbin at `phase`) into `rates`, and the energy
+    /// account's power; returns the scalars' rates.
+    #[inline(always)]
+    fn evaluate<const SPINNING: bool>(
+        &mut self,
+        t: Real,
+        phase: &BobbinPhase,
+        pos: &Components,
+        vel: &Components,
+        scalars: &Scalars,
+    ) -> Scalars {
+        let (model, descended) = (self.model, self.descended);
+        accelerations::<SPINNING>(
+            self.isa, model, t, phase, descended, pos, vel, scalars, self.rates,
         );
+        let power = if model.energy_account {
+            let bobbin = phase.angle_and_rate();
+            energy::power(
+                model,
+                t,
+                bobbin,
+                descended,
+                pos,
+                vel,
+                scalars,
+                self.forces_scratch,
+            )
+        } else {
+            Work::default()
+        };
+        scalars.rates(self.rates.scalar_accelerations(), &power)
     }
 }
 

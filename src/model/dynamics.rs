@@ -8,7 +8,7 @@ use crate::model::links::{
     BoundaryEnds, BoundaryLink, LinkJacobian, boundary_link, boundary_link_jacobian,
     boundary_reel_torque, inner_link_forces, inner_link_jacobian,
 };
-use crate::model::state::{Components, Rates, State};
+use crate::model::state::{Components, Rates, SCALAR_UNKNOWNS, Scalars, State};
 use crate::model::{BobbinKinematics, Model, Reel, Spacecraft};
 
 /// Position [m] of a point relative to the spin axis, `ρ = (x + L0, y, z)`.
@@ -76,14 +76,28 @@ impl BobbinPhase {
         }
     }
 
-    /// The phase of `model`'s bobbin at time `t` [s] with the reel's angle
-    /// and rate `reel` (used by a dynamic reel only).
+    /// The phase at time `t` [s] of a state whose scalars are `scalars`: a
+    /// dynamic reel's own angle and rate, else the law's.
     #[inline]
-    pub fn of(model: &Model, t: Real, reel: (Real, Real)) -> BobbinPhase {
+    pub fn of_scalars(model: &Model, t: Real, scalars: &Scalars) -> BobbinPhase {
         if model.bobbin.law.reel().is_some() {
-            BobbinPhase::of_reel(reel.0, reel.1)
+            let (phi, phi_dot) = scalars.reel();
+            BobbinPhase::of_reel(phi, phi_dot)
         } else {
             BobbinPhase::at(model, t)
+        }
+    }
+
+    /// A stage's phase: a dynamic reel's from the stage's `scalars`, else
+    /// `prescribed` (the law's at the stage's time, evaluated once for the
+    /// stages that share it).
+    #[inline]
+    pub fn of_stage(model: &Model, prescribed: &BobbinPhase, scalars: &Scalars) -> BobbinPhase {
+        if model.bobbin.law.reel().is_some() {
+            let (phi, phi_dot) = scalars.reel();
+            BobbinPhase::of_reel(phi, phi_dot)
+        } else {
+            *prescribed
         }
     }
 }
@@ -129,6 +143,13 @@ impl Accelerations {
             link_force: Components::zeros(nodes),
         }
     }
+
+    /// The accelerations of the scalar degrees of freedom, `[Ω̇, φ̈]`
+    /// [rad/s²] ([`Scalars::rates`]).
+    #[inline]
+    pub fn scalar_accelerations(&self) -> [Real; SCALAR_UNKNOWNS] {
+        [self.spin_accel, self.reel_accel]
+    }
 }
 
 /// Writes the accelerations of every node and of the body at time `t` (the
@@ -153,19 +174,19 @@ pub fn accelerations<const SPINNING: bool>(
     descended: usize,
     pos: &Components,
     vel: &Components,
-    spin_rate: Real,
+    scalars: &Scalars,
     out: &mut Accelerations,
 ) {
     #[cfg(target_arch = "x86_64")]
     if isa.avx() {
         // SAFETY: an `Isa` with AVX is only made where the machine has it.
         unsafe {
-            accelerations_avx::<SPINNING>(model, t, phase, descended, pos, vel, spin_rate, out)
+            accelerations_avx::<SPINNING>(model, t, phase, descended, pos, vel, scalars, out)
         };
         return;
     }
     let _ = isa;
-    rhs::<SPINNING>(model, t, phase, descended, pos, vel, spin_rate, out);
+    rhs::<SPINNING>(model, t, phase, descended, pos, vel, scalars, out);
 }
 
 /// [`accelerations`] compiled with AVX (call it through [`accelerations`],
@@ -180,10 +201,10 @@ fn accelerations_avx<const SPINNING: bool>(
     descended: usize,
     pos: &Components,
     vel: &Components,
-    spin_rate: Real,
+    scalars: &Scalars,
     out: &mut Accelerations,
 ) {
-    rhs::<SPINNING>(model, t, phase, descended, pos, vel, spin_rate, out);
+    rhs::<SPINNING>(model, t, phase, descended, pos, vel, scalars, out);
 }
 
 /// The body of [`accelerations`], inlined into each instruction set's copy.
@@ -196,9 +217,10 @@ fn rhs<const SPINNING: bool>(
     descended: usize,
     pos: &Components,
     vel: &Components,
-    spin_rate: Real,
+    scalars: &Scalars,
     out: &mut Accelerations,
 ) {
+    let spin_rate = scalars.spin_rate();
     let n = model.nodes();
     let k = &phase.kinematics;
     // The boundary link and the body's Ω̇ first: the frame's terms wait on
@@ -445,8 +467,7 @@ impl VectorRhs {
     }
 
     /// [`accelerations`] at time `t` of the nodes at `pos`, `vel`, with
-    /// the body at `spin_rate` and a dynamic reel at angle and rate `reel`
-    /// (unused under a prescribed law), into `out`.
+    /// the state's other degrees of freedom at `scalars`, into `out`.
     #[allow(clippy::too_many_arguments)]
     pub fn evaluate<const SPINNING: bool>(
         &mut self,
@@ -455,13 +476,12 @@ impl VectorRhs {
         descended: usize,
         pos: &[Vec3],
         vel: &[Vec3],
-        spin_rate: Real,
-        reel: (Real, Real),
+        scalars: &Scalars,
         out: &mut Rates,
     ) {
         self.pos.load(pos);
         self.vel.load(vel);
-        let phase = BobbinPhase::of(model, t, reel);
+        let phase = BobbinPhase::of_scalars(model, t, scalars);
         accelerations::<SPINNING>(
             self.isa,
             model,
@@ -470,7 +490,7 @@ impl VectorRhs {
             descended,
             &self.pos,
             &self.vel,
-            spin_rate,
+            scalars,
             &mut self.out,
         );
         self.out.acc.store(&mut out.acc);
@@ -488,12 +508,13 @@ pub fn accelerations_of(
     state: &State,
     out: &mut Accelerations,
 ) {
-    let phase = BobbinPhase::of(model, t, (state.reel_angle, state.reel_rate));
-    let (pos, vel, spin) = (&state.pos, &state.vel, state.spin_rate);
+    let scalars = state.scalars();
+    let phase = BobbinPhase::of_scalars(model, t, &scalars);
+    let (pos, vel, y) = (&state.pos, &state.vel, &scalars);
     if model.spacecraft.is_some() {
-        accelerations::<true>(isa, model, t, &phase, descended, pos, vel, spin, out);
+        accelerations::<true>(isa, model, t, &phase, descended, pos, vel, y, out);
     } else {
-        accelerations::<false>(isa, model, t, &phase, descended, pos, vel, spin, out);
+        accelerations::<false>(isa, model, t, &phase, descended, pos, vel, y, out);
     }
 }
 

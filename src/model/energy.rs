@@ -22,7 +22,7 @@ use crate::model::forces::{Force, add_external_forces};
 use crate::model::links::{
     BoundaryEnds, boundary_geometry, boundary_link, boundary_reel_torque, tangent_direction,
 };
-use crate::model::state::{Components, State};
+use crate::model::state::{Components, Scalars, State};
 use crate::model::{Links, Model};
 
 /// The work booked by the energy account [J] (as a state, integrated by
@@ -160,9 +160,9 @@ pub fn energy(
 }
 
 /// The power [W] of the booked work at time `t` [s] of the nodes at `pos`,
-/// `vel` with `descended` off, the bobbin at `(phi, phi_dot)`, the body at
-/// `spin_rate` [rad/s]; `scratch` holds the forces (its contents are
-/// overwritten).
+/// `vel` with `descended` off, the bobbin at `(phi, phi_dot)`, the state's
+/// other degrees of freedom at `scalars`; `scratch` holds the forces (its
+/// contents are overwritten).
 #[allow(clippy::too_many_arguments)]
 pub fn power(
     model: &Model,
@@ -171,9 +171,10 @@ pub fn power(
     descended: usize,
     pos: &Components,
     vel: &Components,
-    spin_rate: Real,
+    scalars: &Scalars,
     scratch: &mut Components,
 ) -> Work {
+    let spin_rate = scalars.spin_rate();
     let thread = &model.thread;
     let mut damping = 0.0;
     if thread.damping > 0.0 {

@@ -22,7 +22,7 @@ pub use bobbin::{
 
 use crate::math::{Real, Vec3};
 use crate::model::forces::{Force, ForceJacobian};
-use crate::model::state::State;
+use crate::model::state::{Scalars, State};
 use crate::names::named_enum;
 
 named_enum! {
@@ -359,8 +359,13 @@ impl Model {
     /// `t` [s]: the law's, or a dynamic reel's state.
     #[inline]
     pub fn bobbin_at(&self, t: Real, state: &State) -> (Real, Real) {
+        self.bobbin_of(t, &state.scalars())
+    }
+
+    /// [`bobbin_at`](Self::bobbin_at) of a state whose scalars are `scalars`.
+    pub fn bobbin_of(&self, t: Real, scalars: &Scalars) -> (Real, Real) {
         if self.bobbin.law.reel().is_some() {
-            (state.reel_angle, state.reel_rate)
+            scalars.reel()
         } else {
             let k = self.bobbin.law.kinematics(t);
             (k.phi, k.phi_dot)

@@ -128,6 +128,143 @@ impl State {
     }
 }
 
+/// How many entries [`Scalars`] has.
+pub const SCALARS: usize = 7;
+
+/// How many of a stage's unknowns are scalars beside the nodes'
+/// accelerations ([`Scalars::formed`]): `Ω̇` and a dynamic reel's `φ̈`.
+pub const SCALAR_UNKNOWNS: usize = 2;
+
+/// The state's degrees of freedom beside the nodes, and the integrals booked
+/// beside the motion, as one vector `y` that the methods step whole without
+/// naming its entries: `ẏ` is [`Scalars::rates`]. In order: the body's spin
+/// angle `ψ` [rad] and rate `Ω` [rad/s], a dynamic reel's angle `φ` [rad]
+/// and rate `φ̇` [rad/s] (each 0 where there is none), and the energy
+/// account's work [J] ([`Work`]: drive, damping, forces; 0 while it is off).
+///
+/// A new degree of freedom or integral is one more entry here: in
+/// [`State::scalars`] and [`State::set_scalars`], its rate in
+/// [`rates`](Self::rates), and, for an implicit method, its part in a stage
+/// ([`formed`](Self::formed), [`QUADRATURE`](Self::QUADRATURE)).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Scalars(pub [Real; SCALARS]);
+
+impl Scalars {
+    const SPIN_RATE: usize = 1;
+    const REEL_ANGLE: usize = 2;
+    const REEL_RATE: usize = 3;
+
+    /// Which entries enter no right-hand side (`ψ`, the work): an implicit
+    /// method integrates them from their rates at its stages with its
+    /// weights, and solves the others with the stages.
+    pub const QUADRATURE: [bool; SCALARS] = [true, false, false, false, true, true, true];
+
+    /// The body's spin rate `Ω` [rad/s], as the right-hand side reads it.
+    #[inline]
+    pub fn spin_rate(&self) -> Real {
+        self.0[Self::SPIN_RATE]
+    }
+
+    /// A dynamic reel's angle and rate `(φ, φ̇)` [rad, rad/s], as the
+    /// right-hand side reads them.
+    #[inline]
+    pub fn reel(&self) -> (Real, Real) {
+        (self.0[Self::REEL_ANGLE], self.0[Self::REEL_RATE])
+    }
+
+    /// The same scalars with a dynamic reel's angle and rate `reel`.
+    #[inline]
+    pub fn with_reel(&self, (angle, rate): (Real, Real)) -> Scalars {
+        let mut scalars = *self;
+        (scalars.0[Self::REEL_ANGLE], scalars.0[Self::REEL_RATE]) = (angle, rate);
+        scalars
+    }
+
+    /// `ẏ` at a stage whose scalars are `self`, with the scalar
+    /// accelerations `accel` ([`Accelerations::scalar_accelerations`]) and
+    /// the energy account's `power` [W]: `(Ω, Ω̇, φ̇, φ̈, power)`.
+    #[inline]
+    pub fn rates(&self, accel: [Real; SCALAR_UNKNOWNS], power: &Work) -> Scalars {
+        let [spin_accel, reel_accel] = accel;
+        Scalars([
+            self.spin_rate(),
+            spin_accel,
+            self.0[Self::REEL_RATE],
+            reel_accel,
+            power.drive,
+            power.damping,
+            power.forces,
+        ])
+    }
+
+    /// Of a rate vector ([`rates`](Self::rates)): the scalar accelerations
+    /// it holds, `[Ω̇, φ̈]`.
+    #[inline]
+    pub fn accelerations(&self) -> [Real; SCALAR_UNKNOWNS] {
+        [self.0[Self::SPIN_RATE], self.0[Self::REEL_RATE]]
+    }
+
+    /// `self + weight·rate`, entry by entry.
+    #[inline]
+    pub fn add(&self, weight: Real, rate: &Scalars) -> Scalars {
+        Scalars(std::array::from_fn(|k| self.0[k] + weight * rate.0[k]))
+    }
+
+    /// A stage's scalars solved with it, from their known part `self`
+    /// (`y_n + h·Σ a_ij·ẏ_j`) and the stage's scalar unknowns, the
+    /// accelerations `unknowns` ([`SCALAR_UNKNOWNS`]): `Ω = Ω_known + hγ·Ω̇`,
+    /// `φ̇ = φ̇_known + hγ·φ̈`, `φ = φ_known + hγ·φ̇_known + (hγ)²·φ̈` (`hg`
+    /// = `hγ` [s]). The quadratures keep their known part.
+    #[inline]
+    pub fn formed(&self, hg: Real, unknowns: [Real; SCALAR_UNKNOWNS]) -> Scalars {
+        let [spin_accel, reel_accel] = unknowns;
+        let mut stage = *self;
+        stage.0[Self::SPIN_RATE] = self.0[Self::SPIN_RATE] + hg * spin_accel;
+        stage.0[Self::REEL_RATE] = self.0[Self::REEL_RATE] + hg * reel_accel;
+        stage.0[Self::REEL_ANGLE] =
+            self.0[Self::REEL_ANGLE] + hg * self.0[Self::REEL_RATE] + hg * hg * reel_accel;
+        stage
+    }
+}
+
+impl State {
+    /// The scalars of the state ([`Scalars`]).
+    #[inline]
+    pub fn scalars(&self) -> Scalars {
+        let w = &self.work;
+        Scalars([
+            self.spin_angle,
+            self.spin_rate,
+            self.reel_angle,
+            self.reel_rate,
+            w.drive,
+            w.damping,
+            w.forces,
+        ])
+    }
+
+    /// Sets the state's scalars.
+    #[inline]
+    pub fn set_scalars(&mut self, scalars: &Scalars) {
+        let [
+            spin_angle,
+            spin_rate,
+            reel_angle,
+            reel_rate,
+            drive,
+            damping,
+            forces,
+        ] = scalars.0;
+        (self.spin_angle, self.spin_rate) = (spin_angle, spin_rate);
+        (self.reel_angle, self.reel_rate) = (reel_angle, reel_rate);
+        self.work = Work {
+            drive,
+            damping,
+            forces,
+        };
+    }
+}
+
 /// The sum of `values` in eight independent lanes (in no particular order:
 /// only whether it is finite is used).
 fn lane_sum(values: &[Real]) -> Real {
@@ -215,6 +352,18 @@ impl Rates {
             spin_accel: 0.0,
             reel_accel: 0.0,
         }
+    }
+
+    /// The scalar degrees of freedom's accelerations `[Ω̇, φ̈]` [rad/s²].
+    #[inline]
+    pub fn scalar_accelerations(&self) -> [Real; SCALAR_UNKNOWNS] {
+        [self.spin_accel, self.reel_accel]
+    }
+
+    /// Sets [`scalar_accelerations`](Self::scalar_accelerations).
+    #[inline]
+    pub fn set_scalar_accelerations(&mut self, [spin_accel, reel_accel]: [Real; SCALAR_UNKNOWNS]) {
+        (self.spin_accel, self.reel_accel) = (spin_accel, reel_accel);
     }
 }
 

@@ -405,7 +405,7 @@ impl Interpolation {
                     end.descended,
                     &state.pos,
                     &state.vel,
-                    state.spin_rate,
+                    &state.scalars(),
                     scratch,
                 )
             };
