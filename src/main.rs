@@ -307,7 +307,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                     KeysArg::Summary => columns_markdown(&tables::summary_columns()),
                     KeysArg::Timeseries => columns_markdown(&tables::timeseries_columns()),
                     KeysArg::Nodes => columns_markdown(&tables::nodes_columns()),
-                    KeysArg::Tradeoff => columns_markdown(&tables::tradeoff_columns()),
+                    KeysArg::Tradeoff => columns_markdown(&tradeoff::tradeoff_columns()),
                 }
             );
             Ok(ExitCode::Success)
@@ -400,7 +400,7 @@ fn study(
     install_stop_handler()?;
     let rungs = tradeoff::run(&ladder, &reference_run, workers, &STOP)?;
     let table = out_dir.join("tradeoff.parquet");
-    tables::write_tradeoff(&table, &rungs, &source, vary, &request.reference)?;
+    tradeoff::write_tradeoff(&table, &rungs, &source, vary, &request.reference)?;
     match to.format {
         StdoutFormat::Text => {
             print::tradeoff(&rungs);

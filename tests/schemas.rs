@@ -3,8 +3,9 @@
 //! fails when they drift.
 //! `UNSPOOL_UPDATE_SCHEMAS=1 cargo test --release --test schemas` rewrites them.
 
+use unspool::batch::tradeoff::tradeoff_columns;
 use unspool::output::tables::{
-    columns_markdown, nodes_columns, summary_columns, timeseries_columns, tradeoff_columns,
+    columns_markdown, nodes_columns, summary_columns, timeseries_columns,
 };
 use unspool::scenario::keys;
 

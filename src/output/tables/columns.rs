@@ -116,7 +116,7 @@ impl<R> Column<R> {
     }
 }
 
-pub(super) fn float<R: 'static>(
+pub(crate) fn float<R: 'static>(
     name: &'static str,
     unit: &'static str,
     doc: &'static str,
@@ -126,7 +126,7 @@ pub(super) fn float<R: 'static>(
 }
 
 /// How a run ended, of the row `status` reads.
-pub(super) fn status_column<R: 'static>(status: fn(&R) -> Status) -> Column<R> {
+pub(crate) fn status_column<R: 'static>(status: fn(&R) -> Status) -> Column<R> {
     Column::new(
         "status",
         Kind::Dictionary,
@@ -136,15 +136,15 @@ pub(super) fn status_column<R: 'static>(status: fn(&R) -> Status) -> Column<R> {
     )
 }
 
-pub(super) fn f(x: f64) -> Cell {
+pub(crate) fn f(x: f64) -> Cell {
     Cell::F64(Some(x))
 }
 
-pub(super) fn opt(x: Option<f64>) -> Cell {
+pub(crate) fn opt(x: Option<f64>) -> Cell {
     Cell::F64(x)
 }
 
-pub(super) fn int(x: u64) -> Cell {
+pub(crate) fn int(x: u64) -> Cell {
     Cell::I64(Some(x as i64))
 }
 

@@ -53,7 +53,7 @@ fn parameter_column(key: &'static Key) -> Column<SummaryRecord> {
 }
 
 /// The `method_run` columns' meaning.
-pub(super) const METHOD_RUN: &str = "the method that integrated the run: integrator.method, or for \"auto\" the one it ran (the message says why)";
+pub(crate) const METHOD_RUN: &str = "the method that integrated the run: integrator.method, or for \"auto\" the one it ran (the message says why)";
 
 /// The columns of `summary.parquet`.
 pub fn summary_columns() -> Vec<Column<SummaryRecord>> {

@@ -1,7 +1,9 @@
 //! Speed against accuracy: a ladder of settings run against a reference,
 //! each scored by its CPU time and by its error in what users read off a run
 //! (`Δυ(t)`, the final spin rate, the oscillation amplitude, the angular
-//! momentum drift). Format-agnostic: `output` writes the rows.
+//! momentum drift). The rows' table, `tradeoff.parquet`, is declared beside
+//! them ([`tradeoff_columns`]) with `output`'s column machinery; the command
+//! line's text and JSON read the same columns.
 
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
@@ -17,6 +19,10 @@ use crate::run::record::Summary;
 use crate::scenario::RawMethod;
 use crate::scenario::{Scenario, ScenarioError, ScenarioFile};
 use toml::Value;
+
+mod table;
+
+pub use table::{tradeoff_columns, write_tradeoff};
 
 /// One setting of the ladder, run and compared with the reference.
 #[derive(Debug, Clone)]

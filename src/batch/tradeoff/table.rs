@@ -1,13 +1,15 @@
-//! `tradeoff.parquet`: one row per rung of a study.
+//! `tradeoff.parquet`: one row per rung of a study, declared with the
+//! output layer's column machinery. The table is declared here, beside the
+//! rung it reads, rather than in `output`: a rung is the study's result, and
+//! `output` does not know the layer above it.
 
 use std::path::Path;
 
-use super::columns::{Cell, Column, Kind, f, float, int, opt, status_column};
-use super::parquet::write_table;
-use super::summary::METHOD_RUN;
-use crate::batch::tradeoff::Rung;
+use super::Rung;
 use crate::names::Named;
 use crate::output::OutputError;
+use crate::output::tables::columns::{f, float, int, opt, status_column};
+use crate::output::tables::{Cell, Column, Kind, METHOD_RUN, write_table};
 
 /// The columns of `tradeoff.parquet`: one row per rung of the ladder.
 pub fn tradeoff_columns() -> Vec<Column<Rung>> {
@@ -220,4 +222,53 @@ pub fn write_tradeoff(
             ("unspool.tradeoff_reference".into(), reference.join(" ")),
         ],
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::output::tables::{nodes_columns, summary_columns, timeseries_columns};
+
+    /// A name in two tables means one quantity (a join or duckdb's `NATURAL
+    /// JOIN` pairs them): at least its unit is the same.
+    #[test]
+    fn a_name_in_two_tables_has_one_unit() {
+        fn units<R>(columns: &[Column<R>]) -> Vec<(&'static str, &'static str)> {
+            columns.iter().map(|c| (c.name, c.unit)).collect()
+        }
+        let tables = [
+            ("summary", units(&summary_columns())),
+            ("timeseries", units(&timeseries_columns())),
+            ("nodes", units(&nodes_columns())),
+            ("tradeoff", units(&tradeoff_columns())),
+        ];
+        for (i, (a, of_a)) in tables.iter().enumerate() {
+            for (b, of_b) in &tables[i + 1..] {
+                for (name, unit) in of_a {
+                    if let Some((_, other)) = of_b.iter().find(|(n, _)| n == name) {
+                        assert_eq!(unit, other, "{name}: {unit} in {a}, {other} in {b}");
+                    }
+                }
+            }
+        }
+    }
+
+    /// A name twice in a table is refused by polars and duckdb, and a
+    /// parameter column is named by its key's last part, which two keys may share.
+    #[test]
+    fn no_table_has_a_column_name_twice() {
+        fn names<R>(columns: &[Column<R>]) -> Vec<&'static str> {
+            columns.iter().map(|c| c.name).collect()
+        }
+        for (table, names) in [
+            ("summary", names(&summary_columns())),
+            ("timeseries", names(&timeseries_columns())),
+            ("nodes", names(&nodes_columns())),
+            ("tradeoff", names(&tradeoff_columns())),
+        ] {
+            for (i, name) in names.iter().enumerate() {
+                assert!(!names[..i].contains(name), "{table}: {name} twice");
+            }
+        }
+    }
 }
