@@ -337,6 +337,58 @@ fn bars(progress: Progress, total_node_steps: u64) -> (MultiProgress, ProgressBa
     (multi, overall)
 }
 
+/// What to run of the grid `run_ids`: this shard's runs, less those already
+/// done, longest first; and the fates of the others (another shard's, or
+/// skipped as done).
+fn to_run(sweep: &Sweep<'_>, run_ids: &[String]) -> (Vec<Option<RunFate>>, Vec<usize>) {
+    let mut fates: Vec<Option<RunFate>> = vec![None; run_ids.len()];
+    let mut todo = Vec::new();
+    let owned = sweep.shard.map(|s| s.owned(run_ids));
+    for (i, id) in run_ids.iter().enumerate() {
+        if owned.as_ref().is_some_and(|owned| !owned[i]) {
+            fates[i] = Some(RunFate::OtherShard);
+            continue;
+        }
+        match done(sweep, &run_state(sweep.out_dir, id, sweep.resume_check())) {
+            Some(marker) => fates[i] = Some(RunFate::Skipped(marker.clone())),
+            None => todo.push(i),
+        }
+    }
+    todo.sort_by_key(|&i| std::cmp::Reverse(cost(&sweep.scenarios[i])));
+    (fates, todo)
+}
+
+/// The line of a run that ran, the `done`-th of `total`, and under it
+/// whether RK4 would have been faster: above the bar, or on standard error.
+fn report_ran(
+    sweep: &Sweep<'_>,
+    overall: &ProgressBar,
+    (scenario, id, summary): (&Scenario, &str, &Summary),
+    (done, total): (usize, usize),
+) {
+    let line = format!(
+        "[{done}/{total}] run {id} {}: {} (t = {:.3} s, {} steps, {:.1} s wall)",
+        summary.status, summary.message, summary.t_end, summary.steps, summary.wall_s
+    );
+    let advice = (summary.status == Status::Completed)
+        .then(|| {
+            rk4_would_be_faster(
+                scenario,
+                summary.t_end,
+                summary.integrator_steps as f64,
+                summary.newton_iterations_mean,
+            )
+        })
+        .flatten();
+    for line in std::iter::once(line).chain(advice.map(|a| format!("  {a}"))) {
+        match sweep.progress {
+            Progress::Bar | Progress::AlwaysBar => overall.println(line),
+            Progress::Lines(_) => eprintln!("{line}"),
+            Progress::Quiet => {}
+        }
+    }
+}
+
 /// Runs the grid points this process owns that are not done yet, then merges
 /// the directory. The longest runs start first.
 pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, SweepError> {
@@ -355,22 +407,7 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
         source,
     })?;
 
-    // What to run: this shard's runs, less those already done.
-    let mut fates: Vec<Option<RunFate>> = vec![None; run_ids.len()];
-    let mut todo = Vec::new();
-    let owned = sweep.shard.map(|s| s.owned(&run_ids));
-    for (i, id) in run_ids.iter().enumerate() {
-        if owned.as_ref().is_some_and(|owned| !owned[i]) {
-            fates[i] = Some(RunFate::OtherShard);
-            continue;
-        }
-        match done(sweep, &run_state(sweep.out_dir, id, sweep.resume_check())) {
-            Some(marker) => fates[i] = Some(RunFate::Skipped(marker.clone())),
-            None => todo.push(i),
-        }
-    }
-    todo.sort_by_key(|&i| std::cmp::Reverse(cost(&sweep.scenarios[i])));
-
+    let (mut fates, todo) = to_run(sweep, &run_ids);
     let (multi, overall) = bars(
         sweep.progress,
         todo.iter().map(|&i| cost(&sweep.scenarios[i])).sum(),
@@ -419,32 +456,7 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
                 });
                 if let Ok(RunFate::Ran(summary)) = &fate {
                     let done = heartbeat.runs_done.fetch_add(1, Ordering::Relaxed) + 1;
-                    let line = format!(
-                        "[{done}/{total}] run {id} {}: {} (t = {:.3} s, {} steps, {:.1} s wall)",
-                        summary.status,
-                        summary.message,
-                        summary.t_end,
-                        summary.steps,
-                        summary.wall_s
-                    );
-                    // and, under it, whether RK4 would have been faster
-                    let advice = (summary.status == Status::Completed)
-                        .then(|| {
-                            rk4_would_be_faster(
-                                scenario,
-                                summary.t_end,
-                                summary.integrator_steps as f64,
-                                summary.newton_iterations_mean,
-                            )
-                        })
-                        .flatten();
-                    for line in std::iter::once(line).chain(advice.map(|a| format!("  {a}"))) {
-                        match sweep.progress {
-                            Progress::Bar | Progress::AlwaysBar => overall.println(line),
-                            Progress::Lines(_) => eprintln!("{line}"),
-                            Progress::Quiet => {}
-                        }
-                    }
+                    report_ran(sweep, &overall, (scenario, id, summary), (done, total));
                 }
                 Some(fate.map(|f| (i, f)))
             })
