@@ -134,54 +134,7 @@ fn seconds(text: &str) -> Result<f64, String> {
 #[derive(Subcommand)]
 pub enum Command {
     /// Run a scenario and every point of its [sweep] grid.
-    Run {
-        /// The scenario file (TOML).
-        scenario: PathBuf,
-        /// Output directory [default: out/<name>].
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Override a key, e.g. --set thread.nodes=40 or --set 'sweep.thread.damping=[1e-6, 1]'.
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        set: Vec<String>,
-        /// Worker threads, at least 1 [default: all cores].
-        #[arg(long)]
-        jobs: Option<NonZeroUsize>,
-        /// Progress display: a bar on a terminal (auto), always a bar, or plain lines.
-        #[arg(long, value_enum, default_value = "auto")]
-        progress: ProgressArg,
-        /// Print nothing but errors: no progress, no table (the exit code and the files tell how it went).
-        #[arg(long, short, conflicts_with = "progress")]
-        quiet: bool,
-        /// Seconds between heartbeat lines when progress is plain lines (more than 0, at most a day).
-        #[arg(long, default_value = "60", value_parser = heartbeat)]
-        heartbeat: Duration,
-        /// Rerun runs that are already complete in the output directory.
-        #[arg(long)]
-        force: bool,
-        /// Rerun runs that diverged (completed runs are still skipped; runs in error, whose outputs could not be written, are always rerun).
-        #[arg(long)]
-        retry_failed: bool,
-        /// Check each done run's outputs against their checksums, not only
-        /// their sizes, and rerun the damaged (reads every output once).
-        #[arg(long)]
-        verify: bool,
-        /// Make the output directory this grid's even if it holds another grid
-        /// (its runs of other parameters stay, outside the summary).
-        #[arg(long)]
-        replace_grid: bool,
-        /// Run only shard INDEX of COUNT: the grid's runs in the order of their
-        /// ids, the k-th to shard k mod COUNT [default: from
-        /// SLURM_ARRAY_TASK_ID or JOB_COMPLETION_INDEX, see the README].
-        #[arg(long, requires = "shard_count")]
-        shard_index: Option<u64>,
-        /// Number of shards the grid is split into.
-        #[arg(long, requires = "shard_index")]
-        shard_count: Option<u64>,
-        #[command(flatten)]
-        shard_env: ShardEnv,
-        #[command(flatten)]
-        report: Report,
-    },
+    Run(RunArgs),
     /// Print what a grid will cost: runs, steps, CPU time (calibrated here), output, wall time.
     Plan {
         /// The scenario file (TOML).
@@ -226,51 +179,10 @@ pub enum Command {
         what: KeysArg,
     },
     /// Draw the paper's figures from an output directory (summary + time series).
-    Plot {
-        /// An output directory of `unspool run`.
-        dir: PathBuf,
-        /// Where the figures go [default: DIR/figures].
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Image format.
-        #[arg(long, value_enum, default_value = "png")]
-        format: FormatArg,
-        /// Width of each figure [px]; text and marks scale with the size.
-        #[arg(long, default_value_t = 1100, value_parser = clap::value_parser!(u32).range(200..=20_000))]
-        width: u32,
-        /// Height of each figure [px].
-        #[arg(long, default_value_t = 650, value_parser = clap::value_parser!(u32).range(150..=20_000))]
-        height: u32,
-        /// Only runs with this value in a summary column, e.g. --select damping=0.001.
-        #[arg(long, value_name = "KEY=VALUE")]
-        select: Vec<String>,
-    },
+    Plot(PlotArgs),
     /// Run a ladder of settings against a reference run and report CPU time
     /// against the error of dv(t), Omega_final, the oscillation amplitude and H drift.
-    Tradeoff {
-        /// The scenario file (TOML).
-        scenario: PathBuf,
-        /// A knob and its values, e.g. --vary integrator.step=1e-3,4e-3 (repeat for
-        /// several: the ladder is their cartesian product).
-        #[arg(long, value_name = "KEY=V1,V2,...", required = true)]
-        vary: Vec<String>,
-        /// The reference's value of a key [default: integrator.method = rk4 with
-        /// step = auto when the method is varied, else the smallest step listed;
-        /// the largest stiffness and node count listed; exact descents off].
-        #[arg(long = "reference", value_name = "KEY=VALUE")]
-        reference: Vec<String>,
-        /// Override a key of the scenario for every run.
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        set: Vec<String>,
-        /// Output directory [default: out/<name>-tradeoff].
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Worker threads, at least 1 [default: all cores].
-        #[arg(long)]
-        jobs: Option<NonZeroUsize>,
-        #[command(flatten)]
-        report: Report,
-    },
+    Tradeoff(TradeoffArgs),
     /// Print the JSON Schema of the scenario format.
     Schema,
     /// Print a completion script for SHELL.
@@ -286,22 +198,130 @@ pub enum Command {
     /// e.g. `unspool man > ~/.local/share/man/man1/unspool.1`, then `man unspool`.
     Man,
     /// Measure the cost per node per step of the heliogyro RHS + RK4.
-    Bench {
-        /// Node counts, each at least 2.
-        #[arg(long, value_delimiter = ',', default_value = "20,100,400",
-              value_parser = clap::value_parser!(u64).range(2..=1_000_000))]
-        nodes: Vec<u64>,
-        /// Node-steps timed per measurement (each stretch at most 5 % of the deployment).
-        #[arg(long, default_value_t = 40_000_000)]
-        node_steps: u64,
-        /// Repeats (the median is reported).
-        #[arg(long, default_value_t = 3)]
-        repeats: usize,
-        /// The blade in a fixed frame (no spacecraft): what the spacecraft terms cost.
-        #[arg(long)]
-        fixed_frame: bool,
-        /// Measure sdirk2 at this step [s] (more than 0) instead of RK4 at its auto step.
-        #[arg(long, value_name = "SECONDS", value_parser = seconds)]
-        sdirk2_step: Option<f64>,
-    },
+    Bench(BenchArgs),
+}
+
+// The options of the subcommands that have the most, a struct each, which
+// their handlers take whole. Their comments are not doc comments: clap would
+// read one as the subcommand's about, which the variant's doc comment says.
+
+// `unspool run`
+#[derive(clap::Args)]
+pub struct RunArgs {
+    /// The scenario file (TOML).
+    pub scenario: PathBuf,
+    /// Output directory [default: out/<name>].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Override a key, e.g. --set thread.nodes=40 or --set 'sweep.thread.damping=[1e-6, 1]'.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Worker threads, at least 1 [default: all cores].
+    #[arg(long)]
+    pub jobs: Option<NonZeroUsize>,
+    /// Progress display: a bar on a terminal (auto), always a bar, or plain lines.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub progress: ProgressArg,
+    /// Print nothing but errors: no progress, no table (the exit code and the files tell how it went).
+    #[arg(long, short, conflicts_with = "progress")]
+    pub quiet: bool,
+    /// Seconds between heartbeat lines when progress is plain lines (more than 0, at most a day).
+    #[arg(long, default_value = "60", value_parser = heartbeat)]
+    pub heartbeat: Duration,
+    /// Rerun runs that are already complete in the output directory.
+    #[arg(long)]
+    pub force: bool,
+    /// Rerun runs that diverged (completed runs are still skipped; runs in error, whose outputs could not be written, are always rerun).
+    #[arg(long)]
+    pub retry_failed: bool,
+    /// Check each done run's outputs against their checksums, not only
+    /// their sizes, and rerun the damaged (reads every output once).
+    #[arg(long)]
+    pub verify: bool,
+    /// Make the output directory this grid's even if it holds another grid
+    /// (its runs of other parameters stay, outside the summary).
+    #[arg(long)]
+    pub replace_grid: bool,
+    /// Run only shard INDEX of COUNT: the grid's runs in the order of their
+    /// ids, the k-th to shard k mod COUNT [default: from
+    /// SLURM_ARRAY_TASK_ID or JOB_COMPLETION_INDEX, see the README].
+    #[arg(long, requires = "shard_count")]
+    pub shard_index: Option<u64>,
+    /// Number of shards the grid is split into.
+    #[arg(long, requires = "shard_index")]
+    pub shard_count: Option<u64>,
+    #[command(flatten)]
+    pub shard_env: ShardEnv,
+    #[command(flatten)]
+    pub report: Report,
+}
+
+// `unspool tradeoff`
+#[derive(clap::Args)]
+pub struct TradeoffArgs {
+    /// The scenario file (TOML).
+    pub scenario: PathBuf,
+    /// A knob and its values, e.g. --vary integrator.step=1e-3,4e-3 (repeat for
+    /// several: the ladder is their cartesian product).
+    #[arg(long, value_name = "KEY=V1,V2,...", required = true)]
+    pub vary: Vec<String>,
+    /// The reference's value of a key [default: integrator.method = rk4 with
+    /// step = auto when the method is varied, else the smallest step listed;
+    /// the largest stiffness and node count listed; exact descents off].
+    #[arg(long = "reference", value_name = "KEY=VALUE")]
+    pub reference: Vec<String>,
+    /// Override a key of the scenario for every run.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Output directory [default: out/<name>-tradeoff].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Worker threads, at least 1 [default: all cores].
+    #[arg(long)]
+    pub jobs: Option<NonZeroUsize>,
+    #[command(flatten)]
+    pub report: Report,
+}
+
+// `unspool plot`
+#[derive(clap::Args)]
+pub struct PlotArgs {
+    /// An output directory of `unspool run`.
+    pub dir: PathBuf,
+    /// Where the figures go [default: DIR/figures].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Image format.
+    #[arg(long, value_enum, default_value = "png")]
+    pub format: FormatArg,
+    /// Width of each figure [px]; text and marks scale with the size.
+    #[arg(long, default_value_t = 1100, value_parser = clap::value_parser!(u32).range(200..=20_000))]
+    pub width: u32,
+    /// Height of each figure [px].
+    #[arg(long, default_value_t = 650, value_parser = clap::value_parser!(u32).range(150..=20_000))]
+    pub height: u32,
+    /// Only runs with this value in a summary column, e.g. --select damping=0.001.
+    #[arg(long, value_name = "KEY=VALUE")]
+    pub select: Vec<String>,
+}
+
+// `unspool bench`
+#[derive(clap::Args)]
+pub struct BenchArgs {
+    /// Node counts, each at least 2.
+    #[arg(long, value_delimiter = ',', default_value = "20,100,400",
+          value_parser = clap::value_parser!(u64).range(2..=1_000_000))]
+    pub nodes: Vec<u64>,
+    /// Node-steps timed per measurement (each stretch at most 5 % of the deployment).
+    #[arg(long, default_value_t = 40_000_000)]
+    pub node_steps: u64,
+    /// Repeats (the median is reported).
+    #[arg(long, default_value_t = 3)]
+    pub repeats: usize,
+    /// The blade in a fixed frame (no spacecraft): what the spacecraft terms cost.
+    #[arg(long)]
+    pub fixed_frame: bool,
+    /// Measure sdirk2 at this step [s] (more than 0) instead of RK4 at its auto step.
+    #[arg(long, value_name = "SECONDS", value_parser = seconds)]
+    pub sdirk2_step: Option<f64>,
 }

@@ -1,0 +1,264 @@
+//! What each subcommand does, a function each: it hands the work to the
+//! library, prints what comes back ([`super::print`] or [`super::json`]) and
+//! says how it went ([`ExitCode`]).
+
+use std::io::IsTerminal;
+use std::num::NonZeroUsize;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::Ordering;
+
+use anyhow::Context;
+
+use super::args::{
+    BenchArgs, FormatArg, KeysArg, PlotArgs, ProgressArg, Report, RunArgs, StdoutFormat,
+    TradeoffArgs,
+};
+use super::exit::{ExitCode, STOP, exit_code_after, install_stop_handler};
+use super::{json, print};
+use unspool::batch::bench::{BenchCase, paper_step_cost};
+use unspool::batch::shard::Shard;
+use unspool::batch::sweep::{self, RunFate, Sweep};
+use unspool::batch::tradeoff::{self, Request};
+use unspool::output::plot;
+use unspool::output::tables::{self, columns_markdown};
+use unspool::scenario::{Scenario, ScenarioFile, keys};
+
+fn load(path: &Path, set: &[String]) -> anyhow::Result<(ScenarioFile, Vec<Scenario>)> {
+    let file = ScenarioFile::load(path, set)?;
+    let scenarios = file.expand()?;
+    Ok((file, scenarios))
+}
+
+fn read(path: &Path) -> anyhow::Result<String> {
+    std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))
+}
+
+/// `unspool run`: the grid's runs into its directory.
+pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
+    let shard = Shard::resolve(args.shard_index.zip(args.shard_count), |name| {
+        args.shard_env.var(name)
+    })?;
+    let progress = match args.progress {
+        _ if args.quiet => sweep::Progress::Quiet,
+        ProgressArg::Always => sweep::Progress::AlwaysBar,
+        ProgressArg::Auto if std::io::stderr().is_terminal() => sweep::Progress::Bar,
+        ProgressArg::Auto | ProgressArg::Never => sweep::Progress::Lines(args.heartbeat),
+    };
+    let (_, scenarios) = load(&args.scenario, &args.set)?;
+    let out_dir = args
+        .out
+        .unwrap_or_else(|| PathBuf::from("out").join(&scenarios[0].name));
+    let sweep = Sweep {
+        scenarios: &scenarios,
+        out_dir: &out_dir,
+        jobs: args.jobs,
+        progress,
+        source: &read(&args.scenario)?,
+        overrides: &args.set,
+        shard,
+        force: args.force,
+        retry_failed: args.retry_failed,
+        verify: args.verify,
+        replace_grid: args.replace_grid,
+    };
+    execute(&sweep, args.report)
+}
+
+/// Runs `sweep`, says what it did as `to` asks, and how it went.
+fn execute(sweep: &Sweep<'_>, to: Report) -> anyhow::Result<ExitCode> {
+    let shard_text = sweep.shard.map_or(String::new(), |s| {
+        format!(", shard {} of {}", s.index, s.count)
+    });
+    let quiet = sweep.progress == sweep::Progress::Quiet;
+    if !quiet {
+        eprintln!(
+            "{} run(s) in the grid into {}{shard_text}",
+            sweep.scenarios.len(),
+            sweep.out_dir.display()
+        );
+    }
+    install_stop_handler()?;
+    let report = sweep::execute(sweep, &STOP)?;
+    let stopped = STOP.load(Ordering::SeqCst);
+    match to.format {
+        StdoutFormat::Json => json::print(json::sweep(sweep, &report, stopped)),
+        StdoutFormat::Text if !quiet => print::sweep(sweep, &report, stopped),
+        StdoutFormat::Text => {}
+    }
+    Ok(exit_code_after(report.runs.iter().filter_map(
+        |(_, fate)| match fate {
+            RunFate::Ran(summary) => Some(summary.status),
+            RunFate::Skipped(marker) => Some(marker.status),
+            RunFate::OtherShard | RunFate::Elsewhere | RunFate::NotStarted => None,
+        },
+    )))
+}
+
+/// `unspool plan`: what the grid will cost, calibrated on this machine.
+pub fn plan(
+    scenario: &Path,
+    set: &[String],
+    jobs: Option<NonZeroUsize>,
+    to: Report,
+) -> anyhow::Result<ExitCode> {
+    let (_, scenarios) = load(scenario, set)?;
+    eprintln!("calibrating on this machine...");
+    let estimate = unspool::batch::plan::estimate(&scenarios, unspool::batch::workers(jobs));
+    match to.format {
+        StdoutFormat::Text => print::plan(&scenarios, &estimate),
+        StdoutFormat::Json => json::print(json::plan(&scenarios, &estimate)),
+    }
+    Ok(ExitCode::Success)
+}
+
+/// `unspool tradeoff`: the ladder against its reference, into `tradeoff.parquet`.
+pub fn tradeoff(args: TradeoffArgs) -> anyhow::Result<ExitCode> {
+    let TradeoffArgs {
+        scenario: path,
+        vary,
+        reference,
+        set,
+        out,
+        jobs,
+        report: to,
+    } = args;
+    let request = Request::new(&vary, &reference, &set)?;
+    let (ladder, reference_run) = request.load(&path)?;
+    let source = read(&path)?;
+    let out_dir =
+        out.unwrap_or_else(|| PathBuf::from("out").join(format!("{}-tradeoff", ladder[0].name)));
+    std::fs::create_dir_all(&out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+    let workers = unspool::batch::workers(jobs);
+    eprintln!(
+        "{} setting(s) and the reference ({}), {workers} thread(s); results into {}",
+        ladder.len(),
+        request.reference.join(" "),
+        out_dir.display()
+    );
+    install_stop_handler()?;
+    let rungs = tradeoff::run(&ladder, &reference_run, workers, &STOP)?;
+    let table = out_dir.join("tradeoff.parquet");
+    tradeoff::write_tradeoff(&table, &rungs, &source, &vary, &request.reference)?;
+    match to.format {
+        StdoutFormat::Text => {
+            print::tradeoff(&rungs);
+            println!("results: {}", table.display());
+        }
+        StdoutFormat::Json => json::print(json::tradeoff(&rungs, &table)),
+    }
+    Ok(exit_code_after(rungs.iter().map(|r| r.summary.status)))
+}
+
+/// `unspool plot`: the figures of a directory, one path a line.
+pub fn plot(args: PlotArgs) -> anyhow::Result<ExitCode> {
+    let format = match args.format {
+        FormatArg::Svg => plot::Format::Svg,
+        FormatArg::Png => plot::Format::Png,
+    };
+    let out = args.out.unwrap_or_else(|| args.dir.join("figures"));
+    let size = plot::Size {
+        width: args.width,
+        height: args.height,
+    };
+    for f in plot::plot(&args.dir, &out, format, size, &args.select)? {
+        println!("{}", f.display());
+    }
+    Ok(ExitCode::Success)
+}
+
+/// `unspool merge`: the directory's summary, if its grid is complete.
+pub fn merge(dir: &Path, to: Report) -> anyhow::Result<ExitCode> {
+    let report = sweep::merge(dir)?;
+    match to.format {
+        StdoutFormat::Text => print::merge(dir, &report),
+        StdoutFormat::Json => json::print(json::merge(dir, &report)),
+    }
+    Ok(
+        if !report.missing.is_empty() || !report.damaged.is_empty() {
+            ExitCode::Incomplete
+        } else if !report.failed.is_empty() {
+            ExitCode::RunsFailed
+        } else {
+            ExitCode::Success
+        },
+    )
+}
+
+/// `unspool verify`: each run's outputs against its marker.
+pub fn verify(dir: &Path, to: Report) -> anyhow::Result<ExitCode> {
+    let report = sweep::verify(dir)?;
+    match to.format {
+        StdoutFormat::Text => print::verify(dir, &report),
+        StdoutFormat::Json => json::print(json::verify(dir, &report)),
+    }
+    Ok(if report.damaged.is_empty() && report.missing.is_empty() {
+        ExitCode::Success
+    } else {
+        ExitCode::Incomplete
+    })
+}
+
+/// `unspool check`: the scenario validated, its resolved parameters and derived quantities.
+pub fn check(scenario: &Path, set: &[String], to: Report) -> anyhow::Result<ExitCode> {
+    let (file, scenarios) = load(scenario, set)?;
+    match to.format {
+        StdoutFormat::Text => print::check(scenario, &file, &scenarios),
+        StdoutFormat::Json => json::print(json::check(scenario, &file, &scenarios)),
+    }
+    Ok(ExitCode::Success)
+}
+
+/// `unspool keys`: the scenario keys, or a table's columns, as Markdown.
+pub fn keys(what: KeysArg) -> anyhow::Result<ExitCode> {
+    print!(
+        "{}",
+        match what {
+            KeysArg::Scenario => keys::markdown(),
+            KeysArg::Summary => columns_markdown(&tables::summary_columns()),
+            KeysArg::Timeseries => columns_markdown(&tables::timeseries_columns()),
+            KeysArg::Nodes => columns_markdown(&tables::nodes_columns()),
+            KeysArg::Tradeoff => columns_markdown(&tradeoff::tradeoff_columns()),
+        }
+    );
+    Ok(ExitCode::Success)
+}
+
+/// `unspool schema`: the JSON Schema of the scenario format.
+pub fn schema() -> anyhow::Result<ExitCode> {
+    print!("{}", keys::json_schema());
+    Ok(ExitCode::Success)
+}
+
+/// `unspool completions`: the completion script of `shell`.
+pub fn completions(shell: clap_complete::Shell) -> anyhow::Result<ExitCode> {
+    clap_complete::generate(
+        shell,
+        &mut super::command(),
+        "unspool",
+        &mut std::io::stdout(),
+    );
+    Ok(ExitCode::Success)
+}
+
+/// `unspool man`: the manual page.
+pub fn man() -> anyhow::Result<ExitCode> {
+    clap_mangen::Man::new(super::command()).render(&mut std::io::stdout())?;
+    Ok(ExitCode::Success)
+}
+
+/// `unspool bench`: the cost per node-step at each node count and deployed fraction.
+pub fn bench(args: BenchArgs) -> anyhow::Result<ExitCode> {
+    let case = BenchCase {
+        spinning: !args.fixed_frame,
+        sdirk2_step: args.sdirk2_step,
+    };
+    print::bench_heading(args.fixed_frame, args.sdirk2_step, args.repeats);
+    for n in args.nodes {
+        let costs: Vec<_> = print::BENCH_FRACTIONS
+            .iter()
+            .map(|&f| paper_step_cost(case, n as usize, f, args.node_steps, args.repeats))
+            .collect();
+        print::bench_row(n, &costs);
+    }
+    Ok(ExitCode::Success)
+}

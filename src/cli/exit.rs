@@ -1,0 +1,110 @@
+//! How a command ends: the exit codes, declared here alone ([`ExitCode`],
+//! [`exit_code_of`], [`exit_code_after`]), and the stop that SIGINT or
+//! SIGTERM asks for ([`STOP`]).
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::Context;
+
+use unspool::batch::directory::DirectoryError;
+use unspool::batch::shard::ShardError;
+use unspool::batch::sweep::SweepError;
+use unspool::output::plot::PlotError;
+use unspool::run::Status;
+use unspool::scenario::ScenarioError;
+
+/// Declares [`ExitCode`] with every code's meaning, and [`ExitCode::ALL`],
+/// from one list (so `--help` cannot leave a code out).
+macro_rules! exit_codes {
+    ($($variant:ident = $code:literal => $meaning:expr;)+) => {
+        /// Exit codes of `unspool` (what each means: [`ExitCode::meaning`]).
+        #[repr(u8)]
+        #[derive(Debug, Clone, Copy)]
+        pub enum ExitCode {
+            $($variant = $code,)+
+        }
+
+        impl ExitCode {
+            /// Every exit code, in order.
+            pub const ALL: &[ExitCode] = &[$(ExitCode::$variant),+];
+
+            /// What the code says, as `--help` and the manual page list it.
+            pub fn meaning(self) -> &'static str {
+                match self {
+                    $(ExitCode::$variant => $meaning,)+
+                }
+            }
+        }
+    };
+}
+
+exit_codes! {
+    Success = 0 =>
+        "every run completed (merge: the grid is complete; verify: every output is intact)";
+    Failure = 1 => "an I/O or internal error stopped the command";
+    InvalidInput = 2 =>
+        "the input was refused (the scenario, the command line, the shard environment, the \
+         directory's other grid, a grid whose points are one run, a plot that selects nothing); \
+         nothing was run or written";
+    RunsFailed = 3 =>
+        "the command ran, but some runs diverged or failed (their rows say which and why)";
+    Incomplete = 4 => "merge, verify: runs of the grid are missing or damaged";
+    Interrupted = 130 =>
+        "stopped by SIGINT or SIGTERM: what was written is whole, the runs cut short are \
+         interrupted, and a rerun completes them";
+}
+
+/// The exit code of a command that failed: a refusal of its input (the
+/// scenario, a command-line value, the shard environment, a grid whose points
+/// coincide, a plot request that selects nothing) is 2; anything else is 1.
+pub fn exit_code_of(e: &anyhow::Error) -> ExitCode {
+    let other_grid = |d: &DirectoryError| {
+        matches!(
+            d,
+            DirectoryError::GridDiffers { .. } | DirectoryError::GridUnreadable { .. }
+        )
+    };
+    // (a transparent variant is its inner error in the chain: both are matched)
+    let refused = e.chain().any(|c| {
+        c.is::<ScenarioError>()
+            || c.is::<ShardError>()
+            || c.downcast_ref::<DirectoryError>().is_some_and(other_grid)
+            || matches!(c.downcast_ref(), Some(SweepError::Directory(d)) if other_grid(d))
+            || matches!(
+                c.downcast_ref(),
+                Some(PlotError::NoRuns(_) | PlotError::NoMatch(..) | PlotError::BadSelect(_))
+            )
+    });
+    if refused {
+        ExitCode::InvalidInput
+    } else {
+        ExitCode::Failure
+    }
+}
+
+/// The exit code of a command that ran: interrupted, some run not completed, or all well.
+pub fn exit_code_after(statuses: impl IntoIterator<Item = Status>) -> ExitCode {
+    if STOP.load(Ordering::SeqCst) {
+        ExitCode::Interrupted
+    } else if statuses.into_iter().any(|s| s != Status::Completed) {
+        ExitCode::RunsFailed
+    } else {
+        ExitCode::Success
+    }
+}
+
+/// Raised by the first SIGINT/SIGTERM; runs stop at their next step.
+pub static STOP: AtomicBool = AtomicBool::new(false);
+
+/// The first signal asks the runs to stop; a second exits at once.
+pub fn install_stop_handler() -> anyhow::Result<()> {
+    ctrlc::set_handler(|| {
+        if STOP.swap(true, Ordering::SeqCst) {
+            std::process::exit(ExitCode::Interrupted as i32);
+        }
+        eprintln!(
+            "stopping: the runs end at their next step and their files are closed (again to exit at once)"
+        );
+    })
+    .context("installing the SIGINT/SIGTERM handler")
+}
