@@ -10,8 +10,8 @@ use std::path::Path;
 use serde_json::{Value, json};
 use unspool::batch::plan::GridEstimate;
 use unspool::batch::sweep::{MergeReport, RunFate, Sweep, SweepReport, VerifyReport};
-use unspool::batch::tradeoff::Rung;
-use unspool::names::Named;
+use unspool::batch::tradeoff::{Rung, tradeoff_columns};
+use unspool::output::tables::{Cell, Column, column_named};
 use unspool::scenario::{Scenario, ScenarioFile, StepChoice};
 
 /// The version of the documents' shape (`schemas/stdout.schema.json`): a
@@ -199,30 +199,77 @@ pub fn check(scenario: &Path, file: &ScenarioFile, scenarios: &[Scenario]) -> Va
     )
 }
 
+/// A table's cell as JSON: a number (`null` for none, or one that does not
+/// exist), a string, a boolean, or `null`.
+fn cell(cell: Cell) -> Value {
+    match cell {
+        Cell::F64(x) => x.into(),
+        Cell::I64(n) => n.into(),
+        Cell::Str(text) => text.into(),
+        Cell::Name(text) => text.into(),
+        Cell::Shared(text) => Value::from(&*text),
+        Cell::Bool(b) => b.into(),
+        Cell::Text(text) => text.into(),
+        Cell::Flag(b) => b.into(),
+    }
+}
+
+/// The columns of `tradeoff.parquet` each rung of the `tradeoff` document
+/// carries, under the same names, with the same values. The rung's `point`
+/// (the swept keys and values as an object, not the column's text) and
+/// `error` (the comparison whole, its sample count included) are its own.
+const RUNG_COLUMNS: [&str; 14] = [
+    "run_id",
+    "reference",
+    "method",
+    "method_run",
+    "step",
+    "tolerance",
+    "stiffness",
+    "nodes",
+    "status",
+    "wall_s",
+    "speedup",
+    "angmom_drift_max",
+    "dv_err_est_deg",
+    "pareto",
+];
+
+/// The columns of `tradeoff.parquet` named in [`RUNG_COLUMNS`].
+fn rung_columns(columns: &[Column<Rung>]) -> Vec<&Column<Rung>> {
+    RUNG_COLUMNS
+        .iter()
+        .map(|name| {
+            column_named(columns, name).unwrap_or_else(|| panic!("tradeoff.parquet has no {name}"))
+        })
+        .collect()
+}
+
 /// `tradeoff`: each setting against the reference, and where the table is.
 pub fn tradeoff(rungs: &[Rung], table: &Path) -> Value {
+    let columns = tradeoff_columns();
+    let carried = rung_columns(&columns);
     let rungs: Vec<Value> = rungs
         .iter()
         .map(|r| {
-            json!({
-                "run_id": r.run_id,
-                "reference": r.reference,
-                "point": point(&r.scenario),
-                "method": r.scenario.method().name(),
-                "method_run": r.summary.method_run,
-                "step": r.scenario.plan.step(),
-                "tolerance": r.scenario.plan.error_scales().map(|s| s.tolerance),
-                "stiffness": r.scenario.model.thread.stiffness,
-                "nodes": r.scenario.model.nodes(),
-                "status": r.summary.status,
-                "wall_s": r.summary.wall_s,
-                "speedup": r.speedup,
-                "error": r.error,
-                "angmom_drift_max": r.summary.angmom_drift_max,
-                "dv_err_est_deg": r.summary.dv_err_est_deg,
-                "pareto": r.pareto,
-            })
+            let mut rung: serde_json::Map<String, Value> = carried
+                .iter()
+                .map(|c| (c.name.to_string(), cell(c.value(r))))
+                .collect();
+            rung.insert("point".into(), point(&r.scenario));
+            rung.insert("error".into(), json!(r.error));
+            rung.into()
         })
         .collect();
     document("tradeoff", json!({ "table": path(table), "rungs": rungs }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_column_a_rung_carries_is_in_the_table() {
+        assert_eq!(rung_columns(&tradeoff_columns()).len(), RUNG_COLUMNS.len());
+    }
 }

@@ -7,10 +7,11 @@ use std::path::Path;
 use unspool::batch::bench::Cost;
 use unspool::batch::plan::GridEstimate;
 use unspool::batch::sweep::{MergeReport, RunFate, Sweep, SweepReport, VerifyReport};
-use unspool::batch::tradeoff::{self, Rung, SlopeKnob};
+use unspool::batch::tradeoff::{self, Rung, SlopeKnob, tradeoff_columns};
 use unspool::batch::{RK4_WORK_MARGIN, Run};
 use unspool::names::Named;
 use unspool::output::plot::short_number;
+use unspool::output::tables::{Cell, Column, column_named};
 use unspool::run::Status;
 use unspool::run::record::Summary;
 use unspool::scenario::{AUTO_IMPLICIT, Scenario, ScenarioFile, StepChoice};
@@ -153,53 +154,147 @@ pub fn sweep(sweep: &Sweep<'_>, report: &SweepReport, stopped: bool) {
     }
 }
 
-/// One line per setting of a study, the Pareto front marked `*`.
-pub fn tradeoff(rungs: &[Rung]) {
-    println!(
-        "{:<44} {:<7} {:>9} {:>8} {:>5} {:<10} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8} {:>8} P",
-        "point",
-        "method",
-        "step s",
-        "c N/m",
-        "n",
-        "status",
-        "wall s",
-        "speedup",
-        "dv rms°",
-        "dv max°",
-        "dv est°",
+/// How a value of the study's printed table is written.
+#[derive(Clone, Copy)]
+enum Digits {
+    /// As it is (a name, a count).
+    Plain,
+    /// Fixed-point, with this many decimals.
+    Fixed(usize),
+    /// In exponent notation, with this many decimals.
+    Exponent(usize),
+    /// A boolean as `*` (true) or nothing.
+    Mark,
+}
+
+/// A column of the study's printed table: a column of `tradeoff.parquet`,
+/// by name, under its heading, in its width, left- or right-aligned.
+struct Shown {
+    column: &'static str,
+    heading: &'static str,
+    width: usize,
+    left: bool,
+    /// Whether the values are padded to the width, as the heading is.
+    padded: bool,
+    digits: Digits,
+}
+
+const fn left(column: &'static str, heading: &'static str, width: usize, digits: Digits) -> Shown {
+    Shown {
+        column,
+        heading,
+        width,
+        left: true,
+        padded: true,
+        digits,
+    }
+}
+
+const fn right(column: &'static str, heading: &'static str, width: usize, digits: Digits) -> Shown {
+    Shown {
+        left: false,
+        ..left(column, heading, width, digits)
+    }
+}
+
+/// The study's printed table after its point, the Pareto mark last. The
+/// status is not padded: the table printed it through its `Display`, which
+/// writes the name whatever the width, and the text stays as it was.
+const STUDY_TABLE: [Shown; 14] = [
+    left("method", "method", 7, Digits::Plain),
+    right("step", "step s", 9, Digits::Exponent(3)),
+    right("stiffness", "c N/m", 8, Digits::Exponent(1)),
+    right("nodes", "n", 5, Digits::Plain),
+    Shown {
+        padded: false,
+        ..left("status", "status", 10, Digits::Plain)
+    },
+    right("wall_s", "wall s", 8, Digits::Fixed(2)),
+    right("speedup", "speedup", 8, Digits::Fixed(1)),
+    right("dv_rms_err_deg", "dv rms°", 8, Digits::Fixed(4)),
+    right("dv_max_err_deg", "dv max°", 8, Digits::Fixed(4)),
+    right("dv_err_est_deg", "dv est°", 8, Digits::Fixed(4)),
+    right(
+        "spin_rate_final_rel_err",
         "Omega err",
-        "amp err°",
-        "H drift"
-    );
-    for r in rungs {
-        let e = r.error;
+        9,
+        Digits::Exponent(1),
+    ),
+    right("dv_amp_max_err_deg", "amp err°", 8, Digits::Fixed(4)),
+    right("angmom_drift_max", "H drift", 8, Digits::Exponent(1)),
+    left("pareto", "P", 0, Digits::Mark),
+];
+
+impl Shown {
+    fn pad(&self, text: &str) -> String {
+        let width = self.width;
+        if self.left {
+            format!("{text:<width$}")
+        } else {
+            format!("{text:>width$}")
+        }
+    }
+
+    /// A value of the column, as the table writes it (`-` for none).
+    fn text(&self, cell: Cell) -> String {
+        let text = match (cell, self.digits) {
+            (Cell::F64(None) | Cell::I64(None) | Cell::Text(None) | Cell::Flag(None), _) => {
+                "-".to_string()
+            }
+            (Cell::F64(Some(x)), Digits::Fixed(p)) => format!("{x:.p$}"),
+            (Cell::F64(Some(x)), Digits::Exponent(p)) => format!("{x:.p$e}"),
+            (Cell::Bool(b) | Cell::Flag(Some(b)), Digits::Mark) => {
+                if b { "*" } else { "" }.to_string()
+            }
+            (Cell::F64(Some(x)), _) => x.to_string(),
+            (Cell::I64(Some(n)), _) => n.to_string(),
+            (Cell::Str(text) | Cell::Text(Some(text)), _) => text,
+            (Cell::Name(text), _) => text.to_string(),
+            (Cell::Shared(text), _) => text.to_string(),
+            (Cell::Bool(b) | Cell::Flag(Some(b)), _) => b.to_string(),
+        };
+        if self.padded { self.pad(&text) } else { text }
+    }
+}
+
+/// The columns of `tradeoff.parquet` the printed table shows, with how.
+fn study_table(columns: &[Column<Rung>]) -> Vec<(&Shown, &Column<Rung>)> {
+    STUDY_TABLE
+        .iter()
+        .map(|shown| {
+            let column = column_named(columns, shown.column)
+                .unwrap_or_else(|| panic!("tradeoff.parquet has no {}", shown.column));
+            (shown, column)
+        })
+        .collect()
+}
+
+/// The study's table: its heading, and a line per setting.
+fn study_lines(rungs: &[Rung]) -> Vec<String> {
+    let columns = tradeoff_columns();
+    let shown = study_table(&columns);
+    let heading = std::iter::once(format!("{:<44}", "point"))
+        .chain(shown.iter().map(|(s, _)| s.pad(s.heading)))
+        .collect::<Vec<_>>()
+        .join(" ");
+    let lines = rungs.iter().map(|r| {
         let point = if r.reference {
             "reference".to_string()
         } else {
             study_point_text(&r.scenario.sweep_point)
         };
-        println!(
-            "{:<44} {:<7} {:>9.3e} {:>8.1e} {:>5} {:<10} {:>8.2} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8} {:>8} {}",
-            point,
-            r.scenario.method().name(),
-            r.scenario.plan.step(),
-            r.scenario.model.thread.stiffness,
-            r.scenario.model.nodes(),
-            r.summary.status,
-            r.summary.wall_s,
-            cell(r.speedup, 1),
-            e.map_or("-".into(), |e| format!("{:.4}", e.dv_rms_deg)),
-            e.map_or("-".into(), |e| format!("{:.4}", e.dv_max_deg)),
-            r.summary
-                .dv_err_est_deg
-                .map_or("-".into(), |v| format!("{v:.4}")),
-            exponent(e.and_then(|e| e.spin_rate_final_rel)),
-            e.and_then(|e| e.dv_amp_max_deg)
-                .map_or("-".into(), |v| format!("{v:.4}")),
-            exponent(r.summary.angmom_drift_max),
-            if r.pareto { "*" } else { "" }
-        );
+        std::iter::once(format!("{point:<44}"))
+            .chain(shown.iter().map(|(s, c)| s.text(c.value(r))))
+            .collect::<Vec<_>>()
+            .join(" ")
+    });
+    std::iter::once(heading).chain(lines).collect()
+}
+
+/// One line per setting of a study, the Pareto front marked `*`.
+pub fn tradeoff(rungs: &[Rung]) {
+    for line in study_lines(rungs) {
+        println!("{line}");
     }
     for slope in tradeoff::error_slopes(rungs) {
         let (first, last) = (slope.points[0], slope.points[slope.points.len() - 1]);
@@ -465,5 +560,15 @@ pub fn merge(dir: &Path, report: &MergeReport) {
             dir.join("summary.parquet").display(),
             report.complete
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_column_the_study_table_shows_is_in_the_table() {
+        assert_eq!(study_table(&tradeoff_columns()).len(), STUDY_TABLE.len());
     }
 }

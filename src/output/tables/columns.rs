@@ -148,6 +148,11 @@ pub(crate) fn int(x: u64) -> Cell {
     Cell::I64(Some(x as i64))
 }
 
+/// The column of `columns` named `name`, if there is one.
+pub fn column_named<'a, R>(columns: &'a [Column<R>], name: &str) -> Option<&'a Column<R>> {
+    columns.iter().find(|c| c.name == name)
+}
+
 /// The documentation of a table's columns as a Markdown table.
 pub fn columns_markdown<R>(columns: &[Column<R>]) -> String {
     let mut out = String::from("| column | type | unit | meaning |\n|---|---|---|---|\n");

@@ -17,7 +17,7 @@ mod sinks;
 mod summary;
 mod timeseries;
 
-pub use columns::{Cell, Column, Kind, columns_markdown};
+pub use columns::{Cell, Column, Kind, column_named, columns_markdown};
 pub use nodes::{NodeRow, nodes_columns};
 pub use parquet::{read_batches, write_batches, write_summary, write_table};
 pub use sinks::{NodesWriter, TimeseriesWriter};
