@@ -13,6 +13,14 @@ use crate::output::tables::{Cell, Column, Kind, METHOD_RUN, write_table};
 
 /// The columns of `tradeoff.parquet`: one row per rung of the ladder.
 pub fn tradeoff_columns() -> Vec<Column<Rung>> {
+    let mut columns = setting_columns();
+    columns.extend(run_columns());
+    columns.extend(score_columns());
+    columns
+}
+
+/// The rung's setting: the run, its point, and the knobs a study varies.
+fn setting_columns() -> Vec<Column<Rung>> {
     vec![
         Column::new(
             "run_id",
@@ -81,6 +89,12 @@ pub fn tradeoff_columns() -> Vec<Column<Rung>> {
         Column::new("nodes", Kind::Int64, "-", "thread.nodes", |r: &Rung| {
             int(r.scenario.model.nodes() as u64)
         }),
+    ]
+}
+
+/// How the rung ran: its end, its wall time and its work.
+fn run_columns() -> Vec<Column<Rung>> {
+    vec![
         status_column(|r: &Rung| r.summary.status),
         Column::new(
             "message",
@@ -115,6 +129,12 @@ pub fn tradeoff_columns() -> Vec<Column<Rung>> {
             "adaptive steps rejected and taken again shorter (as in summary.parquet)",
             |r: &Rung| int(r.summary.rejected_steps),
         ),
+    ]
+}
+
+/// The rung scored against the reference, beside the run's own estimates.
+fn score_columns() -> Vec<Column<Rung>> {
+    vec![
         float(
             "speedup",
             "1",
