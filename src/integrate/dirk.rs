@@ -51,7 +51,7 @@ use crate::model::Model;
 use crate::model::dynamics::{VectorRhs, chain_jacobian};
 use crate::model::energy::{self, Work};
 use crate::model::links::{BoundaryEnds, LinkJacobian, boundary_geometry};
-use crate::model::state::{Components, Rates, Scalars, State};
+use crate::model::state::{Components, Quadrature, Rates, Scalars, State};
 
 /// An iteration whose update shrinks by less than this factor refactors its matrix.
 const REFACTOR_CONTRACTION: Real = 0.1;
@@ -274,18 +274,20 @@ impl Dirk {
         let last = tableau.stages - 1;
         state.pos.load(&self.stage.pos);
         state.vel.load(&self.stage.vel);
-        let mut increment = Scalars::default();
+        let (mut increment, mut stage_by_stage) = (Scalars::default(), start_scalars);
         for j in 0..tableau.stages {
-            increment = increment.add(h * tableau.weight(j), &self.stage_rates[j]);
+            let (weight, rate) = (h * tableau.weight(j), &self.stage_rates[j]);
+            increment = increment.add(weight, rate);
+            stage_by_stage = stage_by_stage.add(weight, rate);
         }
         let solved = &self.stage.scalars;
-        state.set_scalars(&Scalars(std::array::from_fn(|k| {
-            if Scalars::QUADRATURE[k] {
-                start_scalars.0[k] + increment.0[k]
-            } else {
-                solved.0[k]
-            }
-        })));
+        state.set_scalars(&Scalars(std::array::from_fn(
+            |k| match Scalars::QUADRATURE[k] {
+                Some(Quadrature::Summed) => start_scalars.0[k] + increment.0[k],
+                Some(Quadrature::StageByStage) => stage_by_stage.0[k],
+                None => solved.0[k],
+            },
+        )));
         self.rates
             .set_scalar_accelerations(self.stage_rates[last].accelerations());
         self.last_step = h;

@@ -149,15 +149,37 @@ pub const SCALAR_UNKNOWNS: usize = 2;
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Scalars(pub [Real; SCALARS]);
 
+/// How an implicit method adds a quadrature's increment `h·Σ b_j·ẏ_j` to it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Quadrature {
+    /// Summed over the stages, then added (the spin angle).
+    Summed,
+    /// Added stage by stage (the energy account's work: the order it has
+    /// been booked in, so that its outputs stay bitwise those of
+    /// `unspool-model-7`).
+    StageByStage,
+}
+
 impl Scalars {
     const SPIN_RATE: usize = 1;
     const REEL_ANGLE: usize = 2;
     const REEL_RATE: usize = 3;
 
-    /// Which entries enter no right-hand side (`ψ`, the work): an implicit
-    /// method integrates them from their rates at its stages with its
-    /// weights, and solves the others with the stages.
-    pub const QUADRATURE: [bool; SCALARS] = [true, false, false, false, true, true, true];
+    /// The entries that enter no right-hand side (`ψ`, the work), and how:
+    /// an implicit method integrates them from their rates at its stages
+    /// with its weights, and solves the others (`None`) with the stages.
+    pub const QUADRATURE: [Option<Quadrature>; SCALARS] = {
+        use Quadrature::{StageByStage, Summed};
+        [
+            Some(Summed),
+            None,
+            None,
+            None,
+            Some(StageByStage),
+            Some(StageByStage),
+            Some(StageByStage),
+        ]
+    };
 
     /// The body's spin rate `Ω` [rad/s], as the right-hand side reads it.
     #[inline]
