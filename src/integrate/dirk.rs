@@ -580,7 +580,8 @@ impl Dirk {
         stage: &Stage,
         mut unknowns: Unknowns,
     ) -> Result<Unknowns, NewtonFailure> {
-        let reel = model.bobbin.law.reel().is_some();
+        // (the nodes on the bobbin count for convergence under a prescribed law)
+        let prescribed = model.bobbin.law.is_prescribed();
         let n = self.acc.len();
         let b = stage.descended - 1;
         let hg = stage.hg;
@@ -620,7 +621,7 @@ impl Dirk {
             // at 2.4e-13 m against a tolerance of 5e-14 m).
             let mut update = 0.0f64;
             for i in stage.descended..n {
-                if !reel {
+                if prescribed {
                     update = update.max((self.rates.acc[i] - self.acc[i]).amax());
                 }
                 self.acc[i] = self.rates.acc[i];

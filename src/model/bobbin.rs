@@ -406,6 +406,12 @@ impl BobbinLaw {
         }
     }
 
+    /// Whether `φ(t)` is prescribed (every law but a dynamic reel's): the
+    /// nodes on the bobbin then move as the law says, whatever the state.
+    pub fn is_prescribed(&self) -> bool {
+        self.reel().is_none()
+    }
+
     /// The largest `|φ̇|` [rad/s] the law reaches.
     pub fn max_rate(&self) -> Real {
         match self {
