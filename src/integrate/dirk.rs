@@ -34,9 +34,12 @@
 //! A dynamic reel's `φ̈` borders the system the same way: it is coupled to
 //! the boundary node (through the link, whose rest length and far end's
 //! velocity move with the reel, and on a spiral its far end) and to `Ω̇`; its column and row are the boundary link's
-//! derivatives by the reel's angle and rate ([`reel_coupling`]), and the two
+//! derivatives by the reel's angle and rate
+//! ([`reel_coupling`](crate::model::dynamics::reel_coupling)), and the two
 //! scalar unknowns are found from a 2×2 Schur complement, so that the stiff
 //! vibration of the reel against the link is as implicit as the chain's.
+//! The border's rows and columns are [`ScalarBorder`]'s: this method sees
+//! the scalar unknowns as an array and the state's scalars as [`Scalars`].
 //!
 //! L-stability damps the axial vibration of a stiff chain (the link stretch
 //! follows its quasi-static value) instead of resolving it: the step is then
@@ -369,7 +372,7 @@ impl Dirk {
     /// of that system (its row and column those of the Newton iteration),
     /// its angle's error counted against `local·max(L/R, |φ|)`.
     ///
-    /// With [`ErrorNorm::ThreadAngularMomentum`] (and a spacecraft) the
+    /// With [`ErrorNorm::ThreadAngularMomentum`](crate::integrate::ErrorNorm::ThreadAngularMomentum) (and a spacecraft) the
     /// blades' angular momentum about the spin axis, linearised in
     /// `(e′_x, e′_v)`, is held too, to `local·(J·|Ω| + N·Σ m|ρ||u|)`
     /// (at least `local·J` times the spin rate's scale).

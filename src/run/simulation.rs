@@ -1,8 +1,8 @@
 //! The loop of one run (MODEL.md §6, §7): each step proposed, cut at the
 //! events and samples, taken, judged, checked for the run's end, sampled,
 //! and its events settled. The loop's components keep their own state: the
-//! events ([`events`](super::events)), the sampler
-//! ([`sampler`](super::sampler)) and the ledgers ([`ledger`](super::ledger)).
+//! events (`run/events.rs`), the sampler (`run/sampler.rs`) and the ledgers
+//! (`run/ledger.rs`).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
