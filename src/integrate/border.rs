@@ -79,8 +79,9 @@ impl ScalarBorder {
     ) -> Mat3 {
         match (SPINNING, &model.spacecraft) {
             (true, Some(sc)) => {
+                let [spin_accel, _] = unknowns;
                 let (by_position, by_velocity) =
-                    inertial_jacobian(sc, scalars.spin_rate(), unknowns[0]);
+                    inertial_jacobian(sc, scalars.spin_rate(), spin_accel);
                 by_position * (hg * hg) + by_velocity * hg
             }
             _ => Mat3::zeros(),
@@ -226,8 +227,8 @@ impl ScalarBorder {
     /// paid-out length, `R·|Δφ̈|` at the stage's `scalars`.
     pub fn update_reach(model: &Model, scalars: &Scalars, updates: Unknowns) -> Option<Real> {
         model.bobbin.law.reel().is_some().then(|| {
-            let radius = model.winding.radius(scalars.reel().0);
-            radius * updates[1].abs()
+            let [_, reel_update] = updates;
+            model.winding.radius(scalars.reel().0) * reel_update.abs()
         })
     }
 
