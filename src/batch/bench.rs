@@ -7,17 +7,20 @@ use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
 use crate::batch::Run;
+use crate::integrate::NewtonStats;
 use crate::math::Real;
 use crate::model::cases;
 use crate::model::state::State;
 use crate::run::{Observer, ObserverError, Sample, Status};
 use crate::scenario::{Scenario, ScenarioFile};
 
-/// The cost of a node-step [ns]: CPU time of the thread, and wall time.
+/// The cost of a node-step [ns]: CPU time of the thread, and wall time;
+/// with an implicit method, the Newton counts of the stretch timed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Cost {
     pub cpu_ns: Real,
     pub wall_ns: Real,
+    pub newton: Option<NewtonStats>,
 }
 
 /// Where a timed stretch starts.
@@ -65,6 +68,7 @@ pub fn step_cost(
     let failed = Cost {
         cpu_ns: Real::NAN,
         wall_ns: Real::NAN,
+        newton: None,
     };
     let start_state = match start {
         Start::FreeUnwind => cases::free_unwind_state(model, t0),
@@ -96,6 +100,7 @@ pub fn step_cost(
             Cost {
                 cpu_ns: o.cpu.as_secs_f64() * 1e9 / node_steps,
                 wall_ns: o.wall.as_secs_f64() * 1e9 / node_steps,
+                newton: o.newton,
             }
         })
         .collect();
@@ -129,14 +134,20 @@ pub struct BenchCase {
 /// The paper's blade (Table IV.1, c = 1e7 N/m, d = 1e−3 N·s/m) with `nodes`
 /// nodes, as `case` asks.
 pub fn paper_scenario(case: BenchCase, nodes: usize) -> Scenario {
-    let spacecraft = if case.spinning {
-        "[spacecraft]\ninertia = 0.004\nspin_rate = 6.0\nhub_offset = 0.05\n"
-    } else {
-        ""
-    };
     let integrator = match case.sdirk2_step {
         None => "method = \"rk4\"\nstep = \"auto\"".to_string(),
         Some(h) => format!("method = \"sdirk2\"\nstep = {h:e}"),
+    };
+    paper_blade(case.spinning, nodes, &integrator)
+}
+
+/// The paper's blade with `nodes` nodes, spinning or in a fixed frame,
+/// integrated as the `[integrator]` lines `integrator` say.
+fn paper_blade(spinning: bool, nodes: usize, integrator: &str) -> Scenario {
+    let spacecraft = if spinning {
+        "[spacecraft]\ninertia = 0.004\nspin_rate = 6.0\nhub_offset = 0.05\n"
+    } else {
+        ""
     };
     let text = format!(
         "name = \"bench\"\n[thread]\nlength = 5.0\nlinear_density = 0.000735\ntip_mass = 0.0005\n\
@@ -147,6 +158,37 @@ pub fn paper_scenario(case: BenchCase, nodes: usize) -> Scenario {
         .and_then(|f| f.expand())
         .map(|mut runs| runs.remove(0))
         .expect("the benchmark's scenario is valid for any node count >= 2 and step > 0")
+}
+
+/// What the whole paper run cost: sdirk2 at the default tolerance, from
+/// the start to full deployment, with no outputs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunCost {
+    /// CPU time of the thread per node-step [ns] (every node, on the bobbin too).
+    pub cpu_ns: Real,
+    /// Steps kept and rejected.
+    pub steps: u64,
+    pub rejected_steps: u64,
+    /// How the run ended.
+    pub status: Status,
+    pub newton: Option<NewtonStats>,
+}
+
+/// [`RunCost`] of the paper's blade with `nodes` nodes (spinning, or in a
+/// fixed frame).
+pub fn paper_run_cost(spinning: bool, nodes: usize) -> RunCost {
+    let scenario = paper_blade(spinning, nodes, "method = \"sdirk2\"\nstep = \"auto\"");
+    let report = Run::new(&scenario)
+        .without_error_estimate()
+        .execute(&mut [], &AtomicBool::new(false));
+    let o = &report.outcome;
+    RunCost {
+        cpu_ns: o.cpu.as_secs_f64() * 1e9 / (o.steps as Real * nodes as Real),
+        steps: o.steps,
+        rejected_steps: o.rejected_steps,
+        status: report.summary.status,
+        newton: o.newton,
+    }
 }
 
 /// The longest stretch `unspool bench` times, as a share of the time to
@@ -212,5 +254,17 @@ mod tests {
         );
         assert!(fixed.model.spacecraft.is_none());
         assert_eq!(fixed.plan.step(), 1e-3);
+    }
+
+    #[test]
+    fn the_whole_run_deploys_the_papers_blade_with_newtons_counts() {
+        let run = paper_run_cost(true, 20);
+        assert_eq!(run.status, Status::Completed);
+        let newton = run.newton.expect("sdirk2 counts its Newton iterations");
+        // at least one iteration a stage, and sdirk2's two stages in each
+        // step kept
+        assert!(newton.mean_iterations().unwrap() >= 1.0);
+        assert!(newton.stages >= 2 * run.steps);
+        assert!(run.cpu_ns.is_finite() && run.cpu_ns > 0.0);
     }
 }

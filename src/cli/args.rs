@@ -324,4 +324,9 @@ pub struct BenchArgs {
     /// Measure sdirk2 at this step [s] (more than 0) instead of RK4 at its auto step.
     #[arg(long, value_name = "SECONDS", value_parser = seconds)]
     pub sdirk2_step: Option<f64>,
+    /// Also run the whole deployment at each node count with sdirk2 at the
+    /// default tolerance (no outputs): its CPU time per node-step, against
+    /// the row's (the mean of its fractions), and its Newton counts.
+    #[arg(long)]
+    pub whole_run: bool,
 }

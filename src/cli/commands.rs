@@ -15,7 +15,7 @@ use super::args::{
 };
 use super::exit::{ExitCode, STOP, exit_code_after, install_stop_handler};
 use super::{json, print};
-use unspool::batch::bench::{BenchCase, paper_step_cost};
+use unspool::batch::bench::{BenchCase, paper_run_cost, paper_step_cost};
 use unspool::batch::shard::Shard;
 use unspool::batch::sweep::{self, RunFate, Sweep};
 use unspool::batch::tradeoff::{self, Request};
@@ -259,6 +259,9 @@ pub fn bench(args: BenchArgs) -> anyhow::Result<ExitCode> {
             .map(|&f| paper_step_cost(case, n as usize, f, args.node_steps, args.repeats))
             .collect();
         print::bench_row(n, &costs);
+        if args.whole_run {
+            print::bench_whole_run(&costs, &paper_run_cost(case.spinning, n as usize));
+        }
     }
     Ok(ExitCode::Success)
 }

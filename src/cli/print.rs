@@ -4,11 +4,13 @@
 
 use std::path::Path;
 
-use unspool::batch::bench::Cost;
+use unspool::batch::bench::{Cost, RunCost};
 use unspool::batch::plan::GridEstimate;
 use unspool::batch::sweep::{MergeReport, RunFate, Sweep, SweepReport, VerifyReport};
 use unspool::batch::tradeoff::{self, Rung, SlopeKnob, tradeoff_columns};
 use unspool::batch::{RK4_WORK_MARGIN, Run};
+use unspool::integrate::NewtonStats;
+use unspool::math::Real;
 use unspool::names::Named;
 use unspool::output::plot::short_number;
 use unspool::output::tables::{Cell, Column, column_named};
@@ -512,13 +514,51 @@ pub fn bench_heading(fixed_frame: bool, sdirk2_step: Option<f64>, repeats: usize
     println!();
 }
 
-/// One line of the benchmark: the costs at [`BENCH_FRACTIONS`].
+/// One line of the benchmark: the costs at [`BENCH_FRACTIONS`]; for an
+/// implicit method a second line, each stretch's Newton iterations a stage
+/// and factorisations a step (`its/stage, factorisations/step`).
 pub fn bench_row(nodes: u64, costs: &[Cost]) {
     print!("{nodes:>6}");
     for c in costs {
         print!(" {:>17}", format!("{:.1} / {:.1}", c.cpu_ns, c.wall_ns));
     }
     println!();
+    if costs.iter().any(|c| c.newton.is_some()) {
+        print!("{:>6}", "Newton");
+        for c in costs {
+            let counts = c.newton.map_or("-".to_string(), |n| newton_counts(&n));
+            print!(" {counts:>17}");
+        }
+        println!();
+    }
+}
+
+/// Newton's iterations a stage and refactorisations (slow contraction) of `n`.
+fn newton_counts(n: &NewtonStats) -> String {
+    format!(
+        "{:.2} it, {} ref",
+        n.mean_iterations().unwrap_or(Real::NAN),
+        n.refactorisations
+    )
+}
+
+/// The whole run's line of the benchmark (`unspool bench --whole-run`),
+/// against the row's costs `row`.
+pub fn bench_whole_run(row: &[Cost], run: &RunCost) {
+    let kernel = row.iter().map(|c| c.cpu_ns).sum::<Real>() / row.len() as Real;
+    let newton = run.newton.map_or("-".to_string(), |n| {
+        format!("{}, {} at most", newton_counts(&n), n.max_iterations)
+    });
+    println!(
+        "{:>6} whole run, sdirk2 at the default tolerance: {:.1} ns CPU per node-step = {:.2} x \
+         the row's mean ({kernel:.1}); {} steps ({} rejected), {}; Newton {newton}",
+        "",
+        run.cpu_ns,
+        run.cpu_ns / kernel,
+        run.steps,
+        run.rejected_steps,
+        run.status.name(),
+    );
 }
 
 /// What `verify` found.
