@@ -516,7 +516,7 @@ pub fn bench_heading(fixed_frame: bool, sdirk2_step: Option<f64>, repeats: usize
 
 /// One line of the benchmark: the costs at [`BENCH_FRACTIONS`]; for an
 /// implicit method a second line, each stretch's Newton iterations a stage
-/// and factorisations a step (`its/stage, factorisations/step`).
+/// and refactorisations (slow contraction): `3.33 it, 518 ref`.
 pub fn bench_row(nodes: u64, costs: &[Cost]) {
     print!("{nodes:>6}");
     for c in costs {
