@@ -13,7 +13,11 @@
 //!   key defined once;
 //! - [`output`]: the files (Parquet tables, MCAP replay, figures), as observers;
 //! - [`batch`]: a scenario run with its outputs, grids of them (sweeps,
-//!   shards, resume), the speed/accuracy study, cost estimates and benchmarks.
+//!   shards, resume), the speed/accuracy study, cost estimates and benchmarks;
+//! - [`report`]: what the commands report, as JSON documents.
+
+/// The version and the commit built from, as `unspool --version` prints them.
+pub const VERSION: &str = concat!(env!("CARGO_PKG_VERSION"), " (", env!("UNSPOOL_COMMIT"), ")");
 
 pub mod names;
 
@@ -22,5 +26,55 @@ pub mod integrate;
 pub mod math;
 pub mod model;
 pub mod output;
+pub mod report;
 pub mod run;
 pub mod scenario;
+
+use batch::directory::DirectoryError;
+use batch::shard::ShardError;
+use batch::sweep::SweepError;
+use output::plot::PlotError;
+use scenario::ScenarioError;
+
+/// Whether `error`, or an error it was caused by, is a refusal of the input
+/// (the scenario, a command-line value, the shard environment, a directory
+/// that holds another grid, a plot request that selects nothing), after
+/// which nothing was run or written; any other error is a failure of I/O or
+/// of the tool itself. The command line's exit code 2, the Python package's
+/// `unspool.Refused`.
+pub fn refused(error: &(dyn std::error::Error + 'static)) -> bool {
+    let other_grid = |d: &DirectoryError| {
+        matches!(
+            d,
+            DirectoryError::GridDiffers { .. } | DirectoryError::GridUnreadable { .. }
+        )
+    };
+    // (a transparent variant is its inner error in the chain: both are matched)
+    std::iter::successors(Some(error), |e| e.source()).any(|c| {
+        c.is::<ScenarioError>()
+            || c.is::<ShardError>()
+            || c.downcast_ref::<DirectoryError>().is_some_and(other_grid)
+            || matches!(c.downcast_ref(), Some(SweepError::Directory(d)) if other_grid(d))
+            || matches!(
+                c.downcast_ref(),
+                Some(PlotError::NoRuns(_) | PlotError::NoMatch(..) | PlotError::BadSelect(_))
+            )
+    })
+}
+
+/// `error` and its causes on one line, each cause once: the library's errors
+/// already end their message with their source's (so that a run's error,
+/// stored as text, is whole), which a plain join of the chain would repeat.
+/// What the command line prints after `error: `, and the Python package's
+/// exception message.
+pub fn error_text(error: &(dyn std::error::Error + 'static)) -> String {
+    let mut text = error.to_string();
+    for cause in std::iter::successors(error.source(), |e| e.source()) {
+        let cause = cause.to_string();
+        if !text.ends_with(&cause) {
+            text.push_str(": ");
+            text.push_str(&cause);
+        }
+    }
+    text
+}

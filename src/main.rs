@@ -11,21 +11,6 @@ use cli::args::{Cli, Command};
 use cli::commands;
 use cli::exit::{ExitCode, exit_code_of};
 
-/// The error and its causes on one line, each cause once: the library's
-/// errors already end their message with their source's (so that a run's
-/// error, stored as text, is whole), which anyhow's `{:#}` would repeat.
-fn error_text(e: &anyhow::Error) -> String {
-    let mut text = e.to_string();
-    for cause in e.chain().skip(1) {
-        let cause = cause.to_string();
-        if !text.ends_with(&cause) {
-            text.push_str(": ");
-            text.push_str(&cause);
-        }
-    }
-    text
-}
-
 fn main() -> std::process::ExitCode {
     // A closed standard output (`unspool keys | head`) ends the process
     // quietly, as for any Unix filter, instead of a panic on the write.
@@ -36,7 +21,7 @@ fn main() -> std::process::ExitCode {
     }
     let cli = Cli::from_arg_matches(&cli::command().get_matches()).unwrap_or_else(|e| e.exit());
     let code = dispatch(cli).unwrap_or_else(|e| {
-        eprintln!("error: {}", error_text(&e));
+        eprintln!("error: {}", unspool::error_text(e.as_ref()));
         exit_code_of(&e)
     });
     std::process::ExitCode::from(code as u8)

@@ -37,6 +37,12 @@ pub fn workers(requested: Option<NonZeroUsize>) -> usize {
     requested.map_or(cores, |r| r.get().min(MAX_WORKERS_PER_CORE * cores))
 }
 
+/// Where a grid's outputs go when no directory is given: `out/<name>` in the
+/// working directory, `name` the scenario's.
+pub fn default_out_dir(scenario: &Scenario) -> std::path::PathBuf {
+    std::path::Path::new("out").join(&scenario.name)
+}
+
 /// A pool of `workers` threads.
 pub fn pool(workers: usize) -> Result<rayon::ThreadPool, sweep::SweepError> {
     rayon::ThreadPoolBuilder::new()

@@ -7,7 +7,7 @@
 use std::num::NonZeroUsize;
 use std::path::Path;
 use std::sync::Mutex;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -39,6 +39,29 @@ pub enum Progress {
     Quiet,
     /// One plain line per finished run and a heartbeat every `Duration`, on standard error.
     Lines(Duration),
+}
+
+/// A sweep's progress for a caller that shows it itself, from another thread
+/// than the sweep's (the Python package's bar or callback): counters the
+/// sweep advances as it goes.
+#[derive(Debug, Default)]
+pub struct Tally {
+    /// Runs this process has finished (whatever their status).
+    pub runs_done: AtomicUsize,
+    /// Runs this process is to compute (the grid's, less those done and other shards').
+    pub runs_total: AtomicUsize,
+    /// Node-steps covered, counted by simulated time [node-steps].
+    pub node_steps: AtomicU64,
+    /// The node-steps the runs to compute are expected to take [node-steps].
+    pub node_steps_total: AtomicU64,
+}
+
+impl Tally {
+    /// The fraction of the expected node-steps covered, in [0, 1].
+    pub fn fraction(&self) -> f64 {
+        let total = self.node_steps_total.load(Ordering::Relaxed).max(1);
+        (self.node_steps.load(Ordering::Relaxed) as f64 / total as f64).min(1.0)
+    }
 }
 
 /// Why a sweep could not be carried out at all (a single run's failure is
@@ -78,6 +101,8 @@ pub struct Sweep<'a> {
     pub verify: bool,
     /// Make the directory this grid's even if it holds another's.
     pub replace_grid: bool,
+    /// Counters to advance besides the display `progress` asks for.
+    pub tally: Option<&'a Tally>,
 }
 
 impl Sweep<'_> {
@@ -144,20 +169,19 @@ struct ProgressObserver<'a> {
     counted: u64,
     end_time: f64,
     started: Instant,
-    heartbeat: &'a Heartbeat,
+    heartbeat: &'a Heartbeat<'a>,
 }
 
 /// The periodic progress line off a terminal.
-struct Heartbeat {
+struct Heartbeat<'a> {
     every: Option<Duration>,
     last: Mutex<Instant>,
     started: Instant,
-    runs_done: AtomicUsize,
-    runs_total: usize,
+    tally: &'a Tally,
 }
 
-impl Heartbeat {
-    fn beat(&self, overall: &ProgressBar) {
+impl Heartbeat<'_> {
+    fn beat(&self) {
         let Some(every) = self.every else { return };
         let Ok(mut last) = self.last.try_lock() else {
             return;
@@ -166,12 +190,11 @@ impl Heartbeat {
             return;
         }
         *last = Instant::now();
-        let fraction = overall.position() as f64 / overall.length().unwrap_or(1).max(1) as f64;
         eprintln!(
             "heartbeat: {}/{} runs done, {:.1} % of node-steps, {:.0} s elapsed",
-            self.runs_done.load(Ordering::Relaxed),
-            self.runs_total,
-            100.0 * fraction,
+            self.tally.runs_done.load(Ordering::Relaxed),
+            self.tally.runs_total.load(Ordering::Relaxed),
+            100.0 * self.tally.fraction(),
             self.started.elapsed().as_secs_f64()
         );
     }
@@ -181,14 +204,19 @@ impl Observer for ProgressObserver<'_> {
     fn sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
         let covered = (s.t / self.end_time).clamp(0.0, 1.0);
         let reached = (covered * self.cost as f64) as u64;
-        self.overall.inc(reached.saturating_sub(self.counted));
+        let advance = reached.saturating_sub(self.counted);
+        self.overall.inc(advance);
+        self.heartbeat
+            .tally
+            .node_steps
+            .fetch_add(advance, Ordering::Relaxed);
         self.counted = self.counted.max(reached);
         let rate = s.step as f64 / self.started.elapsed().as_secs_f64().max(1e-9);
         self.run.set_message(format!(
             "t = {:.2}/{:.2} s, {:.2e} steps/s",
             s.t, self.end_time, rate
         ));
-        self.heartbeat.beat(self.overall);
+        self.heartbeat.beat();
         Ok(())
     }
 }
@@ -204,7 +232,7 @@ fn run_one(
     run_id: &str,
     out_dir: &Path,
     bars: (&ProgressBar, &ProgressBar),
-    heartbeat: &Heartbeat,
+    heartbeat: &Heartbeat<'_>,
     stop: &AtomicBool,
 ) -> Summary {
     let mut progress = ProgressObserver {
@@ -408,10 +436,14 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
     })?;
 
     let (mut fates, todo) = to_run(sweep, &run_ids);
-    let (multi, overall) = bars(
-        sweep.progress,
-        todo.iter().map(|&i| cost(&sweep.scenarios[i])).sum(),
-    );
+    let total_node_steps = todo.iter().map(|&i| cost(&sweep.scenarios[i])).sum();
+    let (multi, overall) = bars(sweep.progress, total_node_steps);
+    let own_tally = Tally::default();
+    let tally = sweep.tally.unwrap_or(&own_tally);
+    tally.runs_total.store(todo.len(), Ordering::Relaxed);
+    tally
+        .node_steps_total
+        .store(total_node_steps, Ordering::Relaxed);
     let heartbeat = Heartbeat {
         every: match sweep.progress {
             Progress::Lines(every) => Some(every),
@@ -419,8 +451,7 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
         },
         last: Mutex::new(Instant::now()),
         started: Instant::now(),
-        runs_done: AtomicUsize::new(0),
-        runs_total: todo.len(),
+        tally,
     };
     let claims = Claims::new();
     let pool = pool(workers(sweep.jobs).min(todo.len().max(1)))?;
@@ -455,7 +486,7 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
                     summary
                 });
                 if let Ok(RunFate::Ran(summary)) = &fate {
-                    let done = heartbeat.runs_done.fetch_add(1, Ordering::Relaxed) + 1;
+                    let done = tally.runs_done.fetch_add(1, Ordering::Relaxed) + 1;
                     report_ran(sweep, &overall, (scenario, id, summary), (done, total));
                 }
                 Some(fate.map(|f| (i, f)))

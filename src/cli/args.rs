@@ -5,9 +5,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use clap::{Parser, Subcommand, ValueEnum};
-
-/// `unspool --version`: the crate's version and the commit it is built from.
-const VERSION: &str = concat!(env!("CARGO_PKG_VERSION"), " (", env!("UNSPOOL_COMMIT"), ")");
+use unspool::VERSION;
 
 #[derive(Parser)]
 #[command(

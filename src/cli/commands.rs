@@ -14,13 +14,14 @@ use super::args::{
     TradeoffArgs,
 };
 use super::exit::{ExitCode, STOP, exit_code_after, install_stop_handler};
-use super::{json, print};
+use super::print;
 use unspool::batch::bench::{BenchCase, paper_run_cost, paper_step_cost};
 use unspool::batch::shard::Shard;
 use unspool::batch::sweep::{self, RunFate, Sweep};
 use unspool::batch::tradeoff::{self, Request};
 use unspool::output::plot;
 use unspool::output::tables::{self, columns_markdown};
+use unspool::report;
 use unspool::scenario::{Scenario, ScenarioFile, keys};
 
 fn load(path: &Path, set: &[String]) -> anyhow::Result<(ScenarioFile, Vec<Scenario>)> {
@@ -47,7 +48,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     let (_, scenarios) = load(&args.scenario, &args.set)?;
     let out_dir = args
         .out
-        .unwrap_or_else(|| PathBuf::from("out").join(&scenarios[0].name));
+        .unwrap_or_else(|| unspool::batch::default_out_dir(&scenarios[0]));
     let sweep = Sweep {
         scenarios: &scenarios,
         out_dir: &out_dir,
@@ -60,6 +61,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         retry_failed: args.retry_failed,
         verify: args.verify,
         replace_grid: args.replace_grid,
+        tally: None,
     };
     execute(&sweep, args.report)
 }
@@ -81,7 +83,7 @@ fn execute(sweep: &Sweep<'_>, to: Report) -> anyhow::Result<ExitCode> {
     let report = sweep::execute(sweep, &STOP)?;
     let stopped = STOP.load(Ordering::SeqCst);
     match to.format {
-        StdoutFormat::Json => json::print(json::sweep(sweep, &report, stopped)),
+        StdoutFormat::Json => print::json(report::sweep(sweep, &report, stopped)),
         StdoutFormat::Text if !quiet => print::sweep(sweep, &report, stopped),
         StdoutFormat::Text => {}
     }
@@ -106,7 +108,7 @@ pub fn plan(
     let estimate = unspool::batch::plan::estimate(&scenarios, unspool::batch::workers(jobs));
     match to.format {
         StdoutFormat::Text => print::plan(&scenarios, &estimate),
-        StdoutFormat::Json => json::print(json::plan(&scenarios, &estimate)),
+        StdoutFormat::Json => print::json(report::plan(&scenarios, &estimate)),
     }
     Ok(ExitCode::Success)
 }
@@ -144,7 +146,7 @@ pub fn tradeoff(args: TradeoffArgs) -> anyhow::Result<ExitCode> {
             print::tradeoff(&rungs);
             println!("results: {}", table.display());
         }
-        StdoutFormat::Json => json::print(json::tradeoff(&rungs, &table)),
+        StdoutFormat::Json => print::json(report::tradeoff(&rungs, &table)),
     }
     Ok(exit_code_after(rungs.iter().map(|r| r.summary.status)))
 }
@@ -171,7 +173,7 @@ pub fn merge(dir: &Path, to: Report) -> anyhow::Result<ExitCode> {
     let report = sweep::merge(dir)?;
     match to.format {
         StdoutFormat::Text => print::merge(dir, &report),
-        StdoutFormat::Json => json::print(json::merge(dir, &report)),
+        StdoutFormat::Json => print::json(report::merge(dir, &report)),
     }
     Ok(
         if !report.missing.is_empty() || !report.damaged.is_empty() {
@@ -189,7 +191,7 @@ pub fn verify(dir: &Path, to: Report) -> anyhow::Result<ExitCode> {
     let report = sweep::verify(dir)?;
     match to.format {
         StdoutFormat::Text => print::verify(dir, &report),
-        StdoutFormat::Json => json::print(json::verify(dir, &report)),
+        StdoutFormat::Json => print::json(report::verify(dir, &report)),
     }
     Ok(if report.damaged.is_empty() && report.missing.is_empty() {
         ExitCode::Success
@@ -203,7 +205,7 @@ pub fn check(scenario: &Path, set: &[String], to: Report) -> anyhow::Result<Exit
     let (file, scenarios) = load(scenario, set)?;
     match to.format {
         StdoutFormat::Text => print::check(scenario, &file, &scenarios),
-        StdoutFormat::Json => json::print(json::check(scenario, &file, &scenarios)),
+        StdoutFormat::Json => print::json(report::check(scenario, &file, &scenarios)),
     }
     Ok(ExitCode::Success)
 }

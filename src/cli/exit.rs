@@ -6,12 +6,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::Context;
 
-use unspool::batch::directory::DirectoryError;
-use unspool::batch::shard::ShardError;
-use unspool::batch::sweep::SweepError;
-use unspool::output::plot::PlotError;
 use unspool::run::Status;
-use unspool::scenario::ScenarioError;
 
 /// Declares [`ExitCode`] with every code's meaning, and [`ExitCode::ALL`],
 /// from one list (so `--help` cannot leave a code out).
@@ -58,24 +53,7 @@ exit_codes! {
 /// scenario, a command-line value, the shard environment, a grid whose points
 /// coincide, a plot request that selects nothing) is 2; anything else is 1.
 pub fn exit_code_of(e: &anyhow::Error) -> ExitCode {
-    let other_grid = |d: &DirectoryError| {
-        matches!(
-            d,
-            DirectoryError::GridDiffers { .. } | DirectoryError::GridUnreadable { .. }
-        )
-    };
-    // (a transparent variant is its inner error in the chain: both are matched)
-    let refused = e.chain().any(|c| {
-        c.is::<ScenarioError>()
-            || c.is::<ShardError>()
-            || c.downcast_ref::<DirectoryError>().is_some_and(other_grid)
-            || matches!(c.downcast_ref(), Some(SweepError::Directory(d)) if other_grid(d))
-            || matches!(
-                c.downcast_ref(),
-                Some(PlotError::NoRuns(_) | PlotError::NoMatch(..) | PlotError::BadSelect(_))
-            )
-    });
-    if refused {
+    if unspool::refused(e.as_ref()) {
         ExitCode::InvalidInput
     } else {
         ExitCode::Failure

@@ -4,7 +4,6 @@
 pub mod args;
 pub mod commands;
 pub mod exit;
-pub mod json;
 pub mod print;
 
 use clap::CommandFactory;

@@ -18,6 +18,11 @@ use unspool::run::Status;
 use unspool::run::record::Summary;
 use unspool::scenario::{AUTO_IMPLICIT, Scenario, ScenarioFile, StepChoice};
 
+/// Prints a JSON `document` (one line; `jq .` pretty-prints it).
+pub fn json(document: serde_json::Value) {
+    println!("{document}");
+}
+
 /// The swept keys and values of a grid point, `-` for none.
 pub fn point_text(s: &Scenario) -> String {
     let point = entries_text(&s.sweep_point, |v| v.to_string());

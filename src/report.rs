@@ -1,27 +1,23 @@
-//! `--format json`: what the commands report, as one JSON document each on
-//! standard output. `schemas/stdout.schema.json` describes them (the pytest
-//! suite validates every command's document against it); each names its
+//! What the commands report, as one JSON document each: `--format json` on
+//! standard output, and the Python package's dictionaries.
+//! `schemas/stdout.schema.json` describes them (the pytest suite validates
+//! every command's document against it); each names its
 //! `command` and the `format_version` of that schema. Numbers are in the
 //! units of the Parquet tables (SI, angles in degrees where the name says
 //! `_deg`); a number that does not exist (infinite, NaN) is `null`.
 
 use std::path::Path;
 
+use crate::batch::plan::GridEstimate;
+use crate::batch::sweep::{MergeReport, RunFate, Sweep, SweepReport, VerifyReport};
+use crate::batch::tradeoff::{Rung, tradeoff_columns};
+use crate::output::tables::{Cell, Column, column_named};
+use crate::scenario::{Scenario, ScenarioFile, StepChoice};
 use serde_json::{Value, json};
-use unspool::batch::plan::GridEstimate;
-use unspool::batch::sweep::{MergeReport, RunFate, Sweep, SweepReport, VerifyReport};
-use unspool::batch::tradeoff::{Rung, tradeoff_columns};
-use unspool::output::tables::{Cell, Column, column_named};
-use unspool::scenario::{Scenario, ScenarioFile, StepChoice};
 
 /// The version of the documents' shape (`schemas/stdout.schema.json`): a
 /// change that can break a reader raises it.
 const FORMAT_VERSION: u32 = 2;
-
-/// Prints `document` (one line; `jq .` pretty-prints it).
-pub fn print(document: Value) {
-    println!("{document}");
-}
 
 fn document(command: &str, body: Value) -> Value {
     let mut document = json!({ "command": command, "format_version": FORMAT_VERSION });
