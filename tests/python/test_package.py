@@ -17,50 +17,31 @@ import pytest
 from polars.testing import assert_frame_equal
 
 import unspool
+from test_readers import SCENARIO
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = os.environ.get("UNSPOOL_BIN", str(ROOT / "target" / "release" / "unspool"))
 
-# A spinning blade, RK4 and sdirk2 with its error estimate, two dampings: the
-# package must give the command line's numbers for each.
-SCENARIO = """
-name = "package"
-[thread]
-length = 0.5
-linear_density = 0.000735
-tip_mass = 0.0005
-nodes = 8
-stiffness = 1e3
-damping = 1e-3
-[bobbin]
-radius = 0.01
-rate = 3.5
-[spacecraft]
-inertia = 0.004
-spin_rate = 6.0
-hub_offset = 0.05
-[integrator]
-method = "rk4"
-[run]
-end_time = 3.0
-[output]
-sample_interval = 0.02
-nodes = true
-[metrics]
-amplitude_window = 1.0
-[sweep]
-"thread.damping" = [1e-3, 1e-2]
-"""
+# The readers' spinning blade (two dampings, node tables on), 3 s of it, by
+# RK4 and by sdirk2 with its error estimate: the package must give the
+# command line's numbers for each.
+OVERRIDES = {
+    "run.end_time": 3.0,
+    "sweep.integrator.method": ["rk4", "sdirk2"],
+    "run.error_estimate": True,
+}
+CLI_OVERRIDES = [
+    "--set", "run.end_time=3.0",
+    "--set", "sweep.integrator.method=['rk4', 'sdirk2']",
+    "--set", "run.error_estimate=true",
+]  # fmt: skip
+# A run of a few seconds, to interrupt and to watch the GIL in.
+LONG = {"run.end_time": 40.0}
+QUICKSTART = ROOT / "scenarios" / "quickstart.toml"
 
 # What a run measures of the machine, not of the physics: these alone may
 # differ between two computations of one run.
 TIMINGS = ["wall_s", "ns_per_node_step", "error_estimate_wall_s"]
-
-OVERRIDES = {
-    "sweep.integrator.method": ["rk4", "sdirk2"],
-    "run.error_estimate": True,
-}
-CLI_OVERRIDES = ["--set", "sweep.integrator.method=['rk4', 'sdirk2']", "--set", "run.error_estimate=true"]
 
 
 def cli(*args, code=0):
@@ -76,7 +57,7 @@ def physics(summary):
 
 @pytest.fixture(scope="module")
 def scenario(tmp_path_factory):
-    path = tmp_path_factory.mktemp("package") / "package.toml"
+    path = tmp_path_factory.mktemp("package") / "blade.toml"
     path.write_text(SCENARIO)
     return path
 
@@ -117,6 +98,9 @@ def test_load_reads_a_directory_the_command_line_made(by_cli):
     # the dataset folder, read by polars, holds the same rows
     dataset = pl.read_parquet(by_cli / "timeseries").sort("run_id", "sample")
     assert_frame_equal(res.timeseries().sort("run_id", "sample"), dataset)
+    # pandas, from polars (pandas and pyarrow installed)
+    frame = res.summary.to_pandas()
+    assert list(frame["run_id"]) == res.run_ids and frame["dv_mean_deg"].notna().all()
     one = res.run_ids[1]
     assert res.timeseries([one])["run_id"].unique().to_list() == [one]
     with pytest.raises(KeyError):
@@ -191,7 +175,7 @@ def test_a_directory_of_another_grid_is_refused_and_left_as_it_is(scenario, by_p
 
 def test_progress_is_reported_to_the_end(scenario, tmp_path):
     seen = []
-    unspool.run(scenario, out=tmp_path / "progress", progress=seen.append)
+    unspool.run(scenario, set={"run.end_time": 3.0}, out=tmp_path / "progress", progress=seen.append)
     assert seen, "the callback was called"
     fractions = [p.fraction for p in seen]
     assert fractions == sorted(fractions) and fractions[-1] == 1.0
@@ -199,11 +183,11 @@ def test_progress_is_reported_to_the_end(scenario, tmp_path):
 
 
 def test_a_tqdm_bar_on_request(scenario, tmp_path, capsys):
-    unspool.run(scenario, out=tmp_path / "bar", progress=True)
+    unspool.run(scenario, set={"run.end_time": 3.0}, out=tmp_path / "bar", progress=True)
     assert "2/2 runs" in capsys.readouterr().err
 
 
-def test_the_gil_is_released_while_the_runs_compute(scenario, tmp_path):
+def test_the_gil_is_released_while_the_runs_compute(tmp_path):
     counted = 0
     running = True
 
@@ -215,16 +199,19 @@ def test_the_gil_is_released_while_the_runs_compute(scenario, tmp_path):
     counter = threading.Thread(target=count)
     counter.start()
     try:
-        started = time.perf_counter()
-        unspool.run(scenario, set={"run.end_time": 20.0}, out=tmp_path / "gil", jobs=1)
-        took = time.perf_counter() - started
+        time.sleep(0.3)  # the counter alone (sleep releases the GIL): its rate
+        rate = counted / 0.3
+        before, started = counted, time.perf_counter()
+        unspool.run(QUICKSTART, set={"run.end_time": 20.0}, out=tmp_path / "gil", jobs=1)
+        took, during = time.perf_counter() - started, counted - before
     finally:
         running = False
         counter.join()
-    # while Rust held the GIL the counter could not run at all; released,
-    # it counts on throughout (millions a second)
-    assert took > 0.3, f"the run took {took:.2f} s, too short to tell"
-    assert counted > 100_000 * took, f"{counted} counts in {took:.2f} s"
+    # had the run held the GIL, the counter would have stood still while it
+    # computed; released, it counts on at about its own rate (one worker
+    # computes, the counter has the other core)
+    assert took > 0.5, f"the run took {took:.2f} s, too short to tell"
+    assert during > 0.3 * rate * took, f"{during} counts in {took:.2f} s, alone {rate:.3g} a second"
 
 
 INTERRUPTED = """
@@ -241,10 +228,10 @@ print("finished", flush=True)
 """
 
 
-def test_a_keyboard_interrupt_leaves_the_directory_resumable(scenario, tmp_path):
+def test_a_keyboard_interrupt_leaves_the_directory_resumable(tmp_path):
     out = tmp_path / "interrupted"
     child = subprocess.Popen(
-        [sys.executable, "-c", INTERRUPTED, str(scenario), str(out)], stdout=subprocess.PIPE, text=True
+        [sys.executable, "-c", INTERRUPTED, str(QUICKSTART), str(out)], stdout=subprocess.PIPE, text=True
     )
     assert child.stdout.readline().strip() == "started"
     child.send_signal(signal.SIGINT)
@@ -253,11 +240,11 @@ def test_a_keyboard_interrupt_leaves_the_directory_resumable(scenario, tmp_path)
     cut = unspool.load(out)
     assert not cut.complete and "missing" in cut.status.values()
     cli("verify", out, code=4)
-    resumed = unspool.run(scenario, set={"run.end_time": 40.0}, out=out)
+    resumed = unspool.run(QUICKSTART, set=LONG, out=out)
     assert resumed.complete and set(resumed.status.values()) == {"completed"}
     cli("verify", out)
     straight = tmp_path / "straight"
-    cli("run", scenario, "--out", straight, "--progress", "never", "--set", "run.end_time=40.0")
+    cli("run", QUICKSTART, "--out", straight, "--progress", "never", "--set", "run.end_time=40.0")
     assert_frame_equal(
         physics(resumed.summary), physics(pl.read_parquet(straight / "summary.parquet")), check_exact=True
     )
