@@ -177,3 +177,113 @@ fn many_processes_on_one_directory_lose_nothing() {
     );
     assert_eq!((corrupt, lost, twice), (0, 0, 0));
 }
+
+/// The files under `dir/runs`, each with its bytes, in name order.
+fn run_files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut files = Vec::new();
+    let mut stack = vec![dir.join("runs")];
+    while let Some(d) = stack.pop() {
+        for entry in std::fs::read_dir(&d).unwrap().flatten() {
+            let path = entry.path();
+            if path.file_name().is_some_and(|n| n == ".claims") {
+                continue;
+            }
+            if entry.file_type().unwrap().is_dir() {
+                stack.push(path);
+            } else {
+                files.push((path.display().to_string(), std::fs::read(&path).unwrap()));
+            }
+        }
+    }
+    files.sort();
+    files
+}
+
+/// A claim holder suspended past the staleness (SIGSTOP, as Slurm's
+/// `scontrol suspend` or a paused VM does) is superseded by a second process,
+/// which completes the grid; resumed (SIGCONT), the first finishes the run it
+/// was computing and must leave the winner's outputs as they are: nothing
+/// renamed over them, no summary removed, `verify` still clean. The
+/// staleness is 2 s here (`UNSPOOL_CLAIM_STALE_AFTER_S`, for both).
+#[test]
+fn a_holder_suspended_past_the_staleness_leaves_the_winners_outputs_alone() {
+    use unspool::batch::directory::STALE_AFTER_VAR;
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let quickstart = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/quickstart.toml");
+    let args = |out: &Path| {
+        [
+            "run".to_string(),
+            quickstart.display().to_string(),
+            "--out".into(),
+            out.display().to_string(),
+            "--set".into(),
+            "run.end_time=40".into(),
+            "--jobs".into(),
+            "1".into(),
+            "--progress".into(),
+            "never".into(),
+        ]
+    };
+    let env = [(STALE_AFTER_VAR, "2")];
+    let first = Command::new(env!("CARGO_BIN_EXE_unspool"))
+        .args(args(&out))
+        .env(STALE_AFTER_VAR, "2")
+        .env_remove("SLURM_ARRAY_TASK_ID")
+        .env_remove("JOB_COMPLETION_INDEX")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(800));
+    let pid = first.id() as libc::pid_t;
+    // SAFETY: signals to a child of this test, which it waits for below.
+    assert_eq!(unsafe { libc::kill(pid, libc::SIGSTOP) }, 0);
+    std::thread::sleep(Duration::from_millis(2600));
+    let args_text = args(&out);
+    let second = common::unspool(
+        &args_text.iter().map(String::as_str).collect::<Vec<_>>(),
+        &env,
+    );
+    assert!(
+        second.status.success(),
+        "{}",
+        String::from_utf8_lossy(&second.stderr)
+    );
+    let verify = |what: &str| {
+        let verified = common::unspool(&["verify", &out.display().to_string()], &[]);
+        assert!(
+            verified.status.success(),
+            "{what}: {}",
+            String::from_utf8_lossy(&verified.stdout)
+        );
+    };
+    verify("after the second process");
+    // the test is the case only if the second process took a run over
+    let superseded = std::fs::read_dir(out.join("runs"))
+        .unwrap()
+        .flatten()
+        .filter(|run| run.path().join(".claims/2").exists())
+        .count();
+    assert!(
+        superseded >= 1,
+        "the first process was stopped between runs"
+    );
+    let won = run_files(&out);
+    assert!(out.join("summary.parquet").exists());
+    // SAFETY: as above.
+    assert_eq!(unsafe { libc::kill(pid, libc::SIGCONT) }, 0);
+    let resumed = first.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&resumed.stderr);
+    verify("after the suspended process resumed");
+    assert!(
+        run_files(&out) == won,
+        "the winner's outputs changed: {stderr}"
+    );
+    assert!(out.join("summary.parquet").exists(), "{stderr}");
+    assert!(resumed.status.success(), "{stderr}");
+    assert_eq!(
+        common::partials_under(&out),
+        Vec::<std::path::PathBuf>::new()
+    );
+}

@@ -16,7 +16,7 @@
 //! A run is computed by the holder of its latest claim. Claims are files
 //! created with `link(2)`, which fails if the name exists, also on NFS
 //! (unlike `flock`); a claim whose holder is gone (a dead pid on this host)
-//! or has not beaten its heartbeat for [`STALE_AFTER`] is superseded by the
+//! or has not beaten its heartbeat for [`stale_after`] is superseded by the
 //! next generation, created the same way, so that one process wins. Nothing
 //! here follows a symbolic link, and nothing is deleted that the tool did
 //! not make.
@@ -25,23 +25,45 @@ use std::collections::BTreeSet;
 use std::fs::File;
 use std::io::{ErrorKind, Read, Write};
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, Mutex, mpsc};
+use std::sync::{Arc, Mutex, OnceLock, mpsc};
 use std::time::{Duration, SystemTime};
 
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use crate::output::atomic::{Owner, partial_name, process_lives, sync_dir};
-use crate::output::{AtomicFile, OutputError, PARTIAL_SUFFIX};
+use crate::output::{AtomicFile, CommitGate, OutputError, PARTIAL_SUFFIX};
 use crate::run::Status;
-
-/// How often a process beats the heartbeat of the claims it holds.
-pub const HEARTBEAT: Duration = Duration::from_secs(10);
 
 /// A claim whose heartbeat is older than this is taken to be its holder's
 /// no more (hosts sharing a directory are assumed to keep their clocks within
 /// a fraction of it of each other, as NTP does).
 pub const STALE_AFTER: Duration = Duration::from_secs(120);
+
+/// The environment variable that sets [`STALE_AFTER`] in seconds instead,
+/// for tests of a holder suspended past it (every process on one directory
+/// must agree on it).
+pub const STALE_AFTER_VAR: &str = "UNSPOOL_CLAIM_STALE_AFTER_S";
+
+/// The staleness in force: [`STALE_AFTER`], or [`STALE_AFTER_VAR`]'s (a
+/// positive number of seconds; anything else is ignored).
+pub fn stale_after() -> Duration {
+    static STALE: OnceLock<Duration> = OnceLock::new();
+    *STALE.get_or_init(|| {
+        std::env::var(STALE_AFTER_VAR)
+            .ok()
+            .and_then(|v| v.parse::<f64>().ok())
+            .and_then(|s| Duration::try_from_secs_f64(s).ok())
+            .filter(|d| !d.is_zero())
+            .unwrap_or(STALE_AFTER)
+    })
+}
+
+/// How often a process beats the heartbeat of the claims it holds: a twelfth
+/// of the staleness (10 s at 120 s), so that a live holder is never stale.
+pub fn heartbeat() -> Duration {
+    stale_after() / 12
+}
 
 /// The file names of a run directory.
 pub const MARKER: &str = "complete.toml";
@@ -422,10 +444,10 @@ impl Marker {
         })
     }
 
-    /// Writes the marker, whole, last.
-    pub fn write(&self, run_dir: &Path) -> Result<(), OutputError> {
+    /// Writes the marker, whole, last (renamed while `gate` allows it).
+    pub fn write(&self, run_dir: &Path, gate: &CommitGate) -> Result<(), OutputError> {
         let path = run_dir.join(MARKER);
-        let mut file = AtomicFile::create(&path)?;
+        let mut file = AtomicFile::create(&path)?.gated(gate);
         let text = toml::to_string(self).expect("a marker serialises");
         file.writer()
             .write_all(text.as_bytes())
@@ -527,7 +549,7 @@ impl Claims {
         let beater = std::thread::Builder::new()
             .name("unspool-heartbeat".into())
             .spawn(move || {
-                while let Err(mpsc::RecvTimeoutError::Timeout) = stopped.recv_timeout(HEARTBEAT) {
+                while let Err(mpsc::RecvTimeoutError::Timeout) = stopped.recv_timeout(heartbeat()) {
                     let paths: Vec<PathBuf> = h
                         .lock()
                         .map(|h| h.iter().cloned().collect())
@@ -617,6 +639,12 @@ fn latest_generation(claims: &Path) -> std::io::Result<Option<u64>> {
         .max())
 }
 
+/// Whether claim `generation` is the latest in `claims` (an unreadable
+/// directory says no).
+fn is_latest(claims: &Path, generation: u64) -> bool {
+    latest_generation(claims).is_ok_and(|n| n == Some(generation))
+}
+
 /// Whether claim `n` in `claims` is held by a live process: not completed
 /// or released, its heartbeat fresh, and its holder not known to be gone.
 fn is_live(claims: &Path, n: u64) -> bool {
@@ -635,7 +663,7 @@ fn is_live(claims: &Path, n: u64) -> bool {
         .ok()
         .and_then(|m| SystemTime::now().duration_since(m).ok())
         .unwrap_or_default();
-    if age > STALE_AFTER {
+    if age > stale_after() {
         return false;
     }
     let holder = std::fs::read_to_string(&path)
@@ -661,9 +689,16 @@ pub struct Claim {
 
 impl Claim {
     /// Whether this is still the run's latest claim (a holder that stopped
-    /// beating for [`STALE_AFTER`] may have been superseded).
+    /// beating for [`stale_after`] may have been superseded).
     pub fn is_latest(&self) -> bool {
-        latest_generation(&self.claims).is_ok_and(|n| n == Some(self.generation))
+        is_latest(&self.claims, self.generation)
+    }
+
+    /// The gate of the run's outputs under this claim: open while it is the
+    /// latest ([`Claim::is_latest`], asked again at each rename).
+    pub fn gate(&self) -> CommitGate {
+        let (claims, generation) = (self.claims.clone(), self.generation);
+        CommitGate::new(move || is_latest(&claims, generation))
     }
 
     fn end(&self, how: &str) -> Result<(), OutputError> {
@@ -744,7 +779,7 @@ mod tests {
             assert_eq!(completions(dir.path(), run_id), 0);
             Marker::of(&run, run_id, Status::Completed, "fully deployed")
                 .unwrap()
-                .write(&run)
+                .write(&run, &CommitGate::open())
                 .unwrap();
             claim
         };

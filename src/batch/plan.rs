@@ -14,8 +14,8 @@ use crate::math::Real;
 use crate::model::cases;
 use crate::model::state::State;
 use crate::output::atomic::Owner;
-use crate::output::run_sinks;
 use crate::output::tables::{SummaryRecord, write_summary};
+use crate::output::{CommitGate, run_sinks};
 use crate::run::{Observer, ObserverError, Sample, Status, Termination};
 use crate::scenario::{AUTO_IMPLICIT, McapSettings, Scenario};
 
@@ -78,7 +78,7 @@ fn output_bytes(scenario: &Scenario) -> std::io::Result<(Real, Real)> {
     let mut sizes = Vec::new();
     for samples in RECORDED_SAMPLES {
         let dir = scratch.join(samples.to_string());
-        let mut sinks = run_sinks(scenario, "plan", &dir);
+        let mut sinks = run_sinks(scenario, "plan", &dir, &CommitGate::open());
         let mut observers: Vec<&mut dyn crate::run::Observer> = sinks
             .iter_mut()
             .map(|s| &mut **s as &mut dyn crate::run::Observer)
@@ -93,8 +93,14 @@ fn output_bytes(scenario: &Scenario) -> std::io::Result<(Real, Real)> {
             scenario: scenario.clone(),
             summary: report.summary,
         };
-        write_summary(&dir.join("summary.parquet"), &[record], "", &[])
-            .map_err(|e| std::io::Error::other(e.to_string()))?;
+        write_summary(
+            &dir.join("summary.parquet"),
+            &[record],
+            "",
+            &[],
+            &CommitGate::open(),
+        )
+        .map_err(|e| std::io::Error::other(e.to_string()))?;
         sizes.push(bytes_under(&dir)?);
     }
     std::fs::remove_dir_all(&scratch)?;

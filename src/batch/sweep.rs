@@ -22,7 +22,7 @@ use crate::batch::shard::Shard;
 use crate::batch::{Run, pool, workers};
 use crate::output::atomic::remove_stale_partials;
 use crate::output::tables::{SummaryRecord, read_batches, write_batches, write_summary};
-use crate::output::{OutputError, run_sinks};
+use crate::output::{CommitGate, OutputError, run_sinks};
 use crate::run::record::Summary;
 use crate::run::{Observer, ObserverError, Sample, Status};
 use crate::scenario::{MODEL_VERSION, Scenario};
@@ -226,10 +226,11 @@ fn cost(scenario: &Scenario) -> u64 {
     scenario.plan.expected_steps(0.0) * scenario.model.nodes() as u64
 }
 
-/// Runs one grid point into `out_dir/runs/<run_id>/` and returns its summary.
+/// Runs one grid point into `out_dir/runs/<run_id>/`, its files renamed
+/// while `gate` allows it, and returns its summary.
 fn run_one(
     scenario: &Scenario,
-    run_id: &str,
+    (run_id, gate): (&str, &CommitGate),
     out_dir: &Path,
     bars: (&ProgressBar, &ProgressBar),
     heartbeat: &Heartbeat<'_>,
@@ -248,25 +249,32 @@ fn run_one(
     Run::new(scenario)
         .execute_with_sinks(
             &mut [&mut progress],
-            &mut || run_sinks(scenario, run_id, &dir),
+            &mut || run_sinks(scenario, run_id, &dir, gate),
             stop,
         )
         .summary
 }
 
-/// Writes the run's summary row and then, if its claim is still the latest,
-/// its completion marker (each output's size and checksum), and ends the
-/// claim. An interrupted run gets no marker: it is not done, and a rerun runs
-/// it; nor does a run in `error` (an output that could not be written, a full
-/// disk, or an internal error): its outputs are not all there, and a rerun
-/// runs it once the cause is gone.
+/// Writes the run's summary row and its completion marker (each output's
+/// size and checksum), and ends the claim; `false` if the claim is no longer
+/// the latest (this process was superseded: another computes the run, and
+/// nothing more is written here). Every file is renamed only while the claim
+/// is the latest ([`Claim::gate`]). An interrupted run gets no marker: it is
+/// not done, and a rerun runs it; nor does a run in `error` (an output that
+/// could not be written, a full disk, or an internal error): its outputs are
+/// not all there, and a rerun runs it once the cause is gone.
 fn finish_run(
     sweep: &Sweep<'_>,
     scenario: &Scenario,
     run_id: &str,
     summary: &Summary,
     claim: Claim,
-) -> Result<(), SweepError> {
+) -> Result<bool, SweepError> {
+    if !claim.is_latest() {
+        claim.release()?;
+        return Ok(false);
+    }
+    let gate = claim.gate();
     let dir = run_dir(sweep.out_dir, run_id);
     let record = SummaryRecord {
         run_id: run_id.to_string(),
@@ -278,15 +286,16 @@ fn finish_run(
         std::slice::from_ref(&record),
         sweep.source,
         sweep.overrides,
+        &gate,
     )?;
-    if matches!(summary.status, Status::Interrupted | Status::Error) || !claim.is_latest() {
+    if matches!(summary.status, Status::Interrupted | Status::Error) {
         claim.release()?;
-        return Ok(());
+        return Ok(true);
     }
-    Marker::of(&dir, run_id, summary.status, &summary.message)?.write(&dir)?;
+    Marker::of(&dir, run_id, summary.status, &summary.message)?.write(&dir, &gate)?;
     link_run(sweep.out_dir, run_id)?;
     claim.complete()?;
-    Ok(())
+    Ok(true)
 }
 
 /// Whether a run's state means it is done for this sweep (not to be run).
@@ -308,7 +317,7 @@ fn take(
     claims: &Claims,
     i: usize,
     run_id: &str,
-    run: impl FnOnce() -> Summary,
+    run: impl FnOnce(&CommitGate) -> Summary,
 ) -> Result<RunFate, SweepError> {
     let dir = run_dir(sweep.out_dir, run_id);
     let Some(claim) = claims.claim(&dir)? else {
@@ -339,9 +348,16 @@ fn take(
         }
         _ => {}
     }
-    let summary = run();
-    finish_run(sweep, &sweep.scenarios[i], run_id, &summary, claim)?;
-    Ok(RunFate::Ran(Box::new(summary)))
+    let summary = run(&claim.gate());
+    // superseded while it computed (suspended past the staleness): the run is
+    // the other process's, and nothing of this one's was renamed over it
+    match finish_run(sweep, &sweep.scenarios[i], run_id, &summary, claim) {
+        Ok(true) => Ok(RunFate::Ran(Box::new(summary))),
+        Ok(false) | Err(SweepError::Output(OutputError::Superseded { .. })) => {
+            Ok(RunFate::Elsewhere)
+        }
+        Err(e) => Err(e),
+    }
 }
 
 fn bars(progress: Progress, total_node_steps: u64) -> (MultiProgress, ProgressBar) {
@@ -466,7 +482,7 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
                     return None;
                 }
                 let (scenario, id) = (&sweep.scenarios[i], &run_ids[i]);
-                let fate = take(sweep, &claims, i, id, || {
+                let fate = take(sweep, &claims, i, id, |gate| {
                     let bar = multi.add(ProgressBar::new_spinner());
                     bar.set_prefix(id.clone());
                     bar.set_style(
@@ -475,7 +491,7 @@ pub fn execute(sweep: &Sweep<'_>, stop: &AtomicBool) -> Result<SweepReport, Swee
                     );
                     let summary = run_one(
                         scenario,
-                        id,
+                        (id, gate),
                         sweep.out_dir,
                         (&overall, &bar),
                         &heartbeat,
@@ -572,6 +588,7 @@ pub fn merge(dir: &Path) -> Result<MergeReport, SweepError> {
                     ("unspool.scenario".into(), grid.source.clone()),
                     ("unspool.overrides".into(), grid.overrides.join("\n")),
                 ],
+                &CommitGate::open(),
             )?;
             report.written = true;
         }

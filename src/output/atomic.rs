@@ -10,7 +10,7 @@
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use sha2::{Digest, Sha256};
@@ -122,6 +122,43 @@ pub fn sync_dir(dir: &Path) -> std::io::Result<()> {
     File::open(dir)?.sync_all()
 }
 
+/// Whether a writer may still give its files their final names, asked just
+/// before each rename: a run's outputs may be renamed only while this
+/// process holds the run's latest claim, so that a holder that was
+/// suspended past the staleness and superseded cannot rename its files over
+/// the winner's when it resumes. (What is left is the instant between the
+/// question and the rename, a few system calls.)
+#[derive(Clone, Default)]
+pub struct CommitGate(Option<Arc<dyn Fn() -> bool + Send + Sync>>);
+
+impl CommitGate {
+    /// Always open: a file that no claim guards (a grid's summary, a study's
+    /// table, a figure).
+    pub fn open() -> CommitGate {
+        CommitGate(None)
+    }
+
+    /// Open while `allows` says so.
+    pub fn new(allows: impl Fn() -> bool + Send + Sync + 'static) -> CommitGate {
+        CommitGate(Some(Arc::new(allows)))
+    }
+
+    /// Whether a rename may be done now.
+    pub fn allows(&self) -> bool {
+        self.0.as_ref().is_none_or(|allows| allows())
+    }
+}
+
+impl std::fmt::Debug for CommitGate {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.0.is_some() {
+            "CommitGate(guarded)"
+        } else {
+            "CommitGate(open)"
+        })
+    }
+}
+
 /// A file written under its temporary name and renamed to its own by
 /// [`AtomicFile::commit`]; dropped uncommitted, the temporary is removed.
 #[derive(Debug)]
@@ -137,6 +174,7 @@ pub struct PendingRename {
     path: PathBuf,
     partial: PathBuf,
     armed: bool,
+    gate: CommitGate,
 }
 
 impl AtomicFile {
@@ -157,8 +195,15 @@ impl AtomicFile {
                 path: path.to_path_buf(),
                 partial,
                 armed: true,
+                gate: CommitGate::open(),
             },
         })
+    }
+
+    /// Renamed only while `gate` allows it ([`PendingRename::commit`]).
+    pub fn gated(mut self, gate: &CommitGate) -> AtomicFile {
+        self.pending.gate = gate.clone();
+        self
     }
 
     /// The writer of the temporary file.
@@ -185,7 +230,8 @@ impl PendingRename {
     }
 
     /// Flushes and syncs `writer` (the temporary's), renames the temporary,
-    /// and syncs the directory.
+    /// and syncs the directory; if the gate is closed by then, removes the
+    /// temporary instead ([`OutputError::Superseded`]).
     pub fn commit(mut self, mut writer: BufWriter<File>) -> Result<PathBuf, OutputError> {
         let io = |source| OutputError::Io {
             path: self.path.clone(),
@@ -195,6 +241,11 @@ impl PendingRename {
         let file = writer.into_inner().map_err(|e| io(e.into_error()))?;
         file.sync_all().map_err(io)?;
         drop(file);
+        if !self.gate.allows() {
+            return Err(OutputError::Superseded {
+                path: self.path.clone(),
+            });
+        }
         std::fs::rename(&self.partial, &self.path).map_err(io)?;
         self.armed = false;
         if let Some(dir) = self.path.parent() {

@@ -31,7 +31,7 @@ use foxglove::messages::{
 };
 
 use super::proto::{self, Value};
-use super::{AtomicFile, OutputError, PendingRename};
+use super::{AtomicFile, CommitGate, OutputError, PendingRename};
 use crate::math::Vec3;
 use crate::run::{Observer, ObserverError, RunEnd, Sample};
 use crate::scenario::{MODEL_VERSION, McapCodec, McapSettings, Scenario};
@@ -58,6 +58,8 @@ struct Channels {
 /// run's start and closed, with how the run ended, at its finish.
 pub struct McapRecorder {
     path: PathBuf,
+    /// Whether the file may be renamed to `path` at the finish.
+    gate: CommitGate,
     run_id: String,
     resolved: String,
     settings: McapSettings,
@@ -331,6 +333,7 @@ impl McapRecorder {
         scenario: &Scenario,
         settings: McapSettings,
         run_id: &str,
+        gate: &CommitGate,
     ) -> McapRecorder {
         let n = scenario.model.nodes();
         let r = scenario.model.winding.outer_radius;
@@ -340,6 +343,7 @@ impl McapRecorder {
             entities.push(thread_entity("bobbin_2", "thread_2", r));
         }
         McapRecorder {
+            gate: gate.clone(),
             path: path.to_path_buf(),
             run_id: run_id.to_string(),
             resolved: scenario.resolved_toml(),
@@ -371,7 +375,7 @@ impl McapRecorder {
     /// Creates the file (under a temporary name) with its schemas and channels.
     fn create(&self) -> Result<OpenFile, OutputError> {
         let path = &self.path;
-        let (file, pending) = AtomicFile::create(path)?.into_parts();
+        let (file, pending) = AtomicFile::create(path)?.gated(&self.gate).into_parts();
         let err = mcap_error(path);
         let (compression, level) = match self.settings.codec {
             McapCodec::Zstd => (Some(mcap::Compression::Zstd), self.settings.zstd_level),

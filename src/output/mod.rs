@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use crate::run::Observer;
 use crate::scenario::Scenario;
 
-pub use atomic::{AtomicFile, PARTIAL_SUFFIX, PendingRename};
+pub use atomic::{AtomicFile, CommitGate, PARTIAL_SUFFIX, PendingRename};
 
 /// Why an output could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -38,11 +38,24 @@ pub enum OutputError {
         #[source]
         source: arrow::error::ArrowError,
     },
+    /// The run's claim was superseded while this process computed it (it
+    /// stopped beating its heartbeat for the staleness: suspended, paused):
+    /// another process computes the run, and this one's file was not renamed.
+    #[error(
+        "{path}: not written: another process took this run over (this one's claim went stale)"
+    )]
+    Superseded { path: PathBuf },
 }
 
 /// The files one run writes into `dir` (`runs/<run_id>/`), as its scenario
-/// asks: one line per sink. They are finished in this order.
-pub fn run_sinks(scenario: &Scenario, run_id: &str, dir: &Path) -> Vec<Box<dyn Observer>> {
+/// asks: one line per sink. They are finished in this order, each renamed to
+/// its final name only while `gate` allows it.
+pub fn run_sinks(
+    scenario: &Scenario,
+    run_id: &str,
+    dir: &Path,
+    gate: &CommitGate,
+) -> Vec<Box<dyn Observer>> {
     let mut sinks: Vec<Box<dyn Observer>> = Vec::new();
     if let Some(settings) = scenario.mcap {
         sinks.push(Box::new(mcap::McapRecorder::new(
@@ -50,18 +63,21 @@ pub fn run_sinks(scenario: &Scenario, run_id: &str, dir: &Path) -> Vec<Box<dyn O
             scenario,
             settings,
             run_id,
+            gate,
         )));
     }
     sinks.push(Box::new(tables::TimeseriesWriter::new(
         &dir.join("timeseries.parquet"),
         scenario,
         run_id,
+        gate,
     )));
     if scenario.nodes_table {
         sinks.push(Box::new(tables::NodesWriter::new(
             &dir.join("nodes.parquet"),
             scenario,
             run_id,
+            gate,
         )));
     }
     sinks

@@ -7,9 +7,9 @@ use std::path::Path;
 
 use super::Rung;
 use crate::names::Named;
-use crate::output::OutputError;
 use crate::output::tables::columns::{f, float, int, opt, status_column};
 use crate::output::tables::{Cell, Column, Kind, METHOD_RUN, write_table};
+use crate::output::{CommitGate, OutputError};
 
 /// The columns of `tradeoff.parquet`: one row per rung of the ladder.
 pub fn tradeoff_columns() -> Vec<Column<Rung>> {
@@ -241,6 +241,7 @@ pub fn write_tradeoff(
             ("unspool.tradeoff_vary".into(), vary.join(" ")),
             ("unspool.tradeoff_reference".into(), reference.join(" ")),
         ],
+        &CommitGate::open(),
     )
 }
 

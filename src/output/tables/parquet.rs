@@ -19,7 +19,7 @@ use parquet::file::properties::WriterProperties;
 
 use super::columns::{Cell, Column, Kind};
 use super::summary::{SummaryRecord, summary_columns};
-use crate::output::{AtomicFile, OutputError};
+use crate::output::{AtomicFile, CommitGate, OutputError};
 use crate::run::RunEnd;
 use crate::scenario::MODEL_VERSION;
 
@@ -105,6 +105,7 @@ pub fn write_table<R>(
     columns: &[Column<R>],
     rows: &[R],
     metadata: Vec<(String, String)>,
+    gate: &CommitGate,
 ) -> Result<(), OutputError> {
     let schema = schema_of(columns);
     let arrays: Vec<ArrayRef> = columns.iter().map(|c| array_of(c, rows)).collect();
@@ -113,16 +114,18 @@ pub fn write_table<R>(
             path: path.to_path_buf(),
             source,
         })?;
-    write_batches(path, schema, &[batch], metadata)
+    write_batches(path, schema, &[batch], metadata, gate)
 }
 
 /// Writes `batches` (all of `schema`) as one Parquet file at `path`
-/// (atomically), zstd-compressed, with `metadata` plus the tool and model versions.
+/// (atomically, renamed while `gate` allows it), zstd-compressed, with
+/// `metadata` plus the tool and model versions.
 pub fn write_batches(
     path: &Path,
     schema: Arc<Schema>,
     batches: &[RecordBatch],
     metadata: Vec<(String, String)>,
+    gate: &CommitGate,
 ) -> Result<(), OutputError> {
     let mut kv = version_metadata();
     kv.extend(metadata.into_iter().map(|(k, v)| KeyValue::new(k, v)));
@@ -131,7 +134,7 @@ pub fn write_batches(
         path: path.to_path_buf(),
         source,
     };
-    let mut file = AtomicFile::create(path)?;
+    let mut file = AtomicFile::create(path)?.gated(gate);
     let mut writer = ArrowWriter::try_new(file.writer(), schema, Some(props)).map_err(pq)?;
     for batch in batches {
         writer.write(batch).map_err(pq)?;
@@ -200,6 +203,7 @@ pub fn write_summary(
     records: &[SummaryRecord],
     source: &str,
     overrides: &[String],
+    gate: &CommitGate,
 ) -> Result<(), OutputError> {
     write_table(
         path,
@@ -209,5 +213,6 @@ pub fn write_summary(
             ("unspool.scenario".into(), source.to_string()),
             ("unspool.overrides".into(), overrides.join("\n")),
         ],
+        gate,
     )
 }

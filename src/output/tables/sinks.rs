@@ -14,7 +14,7 @@ use super::parquet::{
     array_of, properties, run_metadata, schema_of, version_metadata, write_table,
 };
 use super::timeseries::{Sampled, timeseries_columns};
-use crate::output::{AtomicFile, OutputError, PendingRename};
+use crate::output::{AtomicFile, CommitGate, OutputError, PendingRename};
 use crate::run::record::Row;
 use crate::run::{Observer, ObserverError, RunEnd, Sample};
 use crate::scenario::Scenario;
@@ -24,6 +24,8 @@ use crate::scenario::Scenario;
 /// ended (`completed`, or why the samples stop early) in its metadata.
 pub struct TimeseriesWriter {
     path: std::path::PathBuf,
+    /// Whether the file may be renamed to `path` at the finish.
+    gate: CommitGate,
     run_id: Arc<str>,
     resolved: String,
     rows: Vec<Sampled>,
@@ -31,10 +33,16 @@ pub struct TimeseriesWriter {
 }
 
 impl TimeseriesWriter {
-    /// The writer of `scenario`'s run `run_id` into `path`.
-    pub fn new(path: &Path, scenario: &Scenario, run_id: &str) -> TimeseriesWriter {
+    /// The writer of `scenario`'s run `run_id` into `path`, renamed while `gate` allows it.
+    pub fn new(
+        path: &Path,
+        scenario: &Scenario,
+        run_id: &str,
+        gate: &CommitGate,
+    ) -> TimeseriesWriter {
         TimeseriesWriter {
             path: path.to_path_buf(),
+            gate: gate.clone(),
             run_id: run_id.into(),
             resolved: scenario.resolved_toml(),
             rows: Vec::new(),
@@ -62,6 +70,7 @@ impl Observer for TimeseriesWriter {
             &timeseries_columns(),
             &self.rows,
             run_metadata(&self.run_id, end, &self.resolved),
+            &self.gate,
         )?;
         Ok(())
     }
@@ -87,11 +96,13 @@ pub struct NodesWriter {
         ArrowWriter<std::io::BufWriter<std::fs::File>>,
         PendingRename,
     )>,
+    /// Whether the file may be renamed to `path` at the finish.
+    gate: CommitGate,
 }
 
 impl NodesWriter {
-    /// The writer of `scenario`'s run `run_id` into `path`.
-    pub fn new(path: &Path, scenario: &Scenario, run_id: &str) -> NodesWriter {
+    /// The writer of `scenario`'s run `run_id` into `path`, renamed while `gate` allows it.
+    pub fn new(path: &Path, scenario: &Scenario, run_id: &str, gate: &CommitGate) -> NodesWriter {
         NodesWriter {
             path: path.to_path_buf(),
             run_id: run_id.into(),
@@ -100,6 +111,7 @@ impl NodesWriter {
             rows: Vec::with_capacity(NODE_BATCH_ROWS + scenario.model.nodes()),
             samples: 0,
             open: None,
+            gate: gate.clone(),
         }
     }
 
@@ -139,7 +151,9 @@ impl NodesWriter {
 
 impl Observer for NodesWriter {
     fn start(&mut self) -> Result<(), ObserverError> {
-        let (file, pending) = AtomicFile::create(&self.path)?.into_parts();
+        let (file, pending) = AtomicFile::create(&self.path)?
+            .gated(&self.gate)
+            .into_parts();
         let mut props = properties();
         for c in self.columns.iter().filter(|c| c.kind == Kind::Float64) {
             props = props
