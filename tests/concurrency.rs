@@ -287,3 +287,74 @@ fn a_holder_suspended_past_the_staleness_leaves_the_winners_outputs_alone() {
         Vec::<std::path::PathBuf>::new()
     );
 }
+
+/// Two processes on one directory, each in a PID namespace of its own on one
+/// host (containers with the host's network, `hostNetwork: true`): each sees
+/// the other's claims under a pid that means nothing in its own namespace,
+/// so none may be judged dead by its pid, and every run is computed once
+/// (on a shared host name alone, each judged the other's claims dead and
+/// took 7 of 8 runs over).
+/// (The first starts its run after two other processes, so that the two
+/// have different pids, as on a real host.) Skipped where `unshare --pid`
+/// is not permitted.
+#[test]
+fn processes_in_two_pid_namespaces_do_not_judge_each_other_dead() {
+    let probe = Command::new("unshare")
+        .args(["--pid", "--fork", "--mount-proc", "true"])
+        .output();
+    if !probe.as_ref().is_ok_and(|o| o.status.success()) {
+        eprintln!("skipped: `unshare --pid --fork --mount-proc` is not permitted here: {probe:?}");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("grid.toml");
+    std::fs::write(&scenario, grid()).unwrap();
+    let out = dir.path().join("out");
+    let command = format!(
+        "{} run {} --out {} --progress never --jobs 1; status=$?; exit $status",
+        env!("CARGO_BIN_EXE_unspool"),
+        scenario.display(),
+        out.display()
+    );
+    let in_namespace = |before: &str| {
+        Command::new("unshare")
+            .args(["--pid", "--fork", "--mount-proc", "sh", "-c"])
+            .arg(format!("{before}{command}"))
+            .env_remove("SLURM_ARRAY_TASK_ID")
+            .env_remove("JOB_COMPLETION_INDEX")
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let first = in_namespace("sleep 0 & sleep 0 & wait; ");
+    std::thread::sleep(Duration::from_millis(300));
+    let second = in_namespace("");
+    for child in [first, second] {
+        let done = child.wait_with_output().unwrap();
+        assert!(
+            done.status.success(),
+            "{}",
+            String::from_utf8_lossy(&done.stderr)
+        );
+    }
+    let verified = common::unspool(&["verify", &out.display().to_string()], &[]);
+    assert!(
+        verified.status.success(),
+        "{}",
+        String::from_utf8_lossy(&verified.stdout)
+    );
+    assert_eq!(completions(&out), vec![1; 8], "each run completed once");
+    // and computed once: no claim was superseded (taken over from a holder
+    // judged dead), which a second generation would show
+    let taken_over: Vec<_> = std::fs::read_dir(out.join("runs"))
+        .unwrap()
+        .flatten()
+        .filter(|run| run.path().join(".claims/2").exists())
+        .map(|run| run.file_name())
+        .collect();
+    assert!(
+        taken_over.is_empty(),
+        "runs taken over from a live holder: {taken_over:?}"
+    );
+}

@@ -15,7 +15,7 @@
 //!
 //! A run is computed by the holder of its latest claim. Claims are files
 //! created with `link(2)`, which fails if the name exists, also on NFS
-//! (unlike `flock`); a claim whose holder is gone (a dead pid on this host)
+//! (unlike `flock`); a claim whose holder is gone (a dead pid of this pid space: [`Owner::pid_space`])
 //! or has not beaten its heartbeat for [`stale_after`] is superseded by the
 //! next generation, created the same way, so that one process wins. Nothing
 //! here follows a symbolic link, and nothing is deleted that the tool did
@@ -31,7 +31,7 @@ use std::time::{Duration, SystemTime};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use crate::output::atomic::{Owner, partial_name, process_lives, sync_dir};
+use crate::output::atomic::{Owner, partial_name, sync_dir};
 use crate::output::{AtomicFile, CommitGate, OutputError, PARTIAL_SUFFIX};
 use crate::run::Status;
 
@@ -583,8 +583,8 @@ impl Claims {
             let path = claims.join(next.to_string());
             let me = Owner::this();
             let text = format!(
-                "host = {:?}\npid = {}\nstarted = {}\ntoken = {:?}\n",
-                me.host, me.pid, me.started, me.token
+                "host = {:?}\npid_space = {:?}\npid = {}\nstarted = {}\ntoken = {:?}\n",
+                me.host, me.pid_space, me.pid, me.started, me.token
             );
             if create_exclusive(&path, &text, Durability::WhileHolderLives)? {
                 self.held
@@ -669,14 +669,16 @@ fn is_live(claims: &Path, n: u64) -> bool {
     let holder = std::fs::read_to_string(&path)
         .ok()
         .and_then(|t| toml::from_str::<toml::Table>(&t).ok());
-    let same_host_dead = holder.as_ref().is_some_and(|h| {
-        let host = h.get("host").and_then(|v| v.as_str());
+    // a pid is asked only in the holder's own pid space (a claim that names
+    // none, of an earlier version, is judged by its heartbeat alone)
+    let known_dead = holder.as_ref().is_some_and(|h| {
+        let space = h.get("pid_space").and_then(|v| v.as_str());
         let pid = h.get("pid").and_then(|v| v.as_integer());
-        let me = Owner::this();
-        host == Some(me.host.as_str())
-            && pid.is_some_and(|p| u32::try_from(p).is_ok_and(|p| p != me.pid && !process_lives(p)))
+        space
+            .zip(pid.and_then(|p| u32::try_from(p).ok()))
+            .is_some_and(|(space, pid)| Owner::this().is_gone_pid(space, pid))
     });
-    !same_host_dead
+    !known_dead
 }
 
 /// A claim this process holds on a run; ended by [`Claim::complete`] or

@@ -20,11 +20,18 @@ use super::OutputError;
 /// Suffix of files being written; they never match `*.parquet` or `*.mcap`.
 pub const PARTIAL_SUFFIX: &str = ".partial";
 
-/// This process, as its files and claims name it: its host, its pid, when it
-/// started, and a token unique to it (host hash, pid, and a nonce).
+/// This process, as its files and claims name it: its host, its pid space,
+/// its pid, when it started, and a token unique to it (the pid space's hash,
+/// the pid, and a nonce).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Owner {
     pub host: String,
+    /// Where its pid means this process: a hash of the host name, the boot id
+    /// and the pid namespace. Two processes of one pid space can ask whether
+    /// the other lives (`kill(pid, 0)`); any two others cannot (another
+    /// host, a reboot since, a container of its own, even under the same
+    /// host name), and judge each other by the heartbeat alone.
+    pub pid_space: String,
     pub pid: u32,
     /// The process's start [s since 1970].
     pub started: u64,
@@ -46,6 +53,7 @@ impl Owner {
         static THIS: OnceLock<Owner> = OnceLock::new();
         THIS.get_or_init(|| {
             let host = hostname();
+            let pid_space = pid_space(&host);
             let pid = std::process::id();
             let now = SystemTime::now()
                 .duration_since(UNIX_EPOCH)
@@ -56,26 +64,39 @@ impl Owner {
                 std::thread::current().id()
             ));
             Owner {
-                token: format!("unspool-{}-{pid}-{nonce}", short_hash(&host)),
+                token: format!("unspool-{pid_space}-{pid}-{nonce}"),
                 host,
+                pid_space,
                 pid,
                 started: now.as_secs(),
             }
         })
     }
 
-    /// Whether the process named by `token` is known to be gone: it ran on
-    /// this host and no process of its pid lives now. (A process on another
-    /// host cannot be asked: it is never known to be gone.)
+    /// Whether the process named by `token` is known to be gone: it ran in
+    /// this pid space and no process of its pid lives now. (A process of
+    /// another pid space cannot be asked: it is never known to be gone.)
     pub fn is_gone(token: &str) -> bool {
         let mut parts = token.strip_prefix("unspool-").unwrap_or("").split('-');
-        let (Some(host), Some(pid)) = (parts.next(), parts.next().and_then(|p| p.parse().ok()))
+        let (Some(space), Some(pid)) = (parts.next(), parts.next().and_then(|p| p.parse().ok()))
         else {
             return false;
         };
-        let me = Owner::this();
-        host == short_hash(&me.host) && pid != me.pid && !process_lives(pid)
+        Owner::this().is_gone_pid(space, pid)
     }
+
+    /// Whether process `pid` of pid space `space` is known to be gone.
+    pub fn is_gone_pid(&self, space: &str, pid: u32) -> bool {
+        space == self.pid_space && pid != self.pid && !process_lives(pid)
+    }
+}
+
+/// The hash of this process's pid space: `host`, the kernel's boot id and
+/// the pid namespace (Linux's `/proc`; elsewhere, the host alone).
+fn pid_space(host: &str) -> String {
+    let boot = std::fs::read_to_string("/proc/sys/kernel/random/boot_id").unwrap_or_default();
+    let namespace = std::fs::read_link("/proc/self/ns/pid").unwrap_or_default();
+    short_hash(&format!("{host}\n{}\n{}", boot.trim(), namespace.display()))
 }
 
 /// This host's name (`uname -n`).
@@ -92,7 +113,7 @@ fn hostname() -> String {
 }
 
 /// Whether a process of this pid lives on this host.
-pub fn process_lives(pid: u32) -> bool {
+fn process_lives(pid: u32) -> bool {
     let Ok(pid) = libc::pid_t::try_from(pid) else {
         return false;
     };
@@ -310,16 +331,18 @@ mod tests {
         assert_eq!(partial_token(&name), Some(Owner::this().token.as_str()));
         assert_eq!(partial_token("notes.partial"), None);
         assert_eq!(partial_token("a.unspool-x.partial"), None);
-        // a dead writer of this host: gone; a live one (this process): not
-        let dead = format!(
-            "unspool-{}-{}-0000",
-            short_hash(&Owner::this().host),
-            u32::MAX - 7
-        );
+        // a dead writer of this pid space: gone; a live one (this process): not
+        let me = Owner::this();
+        let dead = format!("unspool-{}-{}-0000", me.pid_space, u32::MAX - 7);
         assert!(Owner::is_gone(&dead));
-        assert!(!Owner::is_gone(&Owner::this().token));
+        assert!(!Owner::is_gone(&me.token));
+        // nor one of another host, or of this host's name in another pid
+        // namespace (a container's): its pid is not this namespace's to ask
         let elsewhere = format!("unspool-{}-1-0000", short_hash("another-host"));
         assert!(!Owner::is_gone(&elsewhere));
+        let container = format!("unspool-{}-{}-0000", short_hash(&me.host), u32::MAX - 7);
+        assert_ne!(short_hash(&me.host), me.pid_space);
+        assert!(!Owner::is_gone(&container));
         // the clean-up leaves a live writer's file and what is not ours
         std::fs::write(dir.path().join(format!("grid.toml.{dead}.partial")), "x").unwrap();
         std::fs::write(
