@@ -455,3 +455,81 @@ fn a_flipped_byte_is_found_by_verify_and_rerun_by_run_verify() {
     assert!(checked_out.contains("skipped 7 run(s)"), "{checked_out}");
     assert_eq!(unspool(&["verify", &out_arg], &[]).status.code(), Some(0));
 }
+
+/// Removes `file` at the finish: space coming back on a shared disk (another
+/// process's temporaries removed) between a sink's failed write and its own
+/// finish.
+struct FreeAtFinish(PathBuf);
+
+impl unspool::run::Observer for FreeAtFinish {
+    fn sample(&mut self, _: &unspool::run::Sample<'_>) -> Result<(), unspool::run::ObserverError> {
+        Ok(())
+    }
+
+    fn finish(&mut self, _: &unspool::run::RunEnd) -> Result<(), unspool::run::ObserverError> {
+        std::fs::remove_file(&self.0)?;
+        Ok(())
+    }
+}
+
+/// A sink whose write failed mid-run (the disk full) leaves no file under its
+/// final name, even when space is back by the run's finish: finished, the
+/// MCAP recorder would write its summary after a torn chunk and rename a
+/// corrupt `states.mcap`.
+#[test]
+fn a_sink_whose_write_failed_renames_nothing_though_space_returns() {
+    use unspool::output::{CommitGate, run_sinks};
+    // every sample recorded: ~2.4 MB of MCAP before compression, three chunks
+    let (dir, path) = setup(&format!(
+        "{}[output]\nmcap_interval = 0.01\n",
+        common::SMALL
+    ));
+    let disk = dir.path().join("disk");
+    std::fs::create_dir(&disk).unwrap();
+    if let Err(why) = mount_tmpfs(&disk, "300k") {
+        eprintln!("skipped: cannot mount a small tmpfs ({why})");
+        return;
+    }
+    // the run's MCAP, written a compressed chunk (~70 kB) at a time, outgrows
+    // the 40 kB the filler leaves at its first chunk, a third into the run
+    let filler = disk.join("filler");
+    let free = {
+        let path = std::ffi::CString::new(disk.display().to_string()).unwrap();
+        // SAFETY: a NUL-terminated path and a statvfs to fill.
+        let mut stat: libc::statvfs = unsafe { std::mem::zeroed() };
+        assert_eq!(unsafe { libc::statvfs(path.as_ptr(), &mut stat) }, 0);
+        stat.f_bavail as usize * stat.f_frsize as usize
+    };
+    std::fs::write(&filler, vec![0u8; free - (40 << 10)]).unwrap();
+    let scenario = unspool::scenario::ScenarioFile::load(&path, &[])
+        .unwrap()
+        .expand()
+        .unwrap()
+        .remove(0);
+    let run_dir = disk.join("run");
+    let report = unspool::batch::Run::new(&scenario).execute_with_sinks(
+        &mut [&mut FreeAtFinish(filler)],
+        &mut || run_sinks(&scenario, "full-disk", &run_dir, &CommitGate::open()),
+        &std::sync::atomic::AtomicBool::new(false),
+    );
+    let left: Vec<_> = std::fs::read_dir(&run_dir)
+        .map(|d| d.flatten().map(|e| e.file_name()).collect())
+        .unwrap_or_default();
+    let _ = Command::new("umount").arg(&disk).status();
+    assert_eq!(report.summary.status, unspool::run::Status::Error);
+    assert!(
+        report.summary.message.contains("No space left on device"),
+        "{}",
+        report.summary.message
+    );
+    assert!(
+        !left.iter().any(|name| name == "states.mcap"),
+        "a failed recorder's file under its final name: {left:?}"
+    );
+    assert!(
+        !left
+            .iter()
+            .any(|name| name.to_string_lossy().ends_with(".partial")),
+        "temporaries left: {left:?}"
+    );
+}

@@ -10,7 +10,7 @@ pub mod tables;
 
 use std::path::{Path, PathBuf};
 
-use crate::run::Observer;
+use crate::run::{Observer, ObserverError, RunEnd, Sample};
 use crate::scenario::Scenario;
 
 pub use atomic::{AtomicFile, CommitGate, PARTIAL_SUFFIX, PendingRename};
@@ -47,9 +47,52 @@ pub enum OutputError {
     Superseded { path: PathBuf },
 }
 
+/// A run's sink, dropped at its first failed start or sample (its temporary
+/// removed with it) instead of finished: a write that failed (a full disk)
+/// may have left a torn record in its file, which a finish that succeeds
+/// (space back by then) would give its final name. The run ends in `error`
+/// by that failure; the sinks that did not fail are finished as usual.
+struct Sink<S>(Option<S>);
+
+impl<S: Observer> Sink<S> {
+    fn new(sink: S) -> Box<Sink<S>> {
+        Box::new(Sink(Some(sink)))
+    }
+
+    /// `step` on the sink, if it has not failed; dropped if it fails now.
+    fn unless_failed(
+        &mut self,
+        step: impl FnOnce(&mut S) -> Result<(), ObserverError>,
+    ) -> Result<(), ObserverError> {
+        let Some(sink) = self.0.as_mut() else {
+            return Ok(());
+        };
+        let done = step(sink);
+        if done.is_err() {
+            self.0 = None;
+        }
+        done
+    }
+}
+
+impl<S: Observer> Observer for Sink<S> {
+    fn start(&mut self) -> Result<(), ObserverError> {
+        self.unless_failed(S::start)
+    }
+
+    fn sample(&mut self, sample: &Sample<'_>) -> Result<(), ObserverError> {
+        self.unless_failed(|s| s.sample(sample))
+    }
+
+    fn finish(&mut self, end: &RunEnd) -> Result<(), ObserverError> {
+        self.unless_failed(|s| s.finish(end))
+    }
+}
+
 /// The files one run writes into `dir` (`runs/<run_id>/`), as its scenario
 /// asks: one line per sink. They are finished in this order, each renamed to
-/// its final name only while `gate` allows it.
+/// its final name only while `gate` allows it; one whose write fails is
+/// dropped, not finished ([`Sink`]).
 pub fn run_sinks(
     scenario: &Scenario,
     run_id: &str,
@@ -58,7 +101,7 @@ pub fn run_sinks(
 ) -> Vec<Box<dyn Observer>> {
     let mut sinks: Vec<Box<dyn Observer>> = Vec::new();
     if let Some(settings) = scenario.mcap {
-        sinks.push(Box::new(mcap::McapRecorder::new(
+        sinks.push(Sink::new(mcap::McapRecorder::new(
             &dir.join("states.mcap"),
             scenario,
             settings,
@@ -66,14 +109,14 @@ pub fn run_sinks(
             gate,
         )));
     }
-    sinks.push(Box::new(tables::TimeseriesWriter::new(
+    sinks.push(Sink::new(tables::TimeseriesWriter::new(
         &dir.join("timeseries.parquet"),
         scenario,
         run_id,
         gate,
     )));
     if scenario.nodes_table {
-        sinks.push(Box::new(tables::NodesWriter::new(
+        sinks.push(Sink::new(tables::NodesWriter::new(
             &dir.join("nodes.parquet"),
             scenario,
             run_id,
