@@ -27,17 +27,25 @@ fn grid() -> String {
     )
 }
 
-fn start(scenario: &Path, out: &Path) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_unspool"))
-        .args(["run", &scenario.display().to_string()])
-        .args(["--out", &out.display().to_string()])
-        .args(["--progress", "never", "--jobs", "1"])
+/// `command` started clear of the caller's shard variables, its standard
+/// error kept.
+fn spawn(command: &mut Command) -> Child {
+    command
         .env_remove("SLURM_ARRAY_TASK_ID")
         .env_remove("JOB_COMPLETION_INDEX")
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap()
+}
+
+fn start(scenario: &Path, out: &Path) -> Child {
+    spawn(
+        Command::new(env!("CARGO_BIN_EXE_unspool"))
+            .args(["run", &scenario.display().to_string()])
+            .args(["--out", &out.display().to_string()])
+            .args(["--progress", "never", "--jobs", "1"]),
+    )
 }
 
 /// A small deterministic generator (no dependency for a test's dice).
@@ -226,15 +234,11 @@ fn a_holder_suspended_past_the_staleness_leaves_the_winners_outputs_alone() {
         ]
     };
     let env = [(STALE_AFTER_VAR, "2")];
-    let first = Command::new(env!("CARGO_BIN_EXE_unspool"))
-        .args(args(&out))
-        .env(STALE_AFTER_VAR, "2")
-        .env_remove("SLURM_ARRAY_TASK_ID")
-        .env_remove("JOB_COMPLETION_INDEX")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let first = spawn(
+        Command::new(env!("CARGO_BIN_EXE_unspool"))
+            .args(args(&out))
+            .env(STALE_AFTER_VAR, "2"),
+    );
     std::thread::sleep(Duration::from_millis(800));
     let pid = first.id() as libc::pid_t;
     // SAFETY: signals to a child of this test, which it waits for below.
@@ -317,15 +321,11 @@ fn processes_in_two_pid_namespaces_do_not_judge_each_other_dead() {
         out.display()
     );
     let in_namespace = |before: &str| {
-        Command::new("unshare")
-            .args(["--pid", "--fork", "--mount-proc", "sh", "-c"])
-            .arg(format!("{before}{command}"))
-            .env_remove("SLURM_ARRAY_TASK_ID")
-            .env_remove("JOB_COMPLETION_INDEX")
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap()
+        spawn(
+            Command::new("unshare")
+                .args(["--pid", "--fork", "--mount-proc", "sh", "-c"])
+                .arg(format!("{before}{command}")),
+        )
     };
     let first = in_namespace("sleep 0 & sleep 0 & wait; ");
     std::thread::sleep(Duration::from_millis(300));
@@ -345,14 +345,29 @@ fn processes_in_two_pid_namespaces_do_not_judge_each_other_dead() {
         String::from_utf8_lossy(&verified.stdout)
     );
     assert_eq!(completions(&out), vec![1; 8], "each run completed once");
-    // and computed once: no claim was superseded (taken over from a holder
-    // judged dead), which a second generation would show
-    let taken_over: Vec<_> = std::fs::read_dir(out.join("runs"))
-        .unwrap()
-        .flatten()
-        .filter(|run| run.path().join(".claims/2").exists())
-        .map(|run| run.file_name())
-        .collect();
+    // and computed once: no claim was taken over from a live holder. A run
+    // has a claim `n` after `n - 1` also when `n - 1` had ended (a process
+    // that found the run done claims it before it looks); a takeover shows as
+    // `n - 1` ended (released by the superseded holder) after `n` was made
+    let modified = |path: &Path| std::fs::metadata(path).unwrap().modified().unwrap();
+    let mut taken_over = Vec::new();
+    for run in std::fs::read_dir(out.join("runs")).unwrap().flatten() {
+        let claims = run.path().join(".claims");
+        for n in 2.. {
+            let claim = claims.join(n.to_string());
+            if !claim.exists() {
+                break;
+            }
+            let ended = ["completed", "released"]
+                .map(|how| claims.join(format!("{}.{how}", n - 1)))
+                .into_iter()
+                .find(|p| p.exists())
+                .expect("a claim before the latest has ended");
+            if modified(&ended) > modified(&claim) {
+                taken_over.push(run.file_name());
+            }
+        }
+    }
     assert!(
         taken_over.is_empty(),
         "runs taken over from a live holder: {taken_over:?}"
