@@ -20,7 +20,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Mapping, NamedTuple, Optional, Sequence, Union
+from typing import Any, Callable, Dict, List, Mapping, NamedTuple, Optional, Sequence, Tuple, Union
 
 import polars as pl
 
@@ -135,12 +135,17 @@ def _read(paths: List[Path]) -> pl.DataFrame:
     return pl.concat([pl.read_parquet(p) for p in paths], how="vertical")
 
 
+def _no_bar() -> None:
+    pass
+
+
 def _progress_callback(
     progress: Union[None, bool, Callable[[Progress], Any]],
-) -> Optional[Callable[[int, int, float], None]]:
-    """``progress`` as the extension module's callback, and the tqdm bar that ``True`` asks for."""
+) -> Tuple[Optional[Callable[[int, int, float], None]], Callable[[], None]]:
+    """``progress`` as the extension module's callback, and what ends it once
+    the runs have (the tqdm bar that ``True`` asks for is closed then)."""
     if progress is None or progress is False:
-        return None
+        return None, _no_bar
     if progress is True:
         try:
             from tqdm.auto import tqdm
@@ -155,14 +160,12 @@ def _progress_callback(
             bar.n = 100.0 * fraction
             bar.set_postfix_str(f"{done}/{total} runs", refresh=False)
             bar.refresh()
-            if fraction >= 1.0:
-                bar.close()
 
-        return draw
+        return draw, bar.close
     if not callable(progress):
         raise TypeError(f"progress must be None, a bool or a callable, not {type(progress).__name__}")
     callback = progress
-    return lambda done, total, fraction: callback(Progress(done, total, fraction))
+    return (lambda done, total, fraction: callback(Progress(done, total, fraction))), _no_bar
 
 
 def run(
@@ -199,17 +202,21 @@ def run(
     step; what was written is whole, and the same call again completes the
     directory.
     """
-    report = _unspool.run(
-        scenario,
-        dict(set) if set is not None else None,
-        out,
-        jobs,
-        force,
-        retry_failed,
-        verify,
-        replace_grid,
-        _progress_callback(progress),
-    )
+    callback, end_progress = _progress_callback(progress)
+    try:
+        report = _unspool.run(
+            scenario,
+            dict(set) if set is not None else None,
+            out,
+            jobs,
+            force,
+            retry_failed,
+            verify,
+            replace_grid,
+            callback,
+        )
+    finally:
+        end_progress()
     document = json.loads(report)
     return Results(document["out_dir"], document)
 
