@@ -355,31 +355,36 @@ fn another_grid_into_a_directory_is_refused_unless_replaced() {
     );
 }
 
-/// A file system of `size` mounted at `at` (tmpfs), or why not (not root, no
-/// mount(8)).
-fn mount_tmpfs(at: &Path, size: &str) -> Result<(), String> {
+/// A file system of `size` (tmpfs) mounted at `dir/disk`; `None`, the reason
+/// printed, where it cannot be (not root, no mount(8)): the test is skipped.
+fn small_disk(dir: &Path, size: &str) -> Option<PathBuf> {
+    let disk = dir.join("disk");
+    std::fs::create_dir(&disk).unwrap();
     let mounted = Command::new("mount")
         .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
-        .arg(at)
-        .output()
-        .map_err(|e| e.to_string())?;
-    if mounted.status.success() {
-        Ok(())
-    } else {
-        Err(String::from_utf8_lossy(&mounted.stderr).trim().to_string())
+        .arg(&disk)
+        .output();
+    match mounted {
+        Ok(m) if m.status.success() => Some(disk),
+        Ok(m) => {
+            let why = String::from_utf8_lossy(&m.stderr);
+            eprintln!("skipped: cannot mount a small tmpfs ({})", why.trim());
+            None
+        }
+        Err(e) => {
+            eprintln!("skipped: cannot mount a small tmpfs ({e})");
+            None
+        }
     }
 }
 
 #[test]
 fn a_full_disk_is_named_and_a_rerun_with_space_completes_the_grid() {
     let (dir, scenario) = setup(&grid());
-    let disk = dir.path().join("disk");
-    std::fs::create_dir(&disk).unwrap();
     // 8 runs write ~1 MB each: 300 kB fills during the first runs
-    if let Err(why) = mount_tmpfs(&disk, "300k") {
-        eprintln!("skipped: cannot mount a small tmpfs ({why})");
+    let Some(disk) = small_disk(dir.path(), "300k") else {
         return;
-    }
+    };
     let out = disk.join("out");
     let full = run_into(&scenario, &out, &["--jobs", "1"], &[]);
     let said =
@@ -484,12 +489,9 @@ fn a_sink_whose_write_failed_renames_nothing_though_space_returns() {
         "{}[output]\nmcap_interval = 0.01\n",
         common::SMALL
     ));
-    let disk = dir.path().join("disk");
-    std::fs::create_dir(&disk).unwrap();
-    if let Err(why) = mount_tmpfs(&disk, "300k") {
-        eprintln!("skipped: cannot mount a small tmpfs ({why})");
+    let Some(disk) = small_disk(dir.path(), "300k") else {
         return;
-    }
+    };
     // the run's MCAP, written a compressed chunk (~70 kB) at a time, outgrows
     // the 40 kB the filler leaves at its first chunk, a third into the run
     let filler = disk.join("filler");

@@ -15,8 +15,9 @@
 //!
 //! A run is computed by the holder of its latest claim. Claims are files
 //! created with `link(2)`, which fails if the name exists, also on NFS
-//! (unlike `flock`); a claim whose holder is gone (a dead pid of this pid space: [`Owner::pid_space`])
-//! or has not beaten its heartbeat for [`stale_after`] is superseded by the
+//! (unlike `flock`); a claim whose holder is gone (a dead pid of this
+//! process's pid space, [`Owner::pid_space`]) or has not beaten its
+//! heartbeat for [`stale_after`] is superseded by the
 //! next generation, created the same way, so that one process wins. Nothing
 //! here follows a symbolic link, and nothing is deleted that the tool did
 //! not make.

@@ -149,7 +149,7 @@ pub fn sync_dir(dir: &Path) -> std::io::Result<()> {
 /// suspended past the staleness and superseded cannot rename its files over
 /// the winner's when it resumes. (What is left is the instant between the
 /// question and the rename, a few system calls.)
-#[derive(Clone, Default)]
+#[derive(Clone)]
 pub struct CommitGate(Option<Arc<dyn Fn() -> bool + Send + Sync>>);
 
 impl CommitGate {

@@ -4,6 +4,7 @@ line made; refusals as exceptions; a KeyboardInterrupt that leaves the
 directory resumable; the GIL released while runs compute; the example
 notebook executed."""
 
+import json
 import os
 import signal
 import subprocess
@@ -215,12 +216,12 @@ def test_the_gil_is_released_while_the_runs_compute(tmp_path):
 
 
 INTERRUPTED = """
-import sys, unspool
+import json, sys, unspool
 def started(p):
     if p.fraction > 0.05:
         print("started", flush=True)
 try:
-    unspool.run(sys.argv[1], set={"run.end_time": 40.0}, out=sys.argv[2], jobs=1, progress=started)
+    unspool.run(sys.argv[1], set=json.loads(sys.argv[3]), out=sys.argv[2], jobs=1, progress=started)
 except KeyboardInterrupt:
     print("interrupted", flush=True)
     sys.exit(130)
@@ -231,7 +232,9 @@ print("finished", flush=True)
 def test_a_keyboard_interrupt_leaves_the_directory_resumable(tmp_path):
     out = tmp_path / "interrupted"
     child = subprocess.Popen(
-        [sys.executable, "-c", INTERRUPTED, str(QUICKSTART), str(out)], stdout=subprocess.PIPE, text=True
+        [sys.executable, "-c", INTERRUPTED, str(QUICKSTART), str(out), json.dumps(LONG)],
+        stdout=subprocess.PIPE,
+        text=True,
     )
     assert child.stdout.readline().strip() == "started"
     child.send_signal(signal.SIGINT)
@@ -244,7 +247,7 @@ def test_a_keyboard_interrupt_leaves_the_directory_resumable(tmp_path):
     assert resumed.complete and set(resumed.status.values()) == {"completed"}
     cli("verify", out)
     straight = tmp_path / "straight"
-    cli("run", QUICKSTART, "--out", straight, "--progress", "never", "--set", "run.end_time=40.0")
+    cli("run", QUICKSTART, "--out", straight, "--progress", "never", *(f"--set={k}={v}" for k, v in LONG.items()))
     assert_frame_equal(
         physics(resumed.summary), physics(pl.read_parquet(straight / "summary.parquet")), check_exact=True
     )
