@@ -364,3 +364,35 @@ fn every_corner_completes_with_its_invariants_or_is_refused() {
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+#[test]
+fn a_result_past_the_range_of_f64_is_never_completed() {
+    // H(0) = J·Ω0 = 1e308 · 6 rad/s overflows while the state (Ω itself,
+    // the nodes) stays finite: the run must not end "completed" with an
+    // infinite Ω_18 and a NaN drift in its summary
+    let set = [
+        "spacecraft.inertia=1e308".to_string(),
+        "run.end_time=0.05".to_string(),
+    ];
+    let scenario = ScenarioFile::parse(Path::new("huge.toml"), SPINNING, &set)
+        .and_then(|f| f.expand())
+        .unwrap()
+        .remove(0);
+    let report = Run::new(&scenario).execute(&mut [], &AtomicBool::new(false));
+    let Termination::NonFiniteResult { column, value } = report.outcome.termination else {
+        panic!("ended {:?}", report.outcome.termination)
+    };
+    assert_eq!(column, "spin_rate_final_eq18");
+    assert_eq!(value, Real::INFINITY);
+    let summary = report.summary;
+    assert_eq!(summary.status, unspool::run::Status::Diverged);
+    assert!(
+        summary.message.contains("spin_rate_final_eq18 is inf"),
+        "{}",
+        summary.message
+    );
+    assert_eq!(summary.spin_rate_final_eq18, None);
+    assert_eq!(summary.angmom_drift_max, None);
+    // the state itself stayed finite to the end
+    assert!(report.outcome.t_end >= 0.05 - 1e-12);
+}

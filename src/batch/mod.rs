@@ -206,7 +206,7 @@ impl<'s> Run<'s> {
             .collect();
         let mut record = RunRecord::default();
         let started = all.iter_mut().try_for_each(|o| o.start());
-        let outcome = match started {
+        let mut outcome = match started {
             Err(e) => not_run(Termination::ObserverFailed {
                 t: self.start.as_ref().map_or(0.0, |(t, _)| *t),
                 message: e.to_string(),
@@ -221,6 +221,11 @@ impl<'s> Run<'s> {
                 stop,
             ),
         };
+        if outcome.termination.status() == Status::Completed
+            && let Some((column, value)) = record.non_finite_result(&outcome)
+        {
+            outcome.termination = Termination::NonFiniteResult { column, value };
+        }
         let estimate = self
             .companion
             .filter(|_| outcome.termination.status() == Status::Completed)

@@ -33,7 +33,8 @@ named_enum! {
     pub enum Status {
         /// Ran to its end (full deployment or the end time): the results hold.
         Completed = "completed",
-        /// The state went non-finite, or the implicit iteration failed.
+        /// The state or a result went non-finite, or the implicit iteration
+        /// failed.
         Diverged = "diverged",
         /// Stopped by a signal; a rerun runs it again.
         Interrupted = "interrupted",
@@ -53,6 +54,10 @@ pub enum Termination {
     /// first bad node (1-based), `None` for the body, a dynamic reel or the
     /// time itself.
     Diverged { t: Real, node: Option<usize> },
+    /// The run reached its end with its state finite, but a result it
+    /// reports is not: `column` (a summary column) is `value` (an
+    /// infinity or NaN), past what f64 holds or undefined.
+    NonFiniteResult { column: &'static str, value: Real },
     /// The method's step from `t` [s] failed (an implicit method's Newton
     /// iteration did not converge).
     SolverFailed { t: Real, failure: StepFailure },
@@ -88,6 +93,7 @@ impl Termination {
         match self {
             Termination::FullyDeployed | Termination::EndTime => Status::Completed,
             Termination::Diverged { .. }
+            | Termination::NonFiniteResult { .. }
             | Termination::SolverFailed { .. }
             | Termination::StepTooSmall { .. }
             | Termination::Rewound { .. } => Status::Diverged,
@@ -112,6 +118,11 @@ impl Termination {
                     "the body's spin (or a dynamic reel's state, or the time) went non-finite in the step ending at t = {t:.9} s"
                 )
             }
+            Termination::NonFiniteResult { column, value } => format!(
+                "the run reached its end, but its {column} is {value}: past the range of f64 \
+                 (1.8e308) or undefined, so the run's results are not reported; the \
+                 scenario's magnitudes (inertia, lengths, rates) are out of what it computes in"
+            ),
             Termination::SolverFailed {
                 t,
                 failure: StepFailure::Newton(failure),

@@ -125,6 +125,46 @@ impl Observer for RunRecord {
     }
 }
 
+impl RunRecord {
+    /// The first result of a run with this record and `outcome` that is not
+    /// finite, by the summary column it gives, and its value: a completed
+    /// run must not report an infinity or a NaN (a spin rate or an angular
+    /// momentum past f64's range, say, while the state itself stays finite).
+    pub fn non_finite_result(&self, outcome: &Outcome) -> Option<(&'static str, Real)> {
+        fn series<'a>(
+            name: &'static str,
+            values: &'a [(Real, Real)],
+        ) -> impl Iterator<Item = (&'static str, Real)> + 'a {
+            values.iter().map(move |&(_, v)| (name, v))
+        }
+        let spin = self.last_spin.into_iter();
+        let energy = self.last_energy.into_iter();
+        spin.clone()
+            .map(|(w, _)| ("spin_rate_final", w))
+            .chain(spin.map(|(_, w18)| ("spin_rate_final_eq18", w18)))
+            .chain(series("angmom_drift_max", &self.angmom_drift))
+            .chain(
+                outcome
+                    .angular_momentum
+                    .map(|am| ("angmom_event_jumps", am.relative_event_jumps())),
+            )
+            .chain(series("dv_mean_deg", &self.dv_deg))
+            .chain(std::iter::once(("max_offline_max", self.max_offline_max)))
+            .chain(self.energy_drift.into_iter().flat_map(|(drift, size)| {
+                [("energy_drift_max", drift), ("energy_drift_max", size)]
+            }))
+            .chain(energy.flat_map(|e| {
+                [
+                    ("drive_work", e.work.drive),
+                    ("damping_work", e.work.damping),
+                    ("forces_work", e.work.forces),
+                    ("energy_event_jumps", e.event_jumps),
+                ]
+            }))
+            .find(|(_, value)| !value.is_finite())
+    }
+}
+
 /// How a run's `Δυ` is summarised (MODEL.md §9).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MetricsSettings {
