@@ -370,6 +370,49 @@ fn each_runs_error_estimate_is_within_three_times_its_error_against_a_fine_refer
 }
 
 #[test]
+fn a_fixed_step_estimate_is_not_fooled_by_a_half_step_that_shares_the_runs_error() {
+    // a 1 km blade in 3 nodes (c = 1e5 N/m, 3 s): at 2 ms RK4 damps the
+    // links' fast mode (omega*h = 1.04), and so does it at 1 ms; the two agree
+    // on the final spin rate to about 1e-5 rad/s while both are about 2e-3
+    // off the converged answer (RK4 at 2 ms / 64), which a single
+    // half-step companion reports 90 times too small
+    let never = AtomicBool::new(false);
+    let thread = |step: Real, estimate: bool| {
+        let set = [
+            "thread.length=1000".into(),
+            "thread.nodes=3".into(),
+            "thread.stiffness=1e5".into(),
+            "run.end_time=3".into(),
+            "integrator.method=\"rk4\"".into(),
+            format!("integrator.step={step}"),
+            format!("run.error_estimate={estimate}"),
+        ];
+        let scenario = ScenarioFile::parse(Path::new("coarse.toml"), SPINNING, &set)
+            .and_then(|f| f.expand())
+            .unwrap_or_else(|e| panic!("{e}"))
+            .remove(0);
+        let report = Run::new(&scenario).execute(&mut [], &never);
+        assert_eq!(
+            report.summary.status,
+            Status::Completed,
+            "{}",
+            report.summary.message
+        );
+        report.summary
+    };
+    let run = thread(2e-3, true);
+    let reference = thread(2e-3 / 64.0, false).spin_rate_final.unwrap();
+    let error = (run.spin_rate_final.unwrap() - reference).abs();
+    let estimate = run.spin_rate_final_err_est.unwrap();
+    eprintln!("final spin rate: error {error:.3e} rad/s, estimate {estimate:.3e} rad/s");
+    assert!(error > 1e-3, "the scene lost its point: error {error:e}");
+    assert!(
+        estimate <= 3.0 * error && error <= 3.0 * estimate,
+        "estimate {estimate:e} against the error {error:e}"
+    );
+}
+
+#[test]
 fn the_thread_angular_momentum_norm_holds_the_angular_momentum_of_a_heavy_tip() {
     // The paper's blade with a tip of 1000 x the thread's mass: as it moves
     // out the body's spin falls (6 to 6e-4 rad/s over the run) and the tip
@@ -422,9 +465,11 @@ fn plan_counts_a_short_adaptive_run_by_running_it() {
         "integrator.method=\"sdirk2\"".into(),
         "run.error_estimate=true".into(),
     ]);
-    let second = estimating.companion_run().expect("a companion");
+    let [second] = &estimating.companion_runs()[..] else {
+        panic!("one companion")
+    };
     assert_eq!(second.stepping.method.kind(), MethodKind::Sdirk3);
-    let second = Run::new(&second).execute(&mut [], &never);
+    let second = Run::new(second).execute(&mut [], &never);
     assert_eq!(second.summary.status, Status::Completed);
     let estimate = unspool::batch::plan::estimate(std::slice::from_ref(&estimating), 1);
     assert_eq!(

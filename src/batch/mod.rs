@@ -61,8 +61,9 @@ pub struct Run<'s> {
     scenario: &'s Scenario,
     start: Option<(Real, State)>,
     plan: RunPlan,
-    /// The setting the run's error is estimated against (`run.error_estimate`).
-    companion: Option<Companion>,
+    /// The settings the run's error is estimated against (`run.error_estimate`;
+    /// none when off).
+    companions: Vec<Companion>,
 }
 
 /// What a run gives back: its summary, the record it was computed from, and
@@ -83,14 +84,14 @@ impl<'s> Run<'s> {
             scenario,
             start: None,
             plan: scenario.plan,
-            companion: scenario.error_estimate,
+            companions: scenario.error_estimate.clone(),
         }
     }
 
     /// Without the error estimate `run.error_estimate` asks for (a
     /// measurement of a stretch of the run: its cost, its output).
     pub fn without_error_estimate(mut self) -> Run<'s> {
-        self.companion = None;
+        self.companions.clear();
         self
     }
 
@@ -151,7 +152,11 @@ impl<'s> Run<'s> {
                         steps: rk4.plan.steps,
                         ..self.plan
                     },
-                    companion: self.companion.and(rk4.error_estimate),
+                    companions: if self.companions.is_empty() {
+                        Vec::new()
+                    } else {
+                        rk4.error_estimate.clone()
+                    },
                 };
                 let mut second = rerun.attempt(None, observers, &mut own, stop);
                 second.outcome.wall += first.outcome.wall;
@@ -226,36 +231,50 @@ impl<'s> Run<'s> {
         {
             outcome.termination = Termination::NonFiniteResult { column, value };
         }
-        let estimate = self
-            .companion
-            .filter(|_| outcome.termination.status() == Status::Completed)
-            .map(|companion| {
-                let plan = RunPlan {
-                    steps: companion.steps,
-                    ..self.plan
-                };
-                let mut companion_record = RunRecord::default();
-                let outcome = simulate(
-                    scenario,
-                    companion.stepping,
-                    (self.start.clone(), None),
-                    &plan,
-                    &mut companion_record,
-                    &mut [],
-                    stop,
-                );
-                let estimate = (outcome.termination.status() == Status::Completed)
-                    .then(|| ErrorEstimate::of(&record, &companion_record, companion.error_ratio));
-                EstimateReport {
-                    companion,
-                    outcome,
-                    estimate,
-                }
-            });
+        let estimate = (!self.companions.is_empty()
+            && outcome.termination.status() == Status::Completed)
+            .then(|| self.estimate(&record, stop));
         Attempt {
             record,
             outcome,
             estimate,
+        }
+    }
+
+    /// The error estimate of a completed run with `record`: its companions
+    /// run in turn (observed by their own records alone), up to the first
+    /// that does not complete.
+    fn estimate(&self, record: &RunRecord, stop: &AtomicBool) -> EstimateReport {
+        let mut runs = Vec::new();
+        let mut records = Vec::new();
+        for &companion in &self.companions {
+            let plan = RunPlan {
+                steps: companion.steps,
+                ..self.plan
+            };
+            let mut companion_record = RunRecord::default();
+            let outcome = simulate(
+                self.scenario,
+                companion.stepping,
+                (self.start.clone(), None),
+                &plan,
+                &mut companion_record,
+                &mut [],
+                stop,
+            );
+            let completed = outcome.termination.status() == Status::Completed;
+            runs.push((companion, outcome));
+            if !completed {
+                return EstimateReport {
+                    runs,
+                    estimate: None,
+                };
+            }
+            records.push((companion_record, companion.error_ratio));
+        }
+        EstimateReport {
+            runs,
+            estimate: Some(ErrorEstimate::of(record, &records)),
         }
     }
 
@@ -279,7 +298,7 @@ impl<'s> Run<'s> {
             message: outcome.termination.message(),
         };
         if let Some(Termination::Interrupted { t }) =
-            estimate.as_ref().map(|e| &e.outcome.termination)
+            estimate.as_ref().and_then(EstimateReport::last_termination)
         {
             end = RunEnd {
                 status: Status::Interrupted,

@@ -301,12 +301,12 @@ fn newton_iterations(scenario: &Scenario, steps: Real, per_stage: Real) -> Optio
 }
 
 /// The steps of a fixed-step run of `scenario`, with run.error_estimate its
-/// run at half the step too.
+/// runs at a half and a quarter of the step too.
 fn fixed_steps(scenario: &Scenario) -> u64 {
-    let companion = scenario
-        .companion_run()
-        .map_or(0, |c| c.plan.expected_steps(0.0));
-    scenario.plan.expected_steps(0.0) + companion
+    std::iter::once(scenario)
+        .chain(&scenario.companion_runs())
+        .map(|run| run.plan.expected_steps(0.0))
+        .sum()
 }
 
 /// The wall time [s] the pilots of a grid's implicit runs share...
@@ -329,9 +329,9 @@ pub const PILOT_MIN_WALL_S: Real = 0.1;
 /// scenes; where the steps grow denser later, as under sunlight, an
 /// underestimate: 0.2–0.5 ×).
 fn piloted(scenario: &Scenario, budget: Real) -> Piloted {
-    let companion = scenario.companion_run();
+    let companions = scenario.companion_runs();
     let pilots: Vec<Pilot> = std::iter::once(scenario)
-        .chain(companion.as_ref())
+        .chain(&companions)
         .map(|run| pilot(run, budget))
         .collect();
     let (run_steps, run_iterations_per_stage) = (pilots[0].steps, pilots[0].iterations_per_stage);

@@ -1,7 +1,8 @@
 //! A run's own global error, estimated (`run.error_estimate`): the run is
-//! integrated a second time at a tighter setting, its companion, and the
-//! difference of what users read off the two is the estimate, scaled by how
-//! much the companion is expected to cut the error (Richardson's argument).
+//! integrated again at tighter settings, its companions, and the difference
+//! of what users read off the run and each companion is an estimate, scaled
+//! by how much the companion is expected to cut the error (Richardson's
+//! argument); the largest of them is the run's.
 
 use crate::integrate::{DescentEvents, Method, MethodKind, NewtonSettings, Stepping};
 use crate::math::Real;
@@ -20,34 +21,48 @@ pub const NEWTON_MARGIN: Real = 100.0;
 /// The tighter setting a run's global error is estimated against.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Companion {
-    /// Its steps: half the fixed step, or a tenth of the tolerance.
+    /// Its steps: a fraction of the fixed step, or a tenth of the tolerance.
     pub steps: StepPlan,
     /// Its method: the run's (sdirk3 for an adaptive sdirk2 run), with a
     /// Newton tolerance that stays under its tolerance.
     pub stepping: Stepping,
-    /// The companion's global error over the run's, as expected: `2^−p` at
-    /// half a fixed step (`p` the method's order; 1 with end-of-step
+    /// The companion's global error over the run's, as expected: `f^p` at
+    /// a fraction `f` of a fixed step (`p` the method's order; 1 with end-of-step
     /// descents, whose timing error is of the step's first order), and
     /// `1/10` at a tenth of the tolerance (the controller holds the error
     /// in proportion to the tolerance).
     pub error_ratio: Real,
 }
 
+/// The fractions of a fixed step its companions take: two, so that the run
+/// and one companion cannot agree by coincidence. A single half step can:
+/// on a long, coarse thread (1 km in 3 nodes, RK4 at its automatic 2 ms)
+/// the run and its half-step companion both damp the links' fast mode
+/// numerically (`|R(iωh)|` of RK4 0.984 a step at `ωh` = 1.04) and agree
+/// on the final spin rate to 1.2e-5 rad/s while both are 2.1e-3 off; at a
+/// quarter of the step the mode survives and the difference shows it.
+pub const FIXED_STEP_FRACTIONS: [Real; 2] = [0.5, 0.25];
+
 impl Companion {
-    /// The companion of a run with `steps` and `stepping`, sampled every
-    /// `sample_interval` [s] (on the same times).
-    pub fn of(steps: &StepPlan, stepping: &Stepping, sample_interval: Real) -> Companion {
+    /// The companions of a run with `steps` and `stepping`, sampled every
+    /// `sample_interval` [s] (on the same times): at the
+    /// [`FIXED_STEP_FRACTIONS`] of a fixed step, at a tenth of an adaptive
+    /// run's tolerance.
+    pub fn of(steps: &StepPlan, stepping: &Stepping, sample_interval: Real) -> Vec<Companion> {
         match *steps {
             StepPlan::Fixed { step, .. } => {
                 let order = match stepping.descent_events {
                     DescentEvents::EndOfStep => 1,
                     DescentEvents::Exact => stepping.method.kind().order(),
                 };
-                Companion {
-                    steps: StepPlan::fixed(0.5 * step, sample_interval),
-                    stepping: *stepping,
-                    error_ratio: (0.5 as Real).powi(order as i32),
-                }
+                FIXED_STEP_FRACTIONS
+                    .iter()
+                    .map(|&fraction| Companion {
+                        steps: StepPlan::fixed(fraction * step, sample_interval),
+                        stepping: *stepping,
+                        error_ratio: fraction.powi(order as i32),
+                    })
+                    .collect()
             }
             StepPlan::Adaptive {
                 mut scales,
@@ -72,7 +87,7 @@ impl Companion {
                         },
                     };
                 }
-                Companion {
+                vec![Companion {
                     steps: StepPlan::Adaptive {
                         scales,
                         error_order,
@@ -82,7 +97,7 @@ impl Companion {
                     },
                     stepping,
                     error_ratio: 1.0 / TOLERANCE_DIVISOR,
-                }
+                }]
             }
         }
     }
@@ -90,7 +105,7 @@ impl Companion {
     /// What the setting is, in words (for messages).
     pub fn describe(&self) -> String {
         match self.steps {
-            StepPlan::Fixed { step, .. } => format!("at half the step, {step:e} s"),
+            StepPlan::Fixed { step, .. } => format!("at the step {step:e} s"),
             StepPlan::Adaptive { scales, .. } => format!(
                 "with {} at a tenth of the tolerance, {:e}",
                 self.stepping.method.kind().name(),
@@ -116,8 +131,9 @@ fn companion_method(kind: MethodKind) -> MethodKind {
     }
 }
 
-/// A run's global error, estimated from its companion: each value is the
-/// difference from the companion over `1 − error_ratio`.
+/// A run's global error, estimated from its companions: each value is the
+/// largest over the companions of the difference from the companion over
+/// `1 − error_ratio`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ErrorEstimate {
     /// RMS over the samples of the error of `Δυ(t)` [deg].
@@ -130,44 +146,70 @@ pub struct ErrorEstimate {
 }
 
 impl ErrorEstimate {
-    /// The estimate of `run`'s error from its `companion`'s record.
-    pub fn of(run: &RunRecord, companion: &RunRecord, error_ratio: Real) -> ErrorEstimate {
-        let scale = 1.0 / (1.0 - error_ratio);
-        ErrorEstimate {
-            dv_rms_deg: compare_series(&run.dv_deg, &companion.dv_deg)
-                .map(|(rms, _, _)| rms * scale),
-            spin_rate_final: run
-                .last_spin
-                .zip(companion.last_spin)
-                .map(|((w, _), (wc, _))| (w - wc).abs() * scale),
-            angmom_drift: compare_series(&run.angmom_drift, &companion.angmom_drift)
-                .map(|(_, max, _)| max * scale),
-        }
+    /// The estimate of `run`'s error from its companions' records, each
+    /// with the error ratio it is expected to bring.
+    pub fn of(run: &RunRecord, companions: &[(RunRecord, Real)]) -> ErrorEstimate {
+        let largest = |a: Option<Real>, b: Option<Real>| match (a, b) {
+            (Some(a), Some(b)) => Some(a.max(b)),
+            (a, b) => a.or(b),
+        };
+        companions
+            .iter()
+            .map(|(companion, error_ratio)| {
+                let scale = 1.0 / (1.0 - error_ratio);
+                ErrorEstimate {
+                    dv_rms_deg: compare_series(&run.dv_deg, &companion.dv_deg)
+                        .map(|(rms, _, _)| rms * scale),
+                    spin_rate_final: run
+                        .last_spin
+                        .zip(companion.last_spin)
+                        .map(|((w, _), (wc, _))| (w - wc).abs() * scale),
+                    angmom_drift: compare_series(&run.angmom_drift, &companion.angmom_drift)
+                        .map(|(_, max, _)| max * scale),
+                }
+            })
+            .reduce(|a, b| ErrorEstimate {
+                dv_rms_deg: largest(a.dv_rms_deg, b.dv_rms_deg),
+                spin_rate_final: largest(a.spin_rate_final, b.spin_rate_final),
+                angmom_drift: largest(a.angmom_drift, b.angmom_drift),
+            })
+            .unwrap_or_default()
     }
 }
 
-/// What the estimate came to: how its companion ran and, if it completed,
-/// the estimate.
+/// What the estimate came to: how its companions ran (up to the first that
+/// did not complete) and, if they all completed, the estimate.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EstimateReport {
-    /// The setting it was estimated against.
-    pub companion: Companion,
-    /// How the companion's run ended and what it cost.
-    pub outcome: Outcome,
-    /// The estimate, when the companion completed.
+    /// The settings it was estimated against, and how each companion's run
+    /// ended and what it cost.
+    pub runs: Vec<(Companion, Outcome)>,
+    /// The estimate, when every companion completed.
     pub estimate: Option<ErrorEstimate>,
 }
 
 impl EstimateReport {
     /// Why there is no estimate, when there is none.
     pub fn problem(&self) -> Option<String> {
-        self.estimate.is_none().then(|| {
-            format!(
-                "no error estimate: its run {} ended: {}",
-                self.companion.describe(),
-                self.outcome.termination.message()
-            )
-        })
+        if self.estimate.is_some() {
+            return None;
+        }
+        let (companion, outcome) = self.runs.last()?;
+        Some(format!(
+            "no error estimate: its run {} ended: {}",
+            companion.describe(),
+            outcome.termination.message()
+        ))
+    }
+
+    /// The wall time of the companions' runs.
+    pub fn wall(&self) -> std::time::Duration {
+        self.runs.iter().map(|(_, outcome)| outcome.wall).sum()
+    }
+
+    /// How the last companion run ended (the first that did not complete).
+    pub fn last_termination(&self) -> Option<&crate::run::Termination> {
+        self.runs.last().map(|(_, outcome)| &outcome.termination)
     }
 }
 
@@ -185,7 +227,8 @@ mod tests {
     }
 
     #[test]
-    fn a_fixed_step_is_halved_on_the_same_samples_and_expected_to_cut_the_error_by_its_order() {
+    fn a_fixed_step_is_halved_and_quartered_on_the_same_samples_each_expected_to_cut_the_error_by_its_order()
+     {
         let sdirk2 = Method::Implicit {
             kind: MethodKind::Sdirk2,
             newton: NewtonSettings {
@@ -194,13 +237,15 @@ mod tests {
             },
         };
         let run = StepPlan::fixed(1e-3, 0.01);
+        let ratios = |c: Vec<Companion>| c.iter().map(|c| c.error_ratio).collect::<Vec<_>>();
         let c = Companion::of(&run, &stepping(sdirk2, DescentEvents::Exact), 0.01);
-        assert_eq!(c.steps, StepPlan::fixed(5e-4, 0.01));
-        assert_eq!(c.error_ratio, 0.25);
+        assert_eq!(c[0].steps, StepPlan::fixed(5e-4, 0.01));
+        assert_eq!(c[1].steps, StepPlan::fixed(2.5e-4, 0.01));
+        assert_eq!(ratios(c), [0.25, 1.0 / 16.0]);
         let c = Companion::of(&run, &stepping(Method::Rk4, DescentEvents::Exact), 0.01);
-        assert_eq!(c.error_ratio, 1.0 / 16.0);
+        assert_eq!(ratios(c), [1.0 / 16.0, 1.0 / 256.0]);
         let c = Companion::of(&run, &stepping(Method::Rk4, DescentEvents::EndOfStep), 0.01);
-        assert_eq!(c.error_ratio, 0.5);
+        assert_eq!(ratios(c), [0.5, 0.25]);
     }
 
     #[test]
@@ -227,7 +272,9 @@ mod tests {
                 max_iterations: 20,
             },
         };
-        let c = Companion::of(&run, &stepping(method, DescentEvents::Exact), 0.01);
+        let [c] = Companion::of(&run, &stepping(method, DescentEvents::Exact), 0.01)[..] else {
+            panic!("one companion")
+        };
         let StepPlan::Adaptive { scales, .. } = c.steps else {
             panic!("an adaptive companion: {:?}", c.steps)
         };
@@ -255,10 +302,21 @@ mod tests {
         // a run whose errors are 2, 1e-3 and 4e-6, its companion's a quarter of them
         let run = record(2.0, 1.0 + 1e-3, 4e-6);
         let companion = record(0.5, 1.0 + 2.5e-4, 1e-6);
-        let e = ErrorEstimate::of(&run, &companion, 0.25);
+        let e = ErrorEstimate::of(&run, &[(companion.clone(), 0.25)]);
         let rms = (2.0 * 1.5f64.powi(2) / 3.0).sqrt() / 0.75;
         assert!((e.dv_rms_deg.unwrap() - rms).abs() < 1e-12);
         assert!((e.spin_rate_final.unwrap() - 1e-3).abs() < 1e-15);
+        assert!((e.angmom_drift.unwrap() - 4e-6).abs() < 1e-18);
+        // a second companion that happens to agree with the run (a half
+        // step that shares its error) adds nothing: the other one counts
+        let coinciding = run.clone();
+        let e = ErrorEstimate::of(
+            &run,
+            &[(coinciding.clone(), 0.5), (companion.clone(), 0.25)],
+        );
+        assert!((e.spin_rate_final.unwrap() - 1e-3).abs() < 1e-15);
+        assert!((e.dv_rms_deg.unwrap() - rms).abs() < 1e-12);
+        let e = ErrorEstimate::of(&run, &[(companion, 0.25), (coinciding, 0.5)]);
         assert!((e.angmom_drift.unwrap() - 4e-6).abs() < 1e-18);
     }
 }

@@ -299,7 +299,7 @@ impl Summary {
             dv_err_est_deg: None,
             spin_rate_final_err_est: None,
             angmom_drift_err_est: None,
-            error_estimate_wall_s: estimate.map(|e| e.outcome.wall.as_secs_f64()),
+            error_estimate_wall_s: estimate.map(|e| e.wall().as_secs_f64()),
             wall_s,
             ns_per_node_step: if node_steps > 0.0 {
                 wall_s * 1e9 / node_steps

@@ -163,9 +163,9 @@ pub struct Scenario {
     pub sample_interval: Real,
     /// A run planned for more steps × nodes is refused.
     pub max_node_steps: Real,
-    /// The tighter setting each run's global error is estimated against
-    /// (`run.error_estimate`).
-    pub error_estimate: Option<Companion>,
+    /// The tighter settings each run's global error is estimated against
+    /// (`run.error_estimate`; none when off).
+    pub error_estimate: Vec<Companion>,
     /// Whether and how each run records `states.mcap`.
     pub mcap: Option<McapSettings>,
     /// Whether each run writes `nodes.parquet`.
@@ -628,18 +628,21 @@ fn validate(
 }
 
 impl Scenario {
-    /// With `run.error_estimate`, the second run it estimates its error
-    /// against (its companion's steps and method, no estimate of its own),
-    /// to be run: its resolved form and run id stay the run's.
-    pub fn companion_run(&self) -> Option<Scenario> {
-        self.error_estimate.map(|companion| {
-            let mut run = self.clone();
-            run.plan.steps = companion.steps;
-            run.stepping = companion.stepping;
-            run.error_estimate = None;
-            run.rk4_alternative = None;
-            run
-        })
+    /// With `run.error_estimate`, the runs it estimates its error against
+    /// (its companions' steps and methods, no estimate of their own), to be
+    /// run: their resolved form and run id stay the run's.
+    pub fn companion_runs(&self) -> Vec<Scenario> {
+        self.error_estimate
+            .iter()
+            .map(|companion| {
+                let mut run = self.clone();
+                run.plan.steps = companion.steps;
+                run.stepping = companion.stepping;
+                run.error_estimate = Vec::new();
+                run.rk4_alternative = None;
+                run
+            })
+            .collect()
     }
 
     /// An `integrator.method = "auto"` scenario as its implicit method

@@ -37,7 +37,7 @@ scenario_table! {
             ValueKind::Boolean,
             "-",
             Default::Bool(false),
-            "also integrate each run at a tighter setting (half a fixed step; adaptive steps: a tenth of integrator.tolerance, with sdirk3 for sdirk2) and report the run's global error from the difference: summary columns dv_err_est_deg, spin_rate_final_err_est, angmom_drift_err_est (at the default tolerance about 1.2-1.8x the run's CPU time; left out of the resolved scenario when false)",
+            "also integrate each run at a tighter setting (a fixed step: at a half and at a quarter of the step; adaptive steps: at a tenth of integrator.tolerance, with sdirk3 for sdirk2) and report the run's global error from the difference (the larger of the two for a fixed step): summary columns dv_err_est_deg, spin_rate_final_err_est, angmom_drift_err_est (cost: a fixed step's companions take 6 times the run's steps; adaptive steps' 1.2-1.8x the run's CPU time at the default tolerance on the bundled scenes, 2.0-4.1x on others; left out of the resolved scenario when false)",
         )
         .no_column();
         energy_account: bool => Key::new(
@@ -95,21 +95,22 @@ pub(super) fn release(
     Ok(release)
 }
 
-/// `run.error_estimate`: the companion a run's error is estimated against,
-/// if asked for. Left out of the resolved scenario when false, so that the
-/// runs without it keep their ids.
+/// `run.error_estimate`: the companions a run's error is estimated against,
+/// none if not asked for. Left out of the resolved scenario when false, so
+/// that the runs without it keep their ids.
 pub(super) fn error_estimate(
     ck: &Checker<'_>,
     raw: &mut RawRun,
     steps: &StepPlan,
     stepping: &Stepping,
     sample_interval: Real,
-) -> Result<Option<Companion>, ScenarioError> {
+) -> Result<Vec<Companion>, ScenarioError> {
     let on = ck.flag(&RawRun::error_estimate, &mut raw.error_estimate)?;
     if !on {
         raw.error_estimate = None;
+        return Ok(Vec::new());
     }
-    Ok(on.then(|| Companion::of(steps, stepping, sample_interval)))
+    Ok(Companion::of(steps, stepping, sample_interval))
 }
 
 /// When the run ends [s], and whether that is the full deployment; the

@@ -130,7 +130,7 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
             Kind::Boolean,
             "-",
             "run.error_estimate: whether the run was also integrated at a tighter setting to estimate its error",
-            |r: &R| Cell::Bool(r.scenario.error_estimate.is_some()),
+            |r: &R| Cell::Bool(!r.scenario.error_estimate.is_empty()),
         ),
         float(
             "step_bound",
@@ -315,7 +315,7 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
         float(
             "dv_err_est_deg",
             "deg",
-            "run.error_estimate: estimated RMS over the samples of the error of dv(t): the RMS difference from the run at the tighter setting (half the fixed step; a tenth of the tolerance, with sdirk3 for sdirk2) over 1 - the error ratio it is expected to bring (2^-order, 1/2 with end-of-step descents; 1/10) (null when off or when that run did not complete)",
+            "run.error_estimate: estimated RMS over the samples of the error of dv(t): the RMS difference from the run at the tighter setting over 1 - the error ratio it is expected to bring (a fixed step: the larger of the estimates at a half and a quarter of the step, ratios 2^-order and 4^-order, order 1 with end-of-step descents; a tenth of the tolerance, with sdirk3 for sdirk2: 1/10) (null when off or when that run did not complete)",
             |r: &R| opt(r.summary.dv_err_est_deg),
         ),
         float(
