@@ -697,3 +697,48 @@ fn samples_between_step_times_cut_their_steps_and_keep_rk4s_order() {
         "ratio {ratio}: {e_coarse:e} / {e_fine:e}"
     );
 }
+
+#[test]
+fn an_expression_laws_rates_are_its_exact_derivatives_however_many_its_factors() {
+    // phi = 3.5 t cosh(t)^124, a product of 126 factors (125 operators,
+    // within the limit): its rates by the closed form, c = cosh t, s = sinh t,
+    // phi' = 3.5 (c^k + k t c^(k-1) s),
+    // phi'' = 3.5 (2 k c^(k-1) s + k t ((k-1) c^(k-2) s^2 + c^k)).
+    // A symbolic second derivative of this product grows with the cube of
+    // its factors (over 5.8 GB; 36 factors took 126 s and 855 MB)
+    let k = 124;
+    let text = format!("3.5*t*{}", vec!["cosh(t)"; k].join("*"));
+    let scenario = common::SMALL.replace(
+        "rate = 3.5\n",
+        &format!("law = \"expression\"\nphi = \"{text}\"\n"),
+    ) + "[run]\nend_time = 0.02\n";
+    let scenario = unspool::scenario::ScenarioFile::parse(
+        std::path::Path::new("factors.toml"),
+        &scenario,
+        &[],
+    )
+    .and_then(|f| f.expand())
+    .unwrap_or_else(|e| panic!("{e}"))
+    .remove(0);
+    let k = k as i32;
+    let kf = Real::from(k);
+    for t in [0.0, 0.007, 0.02] {
+        let (c, s) = (Real::cosh(t), Real::sinh(t));
+        let rate = 3.5 * (c.powi(k) + kf * t * c.powi(k - 1) * s);
+        let acceleration = 3.5
+            * (2.0 * kf * c.powi(k - 1) * s
+                + kf * t * ((kf - 1.0) * c.powi(k - 2) * s * s + c.powi(k)));
+        let law = scenario.model.bobbin.law.kinematics(t);
+        assert!((law.phi - 3.5 * t * c.powi(k)).abs() <= 1e-14 * law.phi.abs().max(1e-3));
+        assert!(
+            (law.phi_dot - rate).abs() <= 1e-13 * rate,
+            "{} against {rate}",
+            law.phi_dot
+        );
+        assert!(
+            (law.phi_ddot - acceleration).abs() <= 1e-12 * acceleration.abs().max(1.0),
+            "{} against {acceleration}",
+            law.phi_ddot
+        );
+    }
+}

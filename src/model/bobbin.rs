@@ -6,6 +6,7 @@
 
 use crate::math::Real;
 use crate::model::expression::Expression;
+use crate::model::jet::Jet;
 use crate::names::named_enum;
 
 named_enum! {
@@ -118,7 +119,7 @@ pub enum BobbinLaw {
     Ramp { rate: Real, ramp_time: Real },
     /// `φ̇` interpolated linearly in a table, `φ` its exact integral.
     Profile(RateProfile),
-    /// `φ(t)` an expression; `φ̇`, `φ̈` its symbolic derivatives (by `exmex`).
+    /// `φ(t)` an expression; `φ̇`, `φ̈` by automatic differentiation.
     Expression(Box<PhiLaw>),
     /// The thread paid out from `winding` at the speeds [m/s] of `speeds`
     /// (one point: a constant speed): `s(φ(t)) = ∫ v dt`, `φ` the root of
@@ -236,14 +237,24 @@ impl RateProfile {
     }
 }
 
-/// `φ(t)` given as an expression, with its derivatives.
+/// `φ(t)` given as an expression, evaluated on jets for `φ̇` and `φ̈`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PhiLaw {
-    pub phi: Expression,
-    pub phi_dot: Expression,
-    pub phi_ddot: Expression,
+    pub phi: Expression<Jet>,
     /// The largest `φ̇` [rad/s] over the run (sampled at validation).
     pub max_rate: Real,
+}
+
+impl PhiLaw {
+    /// `φ`, `φ̇` and `φ̈` at `t` [s].
+    pub fn at(&self, t: Real) -> BobbinKinematics {
+        let jet = self.phi.eval(&[Jet::variable(t)]);
+        BobbinKinematics {
+            phi: jet.value,
+            phi_dot: jet.first,
+            phi_ddot: jet.second,
+        }
+    }
 }
 
 /// `φ`, `φ̇`, `φ̈` at one instant [rad, rad/s, rad/s²].
@@ -314,11 +325,7 @@ impl BobbinLaw {
                 }
             }
             BobbinLaw::Profile(p) => p.at(t),
-            BobbinLaw::Expression(e) => BobbinKinematics {
-                phi: e.phi.eval(&[t]),
-                phi_dot: e.phi_dot.eval(&[t]),
-                phi_ddot: e.phi_ddot.eval(&[t]),
-            },
+            BobbinLaw::Expression(e) => e.at(t),
             BobbinLaw::PayoutSpeed { speeds, winding } => {
                 let paid = speeds.at(t);
                 let (s, v, dv) = (paid.phi, paid.phi_dot, paid.phi_ddot);
@@ -364,7 +371,7 @@ impl BobbinLaw {
             BobbinLaw::Profile(p) => p.time_of(angle),
             BobbinLaw::Expression(e) => {
                 // φ is non-decreasing (checked at validation): bracket, then bisect
-                let phi = |t: Real| e.phi.eval(&[t]);
+                let phi = |t: Real| e.at(t).phi;
                 let mut hi = 1.0;
                 while phi(hi) < angle || phi(hi).is_nan() {
                     hi *= 2.0;

@@ -1,6 +1,7 @@
 //! User expressions (a force component, the bobbin law) parsed and checked
 //! once at load with `exmex`, then evaluated from a fixed-size slot array:
-//! no allocation in the right-hand side.
+//! no allocation in the right-hand side. An expression is evaluated on
+//! numbers, or on jets ([`Jet`]) for its derivatives along one input.
 //!
 //! Numbers may be written in scientific notation (`1e-3`, `2.5E+2`). An
 //! expression is bounded in length, nesting and operators (exmex parses and
@@ -8,9 +9,10 @@
 //! nested calls, overflowed the stack), and each refusal says where.
 
 use exmex::prelude::*;
-use exmex::{Differentiate, FloatOpsFactory, MatchLiteral};
+use exmex::{FloatOpsFactory, MakeOperators, MatchLiteral};
 
 use crate::math::Real;
+use crate::model::jet::{Jet, JetOps};
 
 /// The most variables (inputs and constants) one expression may name.
 const MAX_VARIABLES: usize = 32;
@@ -24,8 +26,8 @@ pub const MAX_DEPTH: usize = 16;
 /// The most operators (`+ - * / ^`).
 pub const MAX_OPERATORS: usize = 128;
 
-/// The stack the parser and the symbolic derivative run on [bytes]: at the
-/// limits above they need a few MB; this leaves room whatever thread loads.
+/// The stack the parser runs on [bytes]: at the limits above it needs a few
+/// MB; this leaves room whatever thread loads.
 const PARSER_STACK: usize = 64 << 20;
 
 /// Numeric literals: digits with an optional fraction and an optional
@@ -63,8 +65,32 @@ impl MatchLiteral for Number {
     }
 }
 
+/// What an expression is evaluated on: numbers, or jets.
+pub trait Value:
+    Copy + Default + PartialEq + Send + std::fmt::Debug + std::str::FromStr<Err: std::fmt::Debug>
+{
+    /// The operators (the same names on every kind).
+    type Ops: MakeOperators<Self> + Send;
+    /// A constant of the scenario as a value.
+    fn constant(c: Real) -> Self;
+}
+
+impl Value for Real {
+    type Ops = FloatOpsFactory<Real>;
+    fn constant(c: Real) -> Real {
+        c
+    }
+}
+
+impl Value for Jet {
+    type Ops = JetOps;
+    fn constant(c: Real) -> Jet {
+        Jet::constant(c)
+    }
+}
+
 /// The parsed form of an expression.
-type Flat = FlatEx<Real, FloatOpsFactory<Real>, Number>;
+type Flat<T> = FlatEx<T, <T as Value>::Ops, Number>;
 
 /// Runs `work` on a thread with [`PARSER_STACK`] of stack.
 fn on_parser_stack<T: Send>(work: impl FnOnce() -> T + Send) -> T {
@@ -136,9 +162,9 @@ fn check_shape(text: &str) -> Result<(), String> {
 /// An expression parsed and checked at load: its variables mapped, in
 /// `exmex`'s (alphabetical) order, to an input slot or a constant.
 #[derive(Debug, Clone)]
-pub struct Expression {
+pub struct Expression<T: Value = Real> {
     text: String,
-    flat: Flat,
+    flat: Flat<T>,
     sources: Vec<Source>,
 }
 
@@ -148,32 +174,32 @@ enum Source {
     Constant(Real),
 }
 
-impl PartialEq for Expression {
-    fn eq(&self, other: &Expression) -> bool {
+impl<T: Value> PartialEq for Expression<T> {
+    fn eq(&self, other: &Expression<T>) -> bool {
         self.text == other.text && self.sources == other.sources
     }
 }
 
-impl Expression {
+impl<T: Value> Expression<T> {
     /// Parses `text`, whose names are `inputs` or the keys of `constants`;
     /// an unknown name or a syntax error is an error message.
     pub fn parse(
         text: &str,
         inputs: &[&str],
         constants: &[(String, Real)],
-    ) -> Result<Expression, String> {
+    ) -> Result<Expression<T>, String> {
         check_shape(text)?;
-        let flat = on_parser_stack(|| Flat::parse(text))
+        let flat = on_parser_stack(|| Flat::<T>::parse(text))
             .map_err(|e| format!("`{text}` cannot be read as an expression ({e})"))?;
         Expression::from_flat(text, flat, inputs, constants)
     }
 
     fn from_flat(
         text: &str,
-        flat: Flat,
+        flat: Flat<T>,
         inputs: &[&str],
         constants: &[(String, Real)],
-    ) -> Result<Expression, String> {
+    ) -> Result<Expression<T>, String> {
         let sources = flat
             .var_names()
             .iter()
@@ -222,39 +248,17 @@ impl Expression {
     /// The value at `inputs` (in the order given to [`parse`](Self::parse));
     /// NaN where the expression cannot be evaluated.
     #[inline]
-    pub fn eval(&self, inputs: &[Real]) -> Real {
-        let mut values = [0.0; MAX_VARIABLES];
+    pub fn eval(&self, inputs: &[T]) -> T {
+        let mut values = [T::default(); MAX_VARIABLES];
         for (value, source) in values.iter_mut().zip(&self.sources) {
             *value = match *source {
                 Source::Input(k) => inputs[k],
-                Source::Constant(c) => c,
+                Source::Constant(c) => T::constant(c),
             };
         }
         self.flat
             .eval(&values[..self.sources.len()])
-            .unwrap_or(Real::NAN)
-    }
-
-    /// The symbolic partial derivative (by `exmex`) with respect to input
-    /// `input` (0 if the expression does not name it).
-    pub fn derivative(&self, input: usize, inputs: &[&str]) -> Result<Expression, String> {
-        let Some(index) = self.sources.iter().position(|s| *s == Source::Input(input)) else {
-            return Expression::parse("0", inputs, &[]);
-        };
-        let flat = on_parser_stack(|| self.flat.clone().partial(index))
-            .map_err(|e| format!("`{}`: no derivative: {e}", self.text))?;
-        let constants: Vec<(String, Real)> = self
-            .flat
-            .var_names()
-            .iter()
-            .zip(&self.sources)
-            .filter_map(|(name, s)| match s {
-                Source::Constant(c) => Some((name.clone(), *c)),
-                Source::Input(_) => None,
-            })
-            .collect();
-        let text = format!("d({})/d{}", self.text, inputs[input]);
-        Expression::from_flat(&text, flat, inputs, &constants)
+            .unwrap_or(T::constant(Real::NAN))
     }
 }
 
@@ -266,12 +270,22 @@ mod tests {
     #[test]
     fn expressions_map_names_to_inputs_and_constants() {
         let c = vec![("k".to_string(), 2.0)];
-        let e = Expression::parse("k*x + t^2", &FORCE_INPUTS, &c).unwrap();
+        let e = Expression::<Real>::parse("k*x + t^2", &FORCE_INPUTS, &c).unwrap();
         assert_eq!(e.eval(&[3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 4.0]), 22.0);
-        let d = e.derivative(6, &FORCE_INPUTS).unwrap();
-        assert!((d.eval(&[3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 4.0]) - 8.0).abs() < 1e-12);
-        let err = Expression::parse("k*w", &FORCE_INPUTS, &c).unwrap_err();
+        // on jets along t: d/dt (k*x + t^2) = 2t, d2/dt2 = 2
+        let e = Expression::<Jet>::parse("k*x + t^2", &FORCE_INPUTS, &c).unwrap();
+        let mut inputs = [3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 4.0].map(Jet::constant);
+        inputs[6] = Jet::variable(4.0);
+        assert_eq!(
+            e.eval(&inputs),
+            Jet {
+                value: 22.0,
+                first: 8.0,
+                second: 2.0
+            }
+        );
+        let err = Expression::<Real>::parse("k*w", &FORCE_INPUTS, &c).unwrap_err();
         assert!(err.contains("unknown name `w`"), "{err}");
-        assert!(Expression::parse("x*(", &FORCE_INPUTS, &c).is_err());
+        assert!(Expression::<Real>::parse("x*(", &FORCE_INPUTS, &c).is_err());
     }
 }

@@ -11,6 +11,7 @@ pub mod dynamics;
 pub mod energy;
 pub mod expression;
 pub mod forces;
+pub mod jet;
 pub mod links;
 pub mod metrics;
 pub mod stability;

@@ -4,7 +4,9 @@ use super::keys::{Default, Key, NON_NEGATIVE, POSITIVE, ValueKind, choice, scena
 use super::{Checker, ScenarioError};
 use crate::math::Real;
 use crate::model::expression::Expression;
-use crate::model::{BobbinLaw, LawKind, PhiLaw, RateProfile, Reel, TORQUE_INPUTS, Winding};
+use crate::model::{
+    BobbinKinematics, BobbinLaw, LawKind, PhiLaw, RateProfile, Reel, TORQUE_INPUTS, Winding,
+};
 
 scenario_table! {
     /// `[bobbin]`.
@@ -26,7 +28,7 @@ scenario_table! {
             choice::<LawKind>(),
             "-",
             Default::Name("constant"),
-            "the bobbin law phi(t): constant (phi = rate*t), ramp (rate rising linearly over ramp_time, then constant), profile (rate interpolated in a table, phi its exact integral), expression (phi given, phi' and phi'' by exmex's symbolic derivative), payout_speed (the thread paid out at bobbin.speed: s(phi(t)) = speed*t, phi in closed form), dynamic (the reel a body: phi and phi_dot integrated from its inertia, bobbin.torque and the thread's pull); it must be non-decreasing",
+            "the bobbin law phi(t): constant (phi = rate*t), ramp (rate rising linearly over ramp_time, then constant), profile (rate interpolated in a table, phi its exact integral), expression (phi given, phi' and phi'' by automatic differentiation: phi evaluated on second-order jets), payout_speed (the thread paid out at bobbin.speed: s(phi(t)) = speed*t, phi in closed form), dynamic (the reel a body: phi and phi_dot integrated from its inertia, bobbin.torque and the thread's pull); it must be non-decreasing",
         );
         rate: f64 => Key::new(
             NON_NEGATIVE,
@@ -281,16 +283,12 @@ fn expression(
     full_angle: Real,
     end_time: Option<Real>,
 ) -> Result<BobbinLaw, ScenarioError> {
-    let inputs = ["t"];
-    let parse = |text: &str| Expression::parse(text, &inputs, constants);
-    let phi = parse(text).map_err(|e| ck.fail("bobbin.phi", e))?;
-    let phi_dot = phi
-        .derivative(0, &inputs)
-        .map_err(|e| ck.fail("bobbin.phi", e))?;
-    let phi_ddot = phi_dot
-        .derivative(0, &inputs)
-        .map_err(|e| ck.fail("bobbin.phi", e))?;
-    let at_zero = phi.eval(&[0.0]);
+    let phi = Expression::parse(text, &["t"], constants).map_err(|e| ck.fail("bobbin.phi", e))?;
+    let mut law = PhiLaw {
+        phi,
+        max_rate: Real::INFINITY,
+    };
+    let at_zero = law.at(0.0).phi;
     let starts_at_zero = at_zero.abs() <= 1e-12;
     if !starts_at_zero {
         return Err(ck.fail(
@@ -298,12 +296,6 @@ fn expression(
             format!("`{text}` is {at_zero} at t = 0; the law starts at phi(0) = 0"),
         ));
     }
-    let mut law = PhiLaw {
-        phi,
-        phi_dot,
-        phi_ddot,
-        max_rate: Real::INFINITY,
-    };
     let horizon = match end_time {
         Some(e) => e,
         None => BobbinLaw::Expression(Box::new(law.clone()))
@@ -321,11 +313,11 @@ fn expression(
     let mut min_rate = (Real::INFINITY, 0.0);
     for k in 0..=LAW_SAMPLES {
         let t = horizon * k as Real / LAW_SAMPLES as Real;
-        let (p, v, a) = (
-            law.phi.eval(&[t]),
-            law.phi_dot.eval(&[t]),
-            law.phi_ddot.eval(&[t]),
-        );
+        let BobbinKinematics {
+            phi: p,
+            phi_dot: v,
+            phi_ddot: a,
+        } = law.at(t);
         if !(p.is_finite() && v.is_finite() && a.is_finite()) {
             return Err(ck.fail(
                 "bobbin.phi",
