@@ -3,6 +3,7 @@
 //! returns, or the one of its error; the codes are declared in [`cli::exit`]
 //! alone.
 
+#[macro_use]
 mod cli;
 
 use clap::FromArgMatches;
@@ -21,7 +22,7 @@ fn main() -> std::process::ExitCode {
     }
     let cli = Cli::from_arg_matches(&cli::command().get_matches()).unwrap_or_else(|e| e.exit());
     let code = dispatch(cli).unwrap_or_else(|e| {
-        eprintln!("error: {}", unspool::error_text(e.as_ref()));
+        errln!("error: {}", unspool::error_text(e.as_ref()));
         exit_code_of(&e)
     });
     std::process::ExitCode::from(code as u8)

@@ -1006,3 +1006,66 @@ fn auto_writes_the_run_of_the_method_it_ran_and_nothing_of_the_other() {
         );
     }
 }
+
+#[test]
+fn a_standard_output_that_cannot_be_written_is_an_error_not_a_panic() {
+    // /dev/full fails every write with ENOSPC: the command ends with the
+    // error on standard error and exit 1, never a panic (exit 101); a
+    // standard error that cannot be written loses its lines, not the command
+    let full = Path::new("/dev/full");
+    if !full.exists() {
+        eprintln!("skipped: this system has no /dev/full");
+        return;
+    }
+    let case = Case::new(SMALL);
+    let out = case.run(&["--set", "run.end_time=0.2", "--set", "output.mcap=false"]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let dir = case.out().display().to_string();
+    let to = |stdout: bool, args: &[&str]| {
+        let file = File::options().write(true).open(full).unwrap();
+        let mut command = std::process::Command::new(env!("CARGO_BIN_EXE_unspool"));
+        command.args(args);
+        if stdout {
+            command.stdout(file);
+        } else {
+            command.stderr(file);
+        }
+        command.output().unwrap()
+    };
+    for args in [
+        &["verify", &dir][..],
+        &["keys"],
+        &["check", &case.scenario()],
+    ] {
+        let out = to(true, args);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
+        assert!(
+            stderr.contains("writing to standard output"),
+            "{args:?}: {stderr}"
+        );
+    }
+    // verify's own code survives a standard error that cannot be written
+    let out = to(false, &["verify", &dir]);
+    assert_eq!(out.status.code(), Some(0));
+    std::fs::remove_file(case.out().join("summary.parquet")).unwrap();
+    let scenario = case.scenario();
+    let rerun = [
+        &scenario,
+        "--out",
+        &dir,
+        "--set",
+        "run.end_time=0.2",
+        "--set",
+        "output.mcap=false",
+    ];
+    let run = to(false, &[&["run"][..], &rerun].concat());
+    assert_eq!(run.status.code(), Some(0));
+    assert!(case.out().join("summary.parquet").exists());
+}

@@ -4,6 +4,7 @@
 //! before it is computed, skipped where its marker and outputs are whole,
 //! and the summaries merged by whoever finds the grid complete.
 
+use std::io::Write as _;
 use std::num::NonZeroUsize;
 use std::path::Path;
 use std::sync::Mutex;
@@ -190,7 +191,9 @@ impl Heartbeat<'_> {
             return;
         }
         *last = Instant::now();
-        eprintln!(
+        // a standard error that cannot be written loses the line, not the sweep
+        let _ = writeln!(
+            std::io::stderr(),
             "heartbeat: {}/{} runs done, {:.1} % of node-steps, {:.0} s elapsed",
             self.tally.runs_done.load(Ordering::Relaxed),
             self.tally.runs_total.load(Ordering::Relaxed),
@@ -427,7 +430,9 @@ fn report_ran(
     for line in std::iter::once(line).chain(advice.map(|a| format!("  {a}"))) {
         match sweep.progress {
             Progress::Bar | Progress::AlwaysBar => overall.println(line),
-            Progress::Lines(_) => eprintln!("{line}"),
+            Progress::Lines(_) => {
+                let _ = writeln!(std::io::stderr(), "{line}");
+            }
             Progress::Quiet => {}
         }
     }

@@ -73,7 +73,7 @@ fn execute(sweep: &Sweep<'_>, to: Report) -> anyhow::Result<ExitCode> {
     });
     let quiet = sweep.progress == sweep::Progress::Quiet;
     if !quiet {
-        eprintln!(
+        errln!(
             "{} run(s) in the grid into {}{shard_text}",
             sweep.scenarios.len(),
             sweep.out_dir.display()
@@ -104,7 +104,7 @@ pub fn plan(
     to: Report,
 ) -> anyhow::Result<ExitCode> {
     let (_, scenarios) = load(scenario, set)?;
-    eprintln!("calibrating on this machine...");
+    errln!("calibrating on this machine...");
     let estimate = unspool::batch::plan::estimate(&scenarios, unspool::batch::workers(jobs));
     match to.format {
         StdoutFormat::Text => print::plan(&scenarios, &estimate),
@@ -131,7 +131,7 @@ pub fn tradeoff(args: TradeoffArgs) -> anyhow::Result<ExitCode> {
         out.unwrap_or_else(|| PathBuf::from("out").join(format!("{}-tradeoff", ladder[0].name)));
     std::fs::create_dir_all(&out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
     let workers = unspool::batch::workers(jobs);
-    eprintln!(
+    errln!(
         "{} setting(s) and the reference ({}), {workers} thread(s); results into {}",
         ladder.len(),
         request.reference.join(" "),
@@ -144,7 +144,7 @@ pub fn tradeoff(args: TradeoffArgs) -> anyhow::Result<ExitCode> {
     match to.format {
         StdoutFormat::Text => {
             print::tradeoff(&rungs);
-            println!("results: {}", table.display());
+            outln!("results: {}", table.display());
         }
         StdoutFormat::Json => print::json(report::tradeoff(&rungs, &table)),
     }
@@ -163,7 +163,7 @@ pub fn plot(args: PlotArgs) -> anyhow::Result<ExitCode> {
         height: args.height,
     };
     for f in plot::plot(&args.dir, &out, format, size, &args.select)? {
-        println!("{}", f.display());
+        outln!("{}", f.display());
     }
     Ok(ExitCode::Success)
 }
@@ -212,7 +212,7 @@ pub fn check(scenario: &Path, set: &[String], to: Report) -> anyhow::Result<Exit
 
 /// `unspool keys`: the scenario keys, or a table's columns, as Markdown.
 pub fn keys(what: KeysArg) -> anyhow::Result<ExitCode> {
-    print!(
+    out!(
         "{}",
         match what {
             KeysArg::Scenario => keys::markdown(),
@@ -227,7 +227,7 @@ pub fn keys(what: KeysArg) -> anyhow::Result<ExitCode> {
 
 /// `unspool schema`: the JSON Schema of the scenario format.
 pub fn schema() -> anyhow::Result<ExitCode> {
-    print!("{}", keys::json_schema());
+    out!("{}", keys::json_schema());
     Ok(ExitCode::Success)
 }
 

@@ -36,7 +36,9 @@ macro_rules! exit_codes {
 exit_codes! {
     Success = 0 =>
         "every run completed (merge: the grid is complete; verify: every output is intact)";
-    Failure = 1 => "an I/O or internal error stopped the command";
+    Failure = 1 =>
+        "an I/O or internal error stopped the command (a standard output that cannot be \
+         written included)";
     InvalidInput = 2 =>
         "the input was refused (the scenario, the command line, the shard environment, the \
          directory's other grid, a grid whose points are one run, a plot that selects nothing); \
@@ -71,6 +73,16 @@ pub fn exit_code_after(statuses: impl IntoIterator<Item = Status>) -> ExitCode {
     }
 }
 
+/// Writes `text` to standard output; a failed write ends the process with
+/// the error on standard error and [`ExitCode::Failure`] (see `out!`).
+pub fn write_stdout(text: std::fmt::Arguments<'_>) {
+    use std::io::Write;
+    if let Err(e) = std::io::stdout().lock().write_fmt(text) {
+        errln!("error: writing to standard output: {e}");
+        std::process::exit(ExitCode::Failure as i32);
+    }
+}
+
 /// Raised by the first SIGINT/SIGTERM; runs stop at their next step.
 pub static STOP: AtomicBool = AtomicBool::new(false);
 
@@ -80,7 +92,7 @@ pub fn install_stop_handler() -> anyhow::Result<()> {
         if STOP.swap(true, Ordering::SeqCst) {
             std::process::exit(ExitCode::Interrupted as i32);
         }
-        eprintln!(
+        errln!(
             "stopping: the runs end at their next step and their files are closed (again to exit at once)"
         );
     })

@@ -20,7 +20,7 @@ use unspool::scenario::{AUTO_IMPLICIT, Scenario, ScenarioFile, StepChoice};
 
 /// Prints a JSON `document` (one line; `jq .` pretty-prints it).
 pub fn json(document: serde_json::Value) {
-    println!("{document}");
+    outln!("{document}");
 }
 
 /// The swept keys and values of a grid point, `-` for none.
@@ -62,7 +62,7 @@ fn runs(runs: &[(&Scenario, &str, &Summary)]) {
     if runs.is_empty() {
         return;
     }
-    println!(
+    outln!(
         "{:<12} {:<28} {:<10} {:>9} {:>10} {:>10} {:>9} {:>9} {:>9} {:>8}",
         "run_id",
         "point",
@@ -76,7 +76,7 @@ fn runs(runs: &[(&Scenario, &str, &Summary)]) {
         "wall s"
     );
     for (scenario, run_id, s) in runs {
-        println!(
+        outln!(
             "{:<12} {:<28} {:<10} {:>9.3} {:>10} {:>10} {:>9} {:>9} {:>9} {:>8.1}",
             run_id,
             point_text(scenario),
@@ -114,7 +114,7 @@ pub fn sweep(sweep: &Sweep<'_>, report: &SweepReport, stopped: bool) {
         })
         .collect();
     if !skipped.is_empty() {
-        println!(
+        outln!(
             "skipped {} run(s) already done in {} (--force reruns them{})",
             skipped.len(),
             sweep.out_dir.display(),
@@ -131,18 +131,16 @@ pub fn sweep(sweep: &Sweep<'_>, report: &SweepReport, stopped: bool) {
         .filter(|(_, fate)| matches!(fate, RunFate::Elsewhere))
         .count();
     if elsewhere > 0 {
-        println!(
-            "{elsewhere} run(s) being computed by another process (they hold the runs' claims)"
-        );
+        outln!("{elsewhere} run(s) being computed by another process (they hold the runs' claims)");
     }
     let merge = &report.merge;
     if merge.written {
-        println!(
+        outln!(
             "results: {}",
             sweep.out_dir.join("summary.parquet").display()
         );
     } else {
-        println!(
+        outln!(
             "{} of {} runs of the grid are done; `unspool merge {}` builds summary.parquet once all shards have run",
             merge.complete,
             merge.complete + merge.missing.len(),
@@ -155,7 +153,7 @@ pub fn sweep(sweep: &Sweep<'_>, report: &SweepReport, stopped: bool) {
             .iter()
             .filter(|(_, fate)| matches!(fate, RunFate::NotStarted))
             .count();
-        eprintln!(
+        errln!(
             "stopped: {pending} run(s) not started; rerun the same command to complete the grid"
         );
     }
@@ -301,7 +299,7 @@ fn study_lines(rungs: &[Rung]) -> Vec<String> {
 /// One line per setting of a study, the Pareto front marked `*`.
 pub fn tradeoff(rungs: &[Rung]) {
     for line in study_lines(rungs) {
-        println!("{line}");
+        outln!("{line}");
     }
     for slope in tradeoff::error_slopes(rungs) {
         let (first, last) = (slope.points[0], slope.points[slope.points.len() - 1]);
@@ -322,7 +320,7 @@ pub fn tradeoff(rungs: &[Rung]) {
         } else {
             "the observed order".to_string()
         };
-        println!(
+        outln!(
             "dv RMS error against {} ({label}): slope {:.2} over {:.1e} to {:.1e}, {} settings ({reading})",
             slope.knob.key(),
             slope.slope,
@@ -335,11 +333,11 @@ pub fn tradeoff(rungs: &[Rung]) {
 
 /// The estimate of a grid, run by run, and its warnings.
 pub fn plan(scenarios: &[Scenario], estimate: &GridEstimate) {
-    println!(
+    outln!(
         "{} run(s), in grid order (they start longest first):",
         scenarios.len()
     );
-    println!(
+    outln!(
         "{:<12} {:<34} {:<7} {:>12} {:>14} {:>9} {:>10} {:>10} {:>8}",
         "run_id",
         "point",
@@ -352,7 +350,7 @@ pub fn plan(scenarios: &[Scenario], estimate: &GridEstimate) {
         "piloted"
     );
     for (s, r) in scenarios.iter().zip(&estimate.runs) {
-        println!(
+        outln!(
             "{:<12} {:<34} {:<7} {:>12} {:>14} {:>9.1} {:>10.1} {:>10.1} {:>8}",
             r.run_id,
             point_text(s),
@@ -366,7 +364,7 @@ pub fn plan(scenarios: &[Scenario], estimate: &GridEstimate) {
                 .map_or("-".into(), |f| format!("{:.0} %", 100.0 * f))
         );
     }
-    println!(
+    outln!(
         "total: {:.3e} node-steps, {:.0} s CPU, {:.1} MB; wall on {} worker(s): {:.0} s ({:.2} h)",
         estimate
             .runs
@@ -380,7 +378,7 @@ pub fn plan(scenarios: &[Scenario], estimate: &GridEstimate) {
         estimate.wall_s / 3600.0
     );
     for w in &estimate.warnings {
-        println!("warning: {w}");
+        outln!("warning: {w}");
     }
 }
 
@@ -388,17 +386,17 @@ pub fn plan(scenarios: &[Scenario], estimate: &GridEstimate) {
 /// quantities, and the first point's masses, bounds and sampling.
 pub fn check(path: &Path, file: &ScenarioFile, scenarios: &[Scenario]) {
     let swept: Vec<&str> = file.swept_keys().collect();
-    println!("{}: valid; {} run(s)", path.display(), scenarios.len());
+    outln!("{}: valid; {} run(s)", path.display(), scenarios.len());
     if !swept.is_empty() {
-        println!("swept keys (last varies fastest): {}", swept.join(", "));
+        outln!("swept keys (last varies fastest): {}", swept.join(", "));
     }
     let first = &scenarios[0];
-    println!(
+    outln!(
         "\nresolved scenario (first point):\n{}",
         first.resolved_toml()
     );
-    println!("per point:");
-    println!(
+    outln!("per point:");
+    outln!(
         "{:<12} {:<28} {:>11} {:>11} {:>11} {:>12} {:>12} {:>10} {:>14}",
         "run_id",
         "point",
@@ -415,7 +413,7 @@ pub fn check(path: &Path, file: &ScenarioFile, scenarios: &[Scenario]) {
         let m = &s.model;
         let steps = s.plan.expected_steps(0.0);
         node_steps += steps as u128 * m.nodes() as u128;
-        println!(
+        outln!(
             "{:<12} {:<28} {:>11.4e} {:>11.4e} {:>11.4e} {:>12.4e} {:>12.4e}{} {:>10.4} {:>14}",
             s.run_id(),
             point_text(s),
@@ -437,8 +435,8 @@ pub fn check(path: &Path, file: &ScenarioFile, scenarios: &[Scenario]) {
     }
     let m = &first.model;
     let n = m.nodes();
-    println!("\nfirst point, derived:");
-    println!(
+    outln!("\nfirst point, derived:");
+    outln!(
         "  node masses: tip m_1 = {:.6e} kg, interior = {:.6e} kg, root m_n = {:.6e} kg",
         m.mass[0],
         if n > 2 { m.mass[1] } else { f64::NAN },
@@ -446,7 +444,7 @@ pub fn check(path: &Path, file: &ScenarioFile, scenarios: &[Scenario]) {
     );
     if m.bobbin.pitch > 0.0 {
         let w = &m.winding;
-        println!(
+        outln!(
             "  winding: a spiral of {:.4e} m a turn from {:.6e} m (outer) to {:.6e} m (the core) in {:.4e} rad; node spacing {:.4e} rad outside, {:.4e} rad at the core",
             w.pitch,
             w.outer_radius,
@@ -457,11 +455,14 @@ pub fn check(path: &Path, file: &ScenarioFile, scenarios: &[Scenario]) {
         );
     }
     let b = &first.bounds;
-    println!(
+    outln!(
         "  stability: omega_max = {:.4e} rad/s; RK4 bound {:.4e} s; MODEL.md rules 2.8/omega = {:.4e} s, 2.7 m/(4d) = {:.4e} s",
-        b.omega_max, b.rk4_step, b.rule_of_thumb_spring, b.rule_of_thumb_damping
+        b.omega_max,
+        b.rk4_step,
+        b.rule_of_thumb_spring,
+        b.rule_of_thumb_damping
     );
-    println!(
+    outln!(
         "  end: {} at t = {:.6} s; a sample every {:.6} s",
         if first.plan.ends_fully_deployed {
             "full deployment"
@@ -472,23 +473,23 @@ pub fn check(path: &Path, file: &ScenarioFile, scenarios: &[Scenario]) {
         first.plan.sample_interval()
     );
     match (&first.rk4_alternative, Run::new(first).newton_budget()) {
-        (Some(Ok(rk4)), Some(budget)) => println!(
+        (Some(Ok(rk4)), Some(budget)) => outln!(
             "  method auto: {AUTO_IMPLICIT} within {budget} Newton iterations ({RK4_WORK_MARGIN} x \
              rk4's steps at {:.4e} s); past them, the run again from its start with rk4",
             rk4.plan.step()
         ),
         (Some(Err(why)), _) => {
-            println!("  method auto: {AUTO_IMPLICIT} whatever its work, rk4 being refused: {why}")
+            outln!("  method auto: {AUTO_IMPLICIT} whatever its work, rk4 being refused: {why}")
         }
         _ => {}
     }
-    println!("total node-steps: {:.3e}", node_steps as f64);
-    println!(
+    outln!("total node-steps: {:.3e}", node_steps as f64);
+    outln!(
         "(a = step picked by step = \"auto\": {} x the bound, fitted to the sample interval)",
         unspool::model::stability::AUTO_SAFETY
     );
     if scenarios.iter().any(|s| s.plan.error_scales().is_some()) {
-        println!(
+        outln!(
             "(t = adaptive steps at integrator.tolerance: the first step; steps and node-steps \
              counted at it, not what the run will take)"
         );
@@ -500,7 +501,7 @@ pub const BENCH_FRACTIONS: [f64; 4] = [0.0, 0.5, 0.95, 1.0];
 
 /// The benchmark's heading.
 pub fn bench_heading(fixed_frame: bool, sdirk2_step: Option<f64>, repeats: usize) {
-    println!(
+    outln!(
         "{} (Table IV.1, c = 1e7 N/m, d = 1e-3 N*s/m), RHS + {}, ns per node-step \
          (thread CPU time / wall time, the median of {repeats} by CPU):",
         if fixed_frame {
@@ -512,29 +513,29 @@ pub fn bench_heading(fixed_frame: bool, sdirk2_step: Option<f64>, repeats: usize
             "sdirk2 at {h} s"
         ))
     );
-    print!("{:>6}", "nodes");
+    out!("{:>6}", "nodes");
     for f in BENCH_FRACTIONS {
-        print!(" {:>17}", format!("deployed {:.0}%", 100.0 * f));
+        out!(" {:>17}", format!("deployed {:.0}%", 100.0 * f));
     }
-    println!();
+    outln!();
 }
 
 /// One line of the benchmark: the costs at [`BENCH_FRACTIONS`]; for an
 /// implicit method a second line, each stretch's Newton iterations a stage
 /// and refactorisations (slow contraction): `3.33 it, 518 ref`.
 pub fn bench_row(nodes: u64, costs: &[Cost]) {
-    print!("{nodes:>6}");
+    out!("{nodes:>6}");
     for c in costs {
-        print!(" {:>17}", format!("{:.1} / {:.1}", c.cpu_ns, c.wall_ns));
+        out!(" {:>17}", format!("{:.1} / {:.1}", c.cpu_ns, c.wall_ns));
     }
-    println!();
+    outln!();
     if costs.iter().any(|c| c.newton.is_some()) {
-        print!("{:>6}", "Newton");
+        out!("{:>6}", "Newton");
         for c in costs {
             let counts = c.newton.map_or("-".to_string(), |n| newton_counts(&n));
-            print!(" {counts:>17}");
+            out!(" {counts:>17}");
         }
-        println!();
+        outln!();
     }
 }
 
@@ -554,7 +555,7 @@ pub fn bench_whole_run(row: &[Cost], run: &RunCost) {
     let newton = run.newton.map_or("-".to_string(), |n| {
         format!("{}, {} at most", newton_counts(&n), n.max_iterations)
     });
-    println!(
+    outln!(
         "{:>6} whole run, sdirk2 at the default tolerance: {:.1} ns CPU per node-step = {:.2} x \
          the row's mean ({kernel:.1}); {} steps ({} rejected), {}; Newton {newton}",
         "",
@@ -570,13 +571,13 @@ pub fn bench_whole_run(row: &[Cost], run: &RunCost) {
 pub fn verify(dir: &Path, report: &VerifyReport) {
     for (id, why) in &report.damaged {
         for problem in why {
-            println!("damaged: runs/{id}/{problem}");
+            outln!("damaged: runs/{id}/{problem}");
         }
     }
     for id in &report.missing {
-        println!("missing: run {id} has no completion marker");
+        outln!("missing: run {id} has no completion marker");
     }
-    println!(
+    outln!(
         "{}: {} run(s) whole, {} damaged, {} missing",
         dir.display(),
         report.whole.len(),
@@ -588,19 +589,19 @@ pub fn verify(dir: &Path, report: &VerifyReport) {
 /// What `merge` found.
 pub fn merge(dir: &Path, report: &MergeReport) {
     for id in &report.missing {
-        println!("missing: run {id} has no completion marker");
+        outln!("missing: run {id} has no completion marker");
     }
     for (id, why) in &report.damaged {
-        println!("damaged: run {id} is not done: {}", why.join("; "));
+        outln!("damaged: run {id} is not done: {}", why.join("; "));
     }
     for id in &report.extra {
-        println!("not in the grid (ignored): runs/{id}");
+        outln!("not in the grid (ignored): runs/{id}");
     }
     for id in &report.failed {
-        println!("failed: run {id} did not complete (see its status)");
+        outln!("failed: run {id} did not complete (see its status)");
     }
     if report.written {
-        println!(
+        outln!(
             "{}: {} runs",
             dir.join("summary.parquet").display(),
             report.complete
