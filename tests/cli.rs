@@ -1069,3 +1069,60 @@ fn a_standard_output_that_cannot_be_written_is_an_error_not_a_panic() {
     assert_eq!(run.status.code(), Some(0));
     assert!(case.out().join("summary.parquet").exists());
 }
+
+#[test]
+fn an_address_space_limit_is_met_or_named_never_an_abort() {
+    // under `ulimit -v` the command either runs (a grid of two runs on two
+    // workers needs some 40 MB of address space; a 64 MB stack for the
+    // expression parser and glibc's 64 MB arena per thread made it need
+    // 100-150 MB, and abort under less) or ends with exit 1 and a message
+    // naming the limit, never an abort (134) or a panic (101)
+    let under = |megabytes: u64, out: &Path| {
+        let mut command = std::process::Command::new(env!("CARGO_BIN_EXE_unspool"));
+        let scenario = out.with_extension("toml");
+        std::fs::write(&scenario, SMALL).unwrap();
+        command.args([
+            "run",
+            &scenario.display().to_string(),
+            "--out",
+            &out.display().to_string(),
+        ]);
+        command.args([
+            "--jobs",
+            "2",
+            "--set",
+            "run.end_time=0.2",
+            "--set",
+            "sweep.\"thread.damping\"=[1e-3, 1e-2]",
+        ]);
+        use std::os::unix::process::CommandExt;
+        let bytes = megabytes << 20;
+        // SAFETY: setrlimit is async-signal-safe, called in the child before exec
+        unsafe {
+            command.pre_exec(move || {
+                let limit = libc::rlimit {
+                    rlim_cur: bytes,
+                    rlim_max: bytes,
+                };
+                if libc::setrlimit(libc::RLIMIT_AS, &limit) == 0 {
+                    Ok(())
+                } else {
+                    Err(std::io::Error::last_os_error())
+                }
+            });
+        }
+        command.output().unwrap()
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let out = under(80, &dir.path().join("roomy"));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    let out = under(30, &dir.path().join("tight"));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("out of memory") && stderr.contains("ulimit -v"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}

@@ -4,9 +4,9 @@
 //! numbers, or on jets ([`Jet`]) for its derivatives along one input.
 //!
 //! Numbers may be written in scientific notation (`1e-3`, `2.5E+2`). An
-//! expression is bounded in length, nesting and operators (exmex parses and
-//! differentiates recursively: a sum of about 100 products, or some 40
-//! nested calls, overflowed the stack), and each refusal says where.
+//! expression is bounded in length, nesting and operators (exmex parses
+//! recursively), and each refusal says where: within the bounds, parsing
+//! takes under 256 KB of stack, which any thread has.
 
 use exmex::prelude::*;
 use exmex::{FloatOpsFactory, MakeOperators, MatchLiteral};
@@ -25,10 +25,6 @@ pub const MAX_DEPTH: usize = 16;
 
 /// The most operators (`+ - * / ^`).
 pub const MAX_OPERATORS: usize = 128;
-
-/// The stack the parser runs on [bytes]: at the limits above it needs a few
-/// MB; this leaves room whatever thread loads.
-const PARSER_STACK: usize = 64 << 20;
 
 /// Numeric literals: digits with an optional fraction and an optional
 /// exponent (`3`, `.5`, `2.`, `1e-3`, `2.5E+2`).
@@ -67,10 +63,10 @@ impl MatchLiteral for Number {
 
 /// What an expression is evaluated on: numbers, or jets.
 pub trait Value:
-    Copy + Default + PartialEq + Send + std::fmt::Debug + std::str::FromStr<Err: std::fmt::Debug>
+    Copy + Default + PartialEq + std::fmt::Debug + std::str::FromStr<Err: std::fmt::Debug>
 {
     /// The operators (the same names on every kind).
-    type Ops: MakeOperators<Self> + Send;
+    type Ops: MakeOperators<Self>;
     /// A constant of the scenario as a value.
     fn constant(c: Real) -> Self;
 }
@@ -91,19 +87,6 @@ impl Value for Jet {
 
 /// The parsed form of an expression.
 type Flat<T> = FlatEx<T, <T as Value>::Ops, Number>;
-
-/// Runs `work` on a thread with [`PARSER_STACK`] of stack.
-fn on_parser_stack<T: Send>(work: impl FnOnce() -> T + Send) -> T {
-    std::thread::scope(|scope| {
-        std::thread::Builder::new()
-            .name("unspool-expression".into())
-            .stack_size(PARSER_STACK)
-            .spawn_scoped(scope, work)
-            .expect("a thread for the expression parser")
-            .join()
-            .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
-    })
-}
 
 /// Refuses what the parser should not see: characters it does not take,
 /// unbalanced parentheses, and expressions past the limits, each with where.
@@ -189,7 +172,7 @@ impl<T: Value> Expression<T> {
         constants: &[(String, Real)],
     ) -> Result<Expression<T>, String> {
         check_shape(text)?;
-        let flat = on_parser_stack(|| Flat::<T>::parse(text))
+        let flat = Flat::<T>::parse(text)
             .map_err(|e| format!("`{text}` cannot be read as an expression ({e})"))?;
         Expression::from_flat(text, flat, inputs, constants)
     }
@@ -287,5 +270,37 @@ mod tests {
         let err = Expression::<Real>::parse("k*w", &FORCE_INPUTS, &c).unwrap_err();
         assert!(err.contains("unknown name `w`"), "{err}");
         assert!(Expression::<Real>::parse("x*(", &FORCE_INPUTS, &c).is_err());
+    }
+
+    #[test]
+    fn expressions_at_the_limits_parse_and_evaluate_on_a_small_stack() {
+        // exmex recurses on nesting and on chains of operators: at the
+        // limits it needs under 256 KB (measured: 128 KB overflow, 256 KB
+        // hold), a quarter of a spawned thread's default 2 MB
+        let texts = [
+            format!("{}t{}", "sin(".repeat(MAX_DEPTH), ")".repeat(MAX_DEPTH)),
+            vec!["t*t"; MAX_OPERATORS / 3].join("+"),
+            vec!["t"; MAX_OPERATORS + 1].join("^"),
+            format!("{}t", "-".repeat(MAX_OPERATORS)),
+            format!("{}t{}", "(t+".repeat(MAX_DEPTH), ")".repeat(MAX_DEPTH)),
+            format!(
+                "{}t{}",
+                "(".repeat(MAX_DEPTH),
+                "*t-t/t+t^t)".repeat(MAX_DEPTH)
+            ),
+        ];
+        std::thread::Builder::new()
+            .stack_size(512 << 10)
+            .spawn(move || {
+                for text in &texts {
+                    let e = Expression::<Jet>::parse(text, &["t"], &[]).unwrap();
+                    assert!(e.eval(&[Jet::variable(0.3)]).value.is_finite(), "{text}");
+                    let e = Expression::<Real>::parse(text, &["t"], &[]).unwrap();
+                    assert!(e.eval(&[0.3]).is_finite(), "{text}");
+                }
+            })
+            .unwrap()
+            .join()
+            .unwrap();
     }
 }
