@@ -33,26 +33,31 @@ pub mod scenario;
 use batch::directory::DirectoryError;
 use batch::shard::ShardError;
 use batch::sweep::SweepError;
+use output::OutputError;
 use output::plot::PlotError;
 use scenario::ScenarioError;
 
 /// Whether `error`, or an error it was caused by, is a refusal of the input
 /// (the scenario, a command-line value, the shard environment, a directory
-/// that holds another grid, a plot request that selects nothing), after
+/// that holds another grid or is not an output, a symbolic link inside one,
+/// a plot request that selects nothing), after
 /// which nothing was run or written; any other error is a failure of I/O or
 /// of the tool itself. The command line's exit code 2, the Python package's
 /// `unspool.Refused`.
 pub fn refused(error: &(dyn std::error::Error + 'static)) -> bool {
-    let other_grid = |d: &DirectoryError| {
-        matches!(
-            d,
-            DirectoryError::GridDiffers { .. } | DirectoryError::GridUnreadable { .. }
-        )
+    let link = |o: &OutputError| matches!(o, OutputError::Link { .. });
+    let other_grid = |d: &DirectoryError| match d {
+        DirectoryError::GridDiffers { .. }
+        | DirectoryError::GridUnreadable { .. }
+        | DirectoryError::NotAnOutput { .. } => true,
+        DirectoryError::Output(o) => link(o),
     };
     // (a transparent variant is its inner error in the chain: both are matched)
     std::iter::successors(Some(error), |e| e.source()).any(|c| {
         c.is::<ScenarioError>()
             || c.is::<ShardError>()
+            || c.downcast_ref::<OutputError>().is_some_and(link)
+            || matches!(c.downcast_ref(), Some(SweepError::Output(o)) if link(o))
             || c.downcast_ref::<DirectoryError>().is_some_and(other_grid)
             || matches!(c.downcast_ref(), Some(SweepError::Directory(d)) if other_grid(d))
             || matches!(

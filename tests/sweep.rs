@@ -355,6 +355,128 @@ fn another_grid_into_a_directory_is_refused_unless_replaced() {
     );
 }
 
+/// Every file under `dir` with its bytes, and every link with its target.
+fn tree(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
+    let mut files = BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for entry in std::fs::read_dir(&d).unwrap().map(Result::unwrap) {
+            let (path, kind) = (entry.path(), entry.file_type().unwrap());
+            if kind.is_symlink() {
+                let target = std::fs::read_link(&path).unwrap();
+                files.insert(path, target.into_os_string().into_encoded_bytes());
+            } else if kind.is_dir() {
+                stack.push(path);
+            } else {
+                files.insert(path.clone(), std::fs::read(&path).unwrap());
+            }
+        }
+    }
+    files
+}
+
+#[test]
+fn a_symbolic_link_inside_the_directory_is_refused_and_nothing_outside_is_touched() {
+    // a run's folder and a dataset folder moved outside and linked back:
+    // run, merge and verify refuse (exit 2) naming the link, and what the
+    // links point to is left byte for byte (a run wrote through the first,
+    // merge removed a user's link through the second)
+    let (dir, scenario) = setup(&grid());
+    let out = dir.path().join("out");
+    let outside = dir.path().join("outside");
+    std::fs::create_dir(&outside).unwrap();
+    assert!(run_into(&scenario, &out, &[], &[]).status.success());
+    let id = std::fs::read_dir(out.join("runs"))
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .file_name();
+    let moved = [out.join("runs").join(&id), out.join("timeseries")];
+    for (k, path) in moved.iter().enumerate() {
+        let there = outside.join(format!("{k}"));
+        std::fs::rename(path, &there).unwrap();
+        std::os::unix::fs::symlink(&there, path).unwrap();
+        // a user's own link among the dataset's, which a merge would prune
+        std::os::unix::fs::symlink("/nowhere", there.join("users.parquet")).unwrap();
+        let before = tree(&outside);
+        for args in [
+            &[
+                "run",
+                &scenario.display().to_string(),
+                "--out",
+                &out.display().to_string(),
+                "--force",
+            ][..],
+            &["merge", &out.display().to_string()],
+            &["verify", &out.display().to_string()],
+        ] {
+            let done = unspool(args, &[]);
+            let stderr = String::from_utf8_lossy(&done.stderr);
+            assert_eq!(done.status.code(), Some(2), "{args:?}: {stderr}");
+            assert!(stderr.contains("a symbolic link"), "{args:?}: {stderr}");
+            assert!(
+                stderr.contains(&path.display().to_string()),
+                "{args:?}: {stderr}"
+            );
+            assert_eq!(
+                tree(&outside),
+                before,
+                "{args:?} touched what {} points to",
+                path.display()
+            );
+        }
+        std::fs::remove_file(path).unwrap();
+        std::fs::remove_file(there.join("users.parquet")).unwrap();
+        std::fs::rename(&there, path).unwrap();
+    }
+    let verified = unspool(&["verify", &out.display().to_string()], &[]);
+    assert_eq!(
+        verified.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&verified.stderr)
+    );
+}
+
+#[test]
+fn a_directory_that_holds_other_things_is_not_taken_for_an_output_unless_asked() {
+    // `--out .` in a project (or `--out /`): no grid.toml, foreign entries
+    let (dir, scenario) = setup(common::SMALL);
+    let out = dir.path().join("project");
+    std::fs::create_dir(&out).unwrap();
+    std::fs::write(out.join("notes.txt"), "mine").unwrap();
+    let refused = run_into(&scenario, &out, &[], &[]);
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("not an unspool output directory") && stderr.contains("notes.txt"),
+        "{stderr}"
+    );
+    let entries: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(entries, ["notes.txt"], "nothing written");
+    let asked = run_into(&scenario, &out, &["--replace-grid"], &[]);
+    assert!(
+        asked.status.success(),
+        "{}",
+        String::from_utf8_lossy(&asked.stderr)
+    );
+    assert_eq!(
+        std::fs::read_to_string(out.join("notes.txt")).unwrap(),
+        "mine"
+    );
+    // an output directory with a user's file in it is still an output directory
+    let again = run_into(&scenario, &out, &[], &[]);
+    assert!(
+        again.status.success(),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
+}
+
 /// A file system of `size` (tmpfs) mounted at `dir/disk`; `None`, the reason
 /// printed, where it cannot be (not root, no mount(8)): the test is skipped.
 fn small_disk(dir: &Path, size: &str) -> Option<PathBuf> {

@@ -188,7 +188,8 @@ def run(
       string (``{"integrator.method": "sdirk2"}``).
     - ``out``: the output directory (default ``out/<name>`` in the working
       directory). Runs already done there are not run again; a directory
-      that holds another grid is refused unless ``replace_grid``.
+      that holds another grid, or no grid and other files, is refused unless
+      ``replace_grid``.
     - ``jobs``: worker threads (default: one per core). The runs compute on
       them with the GIL released.
     - ``progress``: ``None`` (quiet, the default), ``True`` for a tqdm bar,

@@ -79,8 +79,78 @@ pub enum DirectoryError {
     GridDiffers { path: PathBuf, differs: String },
     #[error("{path}: unreadable ({message}); use --replace-grid to write this grid's")]
     GridUnreadable { path: PathBuf, message: String },
+    #[error(
+        "{path}: not empty, and not an unspool output directory (no grid.toml; it holds {entries}): \
+         give a new or empty --out directory, or --replace-grid to write this grid into it anyway"
+    )]
+    NotAnOutput { path: PathBuf, entries: String },
     #[error(transparent)]
     Output(#[from] OutputError),
+}
+
+/// The folders unspool writes through inside an output directory.
+const FOLDERS: [&str; 3] = ["runs", "timeseries", "nodes"];
+
+/// Refuses a symbolic link where unspool writes inside `dir`: its folders
+/// and each run's folder (a run's claims are checked as they are made).
+pub fn refuse_links(dir: &Path) -> Result<(), OutputError> {
+    for folder in FOLDERS {
+        not_a_link(&dir.join(folder))?;
+    }
+    if let Ok(entries) = std::fs::read_dir(dir.join("runs")) {
+        for entry in entries.filter_map(Result::ok) {
+            if entry.file_type().is_ok_and(|t| t.is_symlink()) {
+                not_a_link(&entry.path())?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Refuses `path` if it is a symbolic link (not being there is no error).
+fn not_a_link(path: &Path) -> Result<(), OutputError> {
+    match std::fs::symlink_metadata(path) {
+        Ok(m) if m.file_type().is_symlink() => Err(OutputError::Link {
+            path: path.to_path_buf(),
+            target: std::fs::read_link(path).unwrap_or_default(),
+        }),
+        _ => Ok(()),
+    }
+}
+
+/// Refuses a directory without `grid.toml` that holds anything but what
+/// unspool itself writes there (a process making the grid at the same
+/// moment leaves its folders and temporaries): `--out .` in a project, or
+/// `--out /`, is not taken for an output directory.
+fn refuse_foreign(dir: &Path) -> Result<(), DirectoryError> {
+    if dir.join("grid.toml").exists() {
+        return Ok(());
+    }
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Ok(());
+    };
+    let foreign: Vec<String> = entries
+        .filter_map(Result::ok)
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|name| {
+            !(FOLDERS.contains(&name.as_str())
+                || name == "summary.parquet"
+                || crate::output::atomic::is_temporary(name))
+        })
+        .collect();
+    if foreign.is_empty() {
+        return Ok(());
+    }
+    let shown: Vec<&str> = foreign.iter().take(3).map(String::as_str).collect();
+    let more = foreign.len().saturating_sub(shown.len());
+    Err(DirectoryError::NotAnOutput {
+        path: dir.to_path_buf(),
+        entries: if more > 0 {
+            format!("{} and {more} more", shown.join(", "))
+        } else {
+            shown.join(", ")
+        },
+    })
 }
 
 fn io_error(path: &Path) -> impl Fn(std::io::Error) -> OutputError + '_ {
@@ -196,6 +266,7 @@ fn link_count(m: &std::fs::Metadata) -> u64 {
 pub fn establish_grid(dir: &Path, grid: &GridFile, replace: bool) -> Result<(), DirectoryError> {
     let path = dir.join("grid.toml");
     std::fs::create_dir_all(dir).map_err(io_error(dir))?;
+    refuse_links(dir)?;
     let text = toml::to_string(grid).expect("a grid serialises");
     if replace {
         let mut file = AtomicFile::create(&path)?;
@@ -205,6 +276,7 @@ pub fn establish_grid(dir: &Path, grid: &GridFile, replace: bool) -> Result<(), 
         file.commit()?;
         return Ok(());
     }
+    refuse_foreign(dir)?;
     if create_exclusive(&path, &text, Durability::Synced)? {
         return Ok(());
     }
@@ -222,6 +294,7 @@ pub fn establish_grid(dir: &Path, grid: &GridFile, replace: bool) -> Result<(), 
 
 /// Reads `DIR/grid.toml`.
 pub fn read_grid(dir: &Path) -> Result<GridFile, DirectoryError> {
+    refuse_links(dir)?;
     let path = dir.join("grid.toml");
     let text = std::fs::read_to_string(&path).map_err(|e| {
         let message = if e.kind() == ErrorKind::NotFound {
@@ -277,6 +350,7 @@ pub fn link_run(dir: &Path, run_id: &str) -> Result<(), OutputError> {
             continue;
         }
         let folder = dir.join(table);
+        not_a_link(&folder)?;
         std::fs::create_dir_all(&folder).map_err(io_error(&folder))?;
         // the target is relative to the link's final folder: dangling until renamed
         let temporary = run_dir(dir, run_id).join(format!(".{table}.{}.link", Owner::this().token));
@@ -295,6 +369,7 @@ pub fn link_datasets(dir: &Path, done: &[String]) -> Result<(), OutputError> {
     }
     for table in DATASETS {
         let folder = dir.join(table);
+        not_a_link(&folder)?;
         let Ok(entries) = std::fs::read_dir(&folder) else {
             continue;
         };
@@ -572,6 +647,8 @@ impl Claims {
     /// holds it.
     pub fn claim(&self, run_dir: &Path) -> Result<Option<Claim>, OutputError> {
         let claims = run_dir.join(CLAIMS);
+        not_a_link(run_dir)?;
+        not_a_link(&claims)?;
         std::fs::create_dir_all(&claims).map_err(io_error(&claims))?;
         loop {
             let latest = latest_generation(&claims).map_err(io_error(&claims))?;

@@ -237,7 +237,8 @@ pub struct RunArgs {
     #[arg(long)]
     pub verify: bool,
     /// Make the output directory this grid's even if it holds another grid
-    /// (its runs of other parameters stay, outside the summary).
+    /// (its runs of other parameters stay, outside the summary) or, having
+    /// no grid, holds other files (they stay).
     #[arg(long)]
     pub replace_grid: bool,
     /// Run only shard INDEX of COUNT: the grid's runs in the order of their

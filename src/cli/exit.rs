@@ -41,8 +41,9 @@ exit_codes! {
          written included)";
     InvalidInput = 2 =>
         "the input was refused (the scenario, the command line, the shard environment, the \
-         directory's other grid, a grid whose points are one run, a plot that selects nothing); \
-         nothing was run or written";
+         directory's other grid, a non-empty directory that is not an output, a symbolic link \
+         inside one, a grid whose points are one run, a plot that selects nothing); nothing was \
+         run or written";
     RunsFailed = 3 =>
         "the command ran, but some runs diverged or failed (their rows say which and why)";
     Incomplete = 4 => "merge, verify: runs of the grid are missing or damaged";

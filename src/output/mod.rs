@@ -45,6 +45,15 @@ pub enum OutputError {
         "{path}: not written: another process took this run over (this one's claim went stale)"
     )]
     Superseded { path: PathBuf },
+    /// A symbolic link where unspool writes inside its output directory (a
+    /// dataset folder, a run's folder, its claims): not followed.
+    #[error(
+        "{path}: a symbolic link (to {}): unspool follows no link inside its output directory, \
+         so that it writes and removes nothing outside it; remove the link (what it points to \
+         is left as it is)",
+        target.display()
+    )]
+    Link { path: PathBuf, target: PathBuf },
 }
 
 /// A run's sink, dropped at its first failed start or sample (its temporary

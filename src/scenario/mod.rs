@@ -63,8 +63,11 @@ pub use thread::RawThread;
 /// `integrator.tolerance` states the run's global error, each step held
 /// to a hundredth of it (the default's runs are bitwise 5's; a tolerance
 /// given by hand is another run). 7: the chain's solves by the pivots' LU
-/// factors (the implicit methods' results; RK4's are bitwise 6's).
-pub const MODEL_VERSION: &str = "unspool-model-7";
+/// factors (the implicit methods' results; RK4's are bitwise 6's). 8: a
+/// fixed step's error estimate against a half and a quarter of the step;
+/// `bobbin.phi`'s rates by jets (to rounding); a non-finite result ends a
+/// run diverged; the summary's column notes.
+pub const MODEL_VERSION: &str = "unspool-model-8";
 
 /// Why a scenario was refused.
 #[derive(Debug, thiserror::Error)]
