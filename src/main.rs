@@ -108,10 +108,13 @@ fn out_of_memory(size: usize) -> ! {
 fn main() -> std::process::ExitCode {
     // A closed standard output (`unspool keys | head`) ends the process
     // quietly, as for any Unix filter, instead of a panic on the write.
-    // SAFETY: restoring a signal's default disposition at start-up, before
-    // any other thread exists.
+    // A file past the size limit (`ulimit -f`) is a write error (EFBIG) that
+    // names the file and ends its run in `error`, not SIGXFSZ's silent kill.
+    // SAFETY: restoring a signal's default disposition, and ignoring one,
+    // at start-up, before any other thread exists.
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
     }
     // One malloc arena for every thread: glibc reserves 64 MB of address
     // space for each thread's own, so that a grid of two runs on two workers

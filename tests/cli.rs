@@ -1070,6 +1070,48 @@ fn a_standard_output_that_cannot_be_written_is_an_error_not_a_panic() {
     assert!(case.out().join("summary.parquet").exists());
 }
 
+/// `unspool run` of [`SMALL`] into `out` (two runs on two workers, no MCAP
+/// unless `mcap`) under the resource limit `resource` of `bytes`.
+fn run_under_limit(
+    resource: libc::__rlimit_resource_t,
+    bytes: u64,
+    out: &Path,
+    mcap: bool,
+) -> Output {
+    use std::os::unix::process::CommandExt;
+    let scenario = out.with_extension("toml");
+    std::fs::write(&scenario, SMALL).unwrap();
+    let mut command = std::process::Command::new(env!("CARGO_BIN_EXE_unspool"));
+    command.args([
+        "run",
+        &scenario.display().to_string(),
+        "--out",
+        &out.display().to_string(),
+    ]);
+    command.args([
+        "--jobs",
+        "2",
+        "--set",
+        "sweep.\"thread.damping\"=[1e-3, 1e-2]",
+    ]);
+    command.args(["--set", &format!("output.mcap={mcap}")]);
+    // SAFETY: setrlimit is async-signal-safe, called in the child before exec
+    unsafe {
+        command.pre_exec(move || {
+            let limit = libc::rlimit {
+                rlim_cur: bytes,
+                rlim_max: bytes,
+            };
+            if libc::setrlimit(resource, &limit) == 0 {
+                Ok(())
+            } else {
+                Err(std::io::Error::last_os_error())
+            }
+        });
+    }
+    command.output().unwrap()
+}
+
 #[test]
 fn an_address_space_limit_is_met_or_named_never_an_abort() {
     // under `ulimit -v` the command either runs (a grid of two runs on two
@@ -1077,52 +1119,62 @@ fn an_address_space_limit_is_met_or_named_never_an_abort() {
     // expression parser and glibc's 64 MB arena per thread made it need
     // 100-150 MB, and abort under less) or ends with exit 1 and a message
     // naming the limit, never an abort (134) or a panic (101)
-    let under = |megabytes: u64, out: &Path| {
-        let mut command = std::process::Command::new(env!("CARGO_BIN_EXE_unspool"));
-        let scenario = out.with_extension("toml");
-        std::fs::write(&scenario, SMALL).unwrap();
-        command.args([
-            "run",
-            &scenario.display().to_string(),
-            "--out",
-            &out.display().to_string(),
-        ]);
-        command.args([
-            "--jobs",
-            "2",
-            "--set",
-            "run.end_time=0.2",
-            "--set",
-            "sweep.\"thread.damping\"=[1e-3, 1e-2]",
-        ]);
-        use std::os::unix::process::CommandExt;
-        let bytes = megabytes << 20;
-        // SAFETY: setrlimit is async-signal-safe, called in the child before exec
-        unsafe {
-            command.pre_exec(move || {
-                let limit = libc::rlimit {
-                    rlim_cur: bytes,
-                    rlim_max: bytes,
-                };
-                if libc::setrlimit(libc::RLIMIT_AS, &limit) == 0 {
-                    Ok(())
-                } else {
-                    Err(std::io::Error::last_os_error())
-                }
-            });
-        }
-        command.output().unwrap()
-    };
     let dir = tempfile::tempdir().unwrap();
-    let out = under(80, &dir.path().join("roomy"));
+    let out = run_under_limit(libc::RLIMIT_AS, 80 << 20, &dir.path().join("roomy"), false);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(0), "{stderr}");
-    let out = under(30, &dir.path().join("tight"));
+    let out = run_under_limit(libc::RLIMIT_AS, 35 << 20, &dir.path().join("tight"), false);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
+    // the allocation that fails (here at 35 MB), or under a little less the
+    // worker threads' stacks
     assert!(
-        stderr.contains("out of memory") && stderr.contains("ulimit -v"),
+        stderr.contains("out of memory") && stderr.contains("ulimit -v")
+            || stderr.contains("cannot start 2 worker threads"),
         "{stderr}"
     );
     assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+#[test]
+fn a_file_past_the_size_limit_is_a_named_write_error_not_a_silent_kill() {
+    // `ulimit -f` of 8 KB, under a run's MCAP and tables: SIGXFSZ killed the
+    // process silently (exit 153); now the write fails with EFBIG, named
+    let dir = tempfile::tempdir().unwrap();
+    let out = run_under_limit(libc::RLIMIT_FSIZE, 8 << 10, &dir.path().join("big"), true);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        matches!(out.status.code(), Some(1 | 3)),
+        "{:?}: {stderr}",
+        out.status
+    );
+    assert!(stderr.contains("File too large"), "{stderr}");
+}
+
+#[test]
+fn merge_and_verify_of_an_unreadable_grid_suggest_what_exists() {
+    // --replace-grid is run's: merge and verify lack it, and said to use it
+    let case = Case::new(SMALL);
+    let out = case.run(&["--set", "run.end_time=0.2", "--set", "output.mcap=false"]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    std::fs::write(case.out().join("grid.toml"), "runs = [").unwrap();
+    let dir = case.out().display().to_string();
+    for command in ["merge", "verify"] {
+        let done = unspool(&[command, &dir]);
+        let stderr = String::from_utf8_lossy(&done.stderr);
+        assert_eq!(done.status.code(), Some(2), "{command}: {stderr}");
+        assert!(
+            stderr.contains("grid.toml: unreadable"),
+            "{command}: {stderr}"
+        );
+        assert!(
+            stderr.contains("`unspool run`") && !stderr.contains("use --replace-grid"),
+            "{command}: {stderr}"
+        );
+    }
 }

@@ -273,7 +273,14 @@ fn sigint_stops_the_runs_with_whole_files_and_a_rerun_completes_them() {
         "{}",
         String::from_utf8_lossy(&output.stderr)
     );
-    assert!(String::from_utf8_lossy(&output.stdout).contains("interrupted"));
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(stdout.contains("interrupted"), "{stdout}");
+    // an unsharded run's hint speaks of what it is, not of shards
+    assert!(!stdout.contains("shard"), "{stdout}");
+    assert!(
+        stdout.contains("the others were interrupted or not started"),
+        "{stdout}"
+    );
     // every Parquet file with a final name opens and is whole
     for run in std::fs::read_dir(out.join("runs")).unwrap() {
         for file in std::fs::read_dir(run.unwrap().path()).unwrap() {
@@ -293,6 +300,9 @@ fn sigint_stops_the_runs_with_whole_files_and_a_rerun_completes_them() {
     assert!(resumed.status.success());
     assert_eq!(markers_in(&out), 8);
     assert_eq!(summary_rows(&out).len(), 8);
+    // the runs a rerun skips were checked by size alone, and it says so
+    let again = String::from_utf8_lossy(&run_into(&scenario, &out, &[], &[]).stdout).into_owned();
+    assert!(again.contains("--verify checks their checksums"), "{again}");
 }
 
 /// Starts `unspool run` in the background (to be killed or interrupted).

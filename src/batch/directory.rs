@@ -77,7 +77,9 @@ pub enum DirectoryError {
         "{path}: the directory holds another grid ({differs}); use a new --out directory, or --replace-grid to make it this one's"
     )]
     GridDiffers { path: PathBuf, differs: String },
-    #[error("{path}: unreadable ({message}); use --replace-grid to write this grid's")]
+    /// `grid.toml` missing or unreadable; `message` says what to do, for
+    /// the command that read it.
+    #[error("{path}: {message}")]
     GridUnreadable { path: PathBuf, message: String },
     #[error(
         "{path}: not empty, and not an unspool output directory (no grid.toml; it holds {entries}): \
@@ -288,7 +290,10 @@ pub fn establish_grid(dir: &Path, grid: &GridFile, replace: bool) -> Result<(), 
             None => Ok(()),
             Some(differs) => Err(DirectoryError::GridDiffers { path, differs }),
         },
-        Err(message) => Err(DirectoryError::GridUnreadable { path, message }),
+        Err(e) => Err(DirectoryError::GridUnreadable {
+            path,
+            message: format!("unreadable ({e}); use --replace-grid to write this grid's"),
+        }),
     }
 }
 
@@ -300,7 +305,7 @@ pub fn read_grid(dir: &Path) -> Result<GridFile, DirectoryError> {
         let message = if e.kind() == ErrorKind::NotFound {
             "not found: is this an `unspool run` output directory?".to_string()
         } else {
-            e.to_string()
+            format!("unreadable ({e}); {REWRITE_GRID}")
         };
         DirectoryError::GridUnreadable {
             path: path.clone(),
@@ -309,9 +314,13 @@ pub fn read_grid(dir: &Path) -> Result<GridFile, DirectoryError> {
     })?;
     toml::from_str(&text).map_err(|e| DirectoryError::GridUnreadable {
         path,
-        message: e.message().to_string(),
+        message: format!("unreadable ({}); {REWRITE_GRID}", e.message()),
     })
 }
+
+/// What `merge` and `verify` say of a grid they cannot read.
+const REWRITE_GRID: &str =
+    "`unspool run` of the grid's scenario with --replace-grid writes it again";
 
 /// The per-run tables that are also read as one dataset over the runs:
 /// `DIR/<table>/<run_id>.parquet` is a symbolic link to

@@ -26,9 +26,21 @@ use unspool::scenario::{Scenario, ScenarioFile, keys};
 
 fn load(path: &Path, set: &[String]) -> anyhow::Result<(ScenarioFile, Vec<Scenario>)> {
     let file = ScenarioFile::load(path, set)?;
+    let points = file.grid_size();
+    let started = std::time::Instant::now();
+    if points >= LARGE_GRID {
+        errln!("validating the {points} points of the grid...");
+    }
     let scenarios = file.expand()?;
+    if points >= LARGE_GRID {
+        errln!("validated in {:.1} s", started.elapsed().as_secs_f64());
+    }
     Ok((file, scenarios))
 }
+
+/// A grid of this many points or more says that it is being validated (1e5
+/// points take some 20 s on two cores).
+const LARGE_GRID: usize = 10_000;
 
 fn read(path: &Path) -> anyhow::Result<String> {
     std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))

@@ -35,7 +35,9 @@ macro_rules! exit_codes {
 
 exit_codes! {
     Success = 0 =>
-        "every run completed (merge: the grid is complete; verify: every output is intact)";
+        "every run completed (run: every run this process ran or found done; those of other \
+         shards, or held by another process, are theirs to report; merge: the grid is complete; \
+         verify: every output is intact)";
     Failure = 1 =>
         "an I/O or internal error stopped the command (a standard output that cannot be \
          written included)";

@@ -115,13 +115,18 @@ pub fn sweep(sweep: &Sweep<'_>, report: &SweepReport, stopped: bool) {
         .collect();
     if !skipped.is_empty() {
         outln!(
-            "skipped {} run(s) already done in {} (--force reruns them{})",
+            "skipped {} run(s) already done in {} (--force reruns them{}{})",
             skipped.len(),
             sweep.out_dir.display(),
             if skipped.iter().any(|&s| s != Status::Completed) {
                 ", --retry-failed the failed ones"
             } else {
                 ""
+            },
+            if sweep.verify {
+                ""
+            } else {
+                "; their outputs were checked by size, --verify checks their checksums"
             }
         );
     }
@@ -140,11 +145,24 @@ pub fn sweep(sweep: &Sweep<'_>, report: &SweepReport, stopped: bool) {
             sweep.out_dir.join("summary.parquet").display()
         );
     } else {
+        let dir = sweep.out_dir.display();
+        let next = if stopped {
+            "the others were interrupted or not started".to_string()
+        } else if elsewhere > 0 {
+            format!(
+                "the process holding the others writes summary.parquet when it completes them \
+                 (`unspool merge {dir}` checks: exit 4 until then)"
+            )
+        } else if sweep.shard.is_some() {
+            format!("`unspool merge {dir}` builds summary.parquet once all shards have run")
+        } else {
+            "the others did not complete (their rows say why); rerun the same command to run them again"
+                .to_string()
+        };
         outln!(
-            "{} of {} runs of the grid are done; `unspool merge {}` builds summary.parquet once all shards have run",
+            "{} of {} runs of the grid are done; {next}",
             merge.complete,
             merge.complete + merge.missing.len(),
-            sweep.out_dir.display()
         );
     }
     if stopped {

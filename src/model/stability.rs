@@ -142,8 +142,12 @@ fn mode_is_stable(h: Real, c: Real, d: Real, mu: Real) -> bool {
 /// the roots lie).
 fn largest_stable_step(c: Real, d: Real, mu_max: Real) -> Real {
     const MODES: usize = 256;
-    let stable =
-        |h: Real| (1..=MODES).all(|k| mode_is_stable(h, c, d, mu_max * k as Real / MODES as Real));
+    // the fastest modes first: an unstable step is told at the first as a rule
+    let stable = |h: Real| {
+        (1..=MODES)
+            .rev()
+            .all(|k| mode_is_stable(h, c, d, mu_max * k as Real / MODES as Real))
+    };
     // Both limits of the region bound h from above.
     let mut hi = 2.9 / (c * mu_max).sqrt();
     if d > 0.0 {
@@ -152,6 +156,10 @@ fn largest_stable_step(c: Real, d: Real, mu_max: Real) -> Real {
     let mut lo = 0.0;
     for _ in 0..80 {
         let mid = 0.5 * (lo + hi);
+        // lo and hi adjacent: no further halving moves either
+        if mid <= lo || mid >= hi {
+            break;
+        }
         if stable(mid) {
             lo = mid;
         } else {

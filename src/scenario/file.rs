@@ -5,6 +5,7 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
+use rayon::prelude::*;
 use toml::{Table, Value};
 
 use super::{RawScenario, Scenario, ScenarioError, keys, validate};
@@ -265,9 +266,14 @@ impl ScenarioFile {
     /// their resolved scenario, as `integrator.tolerance` is for RK4), or a
     /// value listed twice.
     pub fn expand(&self) -> Result<Vec<Scenario>, ScenarioError> {
-        let runs = (0..self.grid_size())
+        // validated on every core: a point costs some 0.3 ms (its stability
+        // bound), a grid of 1e5 points half a minute on one; the refusal
+        // is the first point's in grid order, whichever core met it first
+        let points: Vec<Result<Scenario, ScenarioError>> = (0..self.grid_size())
+            .into_par_iter()
             .map(|i| self.point(i))
-            .collect::<Result<Vec<_>, _>>()?;
+            .collect();
+        let runs = points.into_iter().collect::<Result<Vec<_>, _>>()?;
         let mut first_of = HashMap::with_capacity(runs.len());
         for (i, run) in runs.iter().enumerate() {
             let id = run.run_id();
