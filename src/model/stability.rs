@@ -156,8 +156,15 @@ fn largest_stable_step(c: Real, d: Real, mu_max: Real) -> Real {
     let mut lo = 0.0;
     for _ in 0..80 {
         let mid = 0.5 * (lo + hi);
-        // lo and hi adjacent: no further halving moves either
-        if mid <= lo || mid >= hi {
+        // lo and hi adjacent: a halving moves neither, but for hi itself when
+        // it is the untried first bracket and stable (then it is the bound)
+        if mid >= hi {
+            if stable(hi) {
+                lo = hi;
+            }
+            break;
+        }
+        if mid <= lo {
             break;
         }
         if stable(mid) {
