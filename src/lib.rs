@@ -46,7 +46,7 @@ use scenario::ScenarioError;
 /// `unspool.Refused`.
 pub fn refused(error: &(dyn std::error::Error + 'static)) -> bool {
     let link = |o: &OutputError| matches!(o, OutputError::Link { .. });
-    let other_grid = |d: &DirectoryError| match d {
+    let refused_directory = |d: &DirectoryError| match d {
         DirectoryError::GridDiffers { .. }
         | DirectoryError::GridUnreadable { .. }
         | DirectoryError::NotAnOutput { .. } => true,
@@ -58,8 +58,9 @@ pub fn refused(error: &(dyn std::error::Error + 'static)) -> bool {
             || c.is::<ShardError>()
             || c.downcast_ref::<OutputError>().is_some_and(link)
             || matches!(c.downcast_ref(), Some(SweepError::Output(o)) if link(o))
-            || c.downcast_ref::<DirectoryError>().is_some_and(other_grid)
-            || matches!(c.downcast_ref(), Some(SweepError::Directory(d)) if other_grid(d))
+            || c.downcast_ref::<DirectoryError>()
+                .is_some_and(refused_directory)
+            || matches!(c.downcast_ref(), Some(SweepError::Directory(d)) if refused_directory(d))
             || matches!(
                 c.downcast_ref(),
                 Some(PlotError::NoRuns(_) | PlotError::NoMatch(..) | PlotError::BadSelect(_))

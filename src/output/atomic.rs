@@ -131,12 +131,12 @@ pub fn partial_name(path: &Path) -> PathBuf {
     PathBuf::from(partial)
 }
 
-/// The writer token of a temporary's file name, if it is one of ours.
 /// Whether `name` is an unspool temporary's (`<name>.<token>.partial`).
 pub fn is_temporary(name: &str) -> bool {
     partial_token(name).is_some()
 }
 
+/// The writer token of a temporary's file name, if it is one of ours.
 fn partial_token(name: &str) -> Option<&str> {
     let stem = name.strip_suffix(PARTIAL_SUFFIX)?;
     let token = &stem[stem.rfind(".unspool-")? + 1..];
