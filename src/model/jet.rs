@@ -239,7 +239,9 @@ impl Mul for Jet {
         Jet {
             value: a.value * b.value,
             first: a.first * b.value + a.value * b.first,
-            second: a.second * b.value + 2.0 * a.first * b.first + a.value * b.second,
+            // 2·(a′·b′), not (2·a′)·b′: a first derivative near f64's largest
+            // doubled would overflow against a zero b′ (1e308·t·1e-308)
+            second: a.second * b.value + 2.0 * (a.first * b.first) + a.value * b.second,
         }
     }
 }
@@ -253,7 +255,7 @@ impl Div for Jet {
         Jet {
             value: q,
             first: q1,
-            second: (a.second - 2.0 * q1 * b.first - q * b.second) / b.value,
+            second: (a.second - 2.0 * (q1 * b.first) - q * b.second) / b.value,
         }
     }
 }
@@ -384,6 +386,18 @@ mod tests {
                 jet.second
             );
         }
+    }
+
+    #[test]
+    fn a_product_near_the_largest_f64_keeps_its_derivatives_finite() {
+        // (1e308·t)·1e-308 = t: the first factor's derivative 1e308 doubled
+        // is infinite, against the second's zero derivative
+        let t = Jet::variable(0.0);
+        let x = Jet::constant(1e308) * t * Jet::constant(1e-308);
+        assert_eq!(x.second, 0.0);
+        assert!((x.first - 1.0).abs() < 1e-15);
+        let y = (Jet::constant(1e308) * t) / Jet::constant(1e308);
+        assert_eq!(y.second, 0.0);
     }
 
     #[test]
