@@ -112,6 +112,7 @@ pub fn verify(dir: &Path, report: &VerifyReport) -> Value {
             "whole": report.whole,
             "damaged": damaged(&report.damaged),
             "missing": report.missing,
+            "summary_damage": report.summary,
         }),
     )
 }

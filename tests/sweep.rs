@@ -667,3 +667,61 @@ fn a_sink_whose_write_failed_renames_nothing_though_space_returns() {
         "temporaries left: {left:?}"
     );
 }
+
+#[test]
+fn a_damaged_or_foreign_summary_is_found_by_verify_and_built_again_by_merge() {
+    // summary.parquet is no run's output, so no marker names it: verify
+    // read past a truncated one (exit 0), and past one of fewer rows
+    let (dir, scenario) = setup(&grid());
+    let out = dir.path().join("out");
+    assert!(
+        run_into(&scenario, &out, &["--set", "output.mcap=false"], &[])
+            .status
+            .success()
+    );
+    let summary = out.join("summary.parquet");
+    let whole = std::fs::read(&summary).unwrap();
+    let verify = || unspool(&["verify", &out.display().to_string()], &[]);
+    assert_eq!(verify().status.code(), Some(0));
+    // truncated; then a table of another grid's single run
+    let one = dir.path().join("one");
+    let single = common::SMALL.replace("name = \"small\"", "name = \"grid\"");
+    std::fs::write(dir.path().join("single.toml"), single).unwrap();
+    assert!(
+        run_into(&dir.path().join("single.toml"), &one, &[], &[])
+            .status
+            .success()
+    );
+    let damages: [(&str, Vec<u8>); 2] = [
+        ("truncated", whole[..100].to_vec()),
+        (
+            "1 row(s), where the grid has 8",
+            std::fs::read(one.join("summary.parquet")).unwrap(),
+        ),
+    ];
+    for (what, bytes) in damages {
+        std::fs::write(&summary, &bytes).unwrap();
+        let found = verify();
+        let stdout = String::from_utf8_lossy(&found.stdout);
+        assert_eq!(found.status.code(), Some(4), "{what}: {stdout}");
+        assert!(
+            stdout.contains("damaged: summary.parquet"),
+            "{what}: {stdout}"
+        );
+        if what.contains("row") {
+            assert!(stdout.contains(what), "{stdout}");
+        }
+        let merged = unspool(&["merge", &out.display().to_string()], &[]);
+        assert_eq!(
+            merged.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&merged.stderr)
+        );
+        assert_eq!(
+            verify().status.code(),
+            Some(0),
+            "{what}: merge built it again"
+        );
+    }
+}

@@ -93,11 +93,12 @@ pub enum DirectoryError {
 /// The folders unspool writes through inside an output directory.
 const FOLDERS: [&str; 3] = ["runs", "timeseries", "nodes"];
 
-/// Refuses a symbolic link where unspool writes inside `dir`: its folders
-/// and each run's folder (a run's claims are checked as they are made).
+/// Refuses a symbolic link where unspool reads or writes inside `dir`: its
+/// folders, its grid and summary, and each run's folder (a run's claims are
+/// checked as they are made).
 pub fn refuse_links(dir: &Path) -> Result<(), OutputError> {
-    for folder in FOLDERS {
-        not_a_link(&dir.join(folder))?;
+    for name in FOLDERS.iter().chain(&["grid.toml", "summary.parquet"]) {
+        not_a_link(&dir.join(name))?;
     }
     if let Ok(entries) = std::fs::read_dir(dir.join("runs")) {
         for entry in entries.filter_map(Result::ok) {

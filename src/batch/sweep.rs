@@ -624,11 +624,16 @@ pub struct VerifyReport {
     pub damaged: Vec<(String, Vec<String>)>,
     /// Runs without a marker.
     pub missing: Vec<String>,
+    /// What is wrong with `DIR/summary.parquet`, where it is there: not a
+    /// readable table, or not of the grid's runs (`merge` builds it again).
+    pub summary: Option<String>,
 }
 
-/// Checks every run of `dir` against its marker, checksums included.
+/// Checks every run of `dir` against its marker, checksums included, and
+/// `DIR/summary.parquet`, where it is there, for a whole table of a row a run.
 pub fn verify(dir: &Path) -> Result<VerifyReport, SweepError> {
     let grid = read_grid(dir)?;
+    let grid_runs = grid.runs.len();
     let mut report = VerifyReport::default();
     for id in grid.runs {
         match run_state(dir, &id, Check::Checksums) {
@@ -636,6 +641,17 @@ pub fn verify(dir: &Path) -> Result<VerifyReport, SweepError> {
             RunState::Damaged(why) => report.damaged.push((id, why)),
             RunState::Absent => report.missing.push(id),
         }
+    }
+    let summary = dir.join("summary.parquet");
+    if std::fs::symlink_metadata(&summary).is_ok() {
+        report.summary = match read_batches(&summary) {
+            Err(e) => Some(e.to_string()),
+            Ok((_, batches)) => {
+                let rows: usize = batches.iter().map(|b| b.num_rows()).sum();
+                (rows != grid_runs)
+                    .then(|| format!("{rows} row(s), where the grid has {grid_runs} run(s)"))
+            }
+        };
     }
     Ok(report)
 }

@@ -205,11 +205,13 @@ pub fn verify(dir: &Path, to: Report) -> anyhow::Result<ExitCode> {
         StdoutFormat::Text => print::verify(dir, &report),
         StdoutFormat::Json => print::json(report::verify(dir, &report)),
     }
-    Ok(if report.damaged.is_empty() && report.missing.is_empty() {
-        ExitCode::Success
-    } else {
-        ExitCode::Incomplete
-    })
+    Ok(
+        if report.damaged.is_empty() && report.missing.is_empty() && report.summary.is_none() {
+            ExitCode::Success
+        } else {
+            ExitCode::Incomplete
+        },
+    )
 }
 
 /// `unspool check`: the scenario validated, its resolved parameters and derived quantities.

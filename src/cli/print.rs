@@ -595,6 +595,12 @@ pub fn verify(dir: &Path, report: &VerifyReport) {
     for id in &report.missing {
         outln!("missing: run {id} has no completion marker");
     }
+    if let Some(why) = &report.summary {
+        outln!(
+            "damaged: summary.parquet: {why} (`unspool merge {}` builds it again)",
+            dir.display()
+        );
+    }
     outln!(
         "{}: {} run(s) whole, {} damaged, {} missing",
         dir.display(),
