@@ -1007,6 +1007,19 @@ fn auto_writes_the_run_of_the_method_it_ran_and_nothing_of_the_other() {
     }
 }
 
+/// A directory of [`SMALL`] run for 0.2 s without MCAP, its grid complete.
+fn finished_small() -> Case {
+    let case = Case::new(SMALL);
+    let out = case.run(&["--set", "run.end_time=0.2", "--set", "output.mcap=false"]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    case
+}
+
 #[test]
 fn a_standard_output_that_cannot_be_written_is_an_error_not_a_panic() {
     // /dev/full fails every write with ENOSPC: the command ends with the
@@ -1017,14 +1030,7 @@ fn a_standard_output_that_cannot_be_written_is_an_error_not_a_panic() {
         eprintln!("skipped: this system has no /dev/full");
         return;
     }
-    let case = Case::new(SMALL);
-    let out = case.run(&["--set", "run.end_time=0.2", "--set", "output.mcap=false"]);
-    assert_eq!(
-        out.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let case = finished_small();
     let dir = case.out().display().to_string();
     let to = |stdout: bool, args: &[&str]| {
         let file = File::options().write(true).open(full).unwrap();
@@ -1154,14 +1160,7 @@ fn a_file_past_the_size_limit_is_a_named_write_error_not_a_silent_kill() {
 #[test]
 fn merge_and_verify_of_an_unreadable_grid_suggest_what_exists() {
     // --replace-grid is run's: merge and verify lack it, and said to use it
-    let case = Case::new(SMALL);
-    let out = case.run(&["--set", "run.end_time=0.2", "--set", "output.mcap=false"]);
-    assert_eq!(
-        out.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let case = finished_small();
     std::fs::write(case.out().join("grid.toml"), "runs = [").unwrap();
     let dir = case.out().display().to_string();
     for command in ["merge", "verify"] {
