@@ -112,14 +112,25 @@ fn hostname() -> String {
     String::from_utf8_lossy(&buf[..end]).into_owned()
 }
 
-/// Whether a process of this pid lives on this host.
+/// Whether a process of this pid lives on this host: it exists and is not a
+/// zombie (killed, not yet reaped: under a container's PID 1 that does not
+/// reap, e.g. Docker without `--init`, one stays so indefinitely, and
+/// `kill(pid, 0)` succeeds on it).
 fn process_lives(pid: u32) -> bool {
-    let Ok(pid) = libc::pid_t::try_from(pid) else {
+    let Ok(id) = libc::pid_t::try_from(pid) else {
         return false;
     };
     // SAFETY: signal 0 sends nothing; it only asks whether the pid exists.
-    let status = unsafe { libc::kill(pid, 0) };
-    status == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
+    let status = unsafe { libc::kill(id, 0) };
+    let exists = status == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM);
+    // `/proc/<pid>/stat`: "pid (comm) state ...", comm may hold ") "
+    let zombie = || {
+        std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|stat| {
+            stat.rsplit_once(") ")
+                .is_some_and(|(_, rest)| rest.starts_with(['Z', 'X']))
+        })
+    };
+    exists && !zombie()
 }
 
 /// The temporary name of `path` for this process.
@@ -326,6 +337,32 @@ pub fn remove_stale_partials(dir: &Path, any_writer: bool) -> std::io::Result<us
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_killed_process_not_yet_reaped_is_gone() {
+        // a child killed and not waited for is a zombie: kill(pid, 0) still
+        // succeeds on it, but it holds nothing any more
+        let mut child = std::process::Command::new("sleep")
+            .arg("60")
+            .spawn()
+            .unwrap();
+        let pid = child.id();
+        assert!(process_lives(pid));
+        child.kill().unwrap();
+        let started = std::time::Instant::now();
+        while process_lives(pid) {
+            assert!(
+                started.elapsed().as_secs() < 10,
+                "the killed child still lives"
+            );
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        // a zombie until reaped: kill(pid, 0) says it exists
+        // SAFETY: signal 0 sends nothing
+        assert_eq!(unsafe { libc::kill(pid as libc::pid_t, 0) }, 0);
+        child.wait().unwrap();
+        assert!(!process_lives(pid));
+    }
 
     #[test]
     fn temporaries_carry_their_writer_and_only_theirs_are_recognised() {
