@@ -305,10 +305,7 @@ fn the_error_falls_with_the_tolerance_and_stays_within_ten_times_it() {
 
 /// [`SMALL`] (spinning, 0.5 m in 6 nodes, 14.3 s) with `overrides`.
 fn small(overrides: &[String]) -> Scenario {
-    ScenarioFile::parse(Path::new("small.toml"), SMALL, overrides)
-        .and_then(|f| f.expand())
-        .unwrap_or_else(|e| panic!("{e}"))
-        .remove(0)
+    common::scenario(SMALL, overrides)
 }
 
 #[test]
@@ -387,10 +384,7 @@ fn a_fixed_step_estimate_is_not_fooled_by_a_half_step_that_shares_the_runs_error
             format!("integrator.step={step}"),
             format!("run.error_estimate={estimate}"),
         ];
-        let scenario = ScenarioFile::parse(Path::new("coarse.toml"), SPINNING, &set)
-            .and_then(|f| f.expand())
-            .unwrap_or_else(|e| panic!("{e}"))
-            .remove(0);
+        let scenario = common::scenario(SPINNING, &set);
         let report = Run::new(&scenario).execute(&mut [], &never);
         assert_eq!(
             report.summary.status,

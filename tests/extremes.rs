@@ -374,10 +374,7 @@ fn a_result_past_the_range_of_f64_is_never_completed() {
         "spacecraft.inertia=1e308".to_string(),
         "run.end_time=0.05".to_string(),
     ];
-    let scenario = ScenarioFile::parse(Path::new("huge.toml"), SPINNING, &set)
-        .and_then(|f| f.expand())
-        .unwrap()
-        .remove(0);
+    let scenario = common::scenario(SPINNING, &set);
     let report = Run::new(&scenario).execute(&mut [], &AtomicBool::new(false));
     let Termination::NonFiniteResult { column, value } = report.outcome.termination else {
         panic!("ended {:?}", report.outcome.termination)

@@ -712,14 +712,7 @@ fn an_expression_laws_rates_are_its_exact_derivatives_however_many_its_factors()
         "rate = 3.5\n",
         &format!("law = \"expression\"\nphi = \"{text}\"\n"),
     ) + "[run]\nend_time = 0.02\n";
-    let scenario = unspool::scenario::ScenarioFile::parse(
-        std::path::Path::new("factors.toml"),
-        &scenario,
-        &[],
-    )
-    .and_then(|f| f.expand())
-    .unwrap_or_else(|e| panic!("{e}"))
-    .remove(0);
+    let scenario = common::scenario(&scenario, &[]);
     let k = k as i32;
     let kf = Real::from(k);
     for t in [0.0, 0.007, 0.02] {

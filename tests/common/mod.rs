@@ -5,6 +5,15 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
+/// The first point of scenario `text` with `overrides` (`key=value`), which
+/// must validate.
+pub fn scenario(text: &str, overrides: &[String]) -> unspool::scenario::Scenario {
+    unspool::scenario::ScenarioFile::parse(Path::new("test.toml"), text, overrides)
+        .and_then(|f| f.expand())
+        .unwrap_or_else(|e| panic!("{e}"))
+        .remove(0)
+}
+
 /// Runs the binary with `args` and `env`, clear of any shard variables of the caller's environment.
 pub fn unspool(args: &[&str], env: &[(&str, &str)]) -> Output {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_unspool"));
