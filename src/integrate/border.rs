@@ -232,14 +232,30 @@ impl ScalarBorder {
         [spin_update, reel_update]
     }
 
-    /// How far an update `updates` of the unknowns moves the thread [m]
-    /// per `(hγ)²` beside the nodes, where it does: a dynamic reel's
-    /// paid-out length, `R·|Δφ̈|` at the stage's `scalars`.
-    pub fn update_reach(model: &Model, scalars: &Scalars, updates: Unknowns) -> Option<Real> {
-        model.bobbin.law.reel().is_some().then(|| {
-            let [_, reel_update] = updates;
-            model.winding.radius(scalars.reel().0) * reel_update.abs()
-        })
+    /// An update `updates` of the unknowns as a node's move [m] per
+    /// `(hγ)²`, for Newton's convergence test beside the nodes' own moves
+    /// (their tolerance is a length, `tolerance·L`): a dynamic reel's
+    /// paid-out length, `R·|Δφ̈|` at the stage's `scalars`, and the spin
+    /// rate's change `hγ·|ΔΩ̇|` [rad/s] as the same fraction of its scale
+    /// `spin_rate` [rad/s] ([`ErrorScales::spin_rate_scale`](crate::integrate::ErrorScales::spin_rate_scale)) as a move of
+    /// that fraction of `L`: the spin rate's local error is held beside the
+    /// positions', and Ω̇'s update moves no node by much where `ρ·(hγ)²` is
+    /// small.
+    pub fn update_reach(
+        model: &Model,
+        scalars: &Scalars,
+        updates: Unknowns,
+        (hg, spin_rate): (Real, Real),
+    ) -> Real {
+        let [spin_update, reel_update] = updates;
+        let mut reach: Real = 0.0;
+        if model.bobbin.law.reel().is_some() {
+            reach = model.winding.radius(scalars.reel().0) * reel_update.abs();
+        }
+        if spin_rate > 0.0 {
+            reach = reach.max(spin_update.abs() * model.thread.length / (hg * spin_rate));
+        }
+        reach
     }
 
     /// The local error's filtering through the last iteration matrix, the

@@ -159,6 +159,12 @@ pub struct Dirk {
     /// Each descended node's reach [m]: [`MAX_UPDATE_PER_LINK`] of its
     /// shortest link.
     reach: Vec<Real>,
+    /// Each descended node's link's stretch at the step's start [m] (to
+    /// the next node; the boundary node's to its anchor): the tension the
+    /// iteration matrix's transverse stiffness is taken at
+    /// ([`reference_stretch`](Self::reference_stretch)); `None` for a link
+    /// that changed at a descent.
+    stretch: Vec<Option<Real>>,
     /// The stage state component by component for the energy account's
     /// power (with the forces' scratch).
     energy_buffers: [Components; 3],
@@ -196,6 +202,7 @@ impl Dirk {
             border: ScalarBorder::new(n),
             stats: NewtonStats::default(),
             reach: vec![0.0; n],
+            stretch: vec![None; n],
             energy_buffers: std::array::from_fn(|_| Components::zeros(n)),
         }
     }
@@ -244,6 +251,7 @@ impl Dirk {
         self.start_acc.copy_from_slice(&self.acc);
         let start_guess = self.rates.scalar_accelerations();
         let start_scalars = state.scalars();
+        self.reference_stretch(model, t, descended, &start_scalars);
         for i in 0..tableau.stages {
             // The known part: y_n + h·Σ_j a_ij·K_j.
             let mut known = start_scalars;
@@ -314,6 +322,43 @@ impl Dirk {
         self.last_step = h;
         self.last_descended = descended;
         Ok(())
+    }
+
+    /// Each descended node's link's stretch at the step's start, time `t`
+    /// [s], with `descended` nodes off and the state's `scalars`, into
+    /// `stretch` (the start in `start_pos`, `start_vel`). The iteration
+    /// matrix's transverse stiffness of a link, `T/ℓ`, is taken at this
+    /// tension rather than at the iterate's: a stiff link's tension
+    /// `c·(ℓ − l0)` at a guess 1e-7 m off in its length is off by
+    /// `c·1e-7 m` (1 N at c = 1e7 N/m), and over the short boundary link
+    /// after a descent (microns to millimetres) that is a transverse
+    /// stiffness off by orders of magnitude. On the paper's heliogyro at
+    /// n = 1000 the iteration then cycled (an update 50 to 160 times the one
+    /// before, then back) in about 6 100 of 14 063 stages (at a Newton
+    /// tolerance of 1e-10), nearly all with the boundary link under 4 mm:
+    /// at 1e-14, 5.01 iterations a stage and 26 621 refactorisations; at the
+    /// start's tension, 3.93 and 16 760, for the same 6 882 steps and
+    /// results (the lag, Ω_final and H drift to the digits printed). The
+    /// axial stiffness `c` is exact either way. The boundary link and the
+    /// one before it just after a descent are left at the iterate's: their
+    /// start is another link's (at the start's tension, the steps over a
+    /// descent failed to converge, 2 225 times at 1e-10).
+    fn reference_stretch(&mut self, model: &Model, t: Real, descended: usize, scalars: &Scalars) {
+        let b = descended - 1;
+        let pos = &self.start_pos;
+        for k in 0..b {
+            self.stretch[k] = Some((pos[k + 1] - pos[k]).norm() - model.l0);
+        }
+        let (phi, phi_dot) = model.bobbin_of(t, scalars);
+        let ends = BoundaryEnds::of(descended, pos, &self.start_vel);
+        self.stretch[b] = boundary_geometry(model, descended, phi, phi_dot, &ends)
+            .map(|g| (g.anchor - pos[b]).norm() - g.rest_length);
+        if descended != self.last_descended {
+            self.stretch[b] = None;
+            if b > 0 {
+                self.stretch[b - 1] = None;
+            }
+        }
     }
 
     /// The bobbin's angle and rate [rad, rad/s] at the stage being solved
@@ -495,6 +540,7 @@ impl Dirk {
             &self.stage.pos,
             &self.stage.vel,
             &mut self.links,
+            &self.stretch,
         );
         let hg2 = hg * hg;
         for (s, j) in self.factor.couplings_mut(b).iter_mut().zip(&self.links) {
@@ -607,6 +653,7 @@ impl Dirk {
         let n = self.acc.len();
         let b = stage.descended - 1;
         let hg = stage.hg;
+        let spin_rate_scale = ErrorScales::spin_rate_scale(model);
         let mut last_update = Real::NAN;
         let mut previous_update = Real::NAN;
         for iteration in 1..=self.settings.max_iterations {
@@ -681,10 +728,14 @@ impl Dirk {
                 update = update.max(self.residual[i].amax());
                 self.acc[i] += self.residual[i] * damping;
             }
-            // (a dynamic reel's paid-out length, R·(hγ)²·Δφ̈, as a node's move)
-            if let Some(reach) = ScalarBorder::update_reach(model, &self.stage.scalars, updates) {
-                update = update.max(reach);
-            }
+            // (a dynamic reel's paid-out length, R·(hγ)²·Δφ̈, and the spin
+            // rate's change, as a node's move)
+            update = update.max(ScalarBorder::update_reach(
+                model,
+                &self.stage.scalars,
+                updates,
+                (hg, spin_rate_scale),
+            ));
             for (unknown, update) in unknowns.iter_mut().zip(updates) {
                 *unknown += update * damping;
             }

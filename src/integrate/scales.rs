@@ -49,13 +49,7 @@ impl ErrorScales {
             tolerance,
             local_tolerance: tolerance / LOCAL_ERROR_DIVISOR,
             position: length,
-            spin_rate: model.spacecraft.as_ref().map_or(0.0, |sc| {
-                if sc.spin_rate != 0.0 {
-                    sc.spin_rate.abs()
-                } else {
-                    length / (sc.hub_offset + length)
-                }
-            }),
+            spin_rate: Self::spin_rate_scale(model),
             reel_angle: model
                 .bobbin
                 .law
@@ -63,6 +57,19 @@ impl ErrorScales {
                 .map_or(0.0, |_| length / model.winding.outer_radius),
             norm,
         }
+    }
+
+    /// The spin rate's scale [rad/s]: `|Ω0|`, or where `Ω0 = 0` the rate
+    /// that moves the tip by `L` a second; 0 without a spacecraft.
+    pub fn spin_rate_scale(model: &Model) -> Real {
+        let length = model.thread.length;
+        model.spacecraft.as_ref().map_or(0.0, |sc| {
+            if sc.spin_rate != 0.0 {
+                sc.spin_rate.abs()
+            } else {
+                length / (sc.hub_offset + length)
+            }
+        })
     }
 
     /// The same scales at a tolerance `divisor` times tighter. The local

@@ -535,8 +535,9 @@ pub fn accelerations_of(
 /// (`i < D − 1`, 0-based), `out[D − 1]` for the boundary link, whose far end
 /// (`Q`, or a node on the bobbin) moves with the bobbin and so does not
 /// depend on the nodes' state (a dynamic reel's own coupling:
-/// [`reel_coupling`]). Returns the far end of the boundary link [m] (where
-/// its reaction acts on the body).
+/// [`reel_coupling`]); each link's transverse stiffness at its reference
+/// `stretch` [m] where given (`stretch[i]` for `out[i]`). Returns the far
+/// end of the boundary link [m] (where its reaction acts on the body).
 pub fn chain_jacobian(
     model: &Model,
     (phi, phi_dot): (Real, Real),
@@ -544,13 +545,15 @@ pub fn chain_jacobian(
     pos: &[Vec3],
     vel: &[Vec3],
     out: &mut [LinkJacobian],
+    stretch: &[Option<Real>],
 ) -> Vec3 {
     let b = descended - 1;
     for (i, jacobian) in out[..b].iter_mut().enumerate() {
-        *jacobian = inner_link_jacobian(model, i, pos, vel);
+        *jacobian = inner_link_jacobian(model, i, pos, vel, stretch[i]);
     }
     let ends = BoundaryEnds::of(descended, pos, vel);
-    let (boundary, anchor) = boundary_link_jacobian(model, descended, phi, phi_dot, &ends);
+    let (boundary, anchor) =
+        boundary_link_jacobian(model, descended, phi, phi_dot, &ends, stretch[b]);
     out[b] = boundary;
     anchor
 }

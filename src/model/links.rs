@@ -70,6 +70,11 @@ impl LinkJacobian {
 /// and `w = v_b − v_a`,
 /// `∂F/∂Δr = c·(e·eᵀ + (1 − l0/ℓ)·P) + (d/ℓ)·((w·e)·P + e·(P·w)ᵀ)` and
 /// `∂F/∂Δv = d·e·eᵀ`. Where the direction is fixed (degenerate), `P` is dropped.
+/// With a reference `stretch` [m] the transverse `c·(1 − l0/ℓ)` is taken as
+/// `c·stretch/ℓ`, the tension of that stretch over the iterate's length (an
+/// implicit method's matrix at a tension it trusts more than its guess's:
+/// `Dirk::reference_stretch`); either is held at 0 or more (a compressed
+/// link is not given a negative stiffness).
 #[inline(always)]
 fn link_jacobian(
     thread: &Thread,
@@ -77,6 +82,7 @@ fn link_jacobian(
     (ra, va): (&Vec3, &Vec3),
     (rb, vb): (&Vec3, &Vec3),
     degenerate: Degenerate,
+    stretch: Option<Real>,
 ) -> LinkJacobian {
     let (stiffness, damping) = (thread.stiffness, thread.damping);
     let dr = rb - ra;
@@ -104,7 +110,11 @@ fn link_jacobian(
     LinkJacobian {
         wrt_position: axial * stiffness
             + transverse
-                * (stiffness * (1.0 - rest_length / length).max(0.0) + damping * along / length)
+                * (stiffness
+                    * stretch
+                        .map_or(1.0 - rest_length / length, |e| e / length)
+                        .max(0.0)
+                    + damping * along / length)
             + e * sideways.transpose() * (damping / length),
         wrt_velocity: axial * damping,
     }
@@ -183,15 +193,23 @@ pub fn link_tension(model: &Model, i: usize, pos: &Components, vel: &Components)
     .1
 }
 
-/// The Jacobian of the inner link from node `i` to `i + 1` (0-based).
+/// The Jacobian of the inner link from node `i` to `i + 1` (0-based), its
+/// transverse stiffness at the reference `stretch` [m] where given.
 #[inline(always)]
-pub fn inner_link_jacobian(model: &Model, i: usize, pos: &[Vec3], vel: &[Vec3]) -> LinkJacobian {
+pub fn inner_link_jacobian(
+    model: &Model,
+    i: usize,
+    pos: &[Vec3],
+    vel: &[Vec3],
+    stretch: Option<Real>,
+) -> LinkJacobian {
     link_jacobian(
         &model.thread,
         model.l0,
         (&pos[i], &vel[i]),
         (&pos[i + 1], &vel[i + 1]),
         INNER_DEGENERATE,
+        stretch,
     )
 }
 
@@ -383,7 +401,8 @@ pub fn boundary_reel_torque(
 /// The Jacobian of the boundary link's force on the boundary node (its far
 /// end moves by the bobbin law, so it is a function of the boundary node
 /// alone), and the far end [m] where its reaction acts on the body (`Q`
-/// with a zero Jacobian once the thread is released).
+/// with a zero Jacobian once the thread is released); its transverse
+/// stiffness at the reference `stretch` [m] where given.
 #[inline(always)]
 pub fn boundary_link_jacobian(
     model: &Model,
@@ -391,6 +410,7 @@ pub fn boundary_link_jacobian(
     phi: Real,
     phi_dot: Real,
     ends: &BoundaryEnds,
+    stretch: Option<Real>,
 ) -> (LinkJacobian, Vec3) {
     let Some(g) = boundary_geometry(model, descended, phi, phi_dot, ends) else {
         return (LinkJacobian::ZERO, model.tangent_point(phi));
@@ -401,6 +421,7 @@ pub fn boundary_link_jacobian(
         (&ends.node.0, &ends.node.1),
         (&g.anchor, &g.anchor_velocity),
         g.degenerate,
+        stretch,
     );
     (jacobian, g.anchor)
 }

@@ -16,13 +16,42 @@ use crate::model::{Boundary, Model};
 use crate::names::{Named, deserialize_named};
 use crate::run::StepPlan;
 
-/// `integrator.newton_tolerance` by default. The straight free thread of
+/// `integrator.newton_tolerance` at a fixed step, and its floor at adaptive
+/// steps. The straight free thread of
 /// MODEL.md §10 carries no tension, and a compressed linear link buckles: at
 /// 1e-12 a stage's residual stretch (1e-12·L ≈ 5e-12 m, 0.05 N at c = 1e10 N/m)
 /// was enough to move the paper's free-unwinding blade 3.8e-4 m off its line
 /// over the deployment; at 1e-14 it stays within 5e-10 m, for the same
 /// iteration count (Newton converges quadratically: 2.006 vs 2.008 a stage).
-pub const DEFAULT_NEWTON_TOLERANCE: Real = 1e-14;
+pub const FIXED_STEP_NEWTON_TOLERANCE: Real = 1e-14;
+
+/// `integrator.newton_tolerance` at adaptive steps, as a fraction of the
+/// local tolerance (`integrator.tolerance / 100`), within
+/// [[`FIXED_STEP_NEWTON_TOLERANCE`], [`MAX_NEWTON_TOLERANCE`]]: 1e-10 at the
+/// default tolerance. Measured on the paper's heliogyro at n = 1000 (Newton
+/// tolerance: iterations a stage, steps): 1e-14: 3.93, 6 882; 1e-10: 2.90,
+/// 6 887; 1e-9: 2.90, 7 120 (23 rejected); 1e-8 (a hundredth of the local
+/// tolerance, where Hairer and Wanner's κ would put it): 3.24, 8 264 (229
+/// rejected, nearly all Newton failures after descents, where the boundary
+/// link is microns long), the mean lag within 1e-4° of the others.
+pub const NEWTON_KAPPA: Real = 1e-4;
+
+/// The loosest `integrator.newton_tolerance` an adaptive run derives
+/// ([`NEWTON_KAPPA`]): looser, the short boundary link's iteration fails
+/// more often than it saves.
+pub const MAX_NEWTON_TOLERANCE: Real = 1e-10;
+
+/// `integrator.newton_tolerance` when not given: at adaptive steps of
+/// `tolerance` ([`NEWTON_KAPPA`] of its local tolerance, within bounds),
+/// else [`FIXED_STEP_NEWTON_TOLERANCE`].
+pub fn derived_newton_tolerance(adaptive_tolerance: Option<Real>) -> Real {
+    match adaptive_tolerance {
+        Some(tolerance) if tolerance > 0.0 && tolerance.is_finite() => (NEWTON_KAPPA * tolerance
+            / LOCAL_ERROR_DIVISOR)
+            .clamp(FIXED_STEP_NEWTON_TOLERANCE, MAX_NEWTON_TOLERANCE),
+        _ => FIXED_STEP_NEWTON_TOLERANCE,
+    }
+}
 
 /// `integrator.tolerance` by default: the global error asked of an adaptive
 /// run, Δυ's RMS error in rad (each step's local error held to a hundredth
@@ -80,8 +109,8 @@ scenario_table! {
         newton_tolerance: f64 => Key::new(
             POSITIVE,
             "1",
-            Default::Number(DEFAULT_NEWTON_TOLERANCE),
-            "sdirk2, sdirk3: a stage has converged when Newton's last update moved no node by more than this x L",
+            Default::Derived("adaptive steps: 1e-4 x integrator.tolerance / 100, within [1e-14, 1e-10] (1e-10 at the default tolerance); a fixed step: 1e-14"),
+            "sdirk2, sdirk3: a stage has converged when Newton's last update moved no node by more than this x L (and the spin rate by no more than this x its scale, Omega0), and the updates' contraction says what is left is within it too",
         );
         newton_max_iterations: i64 => Key::new(
             ValueKind::Integer { min: 1, max: 100 },
@@ -231,8 +260,15 @@ fn method(ck: &Checker<'_>, raw: &mut RawIntegrator) -> Result<Method, ScenarioE
                 &RawIntegrator::newton_max_iterations,
                 &mut raw.newton_max_iterations,
             )?;
-            let tolerance =
-                ck.number(&RawIntegrator::newton_tolerance, &mut raw.newton_tolerance)?;
+            let adaptive = matches!(raw.step, None | Some(RawStep::Auto));
+            let derived = derived_newton_tolerance(
+                adaptive.then(|| raw.tolerance.unwrap_or(DEFAULT_TOLERANCE)),
+            );
+            let tolerance = ck.number_or(
+                &RawIntegrator::newton_tolerance,
+                &mut raw.newton_tolerance,
+                derived,
+            )?;
             if tolerance < 1e-15 {
                 return Err(ck.fail(
                     RawIntegrator::newton_tolerance.path,

@@ -21,7 +21,8 @@ mod thread;
 pub use file::ScenarioFile;
 pub(crate) use file::{did_you_mean, raw_error};
 pub use integrator::{
-    AUTO_IMPLICIT, DEFAULT_NEWTON_TOLERANCE, DEFAULT_TOLERANCE, RawMethod, RawStep, StepChoice,
+    AUTO_IMPLICIT, DEFAULT_TOLERANCE, FIXED_STEP_NEWTON_TOLERANCE, MAX_NEWTON_TOLERANCE,
+    NEWTON_KAPPA, RawMethod, RawStep, StepChoice, derived_newton_tolerance,
 };
 
 use std::path::{Path, PathBuf};
@@ -77,8 +78,11 @@ pub use thread::RawThread;
 /// summary's `tolerance_run`, `*_spread` and `whip_index` columns (the
 /// time series of runs without an estimate are bitwise 9's). 11: the
 /// summary's `payout_speed_max` and `payout_speed_final` (the runs are
-/// bitwise 10's).
-pub const MODEL_VERSION: &str = "unspool-model-11";
+/// bitwise 10's). 12: `integrator.newton_tolerance` derived from
+/// `integrator.tolerance` at adaptive steps (1e-10 at the default), the spin
+/// rate in Newton's convergence test, the iteration matrix's transverse
+/// stiffness at the step's start tension.
+pub const MODEL_VERSION: &str = "unspool-model-12";
 
 /// Why a scenario was refused.
 #[derive(Debug, thiserror::Error)]
