@@ -444,3 +444,23 @@ fn dynamic_reel(ck: &Checker<'_>, model: &Model) -> Result<(), ScenarioError> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_newton_tolerance_follows_the_local_tolerance_within_its_bounds() {
+        // 1e-4 of the local tolerance (tolerance / 100): the default 1e-4 gives 1e-10
+        let at = |tolerance: Real| derived_newton_tolerance(Some(tolerance));
+        assert!((at(1e-6) / 1e-12 - 1.0).abs() < 1e-12);
+        assert_eq!(at(DEFAULT_TOLERANCE), MAX_NEWTON_TOLERANCE);
+        // looser tolerances stop at the cap, tighter ones at the fixed step's floor
+        assert_eq!(at(1e-2), MAX_NEWTON_TOLERANCE);
+        assert_eq!(at(1e-12), FIXED_STEP_NEWTON_TOLERANCE);
+        // a fixed step, or a tolerance the validator will refuse, keeps the fixed step's
+        assert_eq!(derived_newton_tolerance(None), FIXED_STEP_NEWTON_TOLERANCE);
+        assert_eq!(at(-1.0), FIXED_STEP_NEWTON_TOLERANCE);
+        assert_eq!(at(Real::NAN), FIXED_STEP_NEWTON_TOLERANCE);
+    }
+}
