@@ -339,10 +339,19 @@ impl Dirk {
     /// at 1e-14, 5.01 iterations a stage and 26 621 refactorisations; at the
     /// start's tension, 3.93 and 16 760, for the same 6 882 steps and
     /// results (the lag, Ω_final and H drift to the digits printed). The
-    /// axial stiffness `c` is exact either way. The boundary link and the
-    /// one before it just after a descent are left at the iterate's: their
-    /// start is another link's (at the start's tension, the steps over a
-    /// descent failed to converge, 2 225 times at 1e-10).
+    /// axial stiffness `c` is exact either way.
+    ///
+    /// Just after a descent the links paid out since the last step (the new
+    /// boundary link, from a zero rest length) have no start of their own:
+    /// they take the tension of the link before them, the old boundary
+    /// link (the thread's tension is continuous over a node; the new link's
+    /// geometry at the start, zero length, gives no tension: with it the
+    /// steps over a descent failed to converge, 2 225 times at 1e-10). At
+    /// the iterate's tension instead, the first step after a descent took
+    /// 5.7 iterations a stage (the second update 40 times the first, then
+    /// full Newton from far); at the old link's, 2.1, and over the run 2.30
+    /// iterations a stage instead of 2.90, 2 344 refactorisations instead of
+    /// 9 046, for 6 883 steps instead of 6 887 (n = 1000, default tolerance).
     fn reference_stretch(&mut self, model: &Model, t: Real, descended: usize, scalars: &Scalars) {
         let b = descended - 1;
         let pos = &self.start_pos;
@@ -353,7 +362,12 @@ impl Dirk {
         let ends = BoundaryEnds::of(descended, pos, &self.start_vel);
         self.stretch[b] = boundary_geometry(model, descended, phi, phi_dot, &ends)
             .map(|g| (g.anchor - pos[b]).norm() - g.rest_length);
-        if descended != self.last_descended {
+        let before = self.last_descended;
+        if before > 0 && descended > before {
+            // the links paid out since: at the tension of the link before them
+            let kept = self.stretch[before - 1];
+            self.stretch[before..=b].fill(kept);
+        } else if before > 0 && descended != before {
             self.stretch[b] = None;
             if b > 0 {
                 self.stretch[b - 1] = None;
@@ -661,10 +675,12 @@ impl Dirk {
             // matrix's: a short or slack link, a kink), and a first update
             // far outside the tolerance ([`REFACTOR_FIRST_UPDATE`]), get the
             // matrix of the current iterate: the full Newton method from
-            // there on. (the first iterate was formed for the stage's
-            // factorisation)
+            // there on. (The first iterate was formed for the stage's
+            // factorisation; the later ones only up to the boundary link's
+            // far end: the nodes on the bobbin beyond it are read by
+            // nothing until the stage is solved.)
             if iteration > 1 {
-                self.form_stage(hg, &stage.known, unknowns);
+                self.form_nodes(hg, &stage.known, unknowns, (b + 2).min(n));
             }
             let tolerance = self.settings.tolerance * model.thread.length;
             let contracting = last_update < REFACTOR_CONTRACTION * previous_update;

@@ -478,7 +478,9 @@ impl VectorRhs {
     }
 
     /// [`accelerations`] at time `t` of the nodes at `pos`, `vel`, with
-    /// the state's other degrees of freedom at `scalars`, into `out`.
+    /// the state's other degrees of freedom at `scalars`, into `out`. (Only
+    /// the descended nodes and the boundary link's far end are read: the
+    /// others' accelerations are the bobbin's.)
     #[allow(clippy::too_many_arguments)]
     pub fn evaluate<const SPINNING: bool>(
         &mut self,
@@ -490,8 +492,9 @@ impl VectorRhs {
         scalars: &Scalars,
         out: &mut Rates,
     ) {
-        self.pos.load(pos);
-        self.vel.load(vel);
+        let read = (descended + 1).min(pos.len());
+        self.pos.load(&pos[..read]);
+        self.vel.load(&vel[..read]);
         let phase = BobbinPhase::of_scalars(model, t, scalars);
         accelerations::<SPINNING>(
             self.isa,

@@ -24,7 +24,7 @@ pub use bobbin::{
 use crate::math::{Real, Vec3};
 use crate::model::expression::Expression;
 use crate::model::forces::{Force, ForceJacobian};
-use crate::model::state::{Scalars, State};
+use crate::model::state::{Components, Scalars, State};
 use crate::names::named_enum;
 
 named_enum! {
@@ -426,9 +426,42 @@ impl Model {
     /// at angle and rate `(phi, phi_dot)` [rad, rad/s] (a dynamic reel's
     /// wound nodes turn with it).
     pub fn on_bobbin_at(&self, index: usize, (phi, phi_dot): (Real, Real)) -> (Vec3, Vec3) {
+        self.wound_at(index, phi_dot, phi.sin_cos())
+    }
+
+    /// Sets nodes `descended..` (0-based) to their places on the bobbin at
+    /// angle and rate `(phi, phi_dot)` [rad, rad/s], as
+    /// [`on_bobbin_at`](Self::on_bobbin_at) with one sine and cosine for all.
+    pub fn place_wound(
+        &self,
+        descended: usize,
+        (phi, phi_dot): (Real, Real),
+        pos: &mut Components,
+        vel: &mut Components,
+    ) {
+        let phase = phi.sin_cos();
+        for i in descended..self.nodes() {
+            let (p, v) = self.wound_at(i, phi_dot, phase);
+            pos.set(i, p);
+            vel.set(i, v);
+        }
+    }
+
+    /// Node `index`'s position [m] and velocity [m/s] on the bobbin turning
+    /// at `phi_dot` [rad/s], its angle's `(sin φ, cos φ)` given: `θ = φ −
+    /// (φ_i)_desc` by the angle-difference identity, as the right-hand side
+    /// takes it.
+    #[inline(always)]
+    fn wound_at(
+        &self,
+        index: usize,
+        phi_dot: Real,
+        (sin_phi, cos_phi): (Real, Real),
+    ) -> (Vec3, Vec3) {
+        let (cd, sd) = (self.descent_cos[index], self.descent_sin[index]);
+        let c = cos_phi * cd + sin_phi * sd;
+        let s = sin_phi * cd - cos_phi * sd;
         let r = self.node_radius[index];
-        let theta = phi - self.descent_angle(index);
-        let (s, c) = theta.sin_cos();
         (
             Vec3::new(r * s, 0.0, r * c),
             Vec3::new(r * phi_dot * c, 0.0, -r * phi_dot * s),

@@ -64,37 +64,40 @@ impl State {
     /// both ends, a quintic (exact for polynomials of degree 5, local error
     /// `O(h⁶)`), or without the start's second derivatives a quartic
     /// (`O(h⁵)`); the velocities (and spin and reel rates) its derivative.
-    pub fn interpolate(&mut self, start: Endpoint<'_>, end: Endpoint<'_>, h: Real, s: Real) {
+    ///
+    /// Only nodes `..nodes` are set (the others, on the bobbin, are the caller's).
+    pub fn interpolate(
+        &mut self,
+        start: Endpoint<'_>,
+        end: Endpoint<'_>,
+        (h, s): (Real, Real),
+        nodes: usize,
+    ) {
         let end_acc = end.acc.expect("the end of a step has its accelerations");
         let (x0, v0) = (start.state.pos.all(), start.state.vel.all());
         let (x1, v1, a1) = (end.state.pos.all(), end.state.vel.all(), end_acc.acc.all());
-        let start_acc = start.acc.map(|a| a.acc.all());
-        for (k, (x, v)) in self
-            .pos
-            .all_mut()
-            .iter_mut()
-            .zip(self.vel.all_mut())
-            .enumerate()
-        {
-            let a0 = start_acc.map(|a| a[k]);
-            (*x, *v) = hermite(h, s, [x0[k], v0[k]], a0, [x1[k], v1[k], a1[k]]);
+        let hermite = Hermite::at(h, s, start.acc.is_some());
+        let stride = self.pos.stride;
+        let (pos, vel) = (self.pos.all_mut(), self.vel.all_mut());
+        // each component's run of nodes `..nodes`
+        for first in [0, stride, 2 * stride] {
+            for k in first..first + nodes {
+                let a0 = start.acc.map_or(0.0, |a| a.acc.all()[k]);
+                (pos[k], vel[k]) = hermite.of([x0[k], v0[k]], a0, [x1[k], v1[k], a1[k]]);
+            }
         }
-        (self.spin_angle, self.spin_rate) = hermite(
-            h,
-            s,
+        (self.spin_angle, self.spin_rate) = hermite.of(
             [start.state.spin_angle, start.state.spin_rate],
-            start.acc.map(|a| a.spin_accel),
+            start.acc.map_or(0.0, |a| a.spin_accel),
             [
                 end.state.spin_angle,
                 end.state.spin_rate,
                 end_acc.spin_accel,
             ],
         );
-        (self.reel_angle, self.reel_rate) = hermite(
-            h,
-            s,
+        (self.reel_angle, self.reel_rate) = hermite.of(
             [start.state.reel_angle, start.state.reel_rate],
-            start.acc.map(|a| a.reel_accel),
+            start.acc.map_or(0.0, |a| a.reel_accel),
             [
                 end.state.reel_angle,
                 end.state.reel_rate,
@@ -345,39 +348,72 @@ pub struct Endpoint<'a> {
 }
 
 /// The Hermite polynomial through `x0, v0` (and `a0`, when given) at 0 and
-/// `x1, v1, a1` at `h` [s], its value and derivative at `s·h`. With `m = h·v`
-/// and `c = h²·a` it is `x0 + m0·σ + c0/2·σ² + d·σ³ + e·σ⁴ + f·σ⁵`; without
-/// `a0`, `c0` is a coefficient like the others and `f = 0`.
-fn hermite(
-    h: Real,
-    s: Real,
-    [x0, v0]: [Real; 2],
-    a0: Option<Real>,
-    [x1, v1, a1]: [Real; 3],
-) -> (Real, Real) {
-    let (m0, m1, c1) = (h * v0, h * v1, h * h * a1);
-    let (r1, r2) = (x1 - x0 - m0, m1 - m0);
-    let [c, d, e, f] = match a0 {
-        Some(a0) => {
-            let c0 = h * h * a0;
-            let (q1, q2, q3) = (r1 - 0.5 * c0, r2 - c0, c1 - c0);
-            [
-                0.5 * c0,
-                10.0 * q1 - 4.0 * q2 + 0.5 * q3,
-                -15.0 * q1 + 7.0 * q2 - q3,
-                6.0 * q1 - 3.0 * q2 + 0.5 * q3,
-            ]
+/// `x1, v1, a1` at `h` [s], at `s·h`, as weights of those values: its value
+/// `Σ w_j·y_j` and derivative `Σ w′_j·y_j` with `y = [x0, v0, a0, x1, v1, a1]`,
+/// the same for every component of a step (so that a component costs six
+/// products a sum). With the start's accelerations the quintic, exact for
+/// degree 5; without, the quartic (exact for degree 4, `a0`'s weights 0).
+#[derive(Debug, Clone, Copy)]
+struct Hermite {
+    value: [Real; 6],
+    slope: [Real; 6],
+}
+
+impl Hermite {
+    /// The weights at the fraction `s` of a step of `h` [s], `quintic` with
+    /// the start's accelerations.
+    fn at(h: Real, s: Real, quintic: bool) -> Hermite {
+        // each of x0, h·v0, h²·a0, x1, h·v1, h²·a1: its polynomial in s,
+        // coefficients of s⁰..s⁵
+        const QUINTIC: [[Real; 6]; 6] = [
+            [1.0, 0.0, 0.0, -10.0, 15.0, -6.0],
+            [0.0, 1.0, 0.0, -6.0, 8.0, -3.0],
+            [0.0, 0.0, 0.5, -1.5, 1.5, -0.5],
+            [0.0, 0.0, 0.0, 10.0, -15.0, 6.0],
+            [0.0, 0.0, 0.0, -4.0, 7.0, -3.0],
+            [0.0, 0.0, 0.0, 0.5, -1.0, 0.5],
+        ];
+        const QUARTIC: [[Real; 6]; 6] = [
+            [1.0, 0.0, -6.0, 8.0, -3.0, 0.0],
+            [0.0, 1.0, -3.0, 3.0, -1.0, 0.0],
+            [0.0; 6],
+            [0.0, 0.0, 6.0, -8.0, 3.0, 0.0],
+            [0.0, 0.0, -3.0, 5.0, -2.0, 0.0],
+            [0.0, 0.0, 0.5, -1.0, 0.5, 0.0],
+        ];
+        let basis = if quintic { &QUINTIC } else { &QUARTIC };
+        let scale = [1.0, h, h * h, 1.0, h, h * h];
+        let mut weights = Hermite {
+            value: [0.0; 6],
+            slope: [0.0; 6],
+        };
+        for (j, coefficients) in basis.iter().enumerate() {
+            let (mut value, mut slope) = (0.0, 0.0);
+            for (p, &c) in coefficients.iter().enumerate().rev() {
+                value = value * s + c;
+                if p > 0 {
+                    slope = slope * s + p as Real * c;
+                }
+            }
+            weights.value[j] = value * scale[j];
+            weights.slope[j] = slope * scale[j] / h;
         }
-        None => [
-            6.0 * r1 - 3.0 * r2 + 0.5 * c1,
-            5.0 * r2 - 8.0 * r1 - c1,
-            0.5 * (c1 + 6.0 * r1 - 4.0 * r2),
-            0.0,
-        ],
-    };
-    let value = x0 + s * (m0 + s * (c + s * (d + s * (e + s * f))));
-    let slope = m0 + s * (2.0 * c + s * (3.0 * d + s * (4.0 * e + s * 5.0 * f)));
-    (value, slope / h)
+        weights
+    }
+
+    /// The value and derivative through `[x0, v0]`, `a0` (0 without) and `[x1, v1, a1]`.
+    #[inline(always)]
+    fn of(&self, [x0, v0]: [Real; 2], a0: Real, [x1, v1, a1]: [Real; 3]) -> (Real, Real) {
+        let y = [x0, v0, a0, x1, v1, a1];
+        let (w, u) = (&self.value, &self.slope);
+        let mut value = 0.0;
+        let mut slope = 0.0;
+        for j in 0..6 {
+            value += w[j] * y[j];
+            slope += u[j] * y[j];
+        }
+        (value, slope)
+    }
 }
 
 /// Second derivatives of the generalised coordinates.
@@ -566,7 +602,7 @@ mod tests {
         let (x1, v1, a1) = quartic(t0 + h);
         for s in [0.0, 0.3, 0.7, 1.0] {
             let (x, v, _) = quartic(t0 + s * h);
-            let (xi, vi) = hermite(h, s, [x0, v0], None, [x1, v1, a1]);
+            let (xi, vi) = Hermite::at(h, s, false).of([x0, v0], 0.0, [x1, v1, a1]);
             assert!(
                 (xi - x).abs() < 1e-14 && (vi - v).abs() < 1e-13,
                 "{s}: {xi} {vi}"
@@ -611,8 +647,8 @@ mod tests {
                     state: &s1,
                     acc: Some(&a1),
                 },
-                t1 - t0,
-                s,
+                (t1 - t0, s),
+                3,
             );
             let (exact, _) = at(t0 + s * (t1 - t0));
             for i in 0..3 {
@@ -630,5 +666,27 @@ mod tests {
             assert!((between.reel_angle - exact.reel_angle).abs() < 1e-13);
             assert!((between.reel_rate - exact.reel_rate).abs() < 1e-12);
         }
+        // the nodes past `nodes` are left as they were, the others interpolated
+        let marker = Vec3::new(7.0, -7.0, 7.0);
+        between.pos.set(2, marker);
+        between.vel.set(2, marker);
+        let s = 0.25;
+        between.interpolate(
+            Endpoint {
+                state: &s0,
+                acc: Some(&a0),
+            },
+            Endpoint {
+                state: &s1,
+                acc: Some(&a1),
+            },
+            (t1 - t0, s),
+            2,
+        );
+        let (exact, _) = at(t0 + s * (t1 - t0));
+        for i in 0..2 {
+            assert!((between.pos.get(i) - exact.pos.get(i)).amax() < 1e-14);
+        }
+        assert_eq!((between.pos.get(2), between.vel.get(2)), (marker, marker));
     }
 }

@@ -438,16 +438,16 @@ impl Interpolation {
                 state: end.state,
                 acc: Some(&self.end),
             },
-            h,
-            (t_sample - t0) / h,
+            (h, (t_sample - t0) / h),
+            match bobbin_nodes {
+                BobbinNodes::Law => end.descended,
+                BobbinNodes::Integrated => model.nodes(),
+            },
         );
         if bobbin_nodes == BobbinNodes::Law {
             let bobbin = model.bobbin_at(t_sample, &self.state);
-            for i in end.descended..model.nodes() {
-                let (p, v) = model.on_bobbin_at(i, bobbin);
-                self.state.pos.set(i, p);
-                self.state.vel.set(i, v);
-            }
+            let state = &mut self.state;
+            model.place_wound(end.descended, bobbin, &mut state.pos, &mut state.vel);
         }
         let s = (t_sample - t0) / h;
         // an integral by the cubic through its values and its rates at both ends

@@ -536,11 +536,8 @@ impl<'m> Simulation<'m> {
         self.t = t1;
         if self.bobbin_nodes == BobbinNodes::Law {
             let bobbin = self.model.bobbin_at(t1, &self.state);
-            for i in self.descended..self.model.nodes() {
-                let (p, v) = self.model.on_bobbin_at(i, bobbin);
-                self.state.pos.set(i, p);
-                self.state.vel.set(i, v);
-            }
+            let state = &mut self.state;
+            (self.model).place_wound(self.descended, bobbin, &mut state.pos, &mut state.vel);
         }
         Ok(())
     }

@@ -81,8 +81,13 @@ pub use thread::RawThread;
 /// bitwise 10's). 12: `integrator.newton_tolerance` derived from
 /// `integrator.tolerance` at adaptive steps (1e-10 at the default), the spin
 /// rate in Newton's convergence test, the iteration matrix's transverse
-/// stiffness at the step's start tension.
-pub const MODEL_VERSION: &str = "unspool-model-12";
+/// stiffness at the step's start tension. 13: the links paid out at a
+/// descent at the old boundary link's tension in the iteration matrix (the
+/// implicit methods' results, at the Newton tolerance's level); the samples'
+/// interpolant by precomputed weights and the wound nodes placed by the
+/// angle-difference identity (the samples of runs on `integrator.bobbin_nodes
+/// = "law"`, to rounding).
+pub const MODEL_VERSION: &str = "unspool-model-13";
 
 /// Why a scenario was refused.
 #[derive(Debug, thiserror::Error)]
