@@ -637,19 +637,19 @@ mod tests {
         let (t0, t1) = (0.5, 0.8);
         let ((s0, a0), (s1, a1)) = (at(t0), at(t1));
         let mut between = s0.clone();
+        let interpolate = |between: &mut State, s: Real, nodes: usize| {
+            let start = Endpoint {
+                state: &s0,
+                acc: Some(&a0),
+            };
+            let end = Endpoint {
+                state: &s1,
+                acc: Some(&a1),
+            };
+            between.interpolate(start, end, (t1 - t0, s), nodes);
+        };
         for s in [0.0, 0.25, 0.5, 0.9, 1.0] {
-            between.interpolate(
-                Endpoint {
-                    state: &s0,
-                    acc: Some(&a0),
-                },
-                Endpoint {
-                    state: &s1,
-                    acc: Some(&a1),
-                },
-                (t1 - t0, s),
-                3,
-            );
+            interpolate(&mut between, s, 3);
             let (exact, _) = at(t0 + s * (t1 - t0));
             for i in 0..3 {
                 assert!(
@@ -671,18 +671,7 @@ mod tests {
         between.pos.set(2, marker);
         between.vel.set(2, marker);
         let s = 0.25;
-        between.interpolate(
-            Endpoint {
-                state: &s0,
-                acc: Some(&a0),
-            },
-            Endpoint {
-                state: &s1,
-                acc: Some(&a1),
-            },
-            (t1 - t0, s),
-            2,
-        );
+        interpolate(&mut between, s, 2);
         let (exact, _) = at(t0 + s * (t1 - t0));
         for i in 0..2 {
             assert!((between.pos.get(i) - exact.pos.get(i)).amax() < 1e-14);
