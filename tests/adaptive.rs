@@ -598,3 +598,50 @@ fn samples_between_steps_report_the_tension_of_the_motion() {
     assert!(report.outcome.steps < tension.samples.len() as u64);
     assert!(worst < 1e-6 * weight, "{worst:e}");
 }
+
+#[test]
+fn newton_converges_after_a_descent_as_between_descents() {
+    // The paper's heliogyro at 400 nodes (5 m, c = 1e7 N/m; a descent every
+    // 9 steps), sdirk2 at the default tolerance. Between descents a stage
+    // converges in about two iterations (2.06 to 2.2 a stage measured at
+    // n = 1000); just after one, the new boundary link (from a zero rest
+    // length) has no tension of its own at the step's start. With its
+    // stiffness at the guess's tension the first step after a descent took
+    // 5.7 iterations a stage at n = 1000, and this run 3.07 over all (5 341
+    // refactorisations); at the old boundary link's tension 2.65 (2 779).
+    let text = r#"
+        [thread]
+        length = 5.0
+        linear_density = 0.000735
+        tip_mass = 0.0005
+        nodes = 400
+        stiffness = 1e7
+        damping = 1e-3
+        [bobbin]
+        radius = 0.01
+        rate = 3.5
+        [spacecraft]
+        inertia = 0.004
+        spin_rate = 6.0
+        hub_offset = 0.05
+        [integrator]
+        method = "sdirk2"
+        step = "auto"
+    "#;
+    let scenario = ScenarioFile::parse(Path::new("paper-400.toml"), text, &[])
+        .and_then(|f| f.expand())
+        .unwrap_or_else(|e| panic!("{e}"))
+        .remove(0);
+    let report = Run::new(&scenario).execute(&mut [], &AtomicBool::new(false));
+    assert_eq!(report.summary.status, Status::Completed);
+    let newton = report
+        .outcome
+        .newton
+        .expect("an implicit run counts Newton");
+    let mean = newton.mean_iterations().unwrap();
+    eprintln!(
+        "{mean} iterations a stage, {} refactorisations",
+        newton.refactorisations
+    );
+    assert!(mean < 2.85, "{mean} Newton iterations a stage");
+}

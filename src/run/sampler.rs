@@ -426,6 +426,7 @@ impl Interpolation {
     ) {
         let model = end.model;
         let h = end.t - t0;
+        let s = (t_sample - t0) / h;
         // after a descent (or at the start) the state is off the slow
         // manifold: the stiff links' accelerations there are not those of
         // the step's smooth motion, which the interpolant then does without
@@ -438,7 +439,7 @@ impl Interpolation {
                 state: end.state,
                 acc: Some(&self.end),
             },
-            (h, (t_sample - t0) / h),
+            (h, s),
             match bobbin_nodes {
                 BobbinNodes::Law => end.descended,
                 BobbinNodes::Integrated => model.nodes(),
@@ -449,7 +450,6 @@ impl Interpolation {
             let state = &mut self.state;
             model.place_wound(end.descended, bobbin, &mut state.pos, &mut state.vel);
         }
-        let s = (t_sample - t0) / h;
         // an integral by the cubic through its values and its rates at both ends
         let cubic = |w0: Real, p0: Real, w1: Real, p1: Real| {
             let s2 = s * s;
