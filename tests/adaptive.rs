@@ -609,26 +609,12 @@ fn newton_converges_after_a_descent_as_between_descents() {
     // stiffness at the guess's tension the first step after a descent took
     // 5.7 iterations a stage at n = 1000, and this run 3.07 over all (5 341
     // refactorisations); at the old boundary link's tension 2.65 (2 779).
-    let text = r#"
-        [thread]
-        length = 5.0
-        linear_density = 0.000735
-        tip_mass = 0.0005
-        nodes = 400
-        stiffness = 1e7
-        damping = 1e-3
-        [bobbin]
-        radius = 0.01
-        rate = 3.5
-        [spacecraft]
-        inertia = 0.004
-        spin_rate = 6.0
-        hub_offset = 0.05
-        [integrator]
-        method = "sdirk2"
-        step = "auto"
-    "#;
-    let scenario = ScenarioFile::parse(Path::new("paper-400.toml"), text, &[])
+    let set = [
+        "thread.nodes=400".into(),
+        "integrator.method=\"sdirk2\"".into(),
+        "integrator.step=\"auto\"".into(),
+    ];
+    let scenario = ScenarioFile::parse(Path::new("paper-400.toml"), SPINNING, &set)
         .and_then(|f| f.expand())
         .unwrap_or_else(|e| panic!("{e}"))
         .remove(0);
