@@ -14,8 +14,9 @@ use unspool::integrate::{
 use unspool::math::Real;
 use unspool::model::metrics::compare_series;
 use unspool::model::stability::StabilityBounds;
-use unspool::model::state::State;
+use unspool::model::state::{State, StateError};
 use unspool::model::{Model, cases};
+use unspool::run::estimate::EstimateMethod;
 use unspool::run::record::RunRecord;
 use unspool::run::{
     Observer, ObserverError, Outcome, RunPlan, Sample, Simulation, Status, StepPlan, Termination,
@@ -331,18 +332,23 @@ fn each_runs_error_estimate_is_within_three_times_its_error_against_a_fine_refer
             "{what}: estimate {estimate:e} against the error {error:e}"
         );
     };
-    // adaptive steps (a companion at a tighter tolerance) and a fixed step
-    // (at half the step), each with errors well above the reference's
+    // adaptive steps (the error carried beside the run, and a companion at
+    // a tighter tolerance) and a fixed step (companions at a half and a
+    // quarter of the step), each with errors well above the reference's
     for setting in [
-        ["sdirk2", "tolerance=1e-2"],
-        ["sdirk3", "tolerance=1e-2"],
-        ["sdirk2", "step=0.01"],
+        ["sdirk2", "tolerance=1e-2", "auto"],
+        ["sdirk3", "tolerance=1e-2", "auto"],
+        ["sdirk2", "tolerance=1e-2", "companions"],
+        ["sdirk3", "tolerance=1e-2", "companions"],
+        ["sdirk2", "step=0.01", "on"],
     ] {
         let scenario = small(&[
             format!("integrator.method=\"{}\"", setting[0]),
             format!("integrator.{}", setting[1]),
-            "run.error_estimate=true".into(),
+            format!("run.error_estimate=\"{}\"", setting[2]),
         ]);
+        let companions = !matches!(scenario.error_estimate, Some(EstimateMethod::Carried));
+        assert_eq!(companions, setting[2] != "auto", "{setting:?}");
         let report = Run::new(&scenario).execute(&mut [], &never);
         let s = &report.summary;
         assert_eq!(s.status, Status::Completed, "{}", s.message);
@@ -356,13 +362,14 @@ fn each_runs_error_estimate_is_within_three_times_its_error_against_a_fine_refer
             (s.spin_rate_final.unwrap() - spin_ref).abs(),
         );
         // the reference keeps H to round-off: the run's drift is its error
+        // (which is what a carried estimate reports)
         assert!(reference.summary.angmom_drift_max.unwrap() < 1e-3 * s.angmom_drift_max.unwrap());
         within_3(
             "angular-momentum drift",
             s.angmom_drift_err_est.unwrap(),
             s.angmom_drift_max.unwrap(),
         );
-        assert!(s.error_estimate_wall_s.is_some());
+        assert_eq!(s.error_estimate_wall_s.is_some(), companions);
     }
 }
 
@@ -457,7 +464,7 @@ fn plan_counts_a_short_adaptive_run_by_running_it() {
     // tolerance) is counted too, as exactly
     let estimating = small(&[
         "integrator.method=\"sdirk2\"".into(),
-        "run.error_estimate=true".into(),
+        "run.error_estimate=\"companions\"".into(),
     ]);
     let [second] = &estimating.companion_runs()[..] else {
         panic!("one companion")
@@ -630,4 +637,61 @@ fn newton_converges_after_a_descent_as_between_descents() {
         newton.refactorisations
     );
     assert!(mean < 2.85, "{mean} Newton iterations a stage");
+}
+
+#[test]
+fn the_carried_error_is_the_motions_linearisation() {
+    // two runs of the paper's blade (40 nodes, its first 30 s: 8
+    // descents) whose spin rates start 1e-3 rad/s apart, at a tolerance
+    // whose own errors are far under what that difference grows to: the
+    // first, given the difference as its start's error, carries it to the
+    // second's motion (measured: the final spin rates 6.837455e-4 rad/s
+    // apart, carried 6.837590e-4; dv 2.33e-3 deg RMS apart, the carried
+    // error 1.0e-5 deg off, the run's own error at this tolerance)
+    let never = AtomicBool::new(false);
+    let delta = 1e-3;
+    let blade = |spin_rate: Real| {
+        common::scenario(
+            SPINNING,
+            &[
+                "thread.nodes=40".into(),
+                "integrator.method=\"sdirk2\"".into(),
+                "integrator.tolerance=1e-7".into(),
+                "run.end_time=30.0".into(),
+                format!("spacecraft.spin_rate={spin_rate}"),
+            ],
+        )
+    };
+    let record = |scenario: &Scenario, error: Option<Real>| {
+        let mut state = State::initial(&scenario.model);
+        state.error = error.map(|e| {
+            let mut start = StateError::zero(state.nodes());
+            start.scalars = start.scalars.with_spin_rate(e);
+            Box::new(start)
+        });
+        let mut record = RunRecord::default();
+        let simulation = Simulation::from_state(&scenario.model, scenario.stepping, 0.0, state, 0);
+        let simulation = if error.is_some() {
+            simulation.carrying_error()
+        } else {
+            simulation
+        };
+        let outcome = simulation.run(&scenario.plan, &mut [&mut record], &never);
+        assert_eq!(outcome.termination.status(), Status::Completed);
+        record
+    };
+    let (run, twin) = (blade(6.0), blade(6.0 + delta));
+    assert_eq!(run.error_estimate, Some(EstimateMethod::Carried));
+    let (run, twin) = (record(&run, Some(-delta)), record(&twin, None));
+    let free = run.error_free.as_ref().expect("a carried error");
+    let spin = |r: &RunRecord| r.last_spin.unwrap().0;
+    let apart = spin(&twin) - spin(&run);
+    let carried = free.last_spin_rate.unwrap() - spin(&run);
+    eprintln!("final spin rates apart {apart:e} rad/s, carried {carried:e}");
+    assert!(apart.abs() > 1e-4, "{apart:e}");
+    assert!((carried - apart).abs() < 0.01 * apart.abs());
+    let (dv_apart, _, _) = compare_series(&run.dv_deg, &twin.dv_deg).unwrap();
+    let (dv_off, _, _) = compare_series(&free.dv_deg, &twin.dv_deg).unwrap();
+    eprintln!("dv RMS apart {dv_apart:e} deg, the carried error off by {dv_off:e}");
+    assert!(dv_off < 0.02 * dv_apart);
 }

@@ -1011,14 +1011,16 @@ fn run_says_when_rk4_would_have_been_faster() {
     // (plan names it too: tests/adaptive.rs); on the Coriolis-dominated
     // corner of tests/extremes.rs sdirk3's steps are longer than RK4's but
     // its Newton iterations more than twice RK4's steps; on the
-    // paper's 1 cm bobbin, and for RK4 itself, there is nothing to say
+    // paper's 1 cm bobbin, and for RK4 itself, there is nothing to say (the
+    // advice is of the cost: no error estimate, which on the corner, whose
+    // blade whips, would end the run inaccurate)
     let blade = |radius: &str, rate: &str, spin: &str, method: &str| {
         format!(
             "[thread]\nlength = 5.0\nlinear_density = 0.000735\ntip_mass = 0.0005\n\
              nodes = 20\nstiffness = 1e7\ndamping = 1e-3\n[bobbin]\nradius = {radius}\n\
              rate = {rate}\n[spacecraft]\ninertia = 0.004\nspin_rate = {spin}\n\
              hub_offset = 0.05\n[integrator]\nmethod = \"{method}\"\n[run]\nend_time = 0.1\n\
-             [output]\nmcap = false\n"
+             error_estimate = false\n[output]\nmcap = false\n"
         )
     };
     let advice = |scenario: String| {

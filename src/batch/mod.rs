@@ -22,9 +22,10 @@ use crate::math::Real;
 use crate::model::metrics::compare_series;
 use crate::model::state::State;
 use crate::run::estimate::{
-    self, Accuracy, Companion, ErrorEstimate, EstimateReport, Quantities, Redo, RedoPlan,
+    self, Accuracy, Companion, ErrorEstimate, EstimateMethod, EstimateReport, Quantities, Redo,
+    RedoPlan,
 };
-use crate::run::record::{RunRecord, Summary};
+use crate::run::record::{RunRecord, Summary, whip_index};
 use crate::run::{
     Observer, ObserverError, Outcome, RunEnd, RunPlan, Sample, Simulation, Status, StepPlan,
     Termination,
@@ -69,9 +70,8 @@ pub struct Run<'s> {
     /// How it is stepped: the scenario's, with a Newton tolerance under a
     /// redo's tighter local tolerance.
     stepping: Stepping,
-    /// The settings the run's error is estimated against (`run.error_estimate`;
-    /// none when off).
-    companions: Vec<Companion>,
+    /// How the run's error is estimated (`run.error_estimate`; none when off).
+    estimate_method: Option<EstimateMethod>,
 }
 
 /// What a run gives back: its summary, the record it was computed from, and
@@ -93,14 +93,14 @@ impl<'s> Run<'s> {
             start: None,
             plan: scenario.plan,
             stepping: scenario.stepping,
-            companions: scenario.error_estimate.clone(),
+            estimate_method: scenario.error_estimate.clone(),
         }
     }
 
     /// Without the error estimate `run.error_estimate` asks for (a
     /// measurement of a stretch of the run: its cost, its output).
     pub fn without_error_estimate(mut self) -> Run<'s> {
-        self.companions.clear();
+        self.estimate_method = None;
         self
     }
 
@@ -162,11 +162,10 @@ impl<'s> Run<'s> {
                         ..self.plan
                     },
                     stepping: rk4.stepping,
-                    companions: if self.companions.is_empty() {
-                        Vec::new()
-                    } else {
-                        rk4.error_estimate.clone()
-                    },
+                    estimate_method: self
+                        .estimate_method
+                        .as_ref()
+                        .and(rk4.error_estimate.clone()),
                 };
                 let mut second = rerun.attempt(None, observers, &mut own, stop);
                 second.outcome.wall += first.outcome.wall;
@@ -225,6 +224,24 @@ impl<'s> Run<'s> {
         };
         let asked = scales.tolerance;
         let estimate = first.estimate.as_ref().and_then(EstimateReport::dv_rms_rad);
+        if self.carries() {
+            let model = &self.scenario.model;
+            let whips = whip_index(model, &first.record, &first.outcome).filter(|&w| w > 1.0);
+            let missed = estimate.filter(|&e| e > estimate::MISSED_FACTOR * asked);
+            let why = match (missed, whips) {
+                (Some(e), _) => Some(format!(
+                    "the carried error estimate (dv {e:.2e} rad) was over {} x integrator.tolerance",
+                    estimate::MISSED_FACTOR
+                )),
+                (None, Some(w)) => Some(format!(
+                    "the blade whips (whip_index {w:.2}), where the carried error's linearisation fails"
+                )),
+                (None, None) => None,
+            };
+            if let Some(why) = why {
+                return self.checked(first, &why, (observers, own, sinks), stop);
+            }
+        }
         let Some(estimate) = estimate.filter(|&e| e > estimate::MISSED_FACTOR * asked) else {
             let spread = first.spread(&[]);
             return (self.clone(), first, Accuracy::unjudged(Some(asked), spread));
@@ -300,6 +317,43 @@ impl<'s> Run<'s> {
         (redo, second, accuracy)
     }
 
+    /// The run `first`, whose carried error estimate is not to be taken as
+    /// it is (`why`: it missed the tolerance, or the blade whips), with its
+    /// error estimated again against companions and then held or redone as
+    /// they say ([`held_or_redone`](Self::held_or_redone)). The carried
+    /// linearisation can fail both ways: on a tip of 1000 times the
+    /// thread's mass, whose first 20 s amplify a spin rate's error 400
+    /// times, it overflowed to 1e49 rad/s where sdirk3 at a tenth of the
+    /// tolerance differs by 0.014 deg in dv; on a soft 20 m blade flopping
+    /// from 8 to 172 deg (whip_index 1.33) it said 0.046 deg where RK4
+    /// says 0.70 and the companion 0.60.
+    fn checked<'o>(
+        &self,
+        mut first: Attempt,
+        why: &str,
+        (observers, own, sinks): Sinks<'_, '_, 'o>,
+        stop: &AtomicBool,
+    ) -> (Run<'s>, Attempt, Accuracy) {
+        let sample_interval = self.plan.sample_interval();
+        let companions = Companion::of(&self.plan.steps, &self.stepping, sample_interval);
+        let report = self.estimate(&companions, &first.record, stop);
+        first.outcome.wall += report.wall();
+        first.outcome.cpu += report.cpu();
+        first.estimate = Some(report);
+        let checked = Run {
+            estimate_method: Some(EstimateMethod::Companions(companions)),
+            ..self.clone()
+        };
+        let (run, attempt, mut accuracy) =
+            checked.held_or_redone(first, observers, own, sinks, stop);
+        let note = format!("{why}: estimated again against companions");
+        accuracy.note = Some(match accuracy.note {
+            Some(verdict) => format!("{note}; {verdict}"),
+            None => note,
+        });
+        (run, attempt, accuracy)
+    }
+
     /// A probe of the run whose first attempt is `first` at `tolerance`
     /// [rad] within `budget` Newton iterations: run like a companion,
     /// observed by its record alone; the slope its `Δυ` error falls at,
@@ -317,7 +371,7 @@ impl<'s> Run<'s> {
         let outcome = simulate(
             self.scenario,
             probe.stepping,
-            (self.start.clone(), budget),
+            (self.start.clone(), budget, false),
             &probe.plan,
             &mut record,
             &mut [],
@@ -360,17 +414,20 @@ impl<'s> Run<'s> {
             *scales = scales.tighter(scales.tolerance / tolerance);
         }
         let stepping = estimate::newton_under(&steps, self.stepping);
-        let companions = if self.companions.is_empty() {
-            Vec::new()
-        } else {
-            Companion::of(&steps, &stepping, self.plan.sample_interval())
-        };
+        let sample_interval = self.plan.sample_interval();
+        let estimate_method = (self.estimate_method.as_ref())
+            .map(|method| method.at(&steps, &stepping, sample_interval));
         Run {
             plan: RunPlan { steps, ..self.plan },
             stepping,
-            companions,
+            estimate_method,
             ..self.clone()
         }
+    }
+
+    /// Whether the run carries its global error beside it.
+    fn carries(&self) -> bool {
+        self.estimate_method == Some(EstimateMethod::Carried)
     }
 
     /// The Newton iterations an `integrator.method = "auto"` run may take:
@@ -414,7 +471,7 @@ impl<'s> Run<'s> {
             Ok(()) => simulate(
                 scenario,
                 self.stepping,
-                (self.start.clone(), budget),
+                (self.start.clone(), budget, self.carries()),
                 &self.plan,
                 &mut record,
                 &mut all,
@@ -426,9 +483,16 @@ impl<'s> Run<'s> {
         {
             outcome.termination = Termination::NonFiniteResult { column, value };
         }
-        let estimate = (!self.companions.is_empty()
-            && outcome.termination.status() == Status::Completed)
-            .then(|| self.estimate(&record, stop));
+        let completed = outcome.termination.status() == Status::Completed;
+        let estimate = match &self.estimate_method {
+            Some(EstimateMethod::Carried) if completed => {
+                EstimateReport::carried(&scenario.model, &record)
+            }
+            Some(EstimateMethod::Companions(companions)) if completed => {
+                Some(self.estimate(companions, &record, stop))
+            }
+            _ => None,
+        };
         let quantities = (outcome.termination.status() == Status::Completed)
             .then(|| Quantities::of(&record, outcome.t_end, &scenario.metrics));
         Attempt {
@@ -442,11 +506,16 @@ impl<'s> Run<'s> {
     /// The error estimate of a completed run with `record`: its companions
     /// run in turn (observed by their own records alone), up to the first
     /// that does not complete.
-    fn estimate(&self, record: &RunRecord, stop: &AtomicBool) -> EstimateReport {
+    fn estimate(
+        &self,
+        companions: &[Companion],
+        record: &RunRecord,
+        stop: &AtomicBool,
+    ) -> EstimateReport {
         let mut runs = Vec::new();
         let mut records = Vec::new();
         let mut results = Vec::new();
-        for &companion in &self.companions {
+        for &companion in companions {
             let plan = RunPlan {
                 steps: companion.steps,
                 ..self.plan
@@ -455,7 +524,7 @@ impl<'s> Run<'s> {
             let outcome = simulate(
                 self.scenario,
                 companion.stepping,
-                (self.start.clone(), None),
+                (self.start.clone(), None, false),
                 &plan,
                 &mut companion_record,
                 &mut [],
@@ -555,6 +624,14 @@ impl<'s> Run<'s> {
     }
 }
 
+/// The observers of a run: the caller's, the run's own sinks, and how
+/// to make new ones for a redo.
+type Sinks<'a, 'b, 'o> = (
+    &'a mut [&'b mut dyn Observer],
+    &'a mut Vec<Box<dyn Observer + 'o>>,
+    &'a mut dyn FnMut() -> Vec<Box<dyn Observer + 'o>>,
+);
+
 /// What a probe of a run found, and what it cost.
 struct Probe {
     /// The slope its `Δυ` error fell at against the tolerance (none when it
@@ -584,12 +661,13 @@ impl Attempt {
     }
 
     /// The spread of the results of this attempt and of `earlier` ones,
-    /// where it has an error estimate (the only way to have several).
+    /// where there are several (with an error estimate: companions, a
+    /// redo, a probe).
     fn spread(&self, earlier: &[Quantities]) -> Option<Quantities> {
         self.estimate.as_ref()?;
         let mut all = self.results();
         all.extend_from_slice(earlier);
-        Some(Quantities::spread(&all))
+        (all.len() > 1).then(|| Quantities::spread(&all))
     }
 }
 
@@ -652,13 +730,14 @@ impl std::fmt::Display for MethodChoice {
 }
 
 /// Runs `scenario`'s model with `stepping` under `plan` from `start` (the
-/// initial conditions if `None`) within `newton_budget` (if any), feeding
-/// `record` and then `observers`. A
+/// initial conditions if `None`) within `newton_budget` (if any), carrying
+/// its global error beside it if `carry`, feeding `record` and then
+/// `observers`. A
 /// panic ends the run as [`Termination::Panicked`], at the last sample.
 fn simulate(
     scenario: &Scenario,
     stepping: Stepping,
-    (start, newton_budget): (Option<(Real, State)>, Option<u64>),
+    (start, newton_budget, carry): (Option<(Real, State)>, Option<u64>, bool),
     plan: &RunPlan,
     record: &mut RunRecord,
     observers: &mut [&mut dyn Observer],
@@ -672,6 +751,11 @@ fn simulate(
             None => Simulation::new(model, stepping, metrics_node),
         }
         .with_newton_budget(newton_budget);
+        let simulation = if carry {
+            simulation.carrying_error()
+        } else {
+            simulation
+        };
         let mut all = Tee {
             first: &mut *record,
             rest: observers,

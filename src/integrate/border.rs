@@ -14,7 +14,7 @@ use crate::model::dynamics::{
     ReelCoupling, inertial_jacobian, inertial_spin_derivatives, reel_coupling,
     spin_acceleration_row,
 };
-use crate::model::links::BoundaryEnds;
+use crate::model::links::{BoundaryEnds, LinkJacobian};
 use crate::model::state::{Rates, SCALAR_UNKNOWNS, Scalars};
 
 /// A stage's scalar unknowns `[Ω̇, φ̈]` [rad/s²] (each 0 where there is none).
@@ -25,6 +25,8 @@ pub(super) type Unknowns = [Real; SCALAR_UNKNOWNS];
 pub(super) struct ScalarBorder {
     /// `∂Ω̇/∂A_b` of the boundary node, with a spacecraft.
     torque_row: Vec3,
+    /// The boundary link's far end [m], where its reaction acts on the body.
+    anchor: Vec3,
     /// `K⁻¹` times `Ω̇`'s column (the Euler term, and the centrifugal and
     /// Coriolis terms through `Ω = Ω_known + hγ·Ω̇`), rows scaled by `m_i`.
     spin_column: Vec<Vec3>,
@@ -59,6 +61,7 @@ impl ScalarBorder {
         let zeros = vec![Vec3::zeros(); nodes];
         ScalarBorder {
             torque_row: Vec3::zeros(),
+            anchor: Vec3::zeros(),
             spin_column: zeros.clone(),
             reel: ReelBorder {
                 coupling: ReelCoupling::ZERO,
@@ -111,6 +114,7 @@ impl ScalarBorder {
                 .as_ref()
                 .expect("SPINNING requires a spacecraft");
             self.torque_row = spin_acceleration_row(sc, anchor, chain.coupling(b));
+            self.anchor = *anchor;
             // the control's ∂M_c/∂Ω by a central difference (its dependence
             // on ψ and a dynamic reel is left out: an inexact Newton there)
             if sc.torque.is_some() {
@@ -188,6 +192,43 @@ impl ScalarBorder {
         } else {
             [0.0, 0.0]
         }
+    }
+
+    /// The error's carriage through a solved stage
+    /// ([`Dirk`](super::Dirk)'s transport), the boundary node `b`: with the
+    /// chain's right-hand side `residual` (rows scaled by `m_i`: the
+    /// linearised force of the stage's error with its unknowns' part left
+    /// out), that error's boundary node `x_b` [m], `v_b` [m/s] and spin
+    /// rate's `spin_rate` [rad/s], the boundary link's Jacobian `boundary`,
+    /// solves the bordered system as the stage's last iteration did (its
+    /// factorisation and `Ω̇`'s column); `residual` then holds the nodes'
+    /// error of the acceleration. Returns that of `Ω̇`. (No dynamic reel:
+    /// its runs carry no error.)
+    pub fn carry<const SPINNING: bool>(
+        &self,
+        model: &Model,
+        boundary: &LinkJacobian,
+        (x_b, v_b, spin_rate): (&Vec3, &Vec3, Real),
+        chain: &ChainFactor,
+        residual: &mut [Vec3],
+        (b, hg): (usize, Real),
+    ) -> Real {
+        chain.solve(b, residual);
+        let Some(sc) = model.spacecraft.as_ref().filter(|_| SPINNING) else {
+            return 0.0;
+        };
+        // Ω̇'s own right-hand side: the torque's rows by the boundary node's
+        // position and velocity, and the control's by the spin rate
+        let by_position = spin_acceleration_row(sc, &self.anchor, &boundary.wrt_position);
+        let by_velocity = spin_acceleration_row(sc, &self.anchor, &boundary.wrt_velocity);
+        let own = by_position.dot(x_b) + by_velocity.dot(v_b) + self.spin_own / hg * spin_rate;
+        let q = &self.torque_row;
+        let spin_accel =
+            (q.dot(&residual[b]) + own) / (1.0 - self.spin_own - q.dot(&self.spin_column[b]));
+        for (r, z) in residual[..=b].iter_mut().zip(&self.spin_column) {
+            *r += z * spin_accel;
+        }
+        spin_accel
     }
 
     /// The updates of `Ω̇` and `φ̈` [rad/s²] of an iteration with a dynamic

@@ -56,6 +56,8 @@ use crate::model::energy::{self, Work};
 use crate::model::links::{BoundaryEnds, LinkJacobian, boundary_geometry};
 use crate::model::state::{Components, Quadrature, Rates, Scalars, State};
 
+mod transport;
+
 /// An iteration whose update shrinks by less than this factor refactors its matrix.
 const REFACTOR_CONTRACTION: Real = 0.1;
 
@@ -168,6 +170,9 @@ pub struct Dirk {
     /// The stage state component by component for the energy account's
     /// power (with the forces' scratch).
     energy_buffers: [Components; 3],
+    /// The workspace of the global error carried beside the run, where the
+    /// state carries it ([`State::error`]).
+    transport: Option<Box<transport::Transport>>,
 }
 
 impl Dirk {
@@ -204,7 +209,19 @@ impl Dirk {
             reach: vec![0.0; n],
             stretch: vec![None; n],
             energy_buffers: std::array::from_fn(|_| Components::zeros(n)),
+            transport: like
+                .error
+                .is_some()
+                .then(|| Box::new(transport::Transport::new(n, tableau.stages))),
         }
+    }
+
+    /// Carries the global error of the states it steps, each state's
+    /// [`State::error`] (which the states stepped must then have).
+    pub fn carry_error(&mut self) {
+        let (nodes, stages) = (self.acc.len(), self.tableau.stages);
+        self.transport
+            .get_or_insert_with(|| Box::new(transport::Transport::new(nodes, stages)));
     }
 
     /// The Newton counts so far.
@@ -252,6 +269,9 @@ impl Dirk {
         let start_guess = self.rates.scalar_accelerations();
         let start_scalars = state.scalars();
         self.reference_stretch(model, t, descended, &start_scalars);
+        if let (Some(transport), Some(error)) = (&mut self.transport, &state.error) {
+            transport.begin(error, descended - 1);
+        }
         for i in 0..tableau.stages {
             // The known part: y_n + h·Σ_j a_ij·K_j.
             let mut known = start_scalars;
@@ -259,16 +279,11 @@ impl Dirk {
                 self.known_pos.copy_from_slice(&self.start_pos);
                 self.known_vel.copy_from_slice(&self.start_vel);
             } else {
+                let start = (&self.start_pos[..], &self.start_vel[..]);
+                let stages = (&self.stage_vel[..], &self.stage_acc[..]);
                 for k in 0..n {
-                    let mut pos = self.start_pos[k];
-                    let mut vel = self.start_vel[k];
-                    for j in 0..i {
-                        let w = h * tableau.a[i][j];
-                        pos += w * self.stage_vel[j][k];
-                        vel += w * self.stage_acc[j][k];
-                    }
-                    self.known_pos[k] = pos;
-                    self.known_vel[k] = vel;
+                    (self.known_pos[k], self.known_vel[k]) =
+                        known_part(tableau, (i, h), start, stages, k);
                 }
                 for j in 0..i {
                     known = known.add(h * tableau.a[i][j], &self.stage_rates[j]);
@@ -290,6 +305,7 @@ impl Dirk {
                 .inspect_err(|_| self.restore_guess(start_guess))?;
             self.stage_vel[i].copy_from_slice(&self.stage.vel);
             self.stage_acc[i].copy_from_slice(&self.acc);
+            self.carry_stage::<SPINNING>(model, &stage, (i, h), unknowns);
             let power = if model.energy_account {
                 self.power(model, stage.t, descended)
             } else {
@@ -317,8 +333,14 @@ impl Dirk {
                 None => solved.0[k],
             },
         )));
-        self.rates
-            .set_scalar_accelerations(self.stage_rates[last].accelerations());
+        let end_accel = self.stage_rates[last].accelerations();
+        if let Some(mut error) = state.error.take() {
+            let accel = (start_guess, end_accel);
+            let span = (t, h, descended);
+            self.end_transport::<SPINNING>(model, span, &start_scalars, accel, state, &mut error);
+            state.error = Some(error);
+        }
+        self.rates.set_scalar_accelerations(end_accel);
         self.last_step = h;
         self.last_descended = descended;
         Ok(())
@@ -794,6 +816,26 @@ impl Dirk {
             last_update,
         })
     }
+}
+
+/// Node `k`'s known part of stage `i` of a step of `h` [s], `x_n + h·Σ_j
+/// a_ij·V_j` and `v_n + h·Σ_j a_ij·A_j` over the earlier stages, from the
+/// step's start `(x_n, v_n)` and the stages' `(V_j, A_j)`, node by node.
+#[inline(always)]
+fn known_part(
+    tableau: &Tableau,
+    (i, h): (usize, Real),
+    (pos, vel): (&[Vec3], &[Vec3]),
+    (stage_vel, stage_acc): (&[Vec<Vec3>], &[Vec<Vec3>]),
+    k: usize,
+) -> (Vec3, Vec3) {
+    let (mut pos, mut vel) = (pos[k], vel[k]);
+    for j in 0..i {
+        let w = h * tableau.a[i][j];
+        pos += w * stage_vel[j][k];
+        vel += w * stage_acc[j][k];
+    }
+    (pos, vel)
 }
 
 /// A stage's positions and velocities, one vector per node (the layout of

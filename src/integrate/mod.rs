@@ -207,6 +207,18 @@ impl Stepper {
         }
     }
 
+    /// Carries the global error of the states it steps, where its method
+    /// can (an implicit one); whether it does.
+    pub fn carry_error(&mut self) -> bool {
+        match self {
+            Stepper::Rk4(_) => false,
+            Stepper::Implicit(dirk) => {
+                dirk.carry_error();
+                true
+            }
+        }
+    }
+
     /// Advances `state` from `t` to `t + h` [s] with `descended` nodes off the
     /// bobbin. Only an implicit method can fail ([`StepFailure`]).
     #[inline]

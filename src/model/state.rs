@@ -28,6 +28,41 @@ pub struct State {
     /// The spin control's angular impulse since the start [N·m·s]
     /// (`spacecraft.torque`; 0 without one): booked against `H`.
     pub control_impulse: Real,
+    /// The state's estimated global error, where the run carries it
+    /// (`run.error_estimate` on an implicit adaptive run).
+    pub error: Option<Box<StateError>>,
+}
+
+/// A state's global error to first order, the integrated state less the
+/// exact solution, as an implicit method carries it beside the run: node by
+/// node (the nodes on the bobbin, placed by the law, have none) and of the
+/// scalars ([`Scalars`]: the spin rate's; the others are left at 0).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StateError {
+    /// Of each node's position [m].
+    pub pos: Vec<Vec3>,
+    /// Of each node's velocity [m/s].
+    pub vel: Vec<Vec3>,
+    /// Of the scalars.
+    pub scalars: Scalars,
+    /// The local error of the step that ended here (positions [m],
+    /// velocities [m/s], scalars), not yet in the error above: the next
+    /// step carries it in, and its method damps the stiff part of it that
+    /// the estimate of the local error holds at full size.
+    pub local: (Vec<Vec3>, Vec<Vec3>, Scalars),
+}
+
+impl StateError {
+    /// No error, for `nodes` nodes.
+    pub fn zero(nodes: usize) -> StateError {
+        let zeros = vec![Vec3::zeros(); nodes];
+        StateError {
+            pos: zeros.clone(),
+            vel: zeros.clone(),
+            scalars: Scalars::default(),
+            local: (zeros.clone(), zeros, Scalars::default()),
+        }
+    }
 }
 
 impl State {
@@ -44,6 +79,7 @@ impl State {
             reel_rate: model.bobbin.law.reel().map_or(0.0, |r| r.initial_rate),
             work: Work::default(),
             control_impulse: 0.0,
+            error: None,
         };
         for i in 0..n {
             let (p, v) = model.on_bobbin(i, 0.0);
@@ -104,6 +140,19 @@ impl State {
                 end_acc.reel_accel,
             ],
         );
+        // the error carried beside them, linear between the ends
+        if let (Some(e0), Some(e1), Some(e)) = (
+            start.state.error.as_deref(),
+            end.state.error.as_deref(),
+            self.error.as_deref_mut(),
+        ) {
+            let linear = |a: Vec3, b: Vec3| a + (b - a) * s;
+            for k in 0..nodes {
+                e.pos[k] = linear(e0.pos[k], e1.pos[k]);
+                e.vel[k] = linear(e0.vel[k], e1.vel[k]);
+            }
+            e.scalars = e0.scalars.add(s, &e1.scalars.add(-1.0, &e0.scalars));
+        }
     }
 
     /// The first node (0-based) whose position or velocity is not finite, or
@@ -622,6 +671,7 @@ mod tests {
                 reel_rate: -3.0 * v(t),
                 work: Work::default(),
                 control_impulse: 0.0,
+                error: None,
             };
             let mut acc = Accelerations::new(3);
             for i in 0..3 {

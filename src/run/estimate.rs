@@ -4,12 +4,147 @@
 //! by how much the companion is expected to cut the error (Richardson's
 //! argument); the largest of them is the run's.
 
-use crate::integrate::{DescentEvents, Method, MethodKind, NewtonSettings, Stepping};
+use crate::integrate::{BobbinNodes, DescentEvents, Method, MethodKind, NewtonSettings, Stepping};
 use crate::math::Real;
+use crate::model::Model;
 use crate::model::metrics::{angle_stats, compare_series};
+use crate::names::Named;
 use crate::run::plan::StepPlan;
 use crate::run::record::{MetricsSettings, RunRecord};
 use crate::run::{Outcome, Status};
+
+/// What `run.error_estimate` asks for: a name, or `true` (`"on"`) or
+/// `false` (`"off"`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum EstimateSetting {
+    /// The error carried beside the run where the run can carry it
+    /// ([`EstimateMethod::can_carry`]), none elsewhere.
+    Auto,
+    /// Carried where the run can carry it, against companions elsewhere.
+    On,
+    /// Against companions, whatever the run.
+    Companions,
+    /// None.
+    Off,
+}
+
+impl Named for EstimateSetting {
+    const NAMES: &'static [&'static str] = &["auto", "on", "companions", "off"];
+    fn name(self) -> &'static str {
+        Self::NAMES[self as usize]
+    }
+    fn from_name(name: &str) -> Option<EstimateSetting> {
+        use EstimateSetting::*;
+        [Auto, On, Companions, Off]
+            .into_iter()
+            .find(|s| s.name() == name)
+    }
+}
+
+impl serde::Serialize for EstimateSetting {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for EstimateSetting {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visitor;
+        impl serde::de::Visitor<'_> for Visitor {
+            type Value = EstimateSetting;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                write!(f, "one of {:?}, true or false", EstimateSetting::NAMES)
+            }
+            fn visit_bool<E: serde::de::Error>(self, on: bool) -> Result<EstimateSetting, E> {
+                Ok(if on {
+                    EstimateSetting::On
+                } else {
+                    EstimateSetting::Off
+                })
+            }
+            fn visit_str<E: serde::de::Error>(self, name: &str) -> Result<EstimateSetting, E> {
+                EstimateSetting::from_name(name)
+                    .ok_or_else(|| E::unknown_variant(name, EstimateSetting::NAMES))
+            }
+        }
+        d.deserialize_any(Visitor)
+    }
+}
+
+/// How a run's global error is estimated (`run.error_estimate`).
+#[derive(Debug, Clone, PartialEq)]
+pub enum EstimateMethod {
+    /// Carried beside the run ([`crate::model::state::StateError`]).
+    Carried,
+    /// Against the run integrated again at these tighter settings.
+    Companions(Vec<Companion>),
+}
+
+impl EstimateMethod {
+    /// As `setting` asks, for a run of `model` with `steps` and `stepping`
+    /// sampled every `sample_interval` [s] (`None`: no estimate).
+    pub fn of(
+        setting: EstimateSetting,
+        model: &Model,
+        (steps, stepping): (&StepPlan, &Stepping),
+        sample_interval: Real,
+    ) -> Option<EstimateMethod> {
+        let carried = EstimateMethod::can_carry(model, steps, stepping);
+        let companions =
+            || EstimateMethod::Companions(Companion::of(steps, stepping, sample_interval));
+        match setting {
+            EstimateSetting::Off => None,
+            EstimateSetting::Auto => carried.then_some(EstimateMethod::Carried),
+            EstimateSetting::On if carried => Some(EstimateMethod::Carried),
+            EstimateSetting::On | EstimateSetting::Companions => Some(companions()),
+        }
+    }
+
+    /// Whether a run can carry its global error beside it: an implicit
+    /// method's adaptive steps (whose samples are interpolated), each to
+    /// an exact descent, with the nodes on the bobbin where the law puts
+    /// them (they have no error) and no dynamic reel (whose border the
+    /// carriage does not take).
+    pub fn can_carry(model: &Model, steps: &StepPlan, stepping: &Stepping) -> bool {
+        matches!(steps, StepPlan::Adaptive { .. })
+            && stepping.method.kind().is_implicit()
+            && stepping.descent_events == DescentEvents::Exact
+            && stepping.bobbin_nodes == BobbinNodes::Law
+            && model.bobbin.law.reel().is_none()
+    }
+
+    /// The same method at `steps` and `stepping` (a redo's): its
+    /// companions then at those.
+    pub fn at(
+        &self,
+        steps: &StepPlan,
+        stepping: &Stepping,
+        sample_interval: Real,
+    ) -> EstimateMethod {
+        match self {
+            EstimateMethod::Carried => EstimateMethod::Carried,
+            EstimateMethod::Companions(_) => {
+                EstimateMethod::Companions(Companion::of(steps, stepping, sample_interval))
+            }
+        }
+    }
+
+    /// Its name in the summary.
+    pub fn name(&self) -> &'static str {
+        match self {
+            EstimateMethod::Carried => "carried",
+            EstimateMethod::Companions(_) => "companions",
+        }
+    }
+
+    /// Its companions (none when carried).
+    pub fn companions(&self) -> &[Companion] {
+        match self {
+            EstimateMethod::Carried => &[],
+            EstimateMethod::Companions(companions) => companions,
+        }
+    }
+}
 
 /// An adaptive run's companion is run at the tolerance over this.
 pub const TOLERANCE_DIVISOR: Real = 10.0;
@@ -160,6 +295,25 @@ pub struct ErrorEstimate {
 }
 
 impl ErrorEstimate {
+    /// The estimate of the error of a run of `model` with record `run`
+    /// from the global error it carried (none where it carried none): the
+    /// difference of `Δυ` and `Ω` from those of its states less their
+    /// errors; for `H`, without forces, the run's own drift, which is its
+    /// error (the exact motion keeps `H − H(0) − Σ jumps` at 0), where a
+    /// difference from the carried error would be the small difference of
+    /// large terms (on the paper's heliogyro at n = 1000, 74 times the
+    /// drift it is an estimate of); with forces, whose torque moves `H`,
+    /// none.
+    pub fn carried(model: &Model, run: &RunRecord) -> Option<ErrorEstimate> {
+        let free = run.error_free.as_ref()?;
+        Some(ErrorEstimate {
+            dv_rms_deg: compare_series(&run.dv_deg, &free.dv_deg).map(|(rms, _, _)| rms),
+            spin_rate_final: (run.last_spin.zip(free.last_spin_rate))
+                .map(|((w, _), free)| (w - free).abs()),
+            angmom_drift: run.angmom_drift_max.filter(|_| model.forces.is_empty()),
+        })
+    }
+
     /// The estimate of `run`'s error from its companions' records, each
     /// with the error ratio it is expected to bring.
     pub fn of(run: &RunRecord, companions: &[(RunRecord, Real)]) -> ErrorEstimate {
@@ -250,6 +404,21 @@ pub struct EstimateReport {
 }
 
 impl EstimateReport {
+    /// The report of a run of `model` with `record` that carried its
+    /// error (none where it carried none): no other integration, so no
+    /// results of its own for the spreads (the states less their errors
+    /// are no motion where the linearisation fails: on a whipping blade,
+    /// 9.4 rad/s off a spin of 5.9).
+    pub fn carried(model: &Model, record: &RunRecord) -> Option<EstimateReport> {
+        record.error_free.as_ref()?;
+        Some(EstimateReport {
+            runs: Vec::new(),
+            results: Vec::new(),
+            records: Vec::new(),
+            estimate: ErrorEstimate::carried(model, record),
+        })
+    }
+
     /// Why there is no estimate, when there is none.
     pub fn problem(&self) -> Option<String> {
         if self.estimate.is_some() {

@@ -18,7 +18,9 @@ mod sampler;
 pub mod simulation;
 
 pub use ledger::AngularMomentum;
-pub use observer::{Diagnostics, Observer, ObserverError, RunEnd, Sample, SpinDiagnostics};
+pub use observer::{
+    Diagnostics, ErrorFree, Observer, ObserverError, RunEnd, Sample, SpinDiagnostics,
+};
 pub use plan::{RunPlan, SampleClock, StepPlan};
 pub use simulation::{MAX_HALVINGS, Simulation};
 

@@ -29,6 +29,19 @@ pub struct Sample<'a> {
     /// (0-based, node 0 the tip), for every free node (the nodes before the
     /// boundary node); positive in tension, 0 for a slack tension-only link.
     pub link_tensions: &'a [Real],
+    /// What the state less its estimated global error gives, where the run
+    /// carries that error ([`State::error`]).
+    pub error_free: Option<ErrorFree>,
+}
+
+/// What a sample's state less its estimated global error gives: the
+/// results the run's error is estimated in.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ErrorFree {
+    /// `Δυ` of the chosen node [rad], `None` while it is on the bobbin.
+    pub delta_upsilon: Option<Real>,
+    /// `Ω` [rad/s], with a spacecraft.
+    pub spin_rate: Option<Real>,
 }
 
 /// Quantities derived from a state at a sample.

@@ -80,6 +80,17 @@ impl Row {
     }
 }
 
+/// The paper's quasi-static criterion of a run of `model` with `record`
+/// and `outcome`, with a spacecraft: `2·J_KA·v/(L0·H(0))` at the run's
+/// largest pay-out speed `v`, `sin Δυ` of a straight blade trailing at the
+/// angle the spin-down needs; over 1 there is no such angle and the blade
+/// whips.
+pub fn whip_index(model: &Model, record: &RunRecord, outcome: &Outcome) -> Option<Real> {
+    let sc = model.spacecraft.as_ref()?;
+    let h = outcome.angular_momentum?;
+    Some(2.0 * sc.inertia * record.payout_speed_max / (sc.hub_offset * h.initial))
+}
+
 /// What a run's summary needs of its samples: the observer every run has.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct RunRecord {
@@ -107,10 +118,29 @@ pub struct RunRecord {
     pub payout_speed_max: Real,
     /// The pay-out speed over the last sample interval [m/s].
     pub payout_speed_last: Option<Real>,
+    /// What the samples less their estimated global error gave, where the
+    /// run carries it ([`Sample::error_free`]).
+    pub error_free: Option<ErrorFreeRecord>,
+}
+
+/// What a run's samples less their carried global error gave.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ErrorFreeRecord {
+    /// `(t [s], Δυ [deg])` at every sample where the chosen node has left.
+    pub dv_deg: Vec<(Real, Real)>,
+    /// `Ω` [rad/s] at the last sample, with a spacecraft.
+    pub last_spin_rate: Option<Real>,
 }
 
 impl Observer for RunRecord {
     fn sample(&mut self, s: &Sample<'_>) -> Result<(), ObserverError> {
+        if let Some(free) = s.error_free {
+            let record = self.error_free.get_or_insert_default();
+            if let Some(angle) = free.delta_upsilon {
+                record.dv_deg.push((s.t, angle.to_degrees()));
+            }
+            record.last_spin_rate = free.spin_rate;
+        }
         let d = s.diagnostics;
         if let Some(angle) = d.delta_upsilon {
             self.dv_deg.push((s.t, angle.to_degrees()));
@@ -335,7 +365,8 @@ impl Summary {
             dv_err_est_deg: None,
             spin_rate_final_err_est: None,
             angmom_drift_err_est: None,
-            error_estimate_wall_s: estimate.map(|e| e.wall().as_secs_f64()),
+            error_estimate_wall_s: (estimate.filter(|e| !e.runs.is_empty()))
+                .map(|e| e.wall().as_secs_f64()),
             tolerance_run: accuracy.tolerance_run,
             t_end_spread: None,
             dv_mean_spread_deg: None,
@@ -361,14 +392,7 @@ impl Summary {
         }
         summary.payout_speed_max = Some(record.payout_speed_max);
         summary.payout_speed_final = record.payout_speed_last;
-        summary.whip_index =
-            model
-                .spacecraft
-                .as_ref()
-                .zip(outcome.angular_momentum)
-                .map(|(sc, h)| {
-                    2.0 * sc.inertia * record.payout_speed_max / (sc.hub_offset * h.initial)
-                });
+        summary.whip_index = whip_index(model, record, outcome);
         summary.spin_rate_final = record.last_spin.map(|(w, _)| w);
         summary.spin_rate_final_eq18 = record.last_spin.map(|(_, w18)| w18);
         summary.spin_rate_rel_err = match (summary.spin_rate_final, summary.spin_rate_final_eq18) {

@@ -14,7 +14,7 @@ use crate::model::state::{Components, Endpoint, State};
 use crate::model::{Model, Spacecraft};
 use crate::run::ledger::Ledgers;
 use crate::run::{
-    Diagnostics, Observer, ObserverError, RunPlan, Sample, SampleClock, SpinDiagnostics,
+    Diagnostics, ErrorFree, Observer, ObserverError, RunPlan, Sample, SampleClock, SpinDiagnostics,
     Termination,
 };
 
@@ -66,6 +66,22 @@ impl Moment<'_> {
         out.extend(
             (0..free).map(|i| link_tension(self.model, i, &self.state.pos, &self.state.vel)),
         );
+    }
+
+    /// What the state less its carried error gives ([`State::error`]; none
+    /// where it carries none), `Δυ` of the 0-based node `metrics_node`.
+    fn error_free(&self, metrics_node: usize) -> Option<ErrorFree> {
+        let error = self.state.error.as_deref()?;
+        let delta_upsilon = (metrics_node < self.descended).then(|| {
+            let node = self.state.pos.get(metrics_node) - error.pos[metrics_node];
+            metrics::delta_upsilon(self.model, self.bobbin().0, &node).0
+        });
+        let spin_rate = (self.model.spacecraft.as_ref())
+            .map(|_| self.state.spin_rate - error.scalars.spin_rate());
+        Some(ErrorFree {
+            delta_upsilon,
+            spin_rate,
+        })
     }
 
     /// The tensions and the body's torque (a step's end), into `out`.
@@ -276,6 +292,7 @@ impl Sampler {
             None => at.free_link_tensions(&mut self.link_tensions),
         }
         let sample = Sample {
+            error_free: at.error_free(self.metrics_node),
             t: at.t,
             step: steps,
             phi: at.bobbin().0,

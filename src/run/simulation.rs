@@ -13,7 +13,7 @@ use crate::integrate::{
 use crate::math::Real;
 use crate::model::Model;
 use crate::model::energy::EnergyAccount;
-use crate::model::state::{NonFinite, State};
+use crate::model::state::{NonFinite, State, StateError};
 use crate::run::clock::thread_cpu_time;
 use crate::run::events::Events;
 use crate::run::ledger::{AngularMomentum, Ledgers};
@@ -141,6 +141,19 @@ impl<'m> Simulation<'m> {
     /// iterations (rejected steps' too) pass `budget`.
     pub fn with_newton_budget(mut self, budget: Option<u64>) -> Simulation<'m> {
         self.newton_budget = budget;
+        self
+    }
+
+    /// The simulation carrying its state's global error beside it
+    /// ([`State::error`]: the start's, or none), where its method can (an
+    /// implicit one).
+    pub fn carrying_error(mut self) -> Simulation<'m> {
+        if self.stepper.carry_error() {
+            let nodes = self.state.nodes();
+            (self.state.error).get_or_insert_with(|| Box::new(StateError::zero(nodes)));
+        } else {
+            self.state.error = None;
+        }
         self
     }
 

@@ -23,6 +23,8 @@ pub enum ValueKind {
     },
     /// One of these names.
     Choice(&'static [&'static str]),
+    /// One of these names, or `true` or `false` (which name two of them).
+    ChoiceOrBoolean(&'static [&'static str]),
     /// Seconds (> 0) or the string `"auto"`.
     SecondsOrAuto,
     Boolean,
@@ -293,6 +295,10 @@ fn value_schema(k: &Key) -> serde_json::Value {
             json!({ "type": "integer", "minimum": min, "maximum": max })
         }
         ValueKind::Choice(values) => json!({ "type": "string", "enum": values }),
+        ValueKind::ChoiceOrBoolean(values) => json!({ "oneOf": [
+            { "type": "string", "enum": values },
+            { "type": "boolean" }
+        ] }),
         ValueKind::SecondsOrAuto => json!({ "oneOf": [
             { "type": "number", "exclusiveMinimum": 0.0 },
             { "const": "auto" }
@@ -420,6 +426,13 @@ fn values_text(kind: &ValueKind) -> String {
             .map(|n| format!("\"{n}\""))
             .collect::<Vec<_>>()
             .join(", "),
+        ValueKind::ChoiceOrBoolean(names) => {
+            let names = names.iter().map(|n| format!("\"{n}\""));
+            names
+                .chain(["true".into(), "false".into()])
+                .collect::<Vec<_>>()
+                .join(", ")
+        }
         ValueKind::SecondsOrAuto => "> 0 or \"auto\"".into(),
         ValueKind::Boolean => "true, false".into(),
         ValueKind::Text => "text".into(),

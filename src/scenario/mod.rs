@@ -37,7 +37,7 @@ use crate::model::stability::StabilityBounds;
 use crate::model::{Bobbin, Model};
 use crate::names::Named;
 use crate::run::RunPlan;
-use crate::run::estimate::Companion;
+use crate::run::estimate::EstimateMethod;
 use crate::run::record::MetricsSettings;
 use keys::{Default, Key, ValueKind};
 
@@ -86,8 +86,12 @@ pub use thread::RawThread;
 /// implicit methods' results, at the Newton tolerance's level); the samples'
 /// interpolant by precomputed weights and the wound nodes placed by the
 /// angle-difference identity (the samples of runs on `integrator.bobbin_nodes
-/// = "law"`, to rounding).
-pub const MODEL_VERSION: &str = "unspool-model-13";
+/// = "law"`, to rounding). 14: `run.error_estimate = "auto"` by default:
+/// sdirk2 and sdirk3 runs at adaptive steps carry their global error (the
+/// summary's estimate columns filled in, `error_estimate` the method's
+/// name) and are redone or marked where it misses; the runs themselves
+/// are bitwise 13's.
+pub const MODEL_VERSION: &str = "unspool-model-14";
 
 /// Why a scenario was refused.
 #[derive(Debug, thiserror::Error)]
@@ -195,9 +199,9 @@ pub struct Scenario {
     pub sample_interval: Real,
     /// A run planned for more steps × nodes is refused.
     pub max_node_steps: Real,
-    /// The tighter settings each run's global error is estimated against
-    /// (`run.error_estimate`; none when off).
-    pub error_estimate: Vec<Companion>,
+    /// How each run's global error is estimated (`run.error_estimate`;
+    /// none when off or where `"auto"` has none).
+    pub error_estimate: Option<EstimateMethod>,
     /// Whether a run whose error estimate misses its tolerance is integrated
     /// again at a tighter one (`run.redo`, with the estimate).
     pub redo: bool,
@@ -626,11 +630,11 @@ fn validate(
     let error_estimate = run::error_estimate(
         &ck,
         run,
-        &plan.steps,
-        &integration.stepping,
+        &model,
+        (&plan.steps, &integration.stepping),
         plan.sample_interval(),
     )?;
-    let redo = run::redo(&ck, run, !error_estimate.is_empty())?;
+    let redo = run::redo(&ck, run, error_estimate.is_some())?;
     // the RK4 alternative of "auto": the resolved scenario, RK4's
     let rk4_alternative = (raw.integrator.as_ref().and_then(|i| i.method) == Some(RawMethod::Auto))
         .then(|| {
@@ -665,17 +669,19 @@ fn validate(
 }
 
 impl Scenario {
-    /// With `run.error_estimate`, the runs it estimates its error against
-    /// (its companions' steps and methods, no estimate of their own), to be
-    /// run: their resolved form and run id stay the run's.
+    /// With `run.error_estimate`'s companions, the runs it estimates its
+    /// error against (their steps and methods, no estimate of their own),
+    /// to be run: their resolved form and run id stay the run's.
     pub fn companion_runs(&self) -> Vec<Scenario> {
-        self.error_estimate
+        let companions = self.error_estimate.as_ref().map(EstimateMethod::companions);
+        companions
+            .unwrap_or_default()
             .iter()
             .map(|companion| {
                 let mut run = self.clone();
                 run.plan.steps = companion.steps;
                 run.stepping = companion.stepping;
-                run.error_estimate = Vec::new();
+                run.error_estimate = None;
                 run.rk4_alternative = None;
                 run
             })
@@ -781,7 +787,7 @@ mod tests {
                 (ValueKind::Number { .. }, Default::Number(_))
                 | (ValueKind::Integer { .. }, Default::Integer(_))
                 | (ValueKind::Boolean, Default::Bool(_))
-                | (ValueKind::Choice(_), Default::Name(_))
+                | (ValueKind::Choice(_) | ValueKind::ChoiceOrBoolean(_), Default::Name(_))
                 | (ValueKind::Text, Default::Text(_))
                 | (ValueKind::SecondsOrAuto, Default::Name("auto"))
                 | (_, Default::Required | Default::RequiredWhen(_) | Default::Derived(_)) => {}

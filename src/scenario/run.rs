@@ -5,8 +5,9 @@ use super::{Checker, ScenarioError};
 use crate::integrate::Stepping;
 use crate::math::Real;
 use crate::model::{Boundary, FrameTerms, Model};
+use crate::names::Named;
 use crate::run::RunPlan;
-use crate::run::estimate::Companion;
+use crate::run::estimate::{EstimateMethod, EstimateSetting};
 use crate::run::plan::StepPlan;
 
 /// `run.max_node_steps` by default: about 6 CPU-days at 50 ns per node-step.
@@ -33,11 +34,11 @@ scenario_table! {
             Default::Bool(false),
             "the root node leaves at full deployment and the thread flies free (needs run.end_time)",
         );
-        error_estimate: bool => Key::new(
-            ValueKind::Boolean,
+        error_estimate: EstimateSetting => Key::new(
+            ValueKind::ChoiceOrBoolean(EstimateSetting::NAMES),
             "-",
-            Default::Bool(false),
-            "also integrate each run at a tighter setting (a fixed step: at a half and at a quarter of the step; adaptive steps: at a tenth of integrator.tolerance, with sdirk3 for sdirk2) and report the run's global error from the difference (the larger of the two for a fixed step): summary columns dv_err_est_deg, spin_rate_final_err_est, angmom_drift_err_est (cost: a fixed step's companions take 6 times the run's steps; adaptive steps' 1.2-1.8x the run's CPU time at the default tolerance on the bundled scenes, 2.0-4.1x on others; left out of the resolved scenario when false)",
+            Default::Name("auto"),
+            "each run's global error, reported in the summary columns dv_err_est_deg, spin_rate_final_err_est, angmom_drift_err_est and acted on (run.redo): \"auto\" carries it beside the run where the run can (sdirk2 and sdirk3 with step = \"auto\", exact descents, the nodes on the bobbin by the law, no dynamic reel: each step takes the error through its own stages, linearised, and adds the local error of the step before from a quadrature of its accelerations; about 1.2-1.3x the run's CPU time) and estimates none elsewhere (a fixed step asks for no accuracy); \"on\" (true) carries it where it can and elsewhere also integrates the run at tighter settings, its companions; \"companions\" does that for every run (a fixed step: at a half and at a quarter of the step, 6 times the run's steps; adaptive steps: at a tenth of integrator.tolerance, with sdirk3 for sdirk2, 2.0-4.1x the run's CPU time) and reports the difference; \"off\" (false) none (left out of the resolved scenario)",
         )
         .no_column();
         redo: bool => Key::new(
@@ -112,22 +113,23 @@ pub(super) fn release(
     Ok(release)
 }
 
-/// `run.error_estimate`: the companions a run's error is estimated against,
-/// none if not asked for. Left out of the resolved scenario when false, so
-/// that the runs without it keep their ids.
+/// `run.error_estimate`: how a run of `model` with `steps` and `stepping`
+/// (sampled every `sample_interval` [s]) estimates its error, if it does.
+/// Left out of the resolved scenario where there is none, so that the runs
+/// without it keep their ids.
 pub(super) fn error_estimate(
     ck: &Checker<'_>,
     raw: &mut RawRun,
-    steps: &StepPlan,
-    stepping: &Stepping,
+    model: &Model,
+    (steps, stepping): (&StepPlan, &Stepping),
     sample_interval: Real,
-) -> Result<Vec<Companion>, ScenarioError> {
-    let on = ck.flag(&RawRun::error_estimate, &mut raw.error_estimate)?;
-    if !on {
+) -> Result<Option<EstimateMethod>, ScenarioError> {
+    let setting = ck.choice(&RawRun::error_estimate, &mut raw.error_estimate)?;
+    let method = EstimateMethod::of(setting, model, (steps, stepping), sample_interval);
+    if method.is_none() {
         raw.error_estimate = None;
-        return Ok(Vec::new());
     }
-    Ok(Companion::of(steps, stepping, sample_interval))
+    Ok(method)
 }
 
 /// `run.redo`: whether a run whose error estimate misses its tolerance is

@@ -119,7 +119,8 @@ def test_check_resolves_the_grid_that_run_computes(scenario, by_package):
     assert checked["runs"] == 4
     assert [p["run_id"] for p in checked["points"]] == by_package.run_ids
     assert checked["resolved"]["thread"]["nodes"] == 8
-    assert checked["resolved"]["run"]["error_estimate"] is True
+    # true resolves to the name it stands for
+    assert checked["resolved"]["run"]["error_estimate"] == "on"
 
 
 def test_python_values_are_the_overrides_toml_would_give(scenario):

@@ -21,7 +21,7 @@ fn parameter_column(key: &'static Key) -> Column<SummaryRecord> {
     let kind = match key.kind {
         ValueKind::Number { .. } | ValueKind::SecondsOrAuto => Kind::Float64,
         ValueKind::Integer { .. } => Kind::Int64,
-        ValueKind::Choice(_) | ValueKind::Text => Kind::Utf8,
+        ValueKind::Choice(_) | ValueKind::ChoiceOrBoolean(_) | ValueKind::Text => Kind::Utf8,
         ValueKind::Boolean => Kind::Boolean,
         ValueKind::Vector | ValueKind::Pairs => {
             unreachable!("{}: a list is not a summary column", key.path)
@@ -127,11 +127,14 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
         ),
         Column::new(
             "error_estimate",
-            Kind::Boolean,
+            Kind::Utf8,
             "-",
-            "run.error_estimate: whether the run was also integrated at a tighter setting to estimate its error",
-            |r: &R| Cell::Bool(!r.scenario.error_estimate.is_empty()),
-        ),
+            "run.error_estimate: how the run's error was estimated: \"carried\" beside the run, or against \"companions\", the run integrated at tighter settings (null: none)",
+            |r: &R| {
+                Cell::Text(r.scenario.error_estimate.as_ref().map(|m| m.name().to_string()))
+            },
+        )
+        .nullable(),
         float(
             "step_bound",
             "s",
@@ -315,19 +318,19 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
         float(
             "dv_err_est_deg",
             "deg",
-            "run.error_estimate: estimated RMS over the samples of the error of dv(t): the RMS difference from the run at the tighter setting over 1 - the error ratio it is expected to bring (a fixed step: the larger of the estimates at a half and a quarter of the step, ratios 2^-order and 4^-order, order 1 with end-of-step descents; a tenth of the tolerance, with sdirk3 for sdirk2: 1/10) (null when off or when that run did not complete)",
+            "run.error_estimate: estimated RMS over the samples of the error of dv(t): carried, the RMS difference from dv of the samples less their carried error; against companions, the RMS difference from the run at the tighter setting over 1 - the error ratio it is expected to bring (a fixed step: the larger of the estimates at a half and a quarter of the step, ratios 2^-order and 4^-order, order 1 with end-of-step descents; a tenth of the tolerance, with sdirk3 for sdirk2: 1/10) (null when off or when that run did not complete)",
             |r: &R| opt(r.summary.dv_err_est_deg),
         ),
         float(
             "spin_rate_final_err_est",
             "rad/s",
-            "run.error_estimate: estimated error of spin_rate_final, from the same difference (null without a spacecraft)",
+            "run.error_estimate: estimated error of spin_rate_final, from the same difference (carried: the carried error of the spin rate at the last sample) (null without a spacecraft)",
             |r: &R| opt(r.summary.spin_rate_final_err_est),
         ),
         float(
             "angmom_drift_err_est",
             "1",
-            "run.error_estimate: estimated largest error over the samples of the relative angular-momentum drift (H - H(0) - jumps)/|H(0)|, from the same difference; to be read against angmom_drift_max (null without a spacecraft)",
+            "run.error_estimate: estimated largest error over the samples of the relative angular-momentum drift (H - H(0) - jumps)/|H(0)|, from the same difference; to be read against angmom_drift_max (carried: angmom_drift_max itself, the drift being the run's error in H where no force moves H; null with [[forces]] or without a spacecraft)",
             |r: &R| opt(r.summary.angmom_drift_err_est),
         ),
         float(
@@ -339,7 +342,7 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
         float(
             "t_end_spread",
             "s",
-            "run.error_estimate: largest less smallest t_end over the run's integrations (the run, its error estimate's, a redo's and its estimate's): the reproducibility of the deployment time (null when off)",
+            "run.error_estimate: largest less smallest t_end over the run's integrations (the run, its companions', a redo's or a probe's and their companions'): the reproducibility of the deployment time (null when off or integrated once: a carried estimate that held)",
             |r: &R| opt(r.summary.t_end_spread),
         ),
         float(
@@ -384,7 +387,7 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
         float(
             "error_estimate_wall_s",
             "s",
-            "run.error_estimate: wall time of the run at the tighter setting, beside wall_s (null when off)",
+            "run.error_estimate: wall time of the companions' runs at the tighter settings, beside wall_s (null when off or carried: a carried estimate's cost is in wall_s)",
             |r: &R| opt(r.summary.error_estimate_wall_s),
         ),
     ]);
