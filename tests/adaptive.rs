@@ -361,14 +361,18 @@ fn each_runs_error_estimate_is_within_three_times_its_error_against_a_fine_refer
             s.spin_rate_final_err_est.unwrap(),
             (s.spin_rate_final.unwrap() - spin_ref).abs(),
         );
-        // the reference keeps H to round-off: the run's drift is its error
-        // (which is what a carried estimate reports)
+        // the reference keeps H to round-off: the run's drift is its error,
+        // which a carried estimate reports as it is (no forces here)
         assert!(reference.summary.angmom_drift_max.unwrap() < 1e-3 * s.angmom_drift_max.unwrap());
-        within_3(
-            "angular-momentum drift",
-            s.angmom_drift_err_est.unwrap(),
-            s.angmom_drift_max.unwrap(),
-        );
+        if companions {
+            within_3(
+                "angular-momentum drift",
+                s.angmom_drift_err_est.unwrap(),
+                s.angmom_drift_max.unwrap(),
+            );
+        } else {
+            assert_eq!(s.angmom_drift_err_est, s.angmom_drift_max);
+        }
         assert_eq!(s.error_estimate_wall_s.is_some(), companions);
     }
 }
@@ -663,18 +667,15 @@ fn the_carried_error_is_the_motions_linearisation() {
         )
     };
     let record = |scenario: &Scenario, error: Option<Real>| {
-        let mut state = State::initial(&scenario.model);
-        state.error = error.map(|e| {
-            let mut start = StateError::zero(state.nodes());
-            start.scalars = start.scalars.with_spin_rate(e);
-            Box::new(start)
-        });
         let mut record = RunRecord::default();
-        let simulation = Simulation::from_state(&scenario.model, scenario.stepping, 0.0, state, 0);
-        let simulation = if error.is_some() {
-            simulation.carrying_error()
-        } else {
-            simulation
+        let simulation = Simulation::new(&scenario.model, scenario.stepping, 0);
+        let simulation = match error {
+            Some(e) => {
+                let mut start = StateError::zero(scenario.model.nodes());
+                start.scalars = start.scalars.with_spin_rate(e);
+                simulation.carrying_error_from(start)
+            }
+            None => simulation,
         };
         let outcome = simulation.run(&scenario.plan, &mut [&mut record], &never);
         assert_eq!(outcome.termination.status(), Status::Completed);

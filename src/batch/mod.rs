@@ -224,7 +224,8 @@ impl<'s> Run<'s> {
         };
         let asked = scales.tolerance;
         let estimate = first.estimate.as_ref().and_then(EstimateReport::dv_rms_rad);
-        if self.carries() {
+        let carries = self.carries();
+        if carries || self.estimate_method == Some(EstimateMethod::WhenWhipping) {
             let model = &self.scenario.model;
             let whips = whip_index(model, &first.record, &first.outcome).filter(|&w| w > 1.0);
             let missed = estimate.filter(|&e| e > estimate::MISSED_FACTOR * asked);
@@ -234,7 +235,12 @@ impl<'s> Run<'s> {
                     estimate::MISSED_FACTOR
                 )),
                 (None, Some(w)) => Some(format!(
-                    "the blade whips (whip_index {w:.2}), where the carried error's linearisation fails"
+                    "the blade whips (whip_index {w:.2}){}",
+                    if carries {
+                        ", where the carried error's linearisation fails"
+                    } else {
+                        ""
+                    }
                 )),
                 (None, None) => None,
             };
@@ -318,7 +324,8 @@ impl<'s> Run<'s> {
     }
 
     /// The run `first`, whose carried error estimate is not to be taken as
-    /// it is (`why`: it missed the tolerance, or the blade whips), with its
+    /// it is, or which has none (`why`: it missed the tolerance, or the
+    /// blade whips; [`EstimateMethod::WhenWhipping`]), with its
     /// error estimated again against companions and then held or redone as
     /// they say ([`held_or_redone`](Self::held_or_redone)). The carried
     /// linearisation can fail both ways: on a tip of 1000 times the
@@ -346,7 +353,8 @@ impl<'s> Run<'s> {
         };
         let (run, attempt, mut accuracy) =
             checked.held_or_redone(first, observers, own, sinks, stop);
-        let note = format!("{why}: estimated again against companions");
+        let again = if self.carries() { "again " } else { "" };
+        let note = format!("{why}: estimated {again}against companions");
         accuracy.note = Some(match accuracy.note {
             Some(verdict) => format!("{note}; {verdict}"),
             None => note,

@@ -209,10 +209,7 @@ impl Dirk {
             reach: vec![0.0; n],
             stretch: vec![None; n],
             energy_buffers: std::array::from_fn(|_| Components::zeros(n)),
-            transport: like
-                .error
-                .is_some()
-                .then(|| Box::new(transport::Transport::new(n, tableau.stages))),
+            transport: None,
         }
     }
 

@@ -18,7 +18,8 @@ use crate::run::{Outcome, Status};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum EstimateSetting {
     /// The error carried beside the run where the run can carry it
-    /// ([`EstimateMethod::can_carry`]), none elsewhere.
+    /// ([`EstimateMethod::can_carry`]); elsewhere none, unless the blade
+    /// whips ([`EstimateMethod::WhenWhipping`]).
     Auto,
     /// Carried where the run can carry it, against companions elsewhere.
     On,
@@ -78,6 +79,13 @@ pub enum EstimateMethod {
     Carried,
     /// Against the run integrated again at these tighter settings.
     Companions(Vec<Companion>),
+    /// None, unless the blade whips (`whip_index` over 1): then against
+    /// companions. Where adaptive steps cannot carry the error (a dynamic
+    /// reel, end-of-step descents, the nodes on the bobbin integrated), a
+    /// whipping blade's run is not reproducible and must not end
+    /// `completed` unexamined: `spin-deploy-brake` with its brake halved
+    /// (`whip_index` 1.25) did, where its companions find it `unresolved`.
+    WhenWhipping,
 }
 
 impl EstimateMethod {
@@ -92,9 +100,11 @@ impl EstimateMethod {
         let carried = EstimateMethod::can_carry(model, steps, stepping);
         let companions =
             || EstimateMethod::Companions(Companion::of(steps, stepping, sample_interval));
+        let adaptive = matches!(steps, StepPlan::Adaptive { .. });
         match setting {
             EstimateSetting::Off => None,
-            EstimateSetting::Auto => carried.then_some(EstimateMethod::Carried),
+            EstimateSetting::Auto if carried => Some(EstimateMethod::Carried),
+            EstimateSetting::Auto => adaptive.then_some(EstimateMethod::WhenWhipping),
             EstimateSetting::On if carried => Some(EstimateMethod::Carried),
             EstimateSetting::On | EstimateSetting::Companions => Some(companions()),
         }
@@ -123,6 +133,7 @@ impl EstimateMethod {
     ) -> EstimateMethod {
         match self {
             EstimateMethod::Carried => EstimateMethod::Carried,
+            EstimateMethod::WhenWhipping => EstimateMethod::WhenWhipping,
             EstimateMethod::Companions(_) => {
                 EstimateMethod::Companions(Companion::of(steps, stepping, sample_interval))
             }
@@ -134,13 +145,15 @@ impl EstimateMethod {
         match self {
             EstimateMethod::Carried => "carried",
             EstimateMethod::Companions(_) => "companions",
+            EstimateMethod::WhenWhipping => "when_whipping",
         }
     }
 
-    /// Its companions (none when carried).
+    /// Its companions, run with every run (none when carried, or only
+    /// when whipping).
     pub fn companions(&self) -> &[Companion] {
         match self {
-            EstimateMethod::Carried => &[],
+            EstimateMethod::Carried | EstimateMethod::WhenWhipping => &[],
             EstimateMethod::Companions(companions) => companions,
         }
     }

@@ -107,14 +107,16 @@ impl<'m> Simulation<'m> {
     }
 
     /// The simulation started from `state` at time `t` [s] (the groups follow
-    /// from `φ(t)`; `H` is booked from this state).
+    /// from `φ(t)`; `H` is booked from this state; an error it carried is
+    /// dropped: see [`carrying_error`](Self::carrying_error)).
     pub fn from_state(
         model: &'m Model,
         stepping: Stepping,
         t: Real,
-        state: State,
+        mut state: State,
         metrics_node: usize,
     ) -> Simulation<'m> {
+        state.error = None;
         let descended = model.descended_at(model.bobbin_at(t, &state).0);
         Simulation {
             model,
@@ -145,14 +147,18 @@ impl<'m> Simulation<'m> {
     }
 
     /// The simulation carrying its state's global error beside it
-    /// ([`State::error`]: the start's, or none), where its method can (an
+    /// ([`State::error`]), from none at its start, where its method can (an
     /// implicit one).
-    pub fn carrying_error(mut self) -> Simulation<'m> {
+    pub fn carrying_error(self) -> Simulation<'m> {
+        let nodes = self.state.nodes();
+        self.carrying_error_from(StateError::zero(nodes))
+    }
+
+    /// [`carrying_error`](Self::carrying_error) from the error `start` at
+    /// its start.
+    pub fn carrying_error_from(mut self, start: StateError) -> Simulation<'m> {
         if self.stepper.carry_error() {
-            let nodes = self.state.nodes();
-            (self.state.error).get_or_insert_with(|| Box::new(StateError::zero(nodes)));
-        } else {
-            self.state.error = None;
+            self.state.error = Some(Box::new(start));
         }
         self
     }

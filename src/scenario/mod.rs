@@ -90,8 +90,10 @@ pub use thread::RawThread;
 /// sdirk2 and sdirk3 runs at adaptive steps carry their global error (the
 /// summary's estimate columns filled in, `error_estimate` the method's
 /// name) and are redone or marked where it misses; the runs themselves
-/// are bitwise 13's.
-pub const MODEL_VERSION: &str = "unspool-model-14";
+/// are bitwise 13's. 15: `"auto"` at adaptive steps that cannot carry the
+/// error (a dynamic reel, say) estimates it against companions where the
+/// blade whips (`error_estimate = "when_whipping"`).
+pub const MODEL_VERSION: &str = "unspool-model-15";
 
 /// Why a scenario was refused.
 #[derive(Debug, thiserror::Error)]

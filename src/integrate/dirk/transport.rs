@@ -289,7 +289,6 @@ impl Dirk {
     /// start and at the end, `start_accel`, `end_accel`) to `end` (the last
     /// stage's accelerations in `acc`): the step's error into `error`, with
     /// the step's local error to carry into the next ([`StateError::local`]).
-    #[allow(clippy::too_many_arguments)]
     pub(super) fn end_transport<const SPINNING: bool>(
         &mut self,
         model: &Model,

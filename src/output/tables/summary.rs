@@ -129,7 +129,7 @@ pub fn summary_columns() -> Vec<Column<SummaryRecord>> {
             "error_estimate",
             Kind::Utf8,
             "-",
-            "run.error_estimate: how the run's error was estimated: \"carried\" beside the run, or against \"companions\", the run integrated at tighter settings (null: none)",
+            "run.error_estimate: how the run's error was estimated: \"carried\" beside the run, against \"companions\", the run integrated at tighter settings, or \"when_whipping\": none unless its whip_index is over 1, then against companions (null: none)",
             |r: &R| {
                 Cell::Text(r.scenario.error_estimate.as_ref().map(|m| m.name().to_string()))
             },
